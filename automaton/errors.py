@@ -51,7 +51,7 @@ class SpecError(TaskvetError, ValueError):
 
 
 class TraceError(TaskvetError, ValueError):
-    """A trace could not be read at all (missing file, unreadable bytes).
+    """A trace could not be read at all (a missing file, bytes that are not UTF-8).
 
     A malformed *line* is not an error: it becomes an invalid sample, which the supervisor turns
     into its ``on_invalid`` state.
@@ -59,4 +59,4 @@ class TraceError(TaskvetError, ValueError):
 
 
 class UnsupportedSpecError(TaskvetError, ValueError):
-    """The spec is valid, but an analysis (batch run, abstraction) cannot handle one of its parts."""
+    """The spec is valid, but an analysis (batch run, abstraction) cannot handle a part of it."""

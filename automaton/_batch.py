@@ -1,0 +1,285 @@
+"""``Supervisor.run_batch``: many traces at once, from tables derived from ``step``'s semantics.
+
+The configurations of the supervisor that matter for its next state are its state and its
+timers' counts, saturated at the last count any comparison distinguishes (see
+:mod:`automaton._regions`). Inputs fall into finitely many classes (the product of every
+input's regions, plus one class for an invalid sample). The next configuration for every
+(configuration, class) pair is computed once, by running the supervisor's own transition rule
+on a representative of the class; then a batch is one table lookup per tick, vectorised over
+traces. Memory beyond the inputs and the result is O(n_traces): classes are computed for a
+chunk of ticks at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._regions import InputPartition, partition
+from .errors import TaskvetError, UnsupportedSpecError
+from .model import BoolDomain, EnumDomain, RealDomain
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .supervisor import Supervisor
+
+_TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
+_LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
+_MAX_TABLE = 1 << 26  # entries of the (configuration, class) table
+_MAX_FLOAT = 1.7976931348623157e308
+
+
+class BatchInputError(TaskvetError, ValueError):
+    """Arrays given to ``run_batch`` do not fit the spec."""
+
+
+class BatchRunner:
+    def __init__(self, sup: Supervisor) -> None:
+        spec = sup.spec
+        exprs = [t.when for t in spec.transitions] + [t.while_ for t in spec.timers.values()]
+        self.inputs, self.timers = partition(spec, exprs)
+        self.spec = spec
+        sizes = [p.size for p in self.inputs]
+        n_classes = int(np.prod(sizes, dtype=np.int64)) if sizes else 1
+        self.n_classes = n_classes  # the invalid class is n_classes
+        self.strides = _strides(sizes)
+        timer_sizes = [t.saturation + 1 for t in self.timers]
+        self.timer_strides = _strides(timer_sizes)
+        per_state = int(np.prod(timer_sizes, dtype=np.int64)) if timer_sizes else 1
+        n_states = len(sup.state_names)
+        n_cfg = n_states * per_state
+        width = n_classes + 1
+        if n_cfg * width > _MAX_TABLE:
+            raise UnsupportedSpecError(
+                f"run_batch would need a table of {n_cfg} configurations x {width} input "
+                f"classes; the limit is {_MAX_TABLE} entries (fewer enum values or thresholds "
+                "help)"
+            )
+        self.width = width
+        self.per_state = per_state
+        valid_table = _next_table(sup, self.inputs, self.timers, n_states, per_state, n_classes)
+        self.state_of = (np.arange(n_cfg) // per_state).astype(np.int16)
+        self.initial = sup.initial().state * per_state
+        # Extended classes fold validity into the class index: a real gets a class below its
+        # minimum (and NaN) and one above its maximum, an enum one for a bad index, and the
+        # `valid` mask one more class at the end.
+        self.bounds: list[tuple[float | None, float | None]] = []
+        ext_sizes = []
+        ext_map: list[Any] = []  # per input: extended index -> valid region, or -1
+        self.default_ext: dict[str, int] = {}
+        for part in self.inputs:
+            d = spec.inputs[part.name].domain
+            if isinstance(d, RealDomain):
+                self.bounds.append((max(d.min, -_MAX_FLOAT), min(d.max, _MAX_FLOAT)))
+                ext_sizes.append(part.size + 2)
+                ext_map.append(np.array([-1, *range(part.size), -1]))
+                shift = 1
+            else:
+                self.bounds.append((None, None))
+                invalid = [-1] if isinstance(d, EnumDomain) else []
+                ext_sizes.append(part.size + len(invalid))
+                ext_map.append(np.array([*range(part.size), *invalid]))
+                shift = 0
+            default = spec.inputs[part.name].default
+            if default is not None:
+                self.default_ext[part.name] = _default_region(part, default) + shift
+        self.ext_strides = _strides(ext_sizes)
+        n_ext = int(np.prod(ext_sizes, dtype=np.int64)) if ext_sizes else 1
+        self.width_ext = n_ext + 1
+        if n_cfg * self.width_ext >= 1 << 31:
+            raise UnsupportedSpecError("run_batch: the spec's table is too large for int32 keys")
+        ext = np.arange(n_ext)
+        valid_class = np.zeros(n_ext, dtype=np.int64)
+        ok = np.ones(n_ext, dtype=bool)
+        for emap, stride, size, vstride in zip(
+            ext_map, self.ext_strides, ext_sizes, self.strides, strict=True
+        ):
+            region = emap[(ext // stride) % size]
+            ok &= region >= 0
+            valid_class += np.maximum(region, 0) * vstride
+        column = np.append(np.where(ok, valid_class, n_classes), n_classes)
+        table2d = valid_table.reshape(n_cfg, n_classes + 1)
+        next_ext = table2d[:, column].reshape(-1)
+        self.next_scaled = (next_ext * self.width_ext).astype(np.int32)
+        self.state_after = self.state_of[next_ext]
+
+    def run(self, arrays: Mapping[str, npt.ArrayLike], valid: npt.ArrayLike | None) -> np.ndarray:
+        columns, (n, length) = self._columns(arrays, valid)
+        out = np.empty((n, length), dtype=np.int16)
+        # Per tick: key = configuration * width + class; the table gives the next
+        # configuration premultiplied by width, and the state it is in.
+        table, state_after = self.next_scaled, self.state_after
+        for r0 in range(0, n, _LANES):
+            r1 = min(r0 + _LANES, n)
+            cfg = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
+            for t0 in range(0, length, _TICKS):
+                t1 = min(t0 + _TICKS, length)
+                keys = self._classes(columns, r0, r1, t0, t1)  # (lanes, ticks), in cache
+                for j in range(t1 - t0):
+                    column = keys[:, j]
+                    np.add(column, cfg, out=column)
+                    np.take(table, column, out=cfg)
+                out[r0:r1, t0:t1] = state_after[keys]
+        return out
+
+    def _columns(
+        self, arrays: Mapping[str, npt.ArrayLike], valid: npt.ArrayLike | None
+    ) -> tuple[dict[str, Any], tuple[int, int]]:
+        known = {p.name for p in self.inputs}
+        unknown = sorted(set(arrays) - known)
+        if unknown:
+            raise BatchInputError(
+                f"run_batch got arrays for unknown inputs {unknown}; the inputs are {sorted(known)}"
+            )
+        shape: tuple[int, int] | None = None
+        columns: dict[str, Any] = {}
+        for name, raw in list(arrays.items()) + ([("valid", valid)] if valid is not None else []):
+            arr = np.asarray(raw)
+            if arr.ndim != 2:
+                raise BatchInputError(
+                    f"run_batch: {name} must be shaped (n_traces, T), got shape {arr.shape}"
+                )
+            if shape is None:
+                shape = (int(arr.shape[0]), int(arr.shape[1]))
+            elif arr.shape != shape:
+                raise BatchInputError(
+                    f"run_batch: {name} has shape {arr.shape}, the others {shape}"
+                )
+            columns[name] = arr
+        if shape is None:
+            raise BatchInputError("run_batch needs at least one input array (n_traces, T)")
+        for name, inp in self.spec.inputs.items():
+            if name not in columns:
+                if inp.default is None:
+                    raise BatchInputError(
+                        f"run_batch needs an array for input {name!r} (it has no default)"
+                    )
+                continue
+            dtype = columns[name].dtype
+            d = inp.domain
+            if isinstance(d, EnumDomain) and dtype.kind not in "iu":
+                raise BatchInputError(
+                    f"run_batch: enum input {name!r} must be an integer array of value "
+                    f"indices, got dtype {dtype}"
+                )
+            if isinstance(d, BoolDomain) and dtype.kind != "b":
+                raise BatchInputError(
+                    f"run_batch: bool input {name!r} must be a bool array, got dtype {dtype}"
+                )
+            if isinstance(d, RealDomain) and dtype.kind not in "fiu":
+                raise BatchInputError(
+                    f"run_batch: real input {name!r} must be a float array, got dtype {dtype}"
+                )
+        if "valid" in columns and columns["valid"].dtype.kind != "b":
+            raise BatchInputError("run_batch: valid must be a bool array")
+        return columns, shape
+
+    def _classes(self, columns: Mapping[str, Any], i0: int, i1: int, t0: int, t1: int) -> Any:
+        """Extended class of each sample of a tile: invalid values get classes of their own."""
+        cls = np.zeros((i1 - i0, t1 - t0), dtype=np.int32)
+        for part, stride, (lo, hi) in zip(self.inputs, self.ext_strides, self.bounds, strict=True):
+            arr = columns.get(part.name)
+            if arr is None:
+                cls += stride * self.default_ext[part.name]
+                continue
+            x = arr[i0:i1, t0:t1]
+            if part.cuts or lo is not None:  # a real: count the cuts below, bounds included
+                region = (x >= lo).astype(np.int32)
+                for c in part.cuts:
+                    region += x >= c
+                region += x > hi
+            elif x.dtype.kind == "b":
+                region = x.astype(np.int32)
+            else:  # an enum index: anything outside [0, K) becomes K
+                region = np.minimum(x.view(f"u{x.dtype.itemsize}"), part.size).astype(np.int32)
+            if stride != 1:
+                region *= stride
+            cls += region
+        if "valid" in columns:
+            np.copyto(cls, self.width_ext - 1, where=~columns["valid"][i0:i1, t0:t1])
+        return cls
+
+
+def _strides(sizes: list[int]) -> list[int]:
+    strides = []
+    acc = 1
+    for size in reversed(sizes):
+        strides.append(acc)
+        acc *= size
+    return list(reversed(strides))
+
+
+def _default_region(part: InputPartition, default: Any) -> int:
+    from ._regions import region_of
+
+    return region_of(part, default)
+
+
+def _next_table(
+    sup: Supervisor,
+    inputs: tuple[InputPartition, ...],
+    timers: tuple[Any, ...],
+    n_states: int,
+    per_state: int,
+    n_classes: int,
+) -> np.ndarray:
+    """next[cfg * (n_classes + 1) + cls] for every configuration and class."""
+    # Representative inputs of each class, in mixed radix over the inputs.
+    reps: list[dict[str, Any]] = [{}]
+    for part in inputs:
+        reps = [{**r, part.name: v} for r in reps for v in part.representatives]
+    n_timers = len(timers)
+    sat = np.array([t.saturation for t in timers], dtype=np.int64)
+    timer_strides = np.array(_strides([t.saturation + 1 for t in timers]), dtype=np.int64)
+    region_sizes = [t.size for t in timers]
+    region_strides = _strides(region_sizes)
+    n_regions = int(np.prod(region_sizes, dtype=np.int64)) if timers else 1
+
+    # while_held[s, c, k] and the transition rule per (state, timer regions, class).
+    held = np.zeros((n_states, n_classes, max(n_timers, 1)), dtype=bool)
+    sel_target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
+    sel_reset = np.zeros((n_states, n_regions, n_classes, max(n_timers, 1)), dtype=bool)
+    zero = [0] * n_timers
+    for s in range(n_states):
+        for c, rep in enumerate(reps):
+            if n_timers:
+                held[s, c, :] = sup._count(s, rep, zero)
+            for r in range(n_regions):
+                counts = [
+                    timers[k].representative((r // region_strides[k]) % region_sizes[k])
+                    for k in range(n_timers)
+                ]
+                target, resets, _name = sup._select(s, rep, counts)
+                sel_target[s, r, c] = target
+                for k in resets:
+                    sel_reset[s, r, c, k] = True
+
+    # Vectorised over every (configuration, class): timers count, the rule fires, resets apply.
+    cfg = np.arange(n_states * per_state)
+    state = cfg // per_state
+    cfg_counts = (
+        np.stack(
+            [(cfg % per_state) // timer_strides[k] % (sat[k] + 1) for k in range(n_timers)], axis=-1
+        )
+        if n_timers
+        else np.zeros((cfg.size, 0), dtype=np.int64)
+    )
+    table = np.empty((cfg.size, n_classes + 1), dtype=np.int64)
+    cls = np.arange(n_classes)
+    h = held[state][:, :, :n_timers]  # (cfg, class, timer)
+    new_counts = np.where(h, np.minimum(cfg_counts[:, None, :] + 1, sat), 0)
+    regions = np.zeros((cfg.size, n_classes), dtype=np.int64)
+    for k, t in enumerate(timers):
+        region_k = np.zeros_like(new_counts[:, :, k])
+        for cut in t.cuts:
+            region_k += new_counts[:, :, k] >= cut
+        regions += region_k * region_strides[k]
+    targets = sel_target[state[:, None], regions, cls[None, :]]
+    resets_taken = sel_reset[state[:, None], regions, cls[None, :]][:, :, :n_timers]
+    final_counts = np.where(resets_taken, 0, new_counts)
+    table[:, :n_classes] = targets * per_state + (final_counts * timer_strides).sum(axis=-1)
+    table[:, n_classes] = sup._index[sup.spec.on_invalid] * per_state  # timers reset
+    return table.reshape(-1)

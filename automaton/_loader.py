@@ -1,0 +1,805 @@
+"""Spec loading: YAML text -> :class:`~automaton.model.Spec`, every problem reported at once.
+
+The loader never stops at the first problem: it records each one as a located
+:class:`~automaton.errors.Problem` and goes on, so an author fixes a file in one pass.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+import re
+from collections.abc import Mapping
+from fractions import Fraction
+from pathlib import Path
+from types import MappingProxyType
+
+from . import expr as ex
+from ._source import Node, SourceMap, parse_yaml
+from .errors import Problem, SpecError
+from .model import (
+    BoolDomain,
+    Domain,
+    EnumDomain,
+    Hold,
+    Input,
+    Output,
+    OutputValue,
+    Parameter,
+    RealDomain,
+    Spec,
+    State,
+    Timer,
+    Transition,
+    Value,
+)
+
+FORMAT_VERSION = 1
+TOP_KEYS = (
+    "taskvet",
+    "name",
+    "description",
+    "period",
+    "parameters",
+    "inputs",
+    "timers",
+    "outputs",
+    "states",
+    "on_invalid",
+    "transitions",
+    "properties",
+    "assumptions",
+    "hazards",
+    "requirements",
+)
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+RESERVED = frozenset({"state", "any", "hold", "prev", *ex.KEYWORDS})
+
+
+def load_file(path: str | Path, overrides: Mapping[str, str] | None = None) -> Spec:
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        message = f"cannot read the spec: {exc.strerror}"
+        raise SpecError([Problem(str(path), 1, 1, "$", message)]) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(
+            [Problem(str(path), 1, 1, "$", f"the spec is not UTF-8 text (byte {exc.start})")]
+        ) from None
+    return load_text(text, str(path), overrides, sha256=hashlib.sha256(raw).hexdigest())
+
+
+def load_text(
+    text: str,
+    file: str = "<string>",
+    overrides: Mapping[str, str] | None = None,
+    *,
+    sha256: str | None = None,
+) -> Spec:
+    root, problems = parse_yaml(text, file)
+    source = SourceMap(file, root, tuple(text.splitlines()))
+    if root is None:
+        raise SpecError(problems)
+    builder = _Builder(source, problems, dict(overrides or {}))
+    spec = builder.build(root, sha256 or hashlib.sha256(text.encode("utf-8")).hexdigest())
+    if builder.problems or spec is None:
+        raise SpecError(builder.problems)
+    return spec
+
+
+def _suggest(word: str, options: list[str] | tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _show(node: Node) -> str:
+    if node.kind != "scalar":
+        return f"a {node.kind}"
+    if node.value is None:
+        return "null"
+    if isinstance(node.value, bool):
+        return f"the boolean {node.text}"
+    if isinstance(node.value, str):
+        return f"the string {node.value!r}"
+    return f"{node.text}"
+
+
+class _Builder:
+    def __init__(self, source: SourceMap, problems: list[Problem], overrides: dict[str, str]):
+        self.source = source
+        self.problems = problems
+        self.overrides = overrides
+
+    # ---------------------------------------------------------------- helpers
+
+    def err(self, node: Node | str, message: str, offset: int = 0) -> None:
+        path = node if isinstance(node, str) else node.path
+        self.problems.append(self.source.problem(path, message, offset))
+
+    def mapping(self, node: Node | None, what: str) -> dict[str, Node] | None:
+        if node is None:
+            return None
+        if node.kind != "mapping":
+            if node.value is None:
+                return {}
+            self.err(node, f"{what} must be a mapping, got {_show(node)}")
+            return None
+        value: dict[str, Node] = node.value
+        return value
+
+    def keys(self, node: Node, allowed: tuple[str, ...], what: str) -> None:
+        for key, child in node.items():
+            if key not in allowed:
+                self.err(
+                    child,
+                    f"unknown key {key!r} in {what}{_suggest(key, allowed)} "
+                    f"(allowed: {', '.join(allowed)})",
+                )
+
+    def string(self, node: Node | None, what: str, *, required: bool = False) -> str | None:
+        if node is None:
+            return None
+        if node.kind != "scalar" or not isinstance(node.value, str):
+            self.err(node, f"{what} must be a string, got {_show(node)}")
+            return None
+        if required and not node.value.strip():
+            self.err(node, f"{what} must not be empty")
+            return None
+        return node.value
+
+    def number(self, node: Node, what: str) -> Fraction | None:
+        """An exact number from a plain scalar as written (``0.1`` is exactly 1/10)."""
+        if (
+            node.kind == "scalar"
+            and node.plain
+            and node.text is not None
+            and not isinstance(node.value, bool)
+            and _DECIMAL.match(node.text.strip().replace("_", ""))
+        ):
+            return Fraction(node.text.strip().replace("_", ""))
+        self.err(node, f"{what} must be a number written as a decimal, got {_show(node)}")
+        return None
+
+    def identifier(self, key: str, node: Node, what: str) -> bool:
+        if not _IDENT.match(key):
+            self.err(node, f"{what} name {key!r} must be a plain name (letters, digits, _)")
+            return False
+        if key in RESERVED:
+            self.err(node, f"{what} name {key!r} is reserved by the spec language")
+            return False
+        return True
+
+    def expression(
+        self,
+        node: Node | None,
+        scope: Mapping[str, ex.VarInfo],
+        what: str,
+        want: ex.Type = "bool",
+    ) -> tuple[ex.Expr, str] | None:
+        if node is None:
+            return None
+        if node.kind != "scalar" or node.value is None:
+            self.err(node, f"{what} must be an expression, got {_show(node)}")
+            return None
+        value = node.value
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, int | float):
+            text = node.text or str(value)
+        elif isinstance(value, str):
+            text = value
+        else:
+            self.err(node, f"{what} must be an expression, got {_show(node)}")
+            return None
+        try:
+            tree = ex.parse(text)
+            ex.check(tree, scope, want=want)
+        except ex.ExprError as exc:
+            self.err(node, f"{what}: {exc.message} (in {text!r})", exc.offset)
+            return None
+        return tree, text
+
+    # ---------------------------------------------------------------- sections
+
+    def build(self, root: Node, sha256: str) -> Spec | None:
+        top = self.mapping(root, "a spec")
+        if top is None:
+            if root.kind != "mapping":
+                return None
+            top = {}
+        self.keys(root, TOP_KEYS, "the spec")
+
+        version = top.get("taskvet")
+        if version is None:
+            self.err("$", "missing key 'taskvet' (the format version: write 'taskvet: 1')")
+        elif version.value != FORMAT_VERSION or isinstance(version.value, bool):
+            self.err(
+                version,
+                f"unsupported format version {_show(version)}; this taskvet reads 'taskvet: 1'",
+            )
+
+        name = self.string(top.get("name"), "name", required=True)
+        if "name" not in top:
+            self.err("$", "missing key 'name' (the task's name)")
+        description = self.string(top.get("description"), "description") or ""
+
+        period = self.period(top.get("period"))
+        parameters = self.parameters(top.get("parameters"))
+        inputs = self.inputs(top.get("inputs"))
+        outputs = self.outputs(top.get("outputs"))
+        state_nodes = self.mapping(top.get("states"), "states")
+        if "states" not in top:
+            self.err("$", "missing key 'states'")
+        state_names = tuple(
+            k for k, v in (state_nodes or {}).items() if self.identifier(k, v, "state")
+        )
+        self.names_clash(parameters, inputs, outputs, top.get("timers"))
+
+        base_scope = make_scope(state_names, parameters, inputs)
+        timers = self.timers(top.get("timers"), base_scope)
+        guard_scope = make_scope(state_names, parameters, inputs, timers)
+        self.enum_values_clash(guard_scope, outputs)
+
+        states = self.states(state_nodes, state_names, outputs, guard_scope)
+        on_invalid = self.on_invalid(top.get("on_invalid"), state_names, states)
+        transitions = self.transitions(top.get("transitions"), state_names, timers, guard_scope)
+
+        properties = self.listing(top.get("properties"), "properties")
+        assumptions = self.listing(top.get("assumptions"), "assumptions")
+        hazards = self.mapping(top.get("hazards"), "hazards") or {}
+        requirements = self.mapping(top.get("requirements"), "requirements") or {}
+        self.unused_overrides(parameters)
+
+        if self.problems or name is None or period is None or on_invalid is None:
+            return None
+        return Spec(
+            name=name,
+            description=description,
+            period=period,
+            parameters=MappingProxyType(parameters),
+            inputs=MappingProxyType(inputs),
+            timers=MappingProxyType(timers),
+            outputs=MappingProxyType(outputs),
+            states=MappingProxyType(states),
+            on_invalid=on_invalid,
+            transitions=tuple(transitions),
+            properties=tuple(n.plain_value() for n in properties),
+            assumptions=tuple(n.plain_value() for n in assumptions),
+            hazards=MappingProxyType({k: v.plain_value() for k, v in hazards.items()}),
+            requirements=MappingProxyType({k: v.plain_value() for k, v in requirements.items()}),
+            file=self.source.file,
+            sha256=sha256,
+            source=self.source,
+        )
+
+    def listing(self, node: Node | None, what: str) -> list[Node]:
+        if node is None or node.value is None:
+            return []
+        if node.kind != "list":
+            self.err(node, f"{what} must be a list, got {_show(node)}")
+            return []
+        items: list[Node] = node.value
+        return items
+
+    def period(self, node: Node | None) -> Fraction | None:
+        if node is None:
+            self.err("$", "missing key 'period' (the tick in seconds, e.g. 'period: 0.1')")
+            return None
+        value = self.number(node, "period")
+        if value is not None and value <= 0:
+            self.err(node, f"period must be positive, got {node.text}")
+            return None
+        return value
+
+    def parameters(self, node: Node | None) -> dict[str, Parameter]:
+        out: dict[str, Parameter] = {}
+        for key, child in (self.mapping(node, "parameters") or {}).items():
+            if not self.identifier(key, child, "parameter"):
+                continue
+            if key in self.overrides:
+                text = self.overrides[key].strip()
+                if not _DECIMAL.match(text):
+                    self.err(child, f"--set {key}={text}: the value must be a decimal number")
+                    continue
+                out[key] = Parameter(key, Fraction(text))
+                continue
+            value = self.number(child, f"parameter {key}")
+            if value is not None:
+                out[key] = Parameter(key, value)
+        return out
+
+    def unused_overrides(self, parameters: Mapping[str, Parameter]) -> None:
+        for key, value in self.overrides.items():
+            if key not in parameters:
+                known = ", ".join(parameters) or "none"
+                self.err(
+                    "$.parameters",
+                    f"--set {key}={value} names no parameter{_suggest(key, list(parameters))} "
+                    f"(parameters: {known})",
+                )
+
+    def domain(
+        self, node: Node, what: str, *, allow_default: bool
+    ) -> tuple[Domain, Value | None] | None:
+        spec = self.mapping(node, what)
+        if spec is None:
+            return None
+        allowed = ("type", "values", "min", "max", "description") + (
+            ("default",) if allow_default else ()
+        )
+        self.keys(node, allowed, what)
+        type_node = spec.get("type")
+        if type_node is None:
+            self.err(node, f"{what} needs a type: enum, real or bool")
+            return None
+        kind = type_node.value
+        domain: Domain
+        if kind == "enum":
+            domain_opt = self.enum_domain(spec.get("values"), node, what)
+            if domain_opt is None:
+                return None
+            domain = domain_opt
+            for extra in ("min", "max"):
+                if extra in spec:
+                    self.err(spec[extra], f"{what}: an enum has no {extra}")
+        elif kind == "real":
+            lo = self.bound(spec.get("min"), f"{what} min", -math.inf)
+            hi = self.bound(spec.get("max"), f"{what} max", math.inf)
+            if lo is None or hi is None:
+                return None
+            if not lo <= hi:
+                self.err(spec["max"], f"{what}: max {hi} is below min {lo}")
+                return None
+            domain = RealDomain(lo, hi)
+            if "values" in spec:
+                self.err(spec["values"], f"{what}: a real has min and max, not values")
+        elif kind == "bool":
+            domain = BoolDomain()
+            for extra in ("values", "min", "max"):
+                if extra in spec:
+                    self.err(spec[extra], f"{what}: a bool has no {extra}")
+        else:
+            self.err(type_node, f"{what}: unknown type {_show(type_node)} (use enum, real or bool)")
+            return None
+        default: Value | None = None
+        if "default" in spec:
+            default = self.constant(spec["default"], domain, f"{what} default")
+        return domain, default
+
+    def bound(self, node: Node | None, what: str, absent: float) -> float | None:
+        if node is None:
+            return absent
+        value = self.number(node, what)
+        return None if value is None else float(value)
+
+    def enum_domain(self, node: Node | None, parent: Node, what: str) -> EnumDomain | None:
+        if node is None:
+            self.err(parent, f"{what}: an enum needs 'values: [...]'")
+            return None
+        items = self.listing(node, f"{what} values")
+        if not items:
+            if node.kind == "list":
+                self.err(node, f"{what}: an enum needs at least one value")
+            return None
+        values: list[str] = []
+        for item in items:
+            value = item.value
+            if isinstance(value, bool):
+                self.err(item, f"{what}: YAML read {item.text!r} as a boolean; quote it")
+                continue
+            if not isinstance(value, str) or not _IDENT.match(value) or value in ex.KEYWORDS:
+                self.err(item, f"{what}: an enum value must be a plain name, got {_show(item)}")
+                continue
+            if value in values:
+                self.err(item, f"{what}: duplicate value {value!r}")
+                continue
+            values.append(value)
+        return EnumDomain(tuple(values)) if values else None
+
+    def constant(self, node: Node, domain: Domain, what: str) -> Value | None:
+        value = node.value
+        if isinstance(domain, EnumDomain):
+            if isinstance(value, str) and value in domain.values:
+                return value
+            self.err(node, f"{what} must be one of {', '.join(domain.values)}, got {_show(node)}")
+        elif isinstance(domain, BoolDomain):
+            if isinstance(value, bool):
+                return value
+            self.err(node, f"{what} must be true or false, got {_show(node)}")
+        else:
+            number = self.number(node, what)
+            if number is not None:
+                as_float = float(number)
+                if domain.min <= as_float <= domain.max:
+                    return as_float
+                self.err(node, f"{what} {node.text} is outside [{domain.min}, {domain.max}]")
+        return None
+
+    def inputs(self, node: Node | None) -> dict[str, Input]:
+        out: dict[str, Input] = {}
+        for key, child in (self.mapping(node, "inputs") or {}).items():
+            if key == "t":
+                self.err(child, "'t' is the sample time, not an input; remove it from inputs")
+                continue
+            if not self.identifier(key, child, "input"):
+                continue
+            got = self.domain(child, f"input {key}", allow_default=True)
+            if got is not None:
+                desc = child.get("description")
+                out[key] = Input(key, got[0], got[1], self.string(desc, "description") or "")
+        return out
+
+    def outputs(self, node: Node | None) -> dict[str, Output]:
+        out: dict[str, Output] = {}
+        for key, child in (self.mapping(node, "outputs") or {}).items():
+            if not self.identifier(key, child, "output"):
+                continue
+            got = self.domain(child, f"output {key}", allow_default=False)
+            if got is not None:
+                desc = child.get("description")
+                out[key] = Output(key, got[0], self.string(desc, "description") or "")
+        return out
+
+    def timers(self, node: Node | None, scope: Mapping[str, ex.VarInfo]) -> dict[str, Timer]:
+        out: dict[str, Timer] = {}
+        for key, child in (self.mapping(node, "timers") or {}).items():
+            if not self.identifier(key, child, "timer"):
+                continue
+            spec = self.mapping(child, f"timer {key}")
+            if spec is None:
+                continue
+            self.keys(child, ("while", "description"), f"timer {key}")
+            if "while" not in spec:
+                self.err(child, f"timer {key} needs 'while: EXPR' (the condition it counts)")
+                continue
+            got = self.expression(spec["while"], scope, f"timer {key} while")
+            if got is not None:
+                desc = self.string(spec.get("description"), "description") or ""
+                out[key] = Timer(key, got[0], got[1], desc)
+        return out
+
+    def names_clash(
+        self,
+        parameters: Mapping[str, Parameter],
+        inputs: Mapping[str, Input],
+        outputs: Mapping[str, Output],
+        timers: Node | None,
+    ) -> None:
+        seen: dict[str, str] = {}
+        groups: list[tuple[str, str, list[str]]] = [
+            ("parameter", "$.parameters", list(parameters)),
+            ("input", "$.inputs", list(inputs)),
+            ("output", "$.outputs", list(outputs)),
+            ("timer", "$.timers", [k for k, _ in (timers.items() if timers else [])]),
+        ]
+        for kind, base, keys in groups:
+            for key in keys:
+                if key in seen:
+                    self.err(
+                        f"{base}.{key}",
+                        f"{kind} {key!r} has the same name as the {seen[key]} {key!r}; "
+                        "names of parameters, inputs, outputs and timers must differ",
+                    )
+                else:
+                    seen[key] = kind
+
+    def enum_values_clash(
+        self, scope: Mapping[str, ex.VarInfo], outputs: Mapping[str, Output]
+    ) -> None:
+        domains: list[tuple[str, EnumDomain]] = []
+        for name, info in scope.items():
+            if info.kind == "input" and isinstance(info.type, ex.EnumType):
+                domains.append((f"$.inputs.{name}.values", EnumDomain(info.type.values)))
+        for out in outputs.values():
+            if isinstance(out.domain, EnumDomain):
+                domains.append((f"$.outputs.{out.name}.values", out.domain))
+        variables = set(scope) | set(outputs)
+        for path, domain in domains:
+            for value in domain.values:
+                if value in variables:
+                    self.err(
+                        path, f"enum value {value!r} is also the name of a variable; rename one"
+                    )
+
+    def states(
+        self,
+        nodes: dict[str, Node] | None,
+        names: tuple[str, ...],
+        outputs: Mapping[str, Output],
+        scope: Mapping[str, ex.VarInfo],
+    ) -> dict[str, State]:
+        out: dict[str, State] = {}
+        if nodes is None:
+            return out
+        initial: list[str] = []
+        for key in names:
+            child = nodes[key]
+            spec = self.mapping(child, f"state {key}")
+            if spec is None:
+                continue
+            self.keys(child, ("initial", "final", "outputs", "description"), f"state {key}")
+            flags = {}
+            for flag in ("initial", "final"):
+                flag_node = spec.get(flag)
+                flags[flag] = False
+                if flag_node is not None:
+                    if isinstance(flag_node.value, bool):
+                        flags[flag] = flag_node.value
+                    else:
+                        self.err(flag_node, f"state {key} {flag} must be true or false")
+            if flags["initial"]:
+                initial.append(key)
+            values = self.state_outputs(
+                key, child, spec.get("outputs"), outputs, scope, is_initial=flags["initial"]
+            )
+            desc = self.string(spec.get("description"), "description") or ""
+            out[key] = State(key, MappingProxyType(values), flags["initial"], flags["final"], desc)
+        if not initial and names:
+            self.err("$.states", "no initial state; mark exactly one state with 'initial: true'")
+        for extra in initial[1:]:
+            self.err(
+                f"$.states.{extra}.initial",
+                f"more than one initial state ({', '.join(initial)}); exactly one is allowed",
+            )
+        if not names and nodes is not None:
+            self.err("$.states", "a spec needs at least one state")
+        return out
+
+    def state_outputs(
+        self,
+        state: str,
+        parent: Node,
+        node: Node | None,
+        outputs: Mapping[str, Output],
+        scope: Mapping[str, ex.VarInfo],
+        *,
+        is_initial: bool,
+    ) -> dict[str, OutputValue]:
+        given = self.mapping(node, f"state {state} outputs") or {}
+        values: dict[str, OutputValue] = {}
+        for key, child in given.items():
+            if key not in outputs:
+                self.err(
+                    child,
+                    f"state {state} sets unknown output {key!r}{_suggest(key, list(outputs))}",
+                )
+                continue
+            got = self.output_value(child, outputs[key], scope, f"state {state} output {key}")
+            if got is None:
+                continue
+            if is_initial and not isinstance(got, str | float | bool):
+                self.err(
+                    child,
+                    f"the initial state {state} must give output {key} a constant: "
+                    "it is the output before the first tick, with no sample to read",
+                )
+                continue
+            values[key] = got
+        missing = [k for k in outputs if k not in given]
+        if missing:
+            where = node if node is not None else parent
+            self.err(
+                where,
+                f"state {state} gives no value to output"
+                f"{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                "(each state gives every output a constant, an expression or hold)",
+            )
+        return values
+
+    def output_value(
+        self, node: Node, output: Output, scope: Mapping[str, ex.VarInfo], what: str
+    ) -> OutputValue | None:
+        value = node.value
+        if isinstance(value, str) and value.strip() == "hold":
+            return Hold()
+        domain = output.domain
+        if isinstance(value, bool) or (
+            isinstance(value, int | float) and isinstance(domain, RealDomain)
+        ):
+            return self.constant(node, domain, what)
+        if isinstance(domain, EnumDomain) and isinstance(value, str) and value in domain.values:
+            return value
+        got = self.expression(node, scope, what, want=_type_of(output.name, domain))
+        return None if got is None else got[0]
+
+    def on_invalid(
+        self, node: Node | None, names: tuple[str, ...], states: Mapping[str, State]
+    ) -> str | None:
+        if node is None:
+            self.err(
+                "$",
+                "missing key 'on_invalid': name the state an invalid sample enters "
+                "(e.g. 'on_invalid: ERR'); a supervisor must fail safe",
+            )
+            return None
+        name = self.string(node, "on_invalid")
+        if name is None:
+            return None
+        if name not in names:
+            self.err(node, f"on_invalid names unknown state {name!r}{_suggest(name, names)}")
+            return None
+        state = states.get(name)
+        if state is not None:
+            for out_name, value in state.outputs.items():
+                if not isinstance(value, str | float | bool | Hold):
+                    self.err(
+                        f"$.states.{name}.outputs.{out_name}",
+                        f"the on_invalid state {name} must give output {out_name} a constant "
+                        "or hold: an invalid sample has no inputs to compute it from",
+                    )
+        return name
+
+    def transitions(
+        self,
+        node: Node | None,
+        states: tuple[str, ...],
+        timers: Mapping[str, Timer],
+        scope: Mapping[str, ex.VarInfo],
+    ) -> list[Transition]:
+        out: list[Transition] = []
+        names_seen: dict[str, int] = {}
+        allowed = ("from", "to", "when", "reset", "name", "description", "except")
+        for index, child in enumerate(self.listing(node, "transitions")):
+            spec = self.mapping(child, f"transition {index}")
+            if spec is None:
+                continue
+            self.keys(child, allowed, f"transition {index}")
+            sources = self.sources(spec, child, states, index)
+            target = None
+            to = spec.get("to")
+            if to is None:
+                self.err(child, f"transition {index} needs 'to: STATE'")
+            else:
+                target = self.string(to, "to")
+                if target is not None and target not in states:
+                    self.err(to, f"unknown target state {target!r}{_suggest(target, states)}")
+                    target = None
+            when = spec.get("when")
+            guard = None
+            if when is None:
+                self.err(
+                    child,
+                    f"transition {index} needs 'when: EXPR' (write 'when: true' "
+                    "for an unconditional one)",
+                )
+            else:
+                guard = self.expression(when, scope, "when")
+            reset = self.resets(spec.get("reset"), timers)
+            name = f"t{index}"
+            if "name" in spec:
+                given = self.string(spec["name"], "name", required=True)
+                if given is not None:
+                    if given in names_seen:
+                        self.err(
+                            spec["name"],
+                            f"duplicate transition name {given!r} "
+                            f"(also transition {names_seen[given]})",
+                        )
+                    name = given
+            names_seen.setdefault(name, index)
+            desc = self.string(spec.get("description"), "description") or ""
+            if (
+                sources is not None
+                and target is not None
+                and guard is not None
+                and reset is not None
+            ):
+                out.append(
+                    Transition(index, name, sources, target, guard[0], guard[1], reset, desc)
+                )
+        if node is None:
+            self.err("$", "missing key 'transitions' (write 'transitions: []' for none)")
+        return out
+
+    def sources(
+        self, spec: dict[str, Node], parent: Node, states: tuple[str, ...], index: int
+    ) -> tuple[str, ...] | None:
+        node = spec.get("from")
+        if node is None:
+            self.err(parent, f"transition {index} needs 'from: STATE | [STATES] | any'")
+            return None
+        except_node = spec.get("except")
+        if node.value == "any":
+            excluded: list[str] = []
+            if except_node is not None:
+                names = self.state_list(except_node, states, "except")
+                if names is None:
+                    return None
+                excluded = names
+            return tuple(s for s in states if s not in excluded)
+        if except_node is not None:
+            self.err(except_node, "'except' goes with 'from: any' only")
+        if node.kind == "list":
+            names = self.state_list(node, states, "from")
+            if names is None:
+                return None
+            if not names:
+                self.err(node, "from: an empty list matches no state")
+                return None
+            return tuple(s for s in states if s in names)
+        names = self.state_list(node, states, "from")
+        return None if names is None else tuple(names)
+
+    def state_list(self, node: Node, states: tuple[str, ...], what: str) -> list[str] | None:
+        items = node.value if node.kind == "list" else [node]
+        names: list[str] = []
+        ok = True
+        for item in items:
+            if item.kind != "scalar" or not isinstance(item.value, str):
+                self.err(item, f"{what} must name states, got {_show(item)}")
+                ok = False
+            elif item.value not in states:
+                self.err(
+                    item, f"{what} names unknown state {item.value!r}{_suggest(item.value, states)}"
+                )
+                ok = False
+            elif item.value in names:
+                self.err(item, f"{what} names state {item.value!r} twice")
+                ok = False
+            else:
+                names.append(item.value)
+        return names if ok else None
+
+    def resets(self, node: Node | None, timers: Mapping[str, Timer]) -> tuple[str, ...] | None:
+        if node is None:
+            return ()
+        items = node.value if node.kind == "list" else [node]
+        names: list[str] = []
+        ok = True
+        for item in items:
+            if not isinstance(item.value, str) or item.value not in timers:
+                self.err(
+                    item,
+                    f"reset names unknown timer {_show(item)}"
+                    f"{_suggest(str(item.value), list(timers))}",
+                )
+                ok = False
+            elif item.value not in names:
+                names.append(item.value)
+        return tuple(names) if ok else None
+
+
+def _type_of(name: str, domain: Domain) -> ex.Type:
+    if isinstance(domain, EnumDomain):
+        return ex.EnumType(name, domain.values)
+    if isinstance(domain, BoolDomain):
+        return "bool"
+    return "num"
+
+
+def make_scope(
+    states: tuple[str, ...],
+    parameters: Mapping[str, Parameter],
+    inputs: Mapping[str, Input],
+    timers: Mapping[str, Timer] | None = None,
+    outputs: Mapping[str, Output] | None = None,
+) -> dict[str, ex.VarInfo]:
+    """The names an expression may use, for :func:`automaton.expr.check`."""
+    scope: dict[str, ex.VarInfo] = {"state": ex.VarInfo("state", ex.EnumType("state", states))}
+    for p in parameters.values():
+        scope[p.name] = ex.VarInfo("parameter", "num")
+    for i in inputs.values():
+        real = isinstance(i.domain, RealDomain)
+        scope[i.name] = ex.VarInfo("input", _type_of(i.name, i.domain), real)
+    for t in (timers or {}).values():
+        scope[t.name] = ex.VarInfo("timer", "num")
+    for o in (outputs or {}).values():
+        real = isinstance(o.domain, RealDomain)
+        scope[o.name] = ex.VarInfo("output", _type_of(o.name, o.domain), real)
+    return scope
+
+
+def scope_of(spec: Spec, *, timers: bool = True, outputs: bool = False) -> dict[str, ex.VarInfo]:
+    """The scope of expressions over a loaded spec (guards by default)."""
+    return make_scope(
+        spec.state_names,
+        spec.parameters,
+        spec.inputs,
+        spec.timers if timers else None,
+        spec.outputs if outputs else None,
+    )

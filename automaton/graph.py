@@ -1,0 +1,54 @@
+"""The automaton as a Graphviz DOT graph.
+
+>>> from automaton import load
+>>> dot = to_dot(load("specs/pick_and_place.yaml"))
+>>> dot.splitlines()[0]
+'digraph "pick_and_place" {'
+>>> '"I" -> "GTR"' in dot
+True
+"""
+
+from __future__ import annotations
+
+from .model import Spec
+
+__all__ = ["to_dot"]
+
+
+def _quote(*lines: str) -> str:
+    """A DOT string; several lines are joined with DOT's own line break."""
+    escaped = (line.replace("\\", "\\\\").replace('"', '\\"') for line in lines)
+    return '"' + "\\n".join(escaped) + '"'
+
+
+def to_dot(spec: Spec) -> str:
+    """DOT text: one node per state, one edge per (transition, source state).
+
+    Edge labels carry the transition's name, its guard and the timers it resets; the
+    ``on_invalid`` state is drawn with a dashed edge from an ``invalid sample`` note.
+    """
+    lines = [
+        f"digraph {_quote(spec.name)} {{",
+        "  rankdir=LR;",
+        '  node [shape=circle, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+        '  __start [shape=point, label=""];',
+    ]
+    for state in spec.states.values():
+        attrs = ["shape=doublecircle"] if state.final else []
+        if state.description:
+            attrs.append(f"tooltip={_quote(state.description)}")
+        suffix = f" [{', '.join(attrs)}]" if attrs else ""
+        lines.append(f"  {_quote(state.name)}{suffix};")
+    lines.append(f"  __start -> {_quote(spec.initial_state)};")
+    lines.append('  __invalid [shape=note, label="invalid sample"];')
+    lines.append(f"  __invalid -> {_quote(spec.on_invalid)} [style=dashed];")
+    for tr in spec.transitions:
+        parts = [f"{tr.name}: {tr.when_text}"]
+        if tr.reset:
+            parts.append(f"/ reset {', '.join(tr.reset)}")
+        label = _quote(*parts)
+        for src in tr.sources:
+            lines.append(f"  {_quote(src)} -> {_quote(tr.target)} [label={label}];")
+    lines.append("}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,181 @@
+"""The typed, frozen model of a spec: what :func:`automaton.load` returns.
+
+A :class:`Spec` is plain data: every collection is a tuple or a read-only mapping, every value
+type is a frozen slotted dataclass. It says *what* the automaton is; :func:`automaton.compile`
+turns it into something that runs.
+
+    >>> from automaton import load
+    >>> spec = load("specs/pick_and_place.yaml")
+    >>> spec.initial_state, spec.on_invalid
+    ('I', 'ERR')
+    >>> [t.name for t in spec.transitions][:2]
+    ['low_confidence', 'ack_error']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any, TypeAlias
+
+from ._source import SourceMap
+from .expr import Expr
+
+__all__ = [
+    "BoolDomain",
+    "Domain",
+    "EnumDomain",
+    "Hold",
+    "Input",
+    "Output",
+    "OutputValue",
+    "Parameter",
+    "RealDomain",
+    "Spec",
+    "State",
+    "Timer",
+    "Transition",
+    "Value",
+]
+
+Value: TypeAlias = str | float | bool
+"""A concrete value: an enum value (str), a real (float) or a bool."""
+
+
+@dataclass(frozen=True, slots=True)
+class EnumDomain:
+    """``{type: enum, values: [...]}``: one of the listed names."""
+
+    values: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class RealDomain:
+    """``{type: real, min: .., max: ..}``: a finite IEEE double within the closed bounds."""
+
+    min: float = float("-inf")
+    max: float = float("inf")
+
+
+@dataclass(frozen=True, slots=True)
+class BoolDomain:
+    """``{type: bool}``."""
+
+
+Domain: TypeAlias = EnumDomain | RealDomain | BoolDomain
+
+
+@dataclass(frozen=True, slots=True)
+class Parameter:
+    """A named constant. ``value`` is exact (the decimal as written)."""
+
+    name: str
+    value: Fraction
+
+    @property
+    def float_value(self) -> float:
+        """The IEEE double nearest to the value, as a real input is compared with it."""
+        return float(self.value)
+
+
+@dataclass(frozen=True, slots=True)
+class Input:
+    """An input of every sample; ``default`` (None when there is none) fills an omitted field."""
+
+    name: str
+    domain: Domain
+    default: Value | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Output:
+    """An output; every state gives it a value."""
+
+    name: str
+    domain: Domain
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Timer:
+    """Consecutive ticks (this one included) on which ``while_`` held; reads as seconds."""
+
+    name: str
+    while_: Expr
+    text: str
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Hold:
+    """An output that keeps its last value."""
+
+
+OutputValue: TypeAlias = Value | Hold | Expr
+"""What a state gives an output: a constant, :class:`Hold`, or an expression."""
+
+
+@dataclass(frozen=True, slots=True)
+class State:
+    name: str
+    outputs: Mapping[str, OutputValue]
+    initial: bool = False
+    final: bool = False
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """One entry of ``transitions``; ``sources`` are the states its ``from`` matches."""
+
+    index: int
+    name: str
+    sources: tuple[str, ...]
+    target: str
+    when: Expr
+    when_text: str
+    reset: tuple[str, ...] = ()
+    description: str = ""
+
+    @property
+    def path(self) -> str:
+        return f"$.transitions[{self.index}]"
+
+
+@dataclass(frozen=True, slots=True)
+class Spec:
+    """A loaded, validated spec. Build it with :func:`automaton.load`."""
+
+    name: str
+    period: Fraction
+    parameters: Mapping[str, Parameter]
+    inputs: Mapping[str, Input]
+    timers: Mapping[str, Timer]
+    outputs: Mapping[str, Output]
+    states: Mapping[str, State]
+    on_invalid: str
+    transitions: tuple[Transition, ...]
+    description: str = ""
+    properties: tuple[Any, ...] = ()
+    assumptions: tuple[Any, ...] = ()
+    hazards: Mapping[str, Any] = field(default_factory=dict)
+    requirements: Mapping[str, Any] = field(default_factory=dict)
+    file: str = "<string>"
+    sha256: str = ""
+    source: SourceMap = field(default_factory=lambda: SourceMap("<string>", None), compare=False)
+
+    @property
+    def initial_state(self) -> str:
+        """The name of the one initial state."""
+        return next(s.name for s in self.states.values() if s.initial)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """State names in the order they were written; ``run_batch`` codes index this tuple."""
+        return tuple(self.states)
+
+    @property
+    def final_states(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states.values() if s.final)

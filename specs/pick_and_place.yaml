@@ -1,0 +1,111 @@
+# The SARAS pick-and-place supervisor (thesis section 5.2, Fig. 5.5).
+# A perception network labels the surgeon's action (A01..A08) with a confidence alpha; this
+# hybrid automaton turns them into the assistant arm's goal, gripper command and speed scale.
+taskvet: 1
+name: pick_and_place
+description: >
+  Ring exchange between the surgeon's tool and the autonomous SARAS arm, then delivery of the
+  ring to a coloured target. The arm moves only on a confident reading of the surgeon's action;
+  a failed perception stops it (ERR) and prolonged uncertainty hands control to the surgeon (UI).
+period: 0.1
+
+parameters:
+  T_l: 0.125    # below the chance level of 8 classes: perception has failed
+  T_h: 0.6      # the lowest confidence at which an action is trusted
+  M_tol: 2.0    # seconds of uncertainty tolerated before asking the surgeon
+
+inputs:
+  action:
+    type: enum
+    values: [A01, A02, A03, A04, A05, A06, A07, A08]
+    description: the surgeon's action as perception labels it
+  alpha:
+    type: real
+    min: 0
+    max: 1
+    description: perception's confidence in that label (the top softmax probability)
+  at_goal:
+    type: bool
+    default: false
+    description: the arm has reached its current goal (from the controller)
+  user:
+    type: enum
+    values: [none, ack, A01, A02, A03, A04, A05, A06, A07, A08]
+    default: none
+    description: the surgeon's input on the console (ack in ERR; the next action in UI)
+
+timers:
+  band:
+    while: T_l < alpha < T_h
+    description: how long perception has been uncertain (between the two thresholds)
+
+outputs:
+  goal: {type: enum, values: [none, ring, target, home]}
+  gripper: {type: enum, values: [open, closed]}
+  speed:
+    type: real
+    min: 0
+    max: 1
+    description: the scale of the arm's speed limit (alpha times u_max in the controller)
+
+states:
+  I:
+    initial: true
+    description: Idle, while the surgeon performs A01-A03
+    outputs: {goal: none, gripper: open, speed: 0}
+  GTR:
+    description: Go To Ring, on A04
+    outputs: {goal: ring, gripper: open, speed: alpha}
+  G:
+    description: Grasp the ring, on A05 once at the ring
+    outputs: {goal: ring, gripper: closed, speed: 0}
+  GTT:
+    description: Go To Target, on A06
+    outputs: {goal: target, gripper: closed, speed: alpha}
+  R:
+    description: Release the ring, on A07 once at the target
+    outputs: {goal: target, gripper: open, speed: 0}
+  End:
+    final: true
+    description: move away from the target, on A08
+    outputs: {goal: home, gripper: open, speed: alpha}
+  ERR:
+    description: perception failed (alpha <= T_l) or a sample was invalid; the arm stops
+    outputs: {goal: hold, gripper: hold, speed: 0}
+  UI:
+    description: the surgeon must say which action comes next; the arm stops
+    outputs: {goal: hold, gripper: hold, speed: 0}
+
+on_invalid: ERR
+
+transitions:
+  - name: low_confidence
+    from: any
+    to: ERR
+    when: alpha <= T_l
+  - name: ack_error
+    from: ERR
+    to: UI
+    when: user == ack
+    reset: [band]
+  - {name: ui_idle, from: UI, to: I, when: "user in [A01, A02, A03]", reset: [band]}
+  - {name: ui_go_to_ring, from: UI, to: GTR, when: user == A04, reset: [band]}
+  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band]}
+  - {name: ui_go_to_target, from: UI, to: GTT, when: user == A06, reset: [band]}
+  - {name: ui_release, from: UI, to: R, when: user == A07, reset: [band]}
+  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band]}
+  - name: uncertain_too_long
+    from: any
+    except: [ERR, UI]
+    to: UI
+    when: band > M_tol
+  - {name: go_to_ring, from: I, to: GTR, when: alpha >= T_h and action == A04}
+  - {name: grasp, from: GTR, to: G, when: alpha >= T_h and action == A05 and at_goal}
+  - {name: go_to_target, from: G, to: GTT, when: alpha >= T_h and action == A06}
+  - {name: release, from: GTT, to: R, when: alpha >= T_h and action == A07 and at_goal}
+  - {name: end, from: R, to: End, when: alpha >= T_h and action == A08}
+
+properties: []
+assumptions: []
+hazards: {}
+requirements: {}

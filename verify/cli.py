@@ -1,0 +1,166 @@
+"""The ``taskvet`` command.
+
+    taskvet validate SPEC            check a spec; exit 0, or its problems and exit 2
+    taskvet run SPEC TRACE [--json]  run the supervisor over a JSON Lines trace ('-' is stdin)
+    taskvet graph SPEC               the automaton as Graphviz DOT
+
+Every command takes ``--set NAME=VALUE`` (repeatable) to override a parameter. Exit codes:
+0 success, 2 spec, trace or usage errors (a one-line message, never a traceback).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+import click
+
+from automaton import Spec, TaskvetError, compile, load, read_trace
+from automaton.graph import to_dot
+from automaton.supervisor import Tick
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _parse_sets(values: Sequence[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in values:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise click.BadParameter(f"expected NAME=VALUE, got {item!r}", param_hint="--set")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _set_option(fn: F) -> F:
+    return click.option(
+        "--set",
+        "sets",
+        multiple=True,
+        metavar="NAME=VALUE",
+        help="Override a parameter of the spec (repeatable), e.g. --set T_h=0.7.",
+    )(fn)
+
+
+def _load(spec: str, sets: Sequence[str]) -> Spec:
+    return load(spec, _parse_sets(sets))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="taskvet")
+def main() -> None:
+    """taskvet: specify, verify, fuzz and review task automata such as a surgical robot's
+    supervisor."""
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@_set_option
+def validate(spec: str, sets: tuple[str, ...]) -> None:
+    """Check SPEC; print its problems (FILE:LINE:COL: message @ path) and exit 2 if any."""
+    model = _load(spec, sets)
+    click.echo(
+        f"{spec}: ok ({len(model.states)} states, {len(model.transitions)} transitions, "
+        f"{len(model.inputs)} inputs, {len(model.timers)} timers)"
+    )
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def _human(tick: Tick, line: int) -> str:
+    t = "-" if tick.t is None else repr(tick.t)
+    outs = " ".join(f"{k}={_format_value(v)}" for k, v in tick.outputs.items())
+    timers = " ".join(f"{k}={v!r}" for k, v in tick.timers.items())
+    text = f"{tick.tick:>5}  t={t:<8} {tick.state:<6} {outs}"
+    if timers:
+        text += f"  {timers}"
+    if tick.transition:
+        text += f"  [{tick.transition}]"
+    if tick.invalid is not None:
+        text += f"  invalid: line {line}: {tick.invalid}"
+    return text
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.argument("trace", type=click.Path(dir_okay=False, allow_dash=True))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per sample.")
+@_set_option
+def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
+    """Run SPEC's supervisor over TRACE (JSON Lines; '-' reads stdin), one line per sample.
+
+    Invalid samples are not errors: the supervisor enters its on_invalid state and the line
+    says why. With --json each line has the keys tick, t, line, state, outputs, timers,
+    transition and invalid (null when the sample was valid).
+    """
+    sup = compile(_load(spec, sets))
+    state = sup.initial()
+    out = sys.stdout
+    for line, sample in enumerate(read_trace(trace), start=1):
+        state, tick = sup.step(state, sample)
+        if as_json:
+            record = tick.to_json()
+            record["line"] = line
+            out.write(json.dumps(record) + "\n")
+        else:
+            out.write(_human(tick, line) + "\n")
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@_set_option
+def graph(spec: str, sets: tuple[str, ...]) -> None:
+    """Print SPEC's automaton as Graphviz DOT (pipe it to `dot -Tsvg`)."""
+    click.echo(to_dot(_load(spec, sets)), nl=False)
+
+
+def _mount_optional() -> None:
+    """Commands of packages whose extras may be absent mount themselves when importable."""
+    import importlib
+
+    try:
+        module = importlib.import_module("perception.commands")
+    except ImportError:
+        return
+    group = getattr(module, "group", None)
+    if isinstance(group, click.Command):
+        main.add_command(group)
+
+
+def entry(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code instead of raising SystemExit."""
+    _mount_optional()
+    try:
+        main.main(args=list(argv) if argv is not None else None, standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.UsageError as exc:
+        hint = (
+            f" (see 'taskvet {exc.ctx.command_path.split(' ', 1)[1]} --help')"
+            if (exc.ctx is not None and " " in exc.ctx.command_path)
+            else " (see 'taskvet --help')"
+        )
+        click.echo(f"taskvet: error: {exc.format_message()}{hint}", err=True)
+        return 2
+    except click.Abort:
+        click.echo("taskvet: interrupted", err=True)
+        return 130
+    except TaskvetError as exc:
+        click.echo(str(exc), err=True)
+        return 2
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        click.echo("taskvet: interrupted", err=True)
+        return 130
+    return 0
+
+
+def main_entry() -> None:
+    sys.exit(entry())
