@@ -1,1 +1,105 @@
-"""Action segmentation feeding the supervisor (thesis chapter 3). Work in progress."""
+"""Action segmentation feeding the supervisor: the TiFC network (thesis chapter 3).
+
+The supervisor consumes one :class:`Estimate` per frame from anything that follows the
+:class:`Segmenter` protocol: the causal TiFC network, a replayed trace, or a stub.
+
+Tutorial
+--------
+Without torch you still get the interface, the metrics and the benchmark generator:
+
+>>> from perception import ACTIONS, Estimate, ReplaySegmenter
+>>> seg = ReplaySegmenter([("A01", 0.9), ("A02", 0.7)], feature_dim=9)
+>>> seg.update([0.0] * 9, t=0.0).action
+'A01'
+>>> seg.update([float("nan")] * 9, t=0.1).valid      # a bad frame never raises
+False
+
+With the extra installed (``pip install 'taskvet[perception]'``)::
+
+    from perception import load_segmenter
+    seg = load_segmenter("models/tifc.pt")       # causal TiFC, temperature-calibrated
+    est = seg.update(features, t)                # Estimate(t, action, alpha, probs, valid, reason)
+    seg.reset()
+
+``alpha`` is the top softmax probability (thesis section 5.2); ``action`` its class.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from perception._config import NetworkConfig, receptive_field
+from perception._replay import ReplaySegmenter
+from perception._types import (
+    ACTION_NAMES,
+    ACTIONS,
+    Estimate,
+    FeatureDimensionError,
+    MissingExtraError,
+    PerceptionError,
+    Segmenter,
+    require_torch,
+)
+from perception.synthetic import FEATURES, Trial, generate_benchmark
+
+if TYPE_CHECKING:
+    from perception._network import EDTCN, StreamingSegmenter, TiFC
+
+__all__ = [
+    "ACTIONS",
+    "ACTION_NAMES",
+    "EDTCN",
+    "FEATURES",
+    "Estimate",
+    "FeatureDimensionError",
+    "MissingExtraError",
+    "NetworkConfig",
+    "PerceptionError",
+    "ReplaySegmenter",
+    "Segmenter",
+    "StreamingSegmenter",
+    "TiFC",
+    "Trial",
+    "generate_benchmark",
+    "load_model",
+    "load_segmenter",
+    "receptive_field",
+    "save_model",
+]
+
+_LAZY = ("EDTCN", "TiFC", "StreamingSegmenter", "load_model", "save_model")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        require_torch()
+        from perception import _network
+
+        return getattr(_network, name)
+    raise AttributeError(f"module 'perception' has no attribute {name!r}")
+
+
+def load_segmenter(path: str, feature_dim: int | None = None) -> StreamingSegmenter:
+    """Load a saved causal network (``torch.load(weights_only=True)``) as a :class:`Segmenter`.
+
+    Parameters
+    ----------
+    path : str
+        A file written by :func:`save_model` (``taskvet perception train``).
+    feature_dim : int, optional
+        The feature dimension the caller will send; a mismatch is a clear error now rather
+        than invalid estimates later.
+
+    Raises
+    ------
+    MissingExtraError
+        torch is not installed (``pip install 'taskvet[perception]'``).
+    FeatureDimensionError
+        ``feature_dim`` differs from the model's.
+    PerceptionError
+        The file is missing, is not a perception model, or its model is not causal.
+    """
+    require_torch()
+    from perception import _network
+
+    return _network.StreamingSegmenter(_network.load_model(path), feature_dim)

@@ -1,0 +1,473 @@
+"""TiFC and ED-TCN in torch: the only module of the package that imports torch.
+
+Everything here takes and returns numpy arrays at its edges, so the rest of the package (the
+experiment, the commands) stays importable without torch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from perception._config import NetworkConfig
+from perception._types import (
+    ACTIONS,
+    Estimate,
+    FeatureDimensionError,
+    PerceptionError,
+    check_frame,
+)
+
+__all__ = [
+    "EDTCN",
+    "NormPReLU",
+    "StreamingSegmenter",
+    "TiFC",
+    "build_model",
+    "count_macs",
+    "count_params",
+    "load_model",
+    "offline_logits",
+    "online_logits",
+    "save_model",
+    "train_model",
+]
+
+_FORMAT = "taskvet.perception/1"
+_EPS = 1e-5
+
+
+class NormPReLU(nn.Module):
+    """Thesis eq. (3.7): divide by the per-frame max |x| over channels, learned negative slope."""
+
+    def __init__(self, slope: float = 0.25) -> None:
+        super().__init__()
+        self.slope = nn.Parameter(torch.tensor([slope]))
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = x / (x.abs().amax(dim=1, keepdim=True) + _EPS)
+        out: Tensor = torch.where(y >= 0, y, self.slope * y)
+        return out
+
+
+class _NormReLU(nn.Module):
+    """ED-TCN's activation: ReLU, then divide by the per-frame max over channels."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = F.relu(x)
+        out: Tensor = y / (y.amax(dim=1, keepdim=True) + _EPS)
+        return out
+
+
+class _Normalise(nn.Module):
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        d = cfg.feature_dim
+        mean = torch.tensor(cfg.feature_mean or (0.0,) * d, dtype=torch.float32)
+        std = torch.tensor(cfg.feature_std or (1.0,) * d, dtype=torch.float32)
+        self.register_buffer("mean", mean.view(1, d, 1))
+        self.register_buffer("std", std.clamp_min(1e-6).view(1, d, 1))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return (x - self.get_buffer("mean")) / self.get_buffer("std")
+
+
+def _causal_pad(n: int, kernel: int) -> int:
+    """Left padding for a stride-2 causal conv whose last output ends on the newest frame."""
+    return kernel - 1 - ((n - 1) % 2)
+
+
+class TiFC(nn.Module):
+    """Time-Interpolated Fully-Convolutional network (thesis section 3.4).
+
+    Three blocks of a stride-2 temporal convolution (kernel ``H``; 32, 64, 96 filters) each
+    followed by :class:`NormPReLU`; no pooling; linear interpolation back to the input length
+    (first and last samples kept); a per-frame linear layer; softmax (applied by the caller, on
+    ``logits / temperature``).
+
+    Forms
+    -----
+    * ``forward(x)``: offline form over a whole sequence ``(B, D, T) -> (B, C, T)`` logits.
+      Non-causal configs pad symmetrically; causal configs pad on the left so that each block's
+      stride grid ends on the newest frame.
+    * ``step(window)``: causal online form, logits of the newest frame of ``(1, D, n)``; it
+      skips the interpolation (the last interpolated frame *is* the last encoded sample).
+    * ``forward_every_frame(x)``: causal only; the online output at every frame at once (the
+      strided stack evaluated at every shift = the same weights as dilated convolutions with
+      dilations 1, 2, 4). Used for training the causal form.
+    """
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        if cfg.kind != "tifc":
+            raise PerceptionError(f"TiFC needs kind='tifc', got {cfg.kind!r}")
+        self.cfg = cfg
+        self.norm = _Normalise(cfg)
+        chans = (cfg.feature_dim, *cfg.filters)
+        self.convs = nn.ModuleList(
+            nn.Conv1d(chans[i], chans[i + 1], cfg.kernel, stride=2) for i in range(len(cfg.filters))
+        )
+        self.acts = nn.ModuleList(NormPReLU() for _ in cfg.filters)
+        self.classifier = nn.Linear(cfg.filters[-1], cfg.n_classes)
+
+    def _check(self, x: Tensor) -> None:
+        if x.dim() != 3 or x.shape[1] != self.cfg.feature_dim:
+            raise FeatureDimensionError(
+                f"input of shape {tuple(x.shape)}; expected (batch, {self.cfg.feature_dim}, time)"
+            )
+
+    def _encode(self, x: Tensor) -> Tensor:
+        h: Tensor = self.norm(x)
+        k = self.cfg.kernel
+        for conv, act in zip(self.convs, self.acts, strict=True):
+            n = h.shape[-1]
+            if self.cfg.causal:
+                h = F.pad(h, (_causal_pad(n, k), 0))
+            else:
+                out = (n + 1) // 2
+                total = max(0, 2 * (out - 1) + k - n)
+                h = F.pad(h, (total // 2, total - total // 2))
+            h = act(conv(h))
+        return h
+
+    def forward(self, x: Tensor) -> Tensor:
+        self._check(x)
+        h = self._encode(x)
+        z = F.interpolate(h, size=x.shape[-1], mode="linear", align_corners=True)
+        out: Tensor = self.classifier(z.transpose(1, 2)).transpose(1, 2)
+        return out
+
+    def step(self, window: Tensor) -> Tensor:
+        if not self.cfg.causal:
+            raise PerceptionError("step() needs a causal TiFC (config causal=True)")
+        self._check(window)
+        h = self._encode(window)
+        out: Tensor = self.classifier(h[:, :, -1])
+        return out
+
+    def forward_every_frame(self, x: Tensor) -> Tensor:
+        if not self.cfg.causal:
+            raise PerceptionError("forward_every_frame() needs a causal TiFC")
+        self._check(x)
+        h = self.norm(x)
+        k = self.cfg.kernel
+        for i, (conv, act) in enumerate(zip(self.convs, self.acts, strict=True)):
+            d = 2**i
+            assert isinstance(conv, nn.Conv1d)
+            h = act(F.conv1d(F.pad(h, ((k - 1) * d, 0)), conv.weight, conv.bias, dilation=d))
+        out: Tensor = self.classifier(h.transpose(1, 2)).transpose(1, 2)
+        return out
+
+
+class EDTCN(nn.Module):
+    """Encoder-Decoder TCN (Lea et al. 2017), the baseline.
+
+    conv(H, 64) NormReLU maxpool2, conv(H, 96) NormReLU maxpool2, upsample2 conv(H, 96) NormReLU,
+    upsample2 conv(H, 64) NormReLU, per-frame linear. Causal configs pad on the left only, and
+    the sequence is left-padded to a multiple of 4 so the pooling pairs end on the newest frame.
+    """
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        if cfg.kind != "edtcn":
+            raise PerceptionError(f"EDTCN needs kind='edtcn', got {cfg.kind!r}")
+        self.cfg = cfg
+        self.norm = _Normalise(cfg)
+        f1, f2 = cfg.filters
+        k = cfg.kernel
+        self.enc1 = nn.Conv1d(cfg.feature_dim, f1, k)
+        self.enc2 = nn.Conv1d(f1, f2, k)
+        self.dec1 = nn.Conv1d(f2, f2, k)
+        self.dec2 = nn.Conv1d(f2, f1, k)
+        self.act = _NormReLU()
+        self.drop = nn.Dropout(0.3)
+        self.classifier = nn.Linear(f1, cfg.n_classes)
+
+    def _pad(self, h: Tensor) -> Tensor:
+        k = self.cfg.kernel
+        if self.cfg.causal:
+            return F.pad(h, (k - 1, 0))
+        return F.pad(h, ((k - 1) // 2, k - 1 - (k - 1) // 2))
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.dim() != 3 or x.shape[1] != self.cfg.feature_dim:
+            raise FeatureDimensionError(
+                f"input of shape {tuple(x.shape)}; expected (batch, {self.cfg.feature_dim}, time)"
+            )
+        t = x.shape[-1]
+        extra = (-t) % 4
+        h = self.norm(x)
+        h = F.pad(h, (extra, 0)) if self.cfg.causal else F.pad(h, (0, extra))
+        h = F.max_pool1d(self.drop(self.act(self.enc1(self._pad(h)))), 2)
+        h = F.max_pool1d(self.drop(self.act(self.enc2(self._pad(h)))), 2)
+        h = self.drop(self.act(self.dec1(self._pad(F.interpolate(h, scale_factor=2.0)))))
+        h = self.drop(self.act(self.dec2(self._pad(F.interpolate(h, scale_factor=2.0)))))
+        h = h[:, :, extra:] if self.cfg.causal else h[:, :, :t]
+        out: Tensor = self.classifier(h.transpose(1, 2)).transpose(1, 2)
+        return out
+
+    def step(self, window: Tensor) -> Tensor:
+        """Online form by window replay: logits of the newest frame of ``(1, D, n)``."""
+        out: Tensor = self.forward(window)[:, :, -1]
+        return out
+
+
+Model = TiFC | EDTCN
+Augment = Callable[
+    [np.random.Generator, npt.NDArray[np.float32], npt.NDArray[np.int64]],
+    tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]],
+]
+
+
+def build_model(cfg: NetworkConfig, seed: int = 0) -> Model:
+    """A freshly initialised network for ``cfg`` (deterministic by ``seed``)."""
+    torch.manual_seed(seed)
+    return TiFC(cfg) if cfg.kind == "tifc" else EDTCN(cfg)
+
+
+def count_params(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def count_macs(cfg: NetworkConfig, length: int) -> int:
+    """Multiply-accumulates of the offline form over ``length`` frames (convs, classifier and,
+    for TiFC, 2 per interpolated value; normalisation and activations not counted)."""
+    k, d, c = cfg.kernel, cfg.feature_dim, cfg.n_classes
+    if cfg.kind == "tifc":
+        macs, n, cin = 0, length, d
+        for f in cfg.filters:
+            n = (n + 1) // 2
+            macs += n * f * cin * k
+            cin = f
+        return macs + 2 * length * cin + length * cin * c
+    f1, f2 = cfg.filters
+    t = length + (-length) % 4
+    return (
+        t * f1 * d * k
+        + (t // 2) * f2 * f1 * k
+        + (t // 2) * f2 * f2 * k
+        + t * f1 * f2 * k
+        + length * f1 * c
+    )
+
+
+def _to_tensor(x: npt.ArrayLike) -> Tensor:
+    return torch.as_tensor(np.asarray(x, dtype=np.float32)).T.unsqueeze(0).contiguous()
+
+
+def offline_logits(model: Model, features: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Offline form over a whole ``(T, D)`` sequence -> ``(T, C)`` logits (no temperature)."""
+    model.eval()
+    with torch.inference_mode():
+        out = model(_to_tensor(features))[0].T
+    result: npt.NDArray[np.float64] = out.double().numpy()
+    return result
+
+
+def online_logits(model: Model, features: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Stream replay: feed ``(T, D)`` frames one by one through :class:`StreamingSegmenter`
+    and collect the raw logits of each step -> ``(T, C)``."""
+    seg = StreamingSegmenter(model)
+    x = np.asarray(features, dtype=np.float32)
+    out = np.empty((len(x), model.cfg.n_classes))
+    for i, row in enumerate(x):
+        out[i] = seg.step_logits(row)
+    return out
+
+
+def train_model(
+    model: Model,
+    sequences: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]],
+    epochs: int = 150,
+    lr: float = 3e-3,
+    seed: int = 0,
+    progress: Callable[[int, float], None] | None = None,
+    augment: Augment | None = None,
+    weight_decay: float = 1e-4,
+) -> list[float]:
+    """AdamW (cosine schedule) on the per-frame cross-entropy; returns the loss per epoch.
+
+    A causal TiFC trains its online output at every frame (:meth:`TiFC.forward_every_frame`);
+    other models train their offline form. Either way all sequences go in one batch, padded on
+    the right by repeating the last frame, with the padding masked out of the loss.
+    ``augment(rng, x, y) -> (x, y)`` is applied to every sequence every epoch (e.g. time
+    stretching); it must keep ``len(x) == len(y)``.
+    """
+    torch.manual_seed(seed)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(epochs, 1))
+    losses: list[float] = []
+    rng = np.random.default_rng(seed)
+    every_frame = isinstance(model, TiFC) and model.cfg.causal
+
+    def batch() -> tuple[Tensor, Tensor]:
+        seqs = [augment(rng, x, y) if augment else (x, y) for x, y in sequences]
+        tmax = max(len(y) for _, y in seqs)
+        xb = torch.zeros(len(seqs), model.cfg.feature_dim, tmax)
+        yb = torch.full((len(seqs), tmax), -100, dtype=torch.long)
+        for i, (x, y) in enumerate(seqs):
+            xt = torch.as_tensor(np.asarray(x, dtype=np.float32)).T
+            xb[i, :, : len(y)] = xt
+            xb[i, :, len(y) :] = xt[:, -1:]  # edge padding, masked out of the loss
+            yb[i, : len(y)] = torch.as_tensor(np.asarray(y, dtype=np.int64))
+        return xb, yb
+
+    for epoch in range(epochs):
+        model.train()
+        opt.zero_grad()
+        xb, yb = batch()
+        if every_frame:
+            assert isinstance(model, TiFC)
+            logits = model.forward_every_frame(xb)
+        else:
+            logits = model(xb)
+        loss = F.cross_entropy(logits, yb, ignore_index=-100)
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        sched.step()
+        total = float(loss.detach())
+        losses.append(total)
+        if progress is not None:
+            progress(epoch, total)
+    model.eval()
+    return losses
+
+
+class StreamingSegmenter:
+    """The causal online form behind the :class:`perception.Segmenter` protocol.
+
+    Frames go into a fixed-size circular buffer of ``receptive_field`` frames; each
+    :meth:`update` runs the online step on the buffer only, so its cost does not grow with the
+    stream. A bad frame (wrong shape, NaN/inf, time not increasing) gives an invalid
+    :class:`Estimate` and leaves the buffer untouched; nothing raises mid-stream.
+    """
+
+    def __init__(self, model: Model, feature_dim: int | None = None) -> None:
+        if feature_dim is not None and feature_dim != model.cfg.feature_dim:
+            raise FeatureDimensionError(
+                f"feature_dim={feature_dim} but the model takes {model.cfg.feature_dim} "
+                "features per frame; use a model trained on your features"
+            )
+        if not model.cfg.causal:
+            raise PerceptionError(
+                "streaming needs a causal model; train with the causal form (config causal=True)"
+            )
+        self.model = model.eval()
+        self.cfg = model.cfg
+        self._n = self.cfg.receptive_field
+        self._buf = np.zeros((self._n, self.cfg.feature_dim), dtype=np.float32)
+        self._count = 0
+        self._last_t: float | None = None
+
+    @property
+    def feature_dim(self) -> int:
+        """Number of features per frame."""
+        return self.cfg.feature_dim
+
+    @property
+    def buffer_length(self) -> int:
+        """Frames currently held (at most the receptive field)."""
+        return min(self._count, self._n)
+
+    def reset(self) -> None:
+        """Forget the history."""
+        self._buf[:] = 0.0
+        self._count = 0
+        self._last_t = None
+
+    def window(self) -> npt.NDArray[np.float32]:
+        """The buffered frames in time order, ``(buffer_length, D)``."""
+        m = self.buffer_length
+        head = self._count % self._n
+        if self._count <= self._n:
+            return self._buf[:m].copy()
+        return np.concatenate([self._buf[head:], self._buf[:head]])
+
+    def step_logits(self, frame: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
+        """Push one already-validated ``(D,)`` frame and return the newest frame's raw logits."""
+        self._buf[self._count % self._n] = frame
+        self._count += 1
+        win = torch.from_numpy(self.window().T.copy()).unsqueeze(0)
+        with torch.inference_mode():
+            out = self.model.step(win)[0]
+        return out.double().numpy()
+
+    def update(self, features: npt.ArrayLike, t: float) -> Estimate:
+        """Consume one frame at time ``t``; never raises on a bad frame."""
+        frame, reason = check_frame(features, t, self.cfg.feature_dim, self._last_t)
+        if frame is None:
+            try:
+                tf = float(t)
+            except (TypeError, ValueError):
+                tf = float("nan")
+            return Estimate.invalid(tf, reason)
+        try:
+            z = self.step_logits(frame) / self.cfg.temperature
+        except Exception as exc:  # a failing step must not stop the stream
+            return Estimate.invalid(float(t), f"network step failed: {exc}")
+        self._last_t = float(t)
+        z = z - z.max()
+        p = np.exp(z)
+        return Estimate.from_probs(float(t), p / p.sum())
+
+
+def save_model(model: Model, path: str | Path) -> None:
+    """Save ``{"format", "config" (JSON text), "state_dict"}``: no pickled objects."""
+    payload = {
+        "format": _FORMAT,
+        "config": model.cfg.to_json(),
+        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+    }
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(payload, p)
+
+
+def load_model(path: str | Path) -> Model:
+    """Load a model saved by :func:`save_model` with ``torch.load(weights_only=True)``."""
+    p = Path(path)
+    if not p.is_file():
+        raise PerceptionError(f"model file {str(p)!r} does not exist; train one first")
+    try:
+        payload: Any = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise PerceptionError(
+            f"cannot load model {str(p)!r} ({exc}); save it with perception.save_model"
+        ) from exc
+    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
+        raise PerceptionError(f"{str(p)!r} is not a taskvet perception model (format {_FORMAT})")
+    cfg = NetworkConfig.from_json(str(payload["config"]))
+    model = build_model(cfg)
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as exc:
+        raise PerceptionError(f"weights in {str(p)!r} do not fit its config ({exc})") from exc
+    return model.eval()
+
+
+def set_threads(n: int = 1) -> None:
+    """Limit torch to ``n`` threads (the online path runs single-threaded)."""
+    torch.set_num_threads(n)
+
+
+def config_summary(model: Model) -> dict[str, Any]:
+    """Small JSON-friendly summary: kind, params, receptive field, actions."""
+    return {
+        "kind": model.cfg.kind,
+        "params": count_params(model),
+        "receptive_field": model.cfg.receptive_field,
+        "actions": list(ACTIONS),
+        "config": json.loads(model.cfg.to_json()),
+        "macs_per_frame": count_macs(model.cfg, 1000) / 1000,
+        "log10_params": math.log10(max(count_params(model), 1)),
+    }

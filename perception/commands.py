@@ -1,0 +1,281 @@
+"""``taskvet perception train|eval|stream|synth``: the command-line face of the package.
+
+The ``taskvet`` CLI mounts :data:`group`. Every command is deterministic by ``--seed``.
+
+* ``train``: train the causal TiFC on the synthetic benchmark (all users but the calibration
+  user), fit its temperature on the calibration user, save ``state_dict`` + JSON config.
+* ``eval``: leave-one-user-out evaluation, offline and online side by side; writes
+  ``results.json``, reliability diagrams and confusion matrices (PNG).
+* ``stream MODEL FEATURES.jsonl``: run a saved model frame by frame over
+  ``{"t": s, "features": [...]}`` lines and write the supervisor's trace format
+  ``{"t", "action", "alpha"}``; invalid frames are written with ``alpha: null`` and a reason.
+* ``synth OUT_DIR``: write benchmark trials as feature JSON Lines (input for ``stream``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TextIO
+
+import click
+
+from perception._types import ACTIONS, Estimate, PerceptionError, require_torch
+
+__all__ = ["group"]
+
+
+@contextmanager
+def _progress(enabled: bool) -> Iterator[Any]:
+    """A rich progress bar keyed by task description; yields ``callback(desc, done, total)``."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    tasks: dict[str, Any] = {}
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=None,
+        transient=False,
+    ) as bar:
+
+        def cb(desc: str, done: int, total: int) -> None:
+            if desc not in tasks:
+                tasks[desc] = bar.add_task(desc, total=total)
+            bar.update(tasks[desc], completed=done)
+
+        yield cb
+
+
+_common = [
+    click.option("--seed", default=0, show_default=True, help="Seed of data and training."),
+    click.option("--users", default=6, show_default=True, help="Simulated users."),
+    click.option("--trials", default=8, show_default=True, help="Trials per user."),
+    click.option("--epochs", default=150, show_default=True, help="Training epochs."),
+    click.option("--kernel", default=10, show_default=True, help="Temporal kernel size H."),
+    click.option(
+        "--kind",
+        type=click.Choice(["tifc", "edtcn"]),
+        default="tifc",
+        show_default=True,
+        help="Network: TiFC or the ED-TCN baseline.",
+    ),
+    click.option("--progress/--no-progress", default=True, help="Show rich progress bars."),
+]
+
+
+def _with_common(f: Any) -> Any:
+    for opt in reversed(_common):
+        f = opt(f)
+    return f
+
+
+@click.group(name="perception")
+def group() -> None:
+    """Action segmentation: train, evaluate and stream the TiFC network."""
+
+
+@group.command()
+@_with_common
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("models/tifc.pt"),
+    show_default=True,
+    help="Where to save the model.",
+)
+@click.option(
+    "--calibration-user",
+    type=int,
+    default=None,
+    help="User whose trials fit the temperature (default: the last user).",
+)
+def train(
+    seed: int,
+    users: int,
+    trials: int,
+    epochs: int,
+    kernel: int,
+    kind: str,
+    progress: bool,
+    out: Path,
+    calibration_user: int | None,
+) -> None:
+    """Train the causal network on the synthetic benchmark and save it."""
+    require_torch()
+    from perception import _network
+    from perception._experiment import Settings, train_deployable
+    from perception.synthetic import generate_benchmark
+
+    if users < 2:
+        raise PerceptionError(f"--users {users}: need at least 2 (one trains, one calibrates)")
+    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    cal = users - 1 if calibration_user is None else calibration_user
+    settings = Settings(kind=kind, epochs=epochs, kernel=kernel, seed=seed)
+    with _progress(progress) as cb:
+        model = train_deployable(data, settings, cal, cb)
+    _network.save_model(model, out)
+    click.echo(
+        f"saved {kind} ({_network.count_params(model)} parameters, temperature "
+        f"{model.cfg.temperature:.3f}) to {out}"
+    )
+
+
+def _table(report: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    keys = ["accuracy", "edit", "f1@10", "f1@25", "f1@50", "ece", "alpha_correct",
+            "alpha_wrong", "auroc"]
+    table = Table(title="leave-one-user-out, pooled over users")
+    table.add_column("form")
+    for k in keys:
+        table.add_column(k, justify="right")
+    for form in ("offline", "online"):
+        if form in report:
+            p = report[form]["pooled"]
+            table.add_row(form, *(f"{p[k]:.3f}" if "alpha" in k or k == "auroc"
+                                  else f"{p[k]:.2f}" for k in keys))
+    Console().print(table)
+
+
+@group.command(name="eval")
+@_with_common
+@click.option(
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("results/perception"),
+    show_default=True,
+    help="Where results.json and the PNG plots go.",
+)
+@click.option(
+    "--forms",
+    default="offline,online",
+    show_default=True,
+    help="Comma-separated forms to evaluate: offline, online.",
+)
+@click.option("--n-boot", default=1000, show_default=True, help="Bootstrap resamples.")
+def eval_(
+    seed: int,
+    users: int,
+    trials: int,
+    epochs: int,
+    kernel: int,
+    kind: str,
+    progress: bool,
+    out_dir: Path,
+    forms: str,
+    n_boot: int,
+) -> None:
+    """Leave-one-user-out evaluation; writes results.json and PNG plots."""
+    from perception._experiment import Settings, louo, write_report
+    from perception.synthetic import generate_benchmark
+
+    chosen = tuple(f.strip() for f in forms.split(",") if f.strip())
+    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    settings = Settings(
+        kind=kind, epochs=epochs, kernel=kernel, seed=seed, forms=chosen, n_boot=n_boot
+    )
+    with _progress(progress) as cb:
+        report, _ = louo(data, settings, cb)
+    files = write_report(report, out_dir)
+    _table(report)
+    for f in files:
+        click.echo(f"wrote {f}")
+
+
+def _estimate_line(line: str, lineno: int, seg: Any, last_t: float | None) -> dict[str, Any]:
+    try:
+        raw = json.loads(line)
+    except json.JSONDecodeError as exc:
+        return Estimate.invalid(math.nan, f"line {lineno}: not JSON ({exc})").to_trace()
+    if not isinstance(raw, dict) or "t" not in raw or "features" not in raw:
+        return Estimate.invalid(
+            math.nan, f"line {lineno}: expected an object with 't' and 'features'"
+        ).to_trace()
+    est: Estimate = seg.update(raw["features"], raw["t"])
+    out = est.to_trace()
+    if not est.valid:
+        out["reason"] = f"line {lineno}: {est.reason}"
+    return out
+
+
+def stream_file(model_path: Path, features: TextIO, out: TextIO) -> int:
+    """Stream ``features`` JSON Lines through the model at ``model_path`` into ``out``.
+
+    Returns the number of invalid samples written. Never drops a line: an unusable line
+    becomes a sample with ``action`` and ``alpha`` null and a ``reason``.
+    """
+    from perception import load_segmenter
+
+    seg = load_segmenter(str(model_path))
+    invalid = 0
+    last_t: float | None = None
+    for lineno, line in enumerate(features, start=1):
+        if not line.strip():
+            continue
+        sample = _estimate_line(line, lineno, seg, last_t)
+        t = sample.get("t")
+        if not isinstance(t, float) or not math.isfinite(t):
+            sample["t"] = None
+        if sample["alpha"] is None:
+            invalid += 1
+        else:
+            last_t = t if isinstance(t, float) else None
+        out.write(json.dumps(sample) + "\n")
+    return invalid
+
+
+@group.command()
+@click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("features", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Trace file to write (default: standard output).",
+)
+def stream(model: Path, features: Path, out: Path | None) -> None:
+    """Run MODEL over FEATURES.jsonl and write the supervisor's trace (t, action, alpha)."""
+    require_torch()
+    from perception import _network
+
+    _network.set_threads(1)
+    with features.open(encoding="utf-8") as src:
+        if out is None:
+            invalid = stream_file(model, src, sys.stdout)
+        else:
+            with out.open("w", encoding="utf-8") as dst:
+                invalid = stream_file(model, src, dst)
+    if invalid:
+        click.echo(f"{invalid} invalid sample(s) written with alpha null", err=True)
+
+
+@group.command()
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--seed", default=0, show_default=True)
+@click.option("--users", default=6, show_default=True)
+@click.option("--trials", default=8, show_default=True)
+def synth(out_dir: Path, seed: int, users: int, trials: int) -> None:
+    """Write the synthetic benchmark as feature JSON Lines plus label files."""
+    from perception.synthetic import generate_benchmark, write_features_jsonl
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    for tr in data:
+        stem = f"user{tr.user}_trial{tr.index}"
+        write_features_jsonl(tr, out_dir / f"{stem}.features.jsonl")
+        (out_dir / f"{stem}.labels.json").write_text(
+            json.dumps({"actions": [ACTIONS[k] for k in tr.labels], "events": tr.events}) + "\n",
+            encoding="utf-8",
+        )
+    click.echo(f"wrote {len(data)} trials to {out_dir}")

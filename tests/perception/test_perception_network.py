@@ -1,0 +1,175 @@
+"""TiFC and ED-TCN: shapes, causality, online == replay, save/load, sizes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from perception import (  # noqa: E402
+    FeatureDimensionError,
+    NetworkConfig,
+    PerceptionError,
+    Segmenter,
+    load_segmenter,
+)
+from perception._network import (  # noqa: E402
+    StreamingSegmenter,
+    TiFC,
+    build_model,
+    count_macs,
+    count_params,
+    load_model,
+    offline_logits,
+    online_logits,
+    save_model,
+)
+
+torch.set_num_threads(1)
+D = 9
+
+
+def _x(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, D)).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def tifc() -> TiFC:
+    m = build_model(NetworkConfig(feature_dim=D, kernel=6), seed=1)
+    assert isinstance(m, TiFC)
+    return m
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 33, 64])
+def test_offline_forms_keep_the_length(n: int) -> None:
+    for causal in (True, False):
+        m = build_model(NetworkConfig(feature_dim=D, kernel=5, causal=causal))
+        assert offline_logits(m, _x(n)).shape == (n, 8)
+    e = build_model(NetworkConfig(feature_dim=D, kind="edtcn", filters=(64, 96), kernel=5))
+    assert offline_logits(e, _x(n)).shape == (n, 8)
+
+
+def test_online_step_equals_replay_of_the_same_window(tifc: TiFC) -> None:
+    x = _x(150)
+    seg = StreamingSegmenter(tifc)
+    r = tifc.cfg.receptive_field
+    for i in range(len(x)):
+        z = seg.step_logits(x[i])
+        window = x[max(0, i - r + 1) : i + 1]
+        assert np.array_equal(seg.window(), window)
+        replay = offline_logits(tifc, window)[-1]  # offline causal form, interpolated
+        np.testing.assert_allclose(z, replay, rtol=1e-4, atol=1e-5)
+
+
+def test_online_equals_every_frame_form_and_full_history(tifc: TiFC) -> None:
+    x = _x(120, seed=2)
+    on = online_logits(tifc, x)
+    every = tifc.forward_every_frame(torch.as_tensor(x).T[None])[0].T.detach().numpy()
+    np.testing.assert_allclose(on, every, rtol=1e-4, atol=1e-5)
+    # the buffer is exactly the receptive field: more history changes nothing
+    for i in (70, 119):
+        np.testing.assert_allclose(on[i], offline_logits(tifc, x[: i + 1])[-1], atol=1e-5)
+
+
+def test_causal_forms_do_not_look_ahead(tifc: TiFC) -> None:
+    x = _x(80, seed=3)
+    y = x.copy()
+    y[50:] += 5.0
+    a, b = online_logits(tifc, x), online_logits(tifc, y)
+    np.testing.assert_allclose(a[:50], b[:50], atol=1e-6)
+    assert not np.allclose(a[50:], b[50:])
+    e = build_model(NetworkConfig(feature_dim=D, kind="edtcn", filters=(64, 96), kernel=5))
+    np.testing.assert_allclose(
+        offline_logits(e, x)[:48], offline_logits(e, y)[:48], atol=1e-5
+    )  # pooling pairs end on the newest frame, so frames before 50 (less one pair) agree
+
+
+def test_streaming_segmenter_is_a_segmenter_and_never_raises(tifc: TiFC) -> None:
+    seg = StreamingSegmenter(tifc)
+    assert isinstance(seg, Segmenter)
+    x = _x(20, seed=4)
+    ref = StreamingSegmenter(tifc)
+    good = [ref.update(row, 0.1 * i) for i, row in enumerate(x)]
+    out = []
+    for i, row in enumerate(x):
+        if i == 5:
+            bad = row.copy()
+            bad[2] = np.nan
+            e = seg.update(bad, 0.1 * i - 0.05)
+            assert not e.valid and "NaN" in e.reason
+            assert not seg.update(row[:4], 0.1 * i - 0.04).valid
+            assert not seg.update(row, -1.0).valid
+        out.append(seg.update(row, 0.1 * i))
+    assert [e.action for e in out] == [e.action for e in good]
+    np.testing.assert_allclose([e.alpha for e in out], [e.alpha for e in good], rtol=1e-6)
+    assert all(e.valid and 0.0 <= (e.alpha or -1) <= 1.0 for e in out)
+    assert seg.buffer_length == 20
+    seg.reset()
+    assert seg.buffer_length == 0
+
+
+def test_buffer_is_fixed_size(tifc: TiFC) -> None:
+    seg = StreamingSegmenter(tifc)
+    for i, row in enumerate(_x(300)):
+        seg.update(row, float(i))
+    assert seg.buffer_length == tifc.cfg.receptive_field
+    assert seg.window().shape == (tifc.cfg.receptive_field, D)
+
+
+def test_non_causal_model_cannot_stream() -> None:
+    m = build_model(NetworkConfig(feature_dim=D, causal=False))
+    with pytest.raises(PerceptionError, match="causal"):
+        StreamingSegmenter(m)
+
+
+def test_save_load_roundtrip_weights_only(tmp_path: Path, tifc: TiFC) -> None:
+    path = tmp_path / "m.pt"
+    tifc.cfg = tifc.cfg.with_(temperature=1.7)
+    save_model(tifc, path)
+    payload = torch.load(path, weights_only=True)
+    assert set(payload) == {"format", "config", "state_dict"}
+    assert isinstance(payload["config"], str)
+    back = load_model(path)
+    assert back.cfg == tifc.cfg
+    x = _x(40)
+    np.testing.assert_allclose(offline_logits(back, x), offline_logits(tifc, x), atol=1e-6)
+    seg = load_segmenter(str(path), feature_dim=D)
+    est = seg.update(x[0], 0.0)
+    assert est.valid and est.action is not None
+    with pytest.raises(FeatureDimensionError, match="feature_dim=4"):
+        load_segmenter(str(path), feature_dim=4)
+
+
+def test_bad_model_files_are_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(PerceptionError, match="does not exist"):
+        load_model(tmp_path / "missing.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a model")
+    with pytest.raises(PerceptionError, match="cannot load"):
+        load_model(junk)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(2)}, other)
+    with pytest.raises(PerceptionError, match="not a taskvet perception model"):
+        load_model(other)
+
+
+def test_wrong_input_dimension_is_a_clear_error(tifc: TiFC) -> None:
+    with pytest.raises(FeatureDimensionError, match=r"\(batch, 9, time\)"):
+        tifc(torch.zeros(1, 4, 10))
+
+
+def test_tifc_is_smaller_than_edtcn_at_same_d_c_h() -> None:
+    for h in (10, 20):
+        t = build_model(NetworkConfig(feature_dim=D, kernel=h))
+        e = build_model(NetworkConfig(feature_dim=D, kind="edtcn", filters=(64, 96), kernel=h))
+        assert count_params(e) >= 2 * count_params(t)
+        assert count_macs(e.cfg, 1000) >= 5 * count_macs(t.cfg, 1000)
+
+
+def test_param_count_matches_architecture() -> None:
+    t = build_model(NetworkConfig(feature_dim=D, kernel=10))
+    convs = (D * 32 * 10 + 32) + (32 * 64 * 10 + 64) + (64 * 96 * 10 + 96)
+    assert count_params(t) == convs + 3 + (96 * 8 + 8)  # + 3 NormPReLU slopes + classifier
