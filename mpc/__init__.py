@@ -1,1 +1,82 @@
-"""Model-predictive control of laparoscopic tools (thesis chapter 4). Work in progress."""
+"""Model-predictive control of laparoscopic tools (thesis chapter 4).
+
+Each controlled arm holds a tool through a fixed trocar (its remote centre of motion); the
+state of an arm is its tip position (2D for the planar proxy, 3D otherwise) followed by θ, the
+roll about the shaft, and the model is the single integrator ``x(k+1) = x(k) + Δt·u(k)``. The
+tool's shaft is a capsule from the trocar to the tip. :class:`MPC` steers every arm toward its
+goal (through Algorithm 1 waypoints when an obstacle blocks the way) while keeping
+``‖u_lin‖ ≤ α·u_max``, ``|ω| ≤ α·w_max`` and a clearance of at least ``d_s`` to the other
+arms and to every obstacle capsule — at the samples and between them.
+
+A planar example with one arm and a surgeon's tool as a moving obstacle::
+
+    >>> from mpc import MPC, MPCConfig, Capsule, Obstacle
+    >>> ctrl = MPC(MPCConfig(trocars=((0.0, 0.12),), horizon=10))
+    >>> surgeon = Obstacle(Capsule((0.1, 0.1), (0.01, 0.01), 0.004), velocity_b=(0.0, -0.002))
+    >>> res = ctrl.step([-0.03, 0.0, 0.0], [0.03, 0.0, 0.0], alpha=1.0, obstacles=[surgeon])
+    >>> res.status.ok, res.u.shape, res.predicted.shape
+    (True, (1, 3), (11, 1, 3))
+    >>> bool(res.min_clearance >= 0.003 - 1e-9)
+    True
+
+Apply ``res.u`` for one ``dt`` (or command ``res.predicted[1]``) and call :meth:`MPC.step`
+again with the new state. A failed solve never raises: ``res.status`` is then
+``FALLBACK_STOP`` or ``FALLBACK_RETRACT`` and ``res.u`` a safe command.
+
+Geometry goes through python-fcl (:func:`capsule_distance`), the optimiser through CasADi
+(PIQP for the fast QP, IPOPT for the exact reference, ``MPCConfig(solver="ipopt")``). Both
+come with the extra: ``pip install 'taskvet[mpc]'``; ``import mpc`` itself needs neither.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from mpc._types import (
+    Capsule,
+    MissingExtraError,
+    MPCConfig,
+    MPCConfigError,
+    MPCInputError,
+    MPCResult,
+    MPCStatus,
+    Obstacle,
+)
+
+if TYPE_CHECKING:
+    from mpc._controller import MPC
+    from mpc._geometry import CapsuleDistance, capsule_distance
+    from mpc._waypoints import plan_waypoint
+
+__all__ = [
+    "MPC",
+    "Capsule",
+    "CapsuleDistance",
+    "MPCConfig",
+    "MPCConfigError",
+    "MPCInputError",
+    "MPCResult",
+    "MPCStatus",
+    "MissingExtraError",
+    "Obstacle",
+    "capsule_distance",
+    "plan_waypoint",
+]
+
+_LAZY = {
+    "MPC": "mpc._controller",
+    "CapsuleDistance": "mpc._geometry",
+    "capsule_distance": "mpc._geometry",
+    "plan_waypoint": "mpc._waypoints",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mpc' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

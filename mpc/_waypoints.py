@@ -1,0 +1,147 @@
+"""Algorithm 1 of the thesis (§ 4.2.3): a waypoint around obstacles that cross the motion plane."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+
+from mpc._geometry import capsule_distance, triangle_distance
+from mpc._segment import segment_closest
+from mpc._types import Capsule, FloatArray, MPCInputError
+
+__all__ = ["plan_waypoint"]
+
+
+@functools.cache
+def _unit_samples(dim: int, n: int) -> FloatArray:
+    """``n`` unit directions spread uniformly on the circle (2D) or the sphere (3D)."""
+    if dim == 2:
+        ang = 2.0 * np.pi * np.arange(n) / n
+        return np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    rho = np.sqrt(1.0 - z * z)
+    phi = np.pi * (1.0 + 5.0**0.5) * i
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def plan_waypoint(
+    tool: Capsule,
+    goal: Sequence[float] | FloatArray,
+    obstacles: Sequence[Capsule],
+    *,
+    d_s: float,
+    margin: float = 0.002,
+    samples: int = 16,
+) -> FloatArray:
+    """Waypoint for the tip of ``tool`` (trocar ``tool.a``, tip ``tool.b``) toward ``goal``.
+
+    Algorithm 1 of the thesis: the motion region is the triangle trocar–tip–goal, which lies in
+    the motion plane M of eq. 4.11. An obstacle whose capsule stays farther than
+    ``tool.radius + d_s`` from it leaves the plane free. For every other obstacle, escape points
+    are sampled on a sphere (circle, in 2D) of radius ``r_tool + r_obs + d_s + margin`` around
+    the obstacle's end nearest to the tool; the one closest to the trocar (retraction is always
+    feasible) is projected on M along the obstacle's axis. The waypoint is the inverse-distance
+    weighted centroid of these local waypoints (eq. 4.12), or the trocar when that centroid is
+    inside an obstacle. With no obstacle in the way the goal itself is returned.
+
+    Parameters
+    ----------
+    tool
+        The controlled tool's capsule, ``a`` its trocar and ``b`` its tip.
+    goal
+        Goal tip position.
+    obstacles
+        Obstacle capsules at their current poses (for a second arm: the first arm's capsule too —
+        first come, first served).
+    d_s, margin, samples
+        Safety distance, extra clearance of escape points, escape points per obstacle.
+
+    Returns
+    -------
+    numpy.ndarray
+        The waypoint, shape ``(dim,)``.
+
+    Examples
+    --------
+    >>> from mpc import Capsule, plan_waypoint
+    >>> tool = Capsule((0.0, 0.1), (-0.03, 0.0), 0.0025)
+    >>> wall = Capsule((0.0, -0.1), (0.0, 0.01), 0.004)
+    >>> w = plan_waypoint(tool, (0.03, 0.0), [wall], d_s=0.003)
+    >>> bool(w[1] > 0.01)  # passes above the obstacle's tip, toward the trocar
+    True
+    """
+    dim = tool.dim
+    g = np.asarray(goal, dtype=np.float64)
+    if g.shape != (dim,) or not np.all(np.isfinite(g)):
+        raise MPCInputError(f"goal must be a finite point with {dim} coordinates, got {goal!r}")
+    if not np.isfinite(d_s) or d_s < 0 or not np.isfinite(margin) or margin < 0:
+        raise MPCInputError(f"d_s and margin must be finite and >= 0, got {d_s!r}, {margin!r}")
+    trocar = np.asarray(tool.a)
+    tip = np.asarray(tool.b)
+    e1, e2 = tip - trocar, g - trocar
+    if dim == 3:
+        cross = np.cross(e1, e2)
+        area = float(np.linalg.norm(cross))
+        normal = cross / area if area > 1e-12 else np.zeros(3)
+    else:
+        area = abs(float(e1[0] * e2[1] - e1[1] * e2[0]))
+        normal = np.zeros(2)
+    scale = max(float(np.linalg.norm(e1)), float(np.linalg.norm(e2)), 1e-12)
+    degenerate = area < 1e-9 * scale * scale
+    local: list[FloatArray] = []
+    weights: list[float] = []
+    for obs in obstacles:
+        if obs.dim != dim:
+            raise MPCInputError(f"obstacle {obs!r} must have {dim} coordinates like the tool")
+        o1, o2 = np.asarray(obs.a), np.asarray(obs.b)
+        # cheap pre-test: the triangle lies in the ball around its centroid
+        centre = (trocar + tip + g) / 3.0
+        ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
+        d_centre, _, _ = segment_closest(centre[None], centre[None], o1[None], o2[None])
+        if float(d_centre[0]) - ball - obs.radius > tool.radius + d_s:
+            continue
+        clear_of_plane = (
+            triangle_distance(obs, trocar, tip, g) if not degenerate
+            else max(capsule_distance(obs, Capsule(tuple(trocar), tuple(g), 0.0)).distance, 0.0)
+        )
+        if clear_of_plane > tool.radius + d_s:
+            continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
+        d_ends, _, _ = segment_closest(
+            np.stack([o1, o2]), np.stack([o1, o2]), trocar[None, :], tip[None, :]
+        )
+        end = o1 if d_ends[0] <= d_ends[1] else o2
+        rho = tool.radius + obs.radius + d_s + margin
+        cand = end + rho * _unit_samples(dim, samples)  # line 5
+        if dim == 3 and not degenerate:  # line 9: project on M along the obstacle axis
+            axis = o2 - o1
+            along = float(axis @ normal)
+            off = (cand - trocar) @ normal
+            if abs(along) > 1e-9 * max(float(np.linalg.norm(axis)), 1e-12):
+                cand = cand - (off / along)[:, None] * axis[None, :]
+            else:
+                cand = cand - off[:, None] * normal[None, :]
+        # line 6: the escape point closest to the trocar; among the projected points, those
+        # that kept their clearance come first (an oblique obstacle can bring a projection
+        # back inside it)
+        dist_obs, _, _ = segment_closest(
+            cand, cand, np.broadcast_to(o1, cand.shape), np.broadcast_to(o2, cand.shape)
+        )
+        to_trocar = np.linalg.norm(cand - trocar, axis=1)
+        clear = dist_obs >= rho - margin - 1e-12
+        z = cand[int(np.argmin(np.where(clear, to_trocar, to_trocar + 1e3 * scale)))]
+        local.append(z)
+        weights.append(1.0 / max(capsule_distance(tool, obs).distance, 1e-6))
+    if not local:
+        return g.copy()
+    beta = np.asarray(weights)
+    w = (beta[:, None] * np.stack(local)).sum(axis=0) / beta.sum()  # eq. 4.12
+    for obs in obstacles:
+        d, _, _ = segment_closest(
+            w[None, :], w[None, :], np.asarray(obs.a)[None, :], np.asarray(obs.b)[None, :]
+        )
+        if float(d[0]) < obs.radius + tool.radius:
+            return trocar.copy()  # centroid inside an obstacle: retract to the trocar
+    return np.asarray(w, dtype=np.float64)

@@ -1,0 +1,83 @@
+"""Capsule geometry: python-fcl against the exact closed-form segment distance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fcl")
+
+from mpc import Capsule, MPCInputError, capsule_distance
+from mpc._geometry import triangle_distance
+from mpc._segment import segment_closest
+
+
+def _brute(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> float:
+    s = np.linspace(0.0, 1.0, 801)
+    a = p1[None] + s[:, None] * (q1 - p1)[None]
+    b = p2[None] + s[:, None] * (q2 - p2)[None]
+    return float(np.min(np.linalg.norm(a[:, None] - b[None], axis=-1)))
+
+
+def test_closed_form_matches_dense_sampling() -> None:
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(60, 4, 3))
+    d, x1, x2 = segment_closest(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
+    for i in range(60):
+        brute = _brute(*pts[i])
+        assert d[i] <= brute + 1e-12  # the closed form is a true minimum ...
+        assert brute - d[i] < 5e-3  # ... and the grid gets close to it
+    assert np.allclose(np.linalg.norm(x1 - x2, axis=-1), d)
+
+
+def test_closed_form_parallel_and_degenerate_segments() -> None:
+    p = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    q = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # second segment is a point
+    r = np.array([[0.5, 1.0, 0.0], [0.0, 2.0, 0.0]])
+    s = np.array([[1.5, 1.0, 0.0], [0.0, 3.0, 0.0]])
+    d, _, _ = segment_closest(p, q, r, s)
+    assert d == pytest.approx([1.0, 2.0])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_fcl_matches_closed_form_on_random_pairs_including_penetration(dim: int) -> None:
+    rng = np.random.default_rng(dim)
+    penetrating = 0
+    for _ in range(400):
+        e = rng.normal(scale=0.03, size=(4, dim))
+        r1, r2 = rng.uniform(0.0, 0.02, size=2)
+        a = Capsule(tuple(e[0]), tuple(e[1]), r1)
+        b = Capsule(tuple(e[2]), tuple(e[3]), r2)
+        exact, x1, x2 = segment_closest(e[0], e[1], e[2], e[3])
+        want = float(exact) - r1 - r2
+        got = capsule_distance(a, b)
+        penetrating += want < 0
+        assert got.distance == pytest.approx(want, abs=1e-9)
+        if want > 1e-6:  # surface points on the axis-to-axis line (eq. 4.6-4.7)
+            u = (x2 - x1) / np.linalg.norm(x2 - x1)
+            assert np.allclose(got.point_a, x1 + r1 * u, atol=1e-7)
+            assert np.allclose(got.point_b, x2 - r2 * u, atol=1e-7)
+    assert penetrating > 40  # the check really covered overlapping capsules
+
+
+def test_capsule_validation_and_dimension_mismatch() -> None:
+    with pytest.raises(MPCInputError, match="radius"):
+        Capsule((0.0, 0.0), (1.0, 0.0), -0.1)
+    with pytest.raises(MPCInputError, match="finite"):
+        Capsule((0.0, float("nan")), (1.0, 0.0), 0.1)
+    with pytest.raises(MPCInputError, match="coordinates"):
+        Capsule((0.0, 0.0), (1.0, 0.0, 0.0), 0.1)
+    with pytest.raises(MPCInputError, match="same dimension"):
+        capsule_distance(Capsule((0, 0), (1, 0), 0.1), Capsule((0, 0, 0), (1, 0, 0), 0.1))
+
+
+def test_triangle_distance() -> None:
+    tri = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    above = Capsule((0.2, 0.2, 1.0), (0.2, 0.2, 2.0), 0.1)
+    piercing = Capsule((0.2, 0.2, -1.0), (0.2, 0.2, 1.0), 0.1)
+    assert triangle_distance(above, *tri) == pytest.approx(0.9, abs=1e-6)
+    assert triangle_distance(piercing, *tri) == 0.0
+    flat = ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0))
+    assert triangle_distance(Capsule((2.0, -1.0), (2.0, 1.0), 0.1), *flat) == pytest.approx(
+        0.9, abs=1e-6
+    )
