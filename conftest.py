@@ -17,7 +17,6 @@ settings.register_profile(
 settings.load_profile(os.environ.get("TASKVET_HYPOTHESIS_PROFILE", "taskvet"))
 
 ROOT = Path(__file__).resolve().parent
-SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
 
 @pytest.fixture(autouse=True)

@@ -114,6 +114,7 @@ class _Builder:
         self.source = source
         self.problems = problems
         self.overrides = overrides
+        self.parameter_values: dict[str, Fraction] = {}
 
     # ---------------------------------------------------------------- helpers
 
@@ -199,10 +200,29 @@ class _Builder:
         try:
             tree = ex.parse(text)
             ex.check(tree, scope, want=want)
+            self.divisions(tree)
         except ex.ExprError as exc:
             self.err(node, f"{what}: {exc.message} (in {text!r})", exc.offset)
             return None
         return tree, text
+
+    def divisions(self, tree: ex.Expr) -> None:
+        """A division by a constant that is zero (after ``--set``) is an error in the spec."""
+        stack = [tree]
+        while stack:
+            node = stack.pop()
+            if isinstance(node, ex.BinOp):
+                if node.op == "/" and _constant(node.right, self.parameter_values) == 0:
+                    raise ex.ExprError("division by zero", node.offset)
+                stack.extend((node.left, node.right))
+            elif isinstance(node, ex.Not | ex.Neg):
+                stack.append(node.operand)
+            elif isinstance(node, ex.BoolOp | ex.Compare):
+                stack.extend(node.operands)
+            elif isinstance(node, ex.In):
+                stack.extend((node.item, *node.options))
+            elif isinstance(node, ex.Call):
+                stack.extend(node.args)
 
     # ---------------------------------------------------------------- sections
 
@@ -230,6 +250,7 @@ class _Builder:
 
         period = self.period(top.get("period"))
         parameters = self.parameters(top.get("parameters"))
+        self.parameter_values = {p.name: p.value for p in parameters.values()}
         inputs = self.inputs(top.get("inputs"))
         outputs = self.outputs(top.get("outputs"))
         state_nodes = self.mapping(top.get("states"), "states")
@@ -605,7 +626,17 @@ class _Builder:
         if isinstance(domain, EnumDomain) and isinstance(value, str) and value in domain.values:
             return value
         got = self.expression(node, scope, what, want=_type_of(output.name, domain))
-        return None if got is None else got[0]
+        if got is None:
+            return None
+        if isinstance(domain, RealDomain):
+            constant = _constant(got[0], self.parameter_values)
+            if constant is not None:  # numbers and parameters only: a constant output
+                if not domain.min <= float(constant) <= domain.max:
+                    self.err(node, f"{what} = {float(constant)} is outside "
+                                   f"[{domain.min}, {domain.max}]")
+                    return None
+                return float(constant)
+        return got[0]
 
     def on_invalid(
         self, node: Node | None, names: tuple[str, ...], states: Mapping[str, State]
@@ -762,6 +793,24 @@ class _Builder:
             elif item.value not in names:
                 names.append(item.value)
         return tuple(names) if ok else None
+
+
+def _constant(node: ex.Expr, parameters: Mapping[str, Fraction]) -> Fraction | None:
+    """The exact value of a sub-expression made of numbers and parameters, else None."""
+    match node:
+        case ex.Num(value=v):
+            return v
+        case ex.Name(id=ident):
+            return parameters.get(ident)
+        case ex.Neg(operand=a):
+            va = _constant(a, parameters)
+            return None if va is None else -va
+        case ex.BinOp(op=op, left=a, right=b):
+            va, vb = _constant(a, parameters), _constant(b, parameters)
+            if va is None or vb is None or (op == "/" and vb == 0):
+                return None
+            return {"+": va + vb, "-": va - vb, "*": va * vb}[op] if op != "/" else va / vb
+    return None
 
 
 def _type_of(name: str, domain: Domain) -> ex.Type:

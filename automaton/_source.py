@@ -161,10 +161,15 @@ def parse_yaml(text: str, file: str) -> tuple[Node | None, list[Problem]]:
         loader.dispose()
 
 
+_COLLECTION_TAGS = frozenset({"tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"})
+
+
 def _walk(
     loader: yaml.SafeLoader, node: yaml.Node, path: str, file: str, problems: list[Problem]
 ) -> Node:
     line, col = node.start_mark.line + 1, node.start_mark.column + 1
+    if not isinstance(node, yaml.ScalarNode) and node.tag not in _COLLECTION_TAGS:
+        problems.append(Problem(file, line, col, path, f"unsupported YAML tag {node.tag!r}"))
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Node] = {}
         keys: dict[str, tuple[int, int]] = {}

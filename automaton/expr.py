@@ -166,7 +166,12 @@ def _tokenize(text: str) -> list[_Token]:
         if m is None or m.lastgroup is None:
             bad = text[pos:].lstrip()
             offset = len(text) - len(bad)
-            hint = " (use 'and', 'or', 'not' for logic)" if bad[:1] in "&|!=" else ""
+            hint = {
+                "&": " (use 'and', 'or', 'not' for logic)",
+                "|": " (use 'and', 'or', 'not' for logic)",
+                "!": " (use 'not', or '!=' to compare)",
+                "=": " (use '==' to compare)",
+            }.get(bad[0], "")
             raise ExprError(f"unexpected character {bad[0]!r}{hint}", offset)
         kind = m.lastgroup
         tokens.append(_Token(kind, m.group(kind), m.start(kind)))

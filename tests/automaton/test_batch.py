@@ -1,0 +1,105 @@
+"""run_batch gives exactly what step gives, on random specs and traces."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, target
+from hypothesis import strategies as st
+
+from automaton import Spec, UnsupportedSpecError, compile, load, loads
+from tests.automaton.specgen import batches, samples_of, specs
+from tests.paths import SPEC
+
+
+def step_states(spec: Spec, arrays: dict[str, Any]) -> np.ndarray:
+    sup = compile(spec)
+    rows = []
+    for row in range(arrays["x"].shape[0] if "x" in arrays else arrays["alpha"].shape[0]):
+        ticks = sup.run(samples_of(spec, arrays, row))
+        rows.append([sup.state_names.index(t.state) for t in ticks])
+    return np.array(rows, dtype=np.int16)
+
+
+@settings(max_examples=300)
+@given(st.data())
+def test_batch_equals_step_on_random_specs(data: st.DataObject) -> None:
+    spec = data.draw(specs())
+    arrays = data.draw(batches(spec))
+    sup = compile(spec)
+    valid = arrays.pop("valid", None)
+    got = sup.run_batch(arrays, valid)
+    if valid is not None:
+        arrays["valid"] = valid
+    expected = step_states(spec, arrays)
+    np.testing.assert_array_equal(got, expected)
+    # Steer the search towards traces that visit many states and change state often.
+    target(float(len(np.unique(expected))), label="states visited")
+    target(float((np.diff(expected, axis=1) != 0).sum()), label="state changes")
+
+
+def test_batch_equals_step_on_the_bundled_spec() -> None:
+    spec = load(SPEC)
+    sup = compile(spec)
+    rng = np.random.default_rng(7)
+    n, length = 40, 300
+    # Confidence that lingers in the band, dips to T_l, sits exactly on the thresholds.
+    special = np.array([0.125, 0.6, np.nextafter(0.125, 1), np.nextafter(0.6, 0), 0.0, 1.0])
+    alpha = np.where(
+        rng.random((n, length)) < 0.2,
+        rng.choice(special, (n, length)),
+        rng.choice([0.3, 0.9, 0.05], (n, length)) + rng.normal(0, 0.02, (n, length)),
+    )
+    alpha = np.clip(alpha, -0.01, 1.01)
+    arrays = {
+        "alpha": alpha,
+        "action": rng.integers(0, 8, (n, length)),
+        "at_goal": rng.random((n, length)) < 0.5,
+        "user": rng.choice(10, (n, length), p=[0.82, 0.08] + [0.0125] * 8),
+    }
+    got = sup.run_batch(arrays)
+    for row in range(n):
+        state = sup.initial()
+        for j in range(length):
+            sample = {
+                "t": 0.1 * (j + 1),
+                "alpha": float(arrays["alpha"][row, j]),
+                "action": spec.inputs["action"].domain.values[arrays["action"][row, j]],  # type: ignore[union-attr]
+                "at_goal": bool(arrays["at_goal"][row, j]),
+                "user": spec.inputs["user"].domain.values[arrays["user"][row, j]],  # type: ignore[union-attr]
+            }
+            state, tick = sup.step(state, sample)
+            assert sup.state_names[got[row, j]] == tick.state, (row, j)
+    assert set(np.unique(got)) == set(range(len(sup.state_names)))  # every state exercised
+
+
+def test_batch_defaults_and_bad_arrays() -> None:
+    sup = compile(load(SPEC))
+    alpha = np.full((2, 3), 0.9)
+    action = np.full((2, 3), 3)
+    codes = sup.run_batch({"alpha": alpha, "action": action})  # at_goal, user default
+    assert [sup.state_names[c] for c in codes[0]] == ["GTR"] * 3
+    with pytest.raises(ValueError, match="needs an array for input 'action'"):
+        sup.run_batch({"alpha": alpha})
+    with pytest.raises(ValueError, match="unknown inputs"):
+        sup.run_batch({"alpha": alpha, "action": action, "speed": alpha})
+    with pytest.raises(ValueError, match="must be an integer array"):
+        sup.run_batch({"alpha": alpha, "action": alpha})
+    with pytest.raises(ValueError, match="shape"):
+        sup.run_batch({"alpha": alpha, "action": action[:1]})
+    with pytest.raises(ValueError, match="shaped"):
+        sup.run_batch({"alpha": alpha[0], "action": action[0]})
+
+
+def test_unsupported_comparisons_are_named() -> None:
+    text = load(SPEC).source.lines
+    spec_text = "\n".join(text).replace(
+        "when: alpha >= T_h and action == A04", "when: alpha * alpha >= T_h and action == A04"
+    )
+    spec = loads(spec_text, "nonlinear.yaml")
+    sup = compile(spec)
+    assert sup.run([{"t": 0.1, "action": "A04", "alpha": 0.8}])[0].state == "GTR"  # step works
+    with pytest.raises(UnsupportedSpecError, match="not monotone in alpha"):
+        sup.run_batch({"alpha": np.ones((1, 1)), "action": np.zeros((1, 1), dtype=int)})

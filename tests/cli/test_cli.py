@@ -1,0 +1,140 @@
+"""The taskvet command: validate, run, graph; exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.paths import ROOT, SPEC
+
+NOMINAL = ROOT / "specs" / "traces" / "nominal.jsonl"
+
+
+def taskvet(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).with_name("taskvet")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "verify"]
+    return subprocess.run(
+        [*cmd, *args], input=stdin, capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
+
+
+def test_validate_ok() -> None:
+    res = taskvet("validate", str(SPEC))
+    assert res.returncode == 0, res.stderr
+    assert "ok (8 states, 14 transitions, 4 inputs, 1 timers)" in res.stdout
+
+
+def test_validate_reports_all_problems_without_traceback(tmp_path: Path) -> None:
+    bad = SPEC.read_text().replace("to: GTR, when: user == A04", "to: GRT, when: user == A4")
+    bad = bad.replace("when: band > M_tol", "when: band > M_toll")
+    path = tmp_path / "bad.yaml"
+    path.write_text(bad)
+    res = taskvet("validate", str(path))
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    lines = [line for line in res.stderr.splitlines() if line.startswith(str(path))]
+    assert len(lines) == 3, res.stderr
+    assert any("unknown target state 'GRT'; did you mean" in line for line in lines)
+    assert any("'A4' is not a value of user" in line for line in lines)
+    assert any("unknown name 'M_toll'; did you mean 'M_tol'?" in line for line in lines)
+    for line in lines:
+        _file, row, col, _ = line.split(":", 3)
+        assert int(row) > 0 and int(col) > 0 and " @ $.transitions[" in line
+
+
+def test_missing_spec_file() -> None:
+    res = taskvet("validate", "no/such.yaml")
+    assert res.returncode == 2 and "cannot read the spec" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_run_human_and_json() -> None:
+    res = taskvet("run", str(SPEC), str(NOMINAL))
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert len(lines) == len(NOMINAL.read_text().splitlines())
+    assert "GTR" in lines[3] and "[go_to_ring]" in lines[3] and "speed=0.95" in lines[3]
+    res = taskvet("run", str(SPEC), str(NOMINAL), "--json")
+    records = [json.loads(line) for line in res.stdout.splitlines()]
+    assert [r["state"] for r in records][-1] == "End"
+    for r in records:
+        assert {"tick", "state", "outputs", "timers", "invalid"} <= set(r)
+        assert r["invalid"] is None
+
+
+def test_run_invalid_lines_from_stdin() -> None:
+    trace = (
+        "\n".join(
+            [
+                '{"t": 0.1, "action": "A04", "alpha": 0.9}',
+                "not json",
+                '{"t": 0.3, "action": "A04", "alpha": NaN}',
+                "[1, 2]",
+                '{"t": 0.2, "action": "A04", "alpha": 0.9}',
+                '{"t": 0.5, "action": "A04", "alpha": 0.9, "user": "ack"}',
+            ]
+        )
+        + "\n"
+    )
+    res = taskvet("run", str(SPEC), "-", "--json", stdin=trace)
+    assert res.returncode == 0, res.stderr
+    records = [json.loads(line) for line in res.stdout.splitlines()]
+    assert len(records) == 6  # no sample dropped
+    assert [r["state"] for r in records] == ["GTR", "ERR", "ERR", "ERR", "ERR", "UI"]
+    assert "not valid JSON" in records[1]["invalid"]
+    assert "alpha: nan is not a finite number" in records[2]["invalid"]
+    assert "expected a JSON object, got a list" in records[3]["invalid"]
+    assert "t: 0.2 does not increase" in records[4]["invalid"]
+    assert [r["line"] for r in records] == [1, 2, 3, 4, 5, 6]
+    human = taskvet("run", str(SPEC), "-", stdin=trace)
+    assert "invalid: line 2: not valid JSON" in human.stdout
+
+
+def test_set_overrides() -> None:
+    res = taskvet("run", str(SPEC), str(NOMINAL), "--json", "--set", "T_h=0.96")
+    states = [json.loads(line)["state"] for line in res.stdout.splitlines()]
+    assert "GTR" not in states
+    res = taskvet("validate", str(SPEC), "--set", "T_h")
+    assert res.returncode == 2 and "expected NAME=VALUE" in res.stderr
+    res = taskvet("validate", str(SPEC), "--set", "T_x=1")
+    assert res.returncode == 2 and "names no parameter" in res.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [("run",), ("run", str(SPEC)), ("bogus",), ("validate", str(SPEC), "--frob"), ("graph",)],
+)
+def test_usage_errors_are_one_line(args: tuple[str, ...]) -> None:
+    res = taskvet(*args)
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert res.stderr.startswith("taskvet: error: ")
+
+
+def test_help_everywhere() -> None:
+    for args in [(), ("validate",), ("run",), ("graph",)]:
+        res = taskvet(*args, "--help")
+        assert res.returncode == 0 and "Usage:" in res.stdout
+
+
+def test_missing_trace_file() -> None:
+    res = taskvet("run", str(SPEC), "nope.jsonl")
+    assert res.returncode == 2 and "cannot read the trace" in res.stderr
+
+
+def test_graph_is_valid_dot(tmp_path: Path) -> None:
+    res = taskvet("graph", str(SPEC))
+    assert res.returncode == 0
+    assert res.stdout.startswith('digraph "pick_and_place" {')
+    assert res.stdout.count(" -> ") == 1 + 1 + 8 + 1 + 6 + 6 + 5  # start, invalid, edges
+    dot = shutil.which("dot")
+    if dot is None:
+        pytest.fail("graphviz 'dot' is not installed (.ci/run installs it)")
+    svg = subprocess.run([dot, "-Tsvg"], input=res.stdout, capture_output=True, text=True)
+    assert svg.returncode == 0, svg.stderr
+    assert "<svg" in svg.stdout and "uncertain_too_long" in svg.stdout
