@@ -21,7 +21,30 @@ A planar example with one arm and a surgeon's tool as a moving obstacle::
 
 Apply ``res.u`` for one ``dt`` (or command ``res.predicted[1]``) and call :meth:`MPC.step`
 again with the new state. A failed solve never raises: ``res.status`` is then
-``FALLBACK_STOP`` or ``FALLBACK_RETRACT`` and ``res.u`` a safe command.
+``FALLBACK_STOP`` or ``FALLBACK_RETRACT`` and ``res.u`` a safe command; the next call starts
+from a fresh solver state. Bad arguments (NaN, alpha outside [0, 1], a negative radius) raise
+:class:`MPCInputError`; a bad config raises :class:`MPCConfigError` — both are
+``automaton.errors.TaskvetError`` and ``ValueError``.
+
+Two arms in 3D, as in the thesis (state per arm: x, y, z, θ)::
+
+    >>> cfg = MPCConfig(trocars=((0.06, 0.0, 0.1), (-0.06, 0.0, 0.1)))
+    >>> two = MPC(cfg)
+    >>> x = [[0.03, -0.03, 0.0, 0.0], [-0.03, -0.03, 0.0, 0.0]]
+    >>> goals = [[0.03, 0.03, 0.0, 0.4], [-0.03, 0.03, 0.0, -0.4]]
+    >>> res = two.step(x, goals, alpha=0.5)
+    >>> bool(abs(res.u[0, :3]).max() <= 0.5 * cfg.u_max) and res.iterations
+    2
+
+What the controller does each step:
+
+1. waypoints (:func:`plan_waypoint`, Algorithm 1), first come first served between arms;
+2. θ in closed form (it is separable: move toward the goal angle at α·w_max);
+3. the positions: one sparse QP (two when the goal or alpha jumped) whose collision rows are
+   separating planes at the previous plan's closest points, imposed at both ends of every
+   interval so the shaft's swept triangle stays clear *between* samples too, and whose speed
+   rows are a polytope inscribed in the ball ‖u‖ ≤ α·u_max;
+4. an independent check of the first move (sub-sampled exact distances), else the fallback.
 
 Geometry goes through python-fcl (:func:`capsule_distance`), the optimiser through CasADi
 (PIQP for the fast QP, IPOPT for the exact reference, ``MPCConfig(solver="ipopt")``). Both

@@ -39,11 +39,11 @@ def closest_params(p1: Any, q1: Any, p2: Any, q2: Any, ops: Any = np) -> tuple[A
 class _NumpyOps:
     @staticmethod
     def dot(x: FloatArray, y: FloatArray) -> FloatArray:
-        return np.asarray(np.sum(x * y, axis=-1), dtype=np.float64)
+        return np.asarray(np.einsum("...i,...i->...", x, y), dtype=np.float64)
 
     @staticmethod
     def clip(x: FloatArray) -> FloatArray:
-        return np.clip(x, 0.0, 1.0)
+        return np.minimum(np.maximum(x, 0.0), 1.0)
 
     where = staticmethod(np.where)
     maximum = staticmethod(np.maximum)
@@ -59,4 +59,5 @@ def segment_closest(
     s, t = closest_params(p1, q1, p2, q2, NUMPY_OPS)
     x1 = p1 + s[..., None] * (q1 - p1)
     x2 = p2 + t[..., None] * (q2 - p2)
-    return np.linalg.norm(x1 - x2, axis=-1), x1, x2
+    diff = x1 - x2
+    return np.sqrt(np.einsum("...i,...i->...", diff, diff)), x1, x2

@@ -67,8 +67,11 @@ class SparseQP:
             raise ValueError("duplicate entries in the QP constraint pattern")
         h_sp = ca.Sparsity.diag(n)
         opts: dict[str, Any] = {"error_on_fail": False}
-        if backend == "hpipm":  # experimental: hits its iteration limit on this problem
+        if backend == "hpipm":
+            # kept for experiments: through CasADi it needs ``inf`` ≲ 1e4 to converge here and
+            # was 3-4x slower than PIQP on this problem
             opts.update(structure)
+            opts["inf"] = 1e4
         else:
             opts["piqp"] = {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9,
                             "max_iter": 100, "kkt_solver": "sparse_ldlt_cond"}

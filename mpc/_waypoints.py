@@ -96,22 +96,27 @@ def plan_waypoint(
     for obs in obstacles:
         if obs.dim != dim:
             raise MPCInputError(f"obstacle {obs!r} must have {dim} coordinates like the tool")
-        o1, o2 = np.asarray(obs.a), np.asarray(obs.b)
-        # cheap pre-test: the triangle lies in the ball around its centroid
-        centre = (trocar + tip + g) / 3.0
-        ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
-        d_centre, _, _ = segment_closest(centre[None], centre[None], o1[None], o2[None])
-        if float(d_centre[0]) - ball - obs.radius > tool.radius + d_s:
+    if not obstacles:
+        return g.copy()
+    ends_a = np.array([o.a for o in obstacles])
+    ends_b = np.array([o.b for o in obstacles])
+    radii = np.array([o.radius for o in obstacles])
+    # cheap pre-test: the triangle lies in the ball around its centroid
+    centre = (trocar + tip + g) / 3.0
+    ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
+    d_centre, _, _ = segment_closest(centre, centre, ends_a, ends_b)
+    near = d_centre - ball - radii <= tool.radius + d_s
+    for i, obs in enumerate(obstacles):
+        if not near[i]:
             continue
+        o1, o2 = ends_a[i], ends_b[i]
         clear_of_plane = (
             triangle_distance(obs, trocar, tip, g) if not degenerate
             else max(capsule_distance(obs, Capsule(tuple(trocar), tuple(g), 0.0)).distance, 0.0)
         )
         if clear_of_plane > tool.radius + d_s:
             continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
-        d_ends, _, _ = segment_closest(
-            np.stack([o1, o2]), np.stack([o1, o2]), trocar[None, :], tip[None, :]
-        )
+        d_ends, _, _ = segment_closest(np.stack([o1, o2]), np.stack([o1, o2]), trocar, tip)
         end = o1 if d_ends[0] <= d_ends[1] else o2
         rho = tool.radius + obs.radius + d_s + margin
         cand = end + rho * _unit_samples(dim, samples)  # line 5
@@ -126,9 +131,7 @@ def plan_waypoint(
         # line 6: the escape point closest to the trocar; among the projected points, those
         # that kept their clearance come first (an oblique obstacle can bring a projection
         # back inside it)
-        dist_obs, _, _ = segment_closest(
-            cand, cand, np.broadcast_to(o1, cand.shape), np.broadcast_to(o2, cand.shape)
-        )
+        dist_obs, _, _ = segment_closest(cand, cand, o1, o2)
         to_trocar = np.linalg.norm(cand - trocar, axis=1)
         clear = dist_obs >= rho - margin - 1e-12
         z = cand[int(np.argmin(np.where(clear, to_trocar, to_trocar + 1e3 * scale)))]
@@ -138,10 +141,7 @@ def plan_waypoint(
         return g.copy()
     beta = np.asarray(weights)
     w = (beta[:, None] * np.stack(local)).sum(axis=0) / beta.sum()  # eq. 4.12
-    for obs in obstacles:
-        d, _, _ = segment_closest(
-            w[None, :], w[None, :], np.asarray(obs.a)[None, :], np.asarray(obs.b)[None, :]
-        )
-        if float(d[0]) < obs.radius + tool.radius:
-            return trocar.copy()  # centroid inside an obstacle: retract to the trocar
+    d_w, _, _ = segment_closest(w, w, ends_a, ends_b)
+    if np.any(d_w < radii + tool.radius):
+        return trocar.copy()  # centroid inside an obstacle: retract to the trocar
     return np.asarray(w, dtype=np.float64)
