@@ -279,3 +279,7 @@ def synth(out_dir: Path, seed: int, users: int, trials: int) -> None:
             encoding="utf-8",
         )
     click.echo(f"wrote {len(data)} trials to {out_dir}")
+
+
+if __name__ == "__main__":  # ``python -m perception.commands ...`` before the CLI mounts it
+    group()

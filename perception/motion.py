@@ -13,7 +13,8 @@ Tutorial
 (2, True)
 
 A path is sampled at ``fps`` frames per second. It follows a minimum-jerk speed profile along a
-bowed (curved) line, with a mid-path hesitation pause with probability ``style.hesitation``,
+bowed (curved) line (its nearly still tails, under 1% of the way, cut: those frames read as a
+hold, which the caller scripts explicitly), with a mid-path hesitation pause with probability ``style.hesitation``,
 plus low-pass filtered tremor of standard deviation ``style.tremor``.
 """
 
@@ -119,6 +120,8 @@ def reach(
     n = max(2, round(duration * fps))
     tau = np.linspace(0.0, 1.0, n)
     s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    # the nearly still tails (< 1% of the way) read as a hold, not as part of the reach
+    s = np.concatenate([s[:1], s[(s >= 0.01) & (s <= 0.99)], s[-1:]])
     if rng.random() < style.hesitation:
         k = int(np.searchsorted(s, rng.uniform(0.35, 0.65)))
         pause = round(rng.uniform(0.4, 1.5) * fps)

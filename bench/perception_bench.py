@@ -1,0 +1,119 @@
+"""Benchmark of the perception package: streaming step latency and network size.
+
+Run: ``.venv/bin/python bench/perception_bench.py [--out results/perception/bench.json]``
+
+* Streaming step (``StreamingSegmenter.update``, validation included), one thread: p50/p95/max
+  at every buffer length from 1 frame up to the receptive field, plus steady state with the
+  buffer full. ED-TCN's window replay is measured in the same run as the baseline, and the
+  ratio is reported (absolute times depend on the machine; ratios less so).
+* Parameters and multiply-accumulates of TiFC vs ED-TCN at the same D, C and H.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from perception import NetworkConfig
+from perception._network import StreamingSegmenter, build_model, count_macs, count_params
+from perception.synthetic import FEATURES
+
+
+def _step_times(seg: StreamingSegmenter, frames: np.ndarray, length: int, reps: int) -> np.ndarray:
+    """Time of the update that brings the buffer to ``length`` frames, over ``reps`` streams."""
+    out = np.empty(reps)
+    for r in range(reps):
+        seg.reset()
+        for i in range(length - 1):
+            seg.update(frames[i], float(i))
+        t0 = time.perf_counter()
+        est = seg.update(frames[length - 1], float(length - 1))
+        out[r] = time.perf_counter() - t0
+        assert est.valid
+    return out
+
+
+def _steady(seg: StreamingSegmenter, frames: np.ndarray, n: int) -> np.ndarray:
+    seg.reset()
+    out = np.empty(n)
+    for i in range(n):
+        row = frames[i % len(frames)]
+        t0 = time.perf_counter()
+        seg.update(row, float(i))
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def _stats(x: np.ndarray) -> dict[str, float]:
+    ms = x * 1e3
+    return {
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "max_ms": float(ms.max()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kernel", type=int, default=10, help="H")
+    ap.add_argument("--reps", type=int, default=200, help="streams per buffer length")
+    ap.add_argument("--steady", type=int, default=3000, help="steps at full buffer")
+    ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    d = len(FEATURES)
+    tifc = build_model(NetworkConfig(feature_dim=d, kernel=args.kernel))
+    ed = build_model(
+        NetworkConfig(feature_dim=d, kind="edtcn", filters=(64, 96), kernel=args.kernel)
+    )
+    frames = np.random.default_rng(0).normal(size=(4096, d)).astype(np.float32)
+    rf = tifc.cfg.receptive_field
+    lengths = sorted({1, 2, 4, 8, 16, 32, rf // 2, rf - 1, rf})
+    result: dict[str, Any] = {
+        "machine": {"python": platform.python_version(), "torch": torch.__version__,
+                    "threads": torch.get_num_threads()},
+        "D": d, "C": tifc.cfg.n_classes, "H": args.kernel,
+        "receptive_field": rf,
+    }
+    seg_t, seg_e = StreamingSegmenter(tifc), StreamingSegmenter(ed)
+    for seg in (seg_t, seg_e):  # warm up
+        _steady(seg, frames, 200)
+    per_len: dict[str, Any] = {}
+    for n in lengths:
+        t = _stats(_step_times(seg_t, frames, n, args.reps))
+        e = _stats(_step_times(seg_e, frames, min(n, ed.cfg.receptive_field), args.reps))
+        per_len[str(n)] = {"tifc": t, "edtcn": e, "p95_ratio_edtcn_over_tifc":
+                           e["p95_ms"] / t["p95_ms"]}
+    result["step_by_buffer_length"] = per_len
+    st, se = _stats(_steady(seg_t, frames, args.steady)), _stats(_steady(seg_e, frames,
+                                                                         args.steady))
+    result["steady_state"] = {"tifc": st, "edtcn": se,
+                              "p95_ratio_edtcn_over_tifc": se["p95_ms"] / st["p95_ms"]}
+    worst = max(v["tifc"]["p95_ms"] for v in per_len.values())
+    result["tifc_worst_p95_ms"] = max(worst, st["p95_ms"])
+    result["bar_p95_le_2ms"] = result["tifc_worst_p95_ms"] <= 2.0
+    length = 1000
+    pt, pe = count_params(tifc), count_params(ed)
+    mt, me = count_macs(tifc.cfg, length), count_macs(ed.cfg, length)
+    result["size"] = {
+        "tifc_params": pt, "edtcn_params": pe, "params_ratio": pe / pt,
+        "tifc_macs_per_frame": mt / length, "edtcn_macs_per_frame": me / length,
+        "macs_ratio": me / mt,
+        "bar_params_ge_2x": pe / pt >= 2, "bar_macs_ge_5x": me / mt >= 5,
+    }
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
