@@ -13,9 +13,10 @@ Tutorial
 (2, True)
 
 A path is sampled at ``fps`` frames per second. It follows a minimum-jerk speed profile along a
-bowed (curved) line (its nearly still tails, under 1% of the way, cut: those frames read as a
-hold, which the caller scripts explicitly), with a mid-path hesitation pause with probability ``style.hesitation``,
-plus low-pass filtered tremor of standard deviation ``style.tremor``.
+bowed (curved) line, with a mid-path hesitation pause with probability ``style.hesitation``,
+plus low-pass filtered tremor of standard deviation ``style.tremor``. The nearly still tails of
+the profile (under 1% of the way) are cut: such frames read as a hold, which the caller
+scripts explicitly.
 """
 
 from __future__ import annotations
