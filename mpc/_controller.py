@@ -185,6 +185,8 @@ class MPC:
         self._normals, self._eff, self._vertex = speed_polytope(config.dim, config.speed_facets)
         self._patterns: dict[int, _QPPattern] = {}
         self._backend = "piqp"
+        pairs = [(a, b) for a in range(config.n_arms) for b in range(a + 1, config.n_arms)]
+        self._pair_index = ([a for a, _ in pairs], [b for _, b in pairs])
         self._references: dict[int, Any] = {}
         self.reset()
 
@@ -281,7 +283,7 @@ class MPC:
             u_lin = (plan[1] - plan[0]) / cfg.dt
             u_lin = self._clip_speed(u_lin, alpha)
             plan[1] = plan[0] + cfg.dt * u_lin
-            unsafe = self._first_move_unsafe(tips, plan[1], obs)
+            unsafe, min_clearance = self._check(plan, obs)
             if unsafe:
                 raise _Unsafe(unsafe)
         except Exception as exc:  # never raise for a hard situation; fall back
@@ -292,6 +294,7 @@ class MPC:
             plan = np.repeat((tips + cfg.dt * u_lin)[None], cfg.horizon + 1, axis=0)
             plan[0] = tips
             iters, msg = 0, f"fallback after: {exc}"
+            _, min_clearance = self._check(plan, obs)
         predicted = np.concatenate([plan, theta_path[:, :, None]], axis=2)
         if not status.ok:
             predicted[1:, :, d] = predicted[1, :, d]
@@ -301,7 +304,7 @@ class MPC:
             predicted=predicted,
             waypoints=waypoints,
             status=status,
-            min_clearance=self._min_clearance(plan, obs),
+            min_clearance=min_clearance,
             solve_time=time.perf_counter() - t0,
             iterations=iters,
             message=msg,
@@ -318,6 +321,8 @@ class MPC:
                 self._latched[i] = False
                 self._latch_goal[i] = goals[i].copy()
             tool = Capsule(tuple(self._trocars[i]), tuple(tips[i]), cfg.tool_radius)
+            if np.linalg.norm(goals[i] - tips[i]) <= cfg.waypoint_tolerance:
+                self._latched[i] = True  # at the goal already: nothing to plan around
             if not self._latched[i]:
                 w = plan_waypoint(
                     tool, goals[i], placed, d_s=cfg.d_s, margin=cfg.waypoint_margin,
@@ -535,81 +540,62 @@ class MPC:
         plan = np.concatenate([p0[None], z.reshape(cfg.horizon, cfg.n_arms, cfg.dim)], axis=0)
         return plan, iters, ok and bool(np.all(np.isfinite(z))), msg
 
-    def _clearances(
-        self, tips0: FloatArray, tips1: FloatArray, obs: list[Obstacle], fracs: FloatArray
-    ) -> float:
-        """Minimum clearance while tips move linearly tips0→tips1 over one Δt (sub-sampled)."""
+    def _profile(self, tips: FloatArray, times: FloatArray, obs: list[Obstacle]) -> FloatArray:
+        """Smallest clearance (arm–obstacle and arm–arm) for tips (S, n_arms, dim) at times (S,)."""
         cfg = self.config
-        f = fracs[:, None, None]
-        tips = (1.0 - f) * tips0[None] + f * tips1[None]  # (S, na, d)
-        tro = np.broadcast_to(self._trocars[None], tips.shape)
-        best = math.inf
+        tro = self._trocars
+        out = np.full(tips.shape[0], math.inf)
         if obs:
             oa = np.array([o.capsule.a for o in obs])
             ob = np.array([o.capsule.b for o in obs])
             va = np.array([o.velocity_a for o in obs])
             vb = np.array([o.velocity_b for o in obs])
             r = np.array([o.capsule.radius for o in obs])
-            tt = fracs[:, None, None] * cfg.dt
+            tt = times[:, None, None]
             dist, _, _ = segment_closest(
-                tro[:, :, None], tips[:, :, None], (oa[None] + tt * va[None])[:, None],
+                tro[None, :, None], tips[:, :, None], (oa[None] + tt * va[None])[:, None],
                 (ob[None] + tt * vb[None])[:, None],
             )
-            best = min(best, float(np.min(dist - r[None, None] - cfg.tool_radius)))
-        for a in range(cfg.n_arms):
-            for b in range(a + 1, cfg.n_arms):
-                dist, _, _ = segment_closest(tro[:, a], tips[:, a], tro[:, b], tips[:, b])
-                best = min(best, float(np.min(dist)) - 2.0 * cfg.tool_radius)
-        return best
+            out = np.minimum(out, np.min(dist - r - cfg.tool_radius, axis=(1, 2)))
+        if cfg.n_arms > 1:
+            ia, ib = self._pair_index
+            dist, _, _ = segment_closest(tro[ia][None], tips[:, ia], tro[ib][None], tips[:, ib])
+            out = np.minimum(out, np.min(dist, axis=1) - 2.0 * cfg.tool_radius)
+        return out
 
-    def _first_move_unsafe(self, tips0: FloatArray, tips1: FloatArray, obs: list[Obstacle]) -> str:
+    def _check(
+        self, plan: FloatArray, obs: list[Obstacle]
+    ) -> tuple[str, float]:
+        """Safety check of the first move (sub-sampled) and the plan's smallest clearance."""
         cfg = self.config
-        fracs = _SUBSAMPLES if cfg.swept else np.ones(1)
-        swept = self._clearances(tips0, tips1, obs, fracs)
-        sample = swept
-        if min(swept, sample) < cfg.d_s - _CHECK_TOL:
-            before = self._clearances(tips0, tips0, obs, np.zeros(1))
-            if before < cfg.d_s - _CHECK_TOL and min(swept, sample) >= before - _CHECK_TOL:
-                return ""  # already too close; the move does not make it worse
-            return f"first move would leave {min(swept, sample):.6g} m clearance < d_s"
-        return ""
+        fr = _SUBSAMPLES if cfg.swept else np.array([0.0, 1.0])
+        sub = (1.0 - fr)[:, None, None] * plan[0][None] + fr[:, None, None] * plan[1][None]
+        horizon = np.arange(1, plan.shape[0], dtype=np.float64) * cfg.dt
+        prof = self._profile(
+            np.concatenate([sub, plan[1:]]), np.concatenate([fr * cfg.dt, horizon]), obs
+        )
+        before, first = float(prof[0]), float(np.min(prof[1:fr.size]))
+        min_clearance = float(np.min(prof[fr.size:]))
+        if first < cfg.d_s - _CHECK_TOL and not (
+            before < cfg.d_s - _CHECK_TOL and first >= before - _CHECK_TOL
+        ):  # (already too close is accepted when the move does not make it worse)
+            return f"first move would leave {first:.6g} m clearance < d_s", min_clearance
+        return "", min_clearance
 
     def _fallback(
         self, tips: FloatArray, alpha: float, obs: list[Obstacle]
     ) -> tuple[FloatArray, MPCStatus]:
         cfg = self.config
-        now = self._clearances(tips, tips, obs, np.zeros(1))
-        staying = self._clearances(tips, tips, obs, _SUBSAMPLES)
-        if staying >= min(cfg.d_s, now) - _CHECK_TOL:
+        prof = self._profile(
+            np.repeat(tips[None], _SUBSAMPLES.size, axis=0), _SUBSAMPLES * cfg.dt, obs
+        )
+        if float(np.min(prof)) >= min(cfg.d_s, float(prof[0])) - _CHECK_TOL:
             return np.zeros_like(tips), MPCStatus.FALLBACK_STOP
         back = self._trocars - tips
         dist = np.linalg.norm(back, axis=1, keepdims=True)
         speed = np.minimum(alpha * cfg.u_max, dist / cfg.dt)
         u = np.where(dist > 1e-12, back / np.maximum(dist, 1e-300) * speed, 0.0)
         return np.asarray(u, dtype=np.float64), MPCStatus.FALLBACK_RETRACT
-
-    def _min_clearance(self, plan: FloatArray, obs: list[Obstacle]) -> float:
-        cfg = self.config
-        best = math.inf
-        big_n = plan.shape[0] - 1
-        tro = np.broadcast_to(self._trocars[None], plan[1:].shape)
-        tips = plan[1:]
-        if obs:
-            tt = (np.arange(big_n) + 1.0)[:, None, None] * cfg.dt
-            oa = np.array([o.capsule.a for o in obs])[None] + tt * np.array(
-                [o.velocity_a for o in obs])[None]
-            ob = np.array([o.capsule.b for o in obs])[None] + tt * np.array(
-                [o.velocity_b for o in obs])[None]
-            r = np.array([o.capsule.radius for o in obs])
-            dist, _, _ = segment_closest(
-                tro[:, :, None], tips[:, :, None], oa[:, None], ob[:, None]
-            )
-            best = min(best, float(np.min(dist - r[None, None] - cfg.tool_radius)))
-        for a in range(cfg.n_arms):
-            for b in range(a + 1, cfg.n_arms):
-                dist, _, _ = segment_closest(tro[:, a], tips[:, a], tro[:, b], tips[:, b])
-                best = min(best, float(np.min(dist)) - 2.0 * cfg.tool_radius)
-        return best
 
 
 class _Unsafe(Exception):

@@ -185,7 +185,7 @@ class MPCConfig:
     d_s: float = 0.003
     tool_radius: float = 0.0025
     solver: Literal["piqp", "ipopt"] = "piqp"
-    speed_facets: int = 24
+    speed_facets: int = 12
     use_waypoints: bool = True
     escape_samples: int = 16
     waypoint_margin: float = 0.002

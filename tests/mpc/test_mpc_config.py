@@ -60,7 +60,7 @@ def test_bad_config_is_a_clear_error(kwargs: dict[str, object], match: str) -> N
 def test_config_is_frozen_and_derives_shape() -> None:
     cfg = MPCConfig(trocars=((0.06, 0.0, 0.1), (-0.06, 0.0, 0.1)))
     assert (cfg.n_arms, cfg.dim) == (2, 3)
-    assert 0.8 < cfg.speed_efficiency <= 1.0
+    assert 0.7 < cfg.speed_efficiency <= 1.0
     with pytest.raises(AttributeError):
         cfg.dt = 0.2  # type: ignore[misc]
 
