@@ -118,6 +118,7 @@ class DoMPCController:
         self.mpc = mpc
         self._started = False
         self.make_step_times: list[float] = []
+        self.make_step_cpu: list[float] = []
 
     def step(
         self, x: Any, goals: Any, alpha: float, obstacles: Sequence[Obstacle] = ()
@@ -133,8 +134,9 @@ class DoMPCController:
             self.mpc.x0 = p0
             self.mpc.set_initial_guess()
             self._started = True
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         u = np.asarray(self.mpc.make_step(p0)).ravel() * self.scale / cfg.dt
+        self.make_step_cpu.append(time.process_time() - c0)
         self.make_step_times.append(time.perf_counter() - t0)
         ok = bool(self.mpc.solver_stats["success"])
         omega, _ = self.planner._theta(xs[:, d], gs[:, d], alpha)
@@ -147,8 +149,20 @@ class DoMPCController:
         )
 
 
-def _times(tr: Trace) -> np.ndarray:
-    return np.array([r.solve_time for r in tr.results]) * 1e3
+class _Timed:
+    """Wraps a controller; records each step's wall-clock and CPU (process) time in ms."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def step(self, *args: Any) -> MPCResult:
+        t0, c0 = time.perf_counter(), time.process_time()
+        res: MPCResult = self.inner.step(*args)
+        self.cpu.append((time.process_time() - c0) * 1e3)
+        self.wall.append((time.perf_counter() - t0) * 1e3)
+        return res
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,46 +180,59 @@ def main(argv: list[str] | None = None) -> int:
         return dataclasses.replace(thesis_scenario(**kw), steps=args.steps)
 
     runs: dict[str, Trace] = {}
+    wall: dict[str, np.ndarray] = {}
+    cpu: dict[str, np.ndarray] = {}
+
+    def run(name: str, ctrl: Any, scenario: Scenario) -> None:
+        timed = _Timed(ctrl)
+        runs[name] = simulate(timed, scenario)
+        wall[name], cpu[name] = np.array(timed.wall), np.array(timed.cpu)
+        if isinstance(ctrl, DoMPCController):  # time make_step alone, not the planner
+            wall[name] = np.array(ctrl.make_step_times) * 1e3
+            cpu[name] = np.array(ctrl.make_step_cpu) * 1e3
+
     sc = scene()
     simulate(MPC(sc.config), dataclasses.replace(sc, steps=5))  # warm caches (imports, AMD)
-    runs["qp"] = simulate(MPC(sc.config), sc)
-    runs["sampled"] = simulate(MPC(scene(swept=False).config), scene(swept=False))
+    run("qp", MPC(sc.config), sc)
+    run("sampled", MPC(scene(swept=False).config), scene(swept=False))
     for name, swept in (("qp-graze", True), ("sampled-graze", False)):
         graze = scene(swept=swept)
         graze = dataclasses.replace(
             graze, config=dataclasses.replace(graze.config, use_waypoints=False)
         )
-        runs[name] = simulate(MPC(graze.config), graze)
-    runs["ipopt"] = simulate(MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
-    dompc_times = None
+        run(name, MPC(graze.config), graze)
+    run("ipopt", MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
     if not args.no_dompc:
         try:
             import do_mpc  # noqa: F401
         except ImportError:
-            print("do-mpc not installed (pip install do-mpc): comparison skipped")
+            print("do-mpc not installed (pip install 'taskvet[bench]'): comparison skipped")
         else:
-            ctl = DoMPCController(sc)
-            runs["do-mpc"] = simulate(ctl, sc)
-            dompc_times = np.array(ctl.make_step_times) * 1e3
+            run("do-mpc", DoMPCController(sc), sc)
     d_s = sc.config.d_s
-    print(f"{'controller':<14} {'median ms':>10} {'p95 ms':>8} {'min clr sampled mm':>19} "
-          f"{'min clr between mm':>19} {'max |u|/(a umax)':>17} {'goal err mm':>12} "
-          f"{'fallbacks':>9}")
+    print("times per step in ms; wall = perf_counter, cpu = process_time (excludes time the OS")
+    print("gave to other jobs); do-mpc rows time make_step alone")
+    print(f"{'controller':<14} {'wall med':>8} {'wall p95':>8} {'cpu med':>8} {'cpu p95':>8} "
+          f"{'clr smp mm':>10} {'clr betw mm':>11} {'|u|/(a umax)':>12} {'goal err m':>10} "
+          f"{'fallbk':>6}")
     for name, tr in runs.items():
-        t = _times(tr) if name != "do-mpc" or dompc_times is None else dompc_times
+        w, c = wall[name], cpu[name]
         fb = sum(not r.status.ok for r in tr.results)
-        print(f"{name:<14} {np.median(t):>10.3f} {np.percentile(t, 95):>8.3f} "
-              f"{tr.clearance_sampled * 1e3:>19.4f} {tr.clearance_between * 1e3:>19.4f} "
-              f"{tr.speed_ratio:>17.6f} {tr.goal_error.max() * 1e3:>12.2e} {fb:>9d}")
+        print(f"{name:<14} {np.median(w):>8.3f} {np.percentile(w, 95):>8.3f} "
+              f"{np.median(c):>8.3f} {np.percentile(c, 95):>8.3f} "
+              f"{tr.clearance_sampled * 1e3:>10.4f} {tr.clearance_between * 1e3:>11.4f} "
+              f"{tr.speed_ratio:>12.6f} {tr.goal_error.max():>10.1e} {fb:>6d}")
     qp = runs["qp"]
-    med = float(np.median(_times(qp)))
     print()
-    print(f"bar: median step <= 2 ms: {med:.3f} ms; p95 <= 4 ms: "
-          f"{np.percentile(_times(qp), 95):.3f} ms")
-    print(f"speed-up vs IPOPT reference (median): {np.median(_times(runs['ipopt'])) / med:.1f}x")
-    if dompc_times is not None:
-        print(f"speed-up vs do-mpc make_step (median): {np.median(dompc_times) / med:.1f}x")
-    viol = sum(float(np.min(v)) < d_s - 1e-9 for v in (qp.clearance_sampled, qp.clearance_between))
+    for kind, tab in (("wall", wall), ("cpu", cpu)):
+        med = float(np.median(tab["qp"]))
+        line = (f"[{kind}] qp median {med:.3f} ms (bar 2), p95 "
+                f"{np.percentile(tab['qp'], 95):.3f} ms (bar 4); speed-up vs IPOPT "
+                f"{np.median(tab['ipopt']) / med:.1f}x")
+        if "do-mpc" in tab:
+            line += f", vs do-mpc make_step {np.median(tab['do-mpc']) / med:.1f}x (bar 10)"
+        print(line)
+    viol = sum(v < d_s - 1e-9 for v in (qp.clearance_sampled, qp.clearance_between))
     dip = max(0.0, d_s - runs["sampled-graze"].clearance_between) * 1e3
     dip_qp = max(0.0, d_s - runs["qp-graze"].clearance_between) * 1e3
     print(f"qp clearance violations (sampled, between): {viol}; grazing scene: sampled-only "

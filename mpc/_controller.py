@@ -195,6 +195,8 @@ class MPC:
         self._prev: FloatArray | None = None  # scaled positions (N+1, n_arms, dim)
         self._prev_goal: FloatArray | None = None
         self._prev_alpha = -1.0
+        self._prev_raw_goal: FloatArray | None = None
+        self._goal_jumped = True
         self._latched = [False] * self.config.n_arms
         self._latch_goal: list[FloatArray | None] = [None] * self.config.n_arms
 
@@ -275,6 +277,10 @@ class MPC:
         obs = self._obstacles(obstacles)
         d = cfg.dim
         tips, goal_pos = xs[:, :d], gs[:, :d]
+        self._goal_jumped = self._prev_raw_goal is None or bool(
+            np.max(np.linalg.norm(goal_pos - self._prev_raw_goal, axis=1)) > cfg.jump_tolerance
+        )
+        self._prev_raw_goal = goal_pos.copy()
         waypoints = self._waypoints(tips, goal_pos, obs) if cfg.use_waypoints else goal_pos.copy()
         omega, theta_path = self._theta(xs[:, d], gs[:, d], alpha)
         try:
@@ -378,10 +384,13 @@ class MPC:
         else:
             guess = np.concatenate([self._prev[1:], self._prev[-1:]], axis=0)
             guess[0] = p0
+            # a jump: the supervisor's goal moved, alpha changed, or the tracked waypoint
+            # switched (moved by more than one full-speed step; Algorithm 1's waypoint also
+            # slides a little every step as the motion plane turns, which is no jump)
             jump = (
                 self._prev_goal is None
-                or float(np.max(np.linalg.norm(g - self._prev_goal, axis=1))) * s
-                > cfg.jump_tolerance
+                or self._goal_jumped
+                or float(np.max(np.linalg.norm(g - self._prev_goal, axis=1))) > 1.0
                 or abs(alpha - self._prev_alpha) > 1e-9
             )
         arrays = self._obstacle_arrays(obs)

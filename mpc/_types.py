@@ -169,8 +169,9 @@ class MPCConfig:
     slack_weight
         L1 penalty on relaxing collision rows beyond the first step (the first step is hard).
     jump_tolerance
-        A goal move larger than this (m) or an alpha change larger than 1e-9 triggers a second
-        QP iteration on the re-linearised constraints.
+        A goal move larger than this (m), an alpha change or a waypoint switch (a move of more
+        than one full-speed step) triggers a second QP iteration on the re-linearised
+        constraints.
     swept
         Keep the clearance between samples too (one separating plane per interval, imposed on
         both of its end samples). ``False`` constrains the samples only — the baseline that
@@ -191,7 +192,7 @@ class MPCConfig:
     waypoint_margin: float = 0.002
     waypoint_tolerance: float = 0.001
     slack_weight: float = 1.0e4
-    jump_tolerance: float = 1.0e-4
+    jump_tolerance: float = 1.0e-3
     swept: bool = True
     speed_efficiency: float = field(init=False, default=1.0)
 
