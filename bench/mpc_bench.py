@@ -38,10 +38,11 @@ class DoMPCController:
     """do-mpc on the positions part of eq. 4.10, fed the waypoints of an ``MPC``'s planner."""
 
     def __init__(self, scenario: Scenario) -> None:
-        import casadi as ca
         import do_mpc
 
-        from mpc._solvers import casadi_ops
+        from mpc._solvers import casadi, casadi_ops
+
+        ca = casadi()  # the package's one casadi import
 
         cfg = scenario.config
         self.cfg = cfg

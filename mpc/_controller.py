@@ -305,6 +305,8 @@ class MPC:
         if not status.ok:
             predicted[1:, :, d] = predicted[1, :, d]
         u = np.concatenate([u_lin, omega[:, None]], axis=1)
+        for arr in (u, predicted, waypoints):
+            arr.setflags(write=False)  # the result is a frozen value
         return MPCResult(
             u=u,
             predicted=predicted,
