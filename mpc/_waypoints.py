@@ -106,6 +106,11 @@ def plan_waypoint(
     ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
     d_centre, _, _ = segment_closest(centre, centre, ends_a, ends_b)
     near = d_centre - ball - radii <= tool.radius + d_s
+    # tool–obstacle distances (weights of eq. 4.12) and each end's distance to the tool
+    d_tool, _, _ = segment_closest(trocar, tip, ends_a, ends_b)
+    d_tool = d_tool - radii - tool.radius
+    d_a, _, _ = segment_closest(ends_a, ends_a, trocar, tip)
+    d_b, _, _ = segment_closest(ends_b, ends_b, trocar, tip)
     for i, obs in enumerate(obstacles):
         if not near[i]:
             continue
@@ -116,8 +121,7 @@ def plan_waypoint(
         )
         if clear_of_plane > tool.radius + d_s:
             continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
-        d_ends, _, _ = segment_closest(np.stack([o1, o2]), np.stack([o1, o2]), trocar, tip)
-        end = o1 if d_ends[0] <= d_ends[1] else o2
+        end = o1 if d_a[i] <= d_b[i] else o2
         rho = tool.radius + obs.radius + d_s + margin
         cand = end + rho * _unit_samples(dim, samples)  # line 5
         if dim == 3 and not degenerate:  # line 9: project on M along the obstacle axis
@@ -136,7 +140,7 @@ def plan_waypoint(
         clear = dist_obs >= rho - margin - 1e-12
         z = cand[int(np.argmin(np.where(clear, to_trocar, to_trocar + 1e3 * scale)))]
         local.append(z)
-        weights.append(1.0 / max(capsule_distance(tool, obs).distance, 1e-6))
+        weights.append(1.0 / max(float(d_tool[i]), 1e-6))
     if not local:
         return g.copy()
     beta = np.asarray(weights)
