@@ -91,11 +91,13 @@ class _QPPattern:
         normals, _, _ = speed_polytope(d, cfg.speed_facets)
         nf = normals.shape[0]
         nx = na * d
-        nu = nx + 1
-        self.nx, self.nu = nx, nu
         self.pairs = [(a, b) for a in range(na) for b in range(a + 1, na)]
-        n_rows_b = na * n_obs + 2 * len(self.pairs)
-        n_rows_a = n_rows_b if cfg.swept else 0
+        npair = len(self.pairs)
+        nu = nx + 1 + npair  # [Δp, slack, one plane offset per arm pair]
+        self.nx, self.nu = nx, nu
+        n_rows_b = na * n_obs + 2 * npair
+        n_rows_a = na * n_obs + 2 * npair if cfg.swept else 0
+        self.n_rows_a0 = 2 * npair if cfg.swept else 0  # stage 0 has the pair rows only
 
         def xs(k: int, a: int) -> list[int]:
             return [k * (nx + nu) + a * d + j for j in range(d)]
@@ -105,6 +107,9 @@ class _QPPattern:
 
         def sl(k: int) -> int:
             return k * (nx + nu) + nx + nx
+
+        def cc(k: int, j: int) -> int:
+            return sl(k) + 1 + j
 
         rows: list[int] = []
         cols: list[int] = []
@@ -127,16 +132,17 @@ class _QPPattern:
             for a in range(na):
                 for _h in range(n_obs):
                     put([*xs(k, a), *us(k, a), sl(k)])
-            for a, b in self.pairs:
-                put([*xs(k, a), *us(k, a), sl(k)])
-                put([*xs(k, b), *us(k, b), sl(k)])
-            if k >= 1 and cfg.swept:
-                for a in range(na):
-                    for _h in range(n_obs):
-                        put([*xs(k, a), sl(k)])
-                for a, b in self.pairs:
-                    put([*xs(k, a), sl(k)])
-                    put([*xs(k, b), sl(k)])
+            for j, (a, b) in enumerate(self.pairs):
+                put([*xs(k, a), *us(k, a), sl(k), cc(k, j)])
+                put([*xs(k, b), *us(k, b), sl(k), cc(k, j)])
+            if cfg.swept:
+                if k >= 1:
+                    for a in range(na):
+                        for _h in range(n_obs):
+                            put([*xs(k, a), sl(k)])
+                for j, (a, b) in enumerate(self.pairs):  # stage 0 too: x_0 is fixed by bounds
+                    put([*xs(k, a), sl(k), cc(k, j)])
+                    put([*xs(k, b), sl(k), cc(k, j)])
             ng.append(row - first)
         ng.append(0)
         self.m = row
@@ -433,7 +439,7 @@ class MPC:
         q = np.zeros((big_n + 1, stride))
         h[1:, :nx] = 2.0
         q[1:, :nx] = -2.0 * g.ravel()
-        q[:, stride - 1] = cfg.slack_weight
+        q[:, 2 * nx] = cfg.slack_weight
         h, q = h.ravel()[: pat.n], q.ravel()[: pat.n]
         # speed polytope, rotated toward the previous motion: (N, na, F, d)
         rot = _rotations(self._vertex, lin[1:] - lin[:-1])
@@ -486,50 +492,65 @@ class MPC:
         if pat.pairs:
             ia = [a for a, _ in pat.pairs]
             ib = [b for _, b in pat.pairs]
+            pair_lin = tips_lin.copy()
+            if cfg.swept:
+                pair_lin[0] = lin[0]  # interval 0 at the actual shafts: x_0 is certified too
             dist, x1, x2 = segment_closest(
-                tro[ia][None], tips_lin[:, ia], tro[ib][None], tips_lin[:, ib]
+                tro[ia][None], pair_lin[:, ia], tro[ib][None], pair_lin[:, ib]
             )
-            n = _unit_normals(x1, x2, dist, tips_lin[:, ia] - tips_lin[:, ib])  # (N, P, d)
-            mid = np.sum(n * 0.5 * (x1 + x2), axis=-1)
+            n = _unit_normals(x1, x2, dist, pair_lin[:, ia] - pair_lin[:, ib])  # (N, P, d)
+            # separating plane n·y = c with a free offset c per interval and pair: tip a on
+            # n·y ≥ c + R/2, tip b on n·y ≤ c − R/2 (the offset settles where the two arms'
+            # costs balance; the trocar ends are left to the exact check of the first move,
+            # a fixed trocar on the plane would freeze the shaft's rotation about it)
             half = 0.5 * (2.0 * r_tool + d_s)
-            ones = np.ones((*n.shape[:2], 1))
-            blocks.append(np.stack(
-                [np.concatenate([n, n, ones], -1), np.concatenate([-n, -n, ones], -1)], axis=2
+            one = np.ones((*n.shape[:2], 1))
+            blocks.append(np.concatenate(
+                [n, n, one, -one, -n, -n, one, one], axis=-1
             ).reshape(big_n, -1))
-            bound = np.stack([mid + half, -mid + half], axis=2).reshape(big_n, -1)
-            lo.append(bound)
-            a_blocks.append(np.stack(
-                [np.concatenate([n, ones], -1), np.concatenate([-n, ones], -1)], axis=2
-            ).reshape(big_n, -1))
-            a_lo.append(bound)
+            hh = np.full(n.shape[:2], half)
+            lo.append(np.stack([hh, hh], axis=2).reshape(big_n, -1))
+            a_blocks.append(np.concatenate([n, one, -one, -n, one, one], axis=-1).reshape(big_n, -1))
+            lo_a = np.stack([hh, hh], axis=2)
+            if cfg.swept:  # stage 0: never ask for more than the current shafts already have
+                gap0 = 0.5 * (np.einsum("pd,pd->p", n[0], p0[ia] - p0[ib]))
+                lo_a[0] = np.minimum(hh[0], gap0)[:, None]
+            a_lo.append(lo_a.reshape(big_n, -1))
         n_b = pat.n_rows_b
         hi.append(np.full((big_n, n_b), np.inf))
         stage_vals = np.concatenate(blocks, axis=1)
         stage_lo = np.concatenate(lo, axis=1)
         stage_hi = np.concatenate(hi, axis=1)
-        if pat.n_rows_a and big_n > 1:
-            av = np.concatenate(a_blocks, axis=1)[1:]
-            alo = np.concatenate(a_lo, axis=1)[1:]
-            vals = np.concatenate([stage_vals[0], np.concatenate([stage_vals[1:], av], 1).ravel()])
-            lba = np.concatenate([stage_lo[0], np.concatenate([stage_lo[1:], alo], 1).ravel()])
+        if pat.n_rows_a:
+            av = np.concatenate(a_blocks, axis=1)
+            alo = np.concatenate(a_lo, axis=1)
+            n0 = pat.n_rows_a0  # stage 0 keeps only the trailing pair rows
+            v0 = av[0, av.shape[1] - n0 * (d + 2):] if n0 else av[0, :0]
+            l0 = alo[0, alo.shape[1] - n0:] if n0 else alo[0, :0]
+            vals = np.concatenate(
+                [stage_vals[0], v0, np.concatenate([stage_vals[1:], av[1:]], 1).ravel()]
+            )
+            lba = np.concatenate(
+                [stage_lo[0], l0, np.concatenate([stage_lo[1:], alo[1:]], 1).ravel()]
+            )
             uba = np.concatenate([
-                stage_hi[0],
-                np.concatenate([stage_hi[1:], np.full(alo.shape, np.inf)], 1).ravel(),
+                stage_hi[0], np.full(l0.shape, np.inf),
+                np.concatenate([stage_hi[1:], np.full(alo[1:].shape, np.inf)], 1).ravel(),
             ])
         else:
             vals, lba, uba = stage_vals.ravel(), stage_lo.ravel(), stage_hi.ravel()
         lbx = np.full((big_n + 1, stride), -np.inf)
         ubx = np.full((big_n + 1, stride), np.inf)
         lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
-        lbx[:, stride - 1] = 0.0
-        ubx[0, stride - 1] = 0.0  # the first move is hard
+        lbx[:, 2 * nx] = 0.0
+        ubx[0, 2 * nx] = 0.0  # the first move is hard
         z, ok, msg = pat.qp.solve(h, q, vals, lba, uba, lbx.ravel()[: pat.n], ubx.ravel()[: pat.n])
         if not ok or not np.all(np.isfinite(z)):
             return lin, 0.0, False, msg
         zz = np.concatenate([z, np.zeros(nu)]).reshape(big_n + 1, stride)
         plan = zz[:, :nx].reshape(big_n + 1, na, d).copy()
         plan[0] = p0
-        return plan, float(np.max(zz[:big_n, stride - 1])), True, msg
+        return plan, float(np.max(zz[:big_n, 2 * nx])), True, msg
 
     def _solve_ipopt(
         self, p0: FloatArray, g: FloatArray, alpha: float, arrays: tuple[FloatArray, ...],

@@ -171,3 +171,28 @@ def test_obstacle_pushing_into_the_tool_makes_it_retract() -> None:
     assert np.linalg.norm(res.u[0, :2]) <= 0.5 * U_MAX + TOL
     res = ctrl.step([*tip, 0.0], [0.02, 0.0, 0.0], 0.5, [])  # obstacle gone: solves again
     assert res.status is MPCStatus.SOLVED
+
+
+def test_same_goal_end_state_is_the_constrained_optimum() -> None:
+    """The arms stop where the static problem min Σ‖p_i − g‖² s.t. clearance ≥ d_s is solved."""
+    from mpc._segment import closest_params
+    from mpc._solvers import casadi, casadi_ops
+
+    sc = thesis_scenario(same_goal=True, steps=80)
+    tr = simulate(MPC(sc.config), sc)
+    final = tr.states[-1, :, :3]
+    goal = sc.goals(0)[:, :3]
+    tro = np.asarray(sc.config.trocars)
+    ca = casadi()
+    p = ca.SX.sym("p", 3, 2)
+    s, t = closest_params(ca.DM(tro[0]), p[:, 0], ca.DM(tro[1]), p[:, 1], casadi_ops())
+    gap = ca.DM(tro[0]) + s * (p[:, 0] - tro[0]) - ca.DM(tro[1]) - t * (p[:, 1] - tro[1])
+    r = 2 * sc.config.tool_radius + D_S
+    nlp = {"x": ca.vec(p), "f": ca.sumsqr(p - ca.DM(goal.T)), "g": ca.sumsqr(gap) - r**2}
+    solver = ca.nlpsol("static", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False,
+                                                 "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+    res = solver(x0=final.ravel(), lbg=0.0, ubg=np.inf)
+    best = np.asarray(res["x"]).reshape(2, 3)
+    assert np.max(np.abs(best - final)) < 1e-4
+    cost = float(np.sum((final - goal) ** 2))
+    assert cost <= float(res["f"]) * (1 + 1e-3) + 1e-12
