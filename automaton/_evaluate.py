@@ -1,4 +1,7 @@
-"""Expressions -> Python closures, with the number semantics of the spec language.
+"""Expressions -> Python source, with the number semantics of the spec language.
+
+This module is the one place where the meaning of an expression is decided; the supervisor's
+``step``, its batch tables and the input partitions are all generated from it.
 
 Numbers come in two kinds, decided statically:
 
@@ -8,16 +11,18 @@ Numbers come in two kinds, decided statically:
   meeting it is rounded to the nearest double first, so ``alpha: 0.6`` equals ``T_h: 0.6``.
 
 Sub-expressions without inputs, timers or ``state`` are folded to constants at compile time;
-``timer OP constant`` is compiled to an integer comparison on the tick count.
+``timer OP constant`` becomes an integer comparison on the tick count.
 
-Each closure takes ``(inputs, counts, state)``: the sample's inputs by name, the timers' tick
-counts in spec order, and the index of the current state.
+Generated code names an input ``i_<name>`` (its validated value), a timer ``c_<name>`` (its
+tick count) and the current state's index ``s``. User text never reaches the generated source:
+names are checked identifiers, and every constant is bound in the namespace by a generated name.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import re
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
 from typing import Any, Literal, NamedTuple
@@ -28,48 +33,76 @@ from .model import BoolDomain, EnumDomain, RealDomain, Spec
 Fn = Callable[[Mapping[str, Any], Sequence[int], int], Any]
 Kind = Literal["bool", "exact", "float", "enum", "state", "sym"]
 
-_CMP: dict[str, Callable[[Any, Any], bool]] = {
-    "<": operator.lt,
-    "<=": operator.le,
-    ">": operator.gt,
-    ">=": operator.ge,
-    "==": operator.eq,
-    "!=": operator.ne,
-}
 _FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
-_ARITH: dict[str, Callable[[Any, Any], Any]] = {
-    "+": operator.add,
-    "-": operator.sub,
-    "*": operator.mul,
-    "/": operator.truediv,
-}
 
 
-class Compiled(NamedTuple):
-    fn: Fn
+class Fragment(NamedTuple):
+    """A compiled sub-expression: Python source and what it computes."""
+
+    code: str
     kind: Kind
     const: Any = None  # the value when the node folded to a constant
     is_const: bool = False
     timer: int | None = None  # index when the node is a bare timer
 
 
-def _const(value: Any, kind: Kind) -> Compiled:
-    return Compiled(lambda i, c, s: value, kind, value, True)
-
-
-class Scope:
-    """What names mean when compiling expressions over one spec."""
+class Codegen:
+    """Compiles expressions over one spec into Python source, and source into functions."""
 
     def __init__(self, spec: Spec) -> None:
         self.spec = spec
         self.period = spec.period
         self.parameters = {p.name: p.value for p in spec.parameters.values()}
         self.timer_index = {name: k for k, name in enumerate(spec.timers)}
+        self.timer_names = list(spec.timers)
         self.state_index = {name: k for k, name in enumerate(spec.states)}
+        self.namespace: dict[str, Any] = {"__builtins__": {}, "_P": spec.period}
+        self._bound: dict[tuple[type, Any], str] = {}
 
-    def name(self, ident: str) -> Compiled:
+    # ------------------------------------------------------------------ constants
+
+    def bind(self, value: Any) -> str:
+        """A generated name for ``value`` in the generated code's namespace."""
+        key = (type(value), value)
+        name = self._bound.get(key)
+        if name is None:
+            name = f"_k{len(self._bound)}"
+            self._bound[key] = name
+            self.namespace[name] = value
+        return name
+
+    def const(self, value: Any, kind: Kind) -> Fragment:
+        if kind == "bool":
+            code = "True" if value else "False"
+        elif kind == "float" and math.isfinite(value):
+            code = repr(float(value))
+        else:
+            code = self.bind(value)
+        return Fragment(code, kind, value, True)
+
+    def fold(self, frag: Fragment) -> Fragment:
+        """Evaluate a fragment without variables, once, at compile time."""
+        value = self.function(f"lambda: {frag.code}")()
+        return self.const(value, frag.kind)
+
+    def function(self, source: str) -> Any:
+        """Compile generated source (an expression or a module of defs) in the namespace."""
+        if source.startswith("lambda"):
+            return _run(f"_f = {source}", self.namespace)["_f"]
+        return _run(source, self.namespace)
+
+    # ------------------------------------------------------------------ expressions
+
+    def expr(self, node: ex.Expr) -> Fragment:
+        """Compile a type-checked expression."""
+        out = self._compile(node)
+        if out.kind == "sym":
+            raise ex.ExprError(f"{out.const!r} is a value, not an expression", node.offset)
+        return out
+
+    def name(self, ident: str) -> Fragment:
         if ident in self.parameters:
-            return _const(self.parameters[ident], "exact")
+            return self.const(self.parameters[ident], "exact")
         inp = self.spec.inputs.get(ident)
         if inp is not None:
             kind: Kind
@@ -80,145 +113,147 @@ class Scope:
             else:
                 assert isinstance(inp.domain, BoolDomain)
                 kind = "bool"
-            return Compiled(lambda i, c, s: i[ident], kind)
+            return Fragment(f"i_{ident}", kind)
         if ident in self.timer_index:
-            k = self.timer_index[ident]
-            period = self.period
-            return Compiled(lambda i, c, s: c[k] * period, "exact", timer=k)
+            return Fragment(f"(c_{ident} * _P)", "exact", timer=self.timer_index[ident])
         if ident == "state":
-            return Compiled(lambda i, c, s: s, "state")
-        return _const(ident, "sym")
+            return Fragment("s", "state")
+        return Fragment(repr(ident), "sym", ident, True)
 
+    def _compile(self, node: ex.Expr) -> Fragment:
+        match node:
+            case ex.Num(value=v):
+                return self.const(v, "exact")
+            case ex.Literal_(value=v):
+                return self.const(v, "bool")
+            case ex.Name(id=ident):
+                return self.name(ident)
+            case ex.Not(operand=a):
+                fa = self._compile(a)
+                out = Fragment(f"(not {fa.code})", "bool")
+                return self.fold(out) if fa.is_const else out
+            case ex.BoolOp(op=op, operands=operands):
+                return self.boolop(op, [self._compile(a) for a in operands])
+            case ex.Neg(operand=a):
+                fa = self._compile(a)
+                out = Fragment(f"(-{fa.code})", fa.kind)
+                return self.fold(out) if fa.is_const else out
+            case ex.BinOp(op=op, left=a, right=b):
+                return self.arith(op, self._compile(a), self._compile(b), node)
+            case ex.Compare(operands=operands, ops=ops):
+                parts = [self._compile(a) for a in operands]
+                pairs = [self.compare(op, parts[k], parts[k + 1]) for k, op in enumerate(ops)]
+                return pairs[0] if len(pairs) == 1 else self.boolop("and", pairs)
+            case ex.In(item=item, options=options):
+                fi = self._compile(item)
+                return self.boolop(
+                    "or", [self.compare("==", fi, self._compile(o)) for o in options]
+                )
+            case ex.Call(func=f, offset=off):
+                raise ex.ExprError(f"{f}() is not available here", off)
+        raise AssertionError(node)  # pragma: no cover
 
-def compile_expr(node: ex.Expr, scope: Scope) -> Compiled:
-    """Compile a type-checked expression into a closure."""
-    out = _compile(node, scope)
-    if out.kind == "sym":
-        raise ex.ExprError(f"{out.const!r} is a value, not an expression", node.offset)
-    return out
+    def boolop(self, op: str, parts: list[Fragment]) -> Fragment:
+        dynamic: list[Fragment] = []
+        for p in parts:  # constants decide, or vanish
+            if p.is_const:
+                if op == "and" and not p.const:
+                    return self.const(False, "bool")
+                if op == "or" and p.const:
+                    return self.const(True, "bool")
+            else:
+                dynamic.append(p)
+        if not dynamic:
+            return self.const(op == "and", "bool")
+        if len(dynamic) == 1:
+            return dynamic[0]
+        return Fragment("(" + f" {op} ".join(p.code for p in dynamic) + ")", "bool")
 
+    def as_float(self, x: Fragment) -> Fragment:
+        if x.kind == "float":
+            return x
+        if x.is_const:
+            return self.const(float(x.const), "float")
+        return Fragment(f"float({x.code})", "float")
 
-def _fold(out: Compiled) -> Compiled:
-    """Evaluate a node whose children are all constant."""
-    value = out.fn({}, (), 0)
-    return _const(value, out.kind)
-
-
-def _compile(node: ex.Expr, scope: Scope) -> Compiled:
-    match node:
-        case ex.Num(value=v):
-            return _const(v, "exact")
-        case ex.Literal_(value=v):
-            return _const(v, "bool")
-        case ex.Name(id=ident):
-            return scope.name(ident)
-        case ex.Not(operand=a):
-            ca = _compile(a, scope)
-            fa = ca.fn
-            out = Compiled(lambda i, c, s: not fa(i, c, s), "bool")
-            return _fold(out) if ca.is_const else out
-        case ex.BoolOp(op=op, operands=operands):
-            parts = [_compile(a, scope) for a in operands]
-            return _boolop(op, parts)
-        case ex.Neg(operand=a):
-            ca = _compile(a, scope)
-            fa = ca.fn
-            out = Compiled(lambda i, c, s: -fa(i, c, s), ca.kind)
-            return _fold(out) if ca.is_const else out
-        case ex.BinOp(op=op, left=a, right=b):
-            return _arith(op, _compile(a, scope), _compile(b, scope), node)
-        case ex.Compare(operands=operands, ops=ops):
-            parts = [_compile(a, scope) for a in operands]
-            pairs = [_compare(op, parts[k], parts[k + 1], scope) for k, op in enumerate(ops)]
-            return pairs[0] if len(pairs) == 1 else _boolop("and", pairs)
-        case ex.In(item=item, options=options):
-            ci = _compile(item, scope)
-            opts = [_compile(o, scope) for o in options]
-            return _boolop("or", [_compare("==", ci, o, scope) for o in opts])
-        case ex.Call(func=f, offset=off):
-            raise ex.ExprError(f"{f}() is not available here", off)
-    raise AssertionError(node)  # pragma: no cover
-
-
-def _boolop(op: str, parts: list[Compiled]) -> Compiled:
-    # Constants first: they decide or vanish.
-    dynamic: list[Compiled] = []
-    for p in parts:
-        if p.is_const:
-            if op == "and" and not p.const:
-                return _const(False, "bool")
-            if op == "or" and p.const:
-                return _const(True, "bool")
+    def arith(self, op: str, a: Fragment, b: Fragment, node: ex.Expr) -> Fragment:
+        if op == "/" and b.is_const and b.const == 0:
+            raise ex.ExprError("division by zero", node.offset)
+        if a.kind == "float" or b.kind == "float":
+            a, b, kind = self.as_float(a), self.as_float(b), "float"
         else:
-            dynamic.append(p)
-    if not dynamic:
-        return _const(op == "and", "bool")
-    fn = dynamic[0].fn
-    for p in dynamic[1:]:
-        fn = _pair(op, fn, p.fn)
-    return Compiled(fn, "bool")
+            kind = "exact"
+        out = Fragment(f"({a.code} {op} {b.code})", kind)  # type: ignore[arg-type]
+        return self.fold(out) if a.is_const and b.is_const else out
+
+    def compare(self, op: str, a: Fragment, b: Fragment) -> Fragment:
+        if a.kind == "sym" or b.kind == "sym":
+            # An enum value or state name, against an enum variable or `state`.
+            sym, other = (a, b) if a.kind == "sym" else (b, a)
+            value: Any = sym.const
+            if other.kind == "state":
+                value = self.state_index[value]
+            if other.is_const:
+                return self.const(_apply(op, other.const, value), "bool")
+            return Fragment(f"({other.code} {op} {value!r})", "bool")
+        if a.kind in ("exact", "float") and (a.kind == "float" or b.kind == "float"):
+            a, b = self.as_float(a), self.as_float(b)
+        elif a.kind == "exact" and b.kind == "exact":
+            fast = self._timer_compare(op, a, b) or self._timer_compare(_FLIP[op], b, a)
+            if fast is not None:
+                return fast
+        if a.is_const and b.is_const:
+            return self.const(_apply(op, a.const, b.const), "bool")
+        return Fragment(f"({a.code} {op} {b.code})", "bool")
+
+    def _timer_compare(self, op: str, a: Fragment, b: Fragment) -> Fragment | None:
+        if a.timer is None or not b.is_const:
+            return None
+        got = timer_threshold(op, Fraction(b.const), self.period)
+        if isinstance(got, bool):
+            return self.const(got, "bool")
+        op2, n = got
+        return Fragment(f"(c_{self.timer_names[a.timer]} {op2} {n})", "bool")
+
+    # ------------------------------------------------------------------ functions
+
+    def callable(self, frag: Fragment) -> Fn:
+        """A function ``(inputs, counts, state) -> value`` computing ``frag``."""
+        lines = ["def _f(i, c, s):"]
+        for name in self.spec.inputs:
+            if uses(frag.code, f"i_{name}"):
+                lines.append(f"    i_{name} = i[{name!r}]")
+        for k, name in enumerate(self.timer_names):
+            if uses(frag.code, f"c_{name}"):
+                lines.append(f"    c_{name} = c[{k}]")
+        lines.append(f"    return {frag.code}")
+        fn: Fn = self.function("\n".join(lines) + "\n")["_f"]
+        return fn
 
 
-def _pair(op: str, fa: Fn, fb: Fn) -> Fn:
-    if op == "and":
-        return lambda i, c, s: fa(i, c, s) and fb(i, c, s)
-    return lambda i, c, s: fa(i, c, s) or fb(i, c, s)
+_OPS: dict[str, Callable[[Any, Any], Any]] = {
+    "<": operator.lt,
+    "<=": operator.le,
+    ">": operator.gt,
+    ">=": operator.ge,
+    "==": operator.eq,
+    "!=": operator.ne,
+}
 
 
-def _as_float(x: Compiled) -> Compiled:
-    if x.kind == "float":
-        return x
-    if x.is_const:
-        return _const(float(x.const), "float")
-    fx = x.fn
-    return Compiled(lambda i, c, s: float(fx(i, c, s)), "float")
+def _apply(op: str, a: Any, b: Any) -> bool:
+    return bool(_OPS[op](a, b))
 
 
-def _arith(op: str, a: Compiled, b: Compiled, node: ex.Expr) -> Compiled:
-    if op == "/" and b.is_const and b.const == 0:
-        raise ex.ExprError("division by zero", node.offset)
-    if a.kind == "float" or b.kind == "float":
-        a, b, kind = _as_float(a), _as_float(b), "float"
-    else:
-        kind = "exact"
-    f = _ARITH[op]
-    if b.is_const:
-        fa, vb = a.fn, b.const
-        out = Compiled(lambda i, c, s: f(fa(i, c, s), vb), kind)  # type: ignore[arg-type]
-    else:
-        fa, fb = a.fn, b.fn
-        out = Compiled(lambda i, c, s: f(fa(i, c, s), fb(i, c, s)), kind)  # type: ignore[arg-type]
-    return _fold(out) if a.is_const and b.is_const else out
+def uses(code: str, variable: str) -> bool:
+    """Whether generated ``code`` reads the local ``variable`` (``i_alpha``, ``c_band``)."""
+    return re.search(rf"\b{re.escape(variable)}\b", code) is not None
 
 
-def _compare(op: str, a: Compiled, b: Compiled, scope: Scope) -> Compiled:
-    f = _CMP[op]
-    if a.kind == "sym" or b.kind == "sym":
-        # An enum value or state name, compared with an enum variable or with `state`.
-        sym, other = (a, b) if a.kind == "sym" else (b, a)
-        value = sym.const
-        if other.kind == "state":
-            value = scope.state_index[value]
-        if other.is_const:
-            return _const(f(other.const, value), "bool")
-        fo = other.fn
-        return Compiled(lambda i, c, s: f(fo(i, c, s), value), "bool")
-    if a.kind in ("exact", "float") and (a.kind == "float" or b.kind == "float"):
-        a, b = _as_float(a), _as_float(b)
-    elif a.kind == "exact" and b.kind == "exact":
-        fast = _timer_compare(op, a, b, scope) or _timer_compare(_FLIP[op], b, a, scope)
-        if fast is not None:
-            return fast
-    if a.is_const and b.is_const:
-        return _const(f(a.const, b.const), "bool")
-    if b.is_const:
-        fa, vb = a.fn, b.const
-        return Compiled(lambda i, c, s: f(fa(i, c, s), vb), "bool")
-    if a.is_const:
-        va, fb = a.const, b.fn
-        return Compiled(lambda i, c, s: f(va, fb(i, c, s)), "bool")
-    fa, fb = a.fn, b.fn
-    return Compiled(lambda i, c, s: f(fa(i, c, s), fb(i, c, s)), "bool")
+def _run(source: str, namespace: dict[str, Any]) -> dict[str, Any]:
+    scope = dict(namespace)
+    exec(compile(source, "<taskvet generated>", "exec"), scope)
+    return scope
 
 
 def timer_threshold(op: str, bound: Fraction, period: Fraction) -> tuple[str, int] | bool:
@@ -231,15 +266,3 @@ def timer_threshold(op: str, bound: Fraction, period: Fraction) -> tuple[str, in
     if q.denominator != 1:
         return op == "!="
     return op, int(q)
-
-
-def _timer_compare(op: str, a: Compiled, b: Compiled, scope: Scope) -> Compiled | None:
-    if a.timer is None or not b.is_const:
-        return None
-    k = a.timer
-    got = timer_threshold(op, Fraction(b.const), scope.period)
-    if isinstance(got, bool):
-        return _const(got, "bool")
-    op2, n = got
-    f = _CMP[op2]
-    return Compiled(lambda i, c, s: f(c[k], n), "bool")

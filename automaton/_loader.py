@@ -632,8 +632,9 @@ class _Builder:
             constant = _constant(got[0], self.parameter_values)
             if constant is not None:  # numbers and parameters only: a constant output
                 if not domain.min <= float(constant) <= domain.max:
-                    self.err(node, f"{what} = {float(constant)} is outside "
-                                   f"[{domain.min}, {domain.max}]")
+                    self.err(
+                        node, f"{what} = {float(constant)} is outside [{domain.min}, {domain.max}]"
+                    )
                     return None
                 return float(constant)
         return got[0]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import expr as ex
-from ._evaluate import Compiled, Scope, _compare, _compile
+from ._evaluate import Codegen, Fragment
 from .errors import UnsupportedSpecError
 from .model import BoolDomain, EnumDomain, RealDomain, Spec
 
@@ -76,7 +76,7 @@ def partition(
     spec: Spec, exprs: Iterable[ex.Expr]
 ) -> tuple[tuple[InputPartition, ...], tuple[TimerPartition, ...]]:
     """Partitions of every input and timer that make every atom of ``exprs`` constant."""
-    scope = Scope(spec)
+    scope = Codegen(spec)
     real_cuts: dict[str, set[float]] = {
         n: set() for n, i in spec.inputs.items() if isinstance(i.domain, RealDomain)
     }
@@ -132,7 +132,7 @@ def _combine(a: int | None, b: int | None) -> int | None:
     return None
 
 
-def _direction(node: ex.Expr, var: str, scope: Scope) -> int | None:
+def _direction(node: ex.Expr, var: str, scope: Codegen) -> int | None:
     """+1 / -1 when ``node`` is nondecreasing / nonincreasing in ``var``, 0 when constant."""
     match node:
         case ex.Num() | ex.Literal_():
@@ -152,24 +152,24 @@ def _direction(node: ex.Expr, var: str, scope: Scope) -> int | None:
                 return _combine(da, None if db is None else -db)
             if op == "*":
                 if da == 0 and db is not None:
-                    return db * _sign(_compile(a, scope))
+                    return db * _sign(scope.expr(a))
                 if db == 0 and da is not None:
-                    return da * _sign(_compile(b, scope))
+                    return da * _sign(scope.expr(b))
                 return None
             if db == 0 and da is not None:  # division by a constant
-                return da * _sign(_compile(b, scope))
+                return da * _sign(scope.expr(b))
             return None
     return None
 
 
-def _sign(c: Compiled) -> int:
+def _sign(c: Fragment) -> int:
     assert c.is_const
     return int(c.const > 0) - int(c.const < 0)
 
 
 def _add_cuts(
     spec: Spec,
-    scope: Scope,
+    scope: Codegen,
     a: ex.Expr,
     op: str,
     b: ex.Expr,
@@ -196,9 +196,9 @@ def _add_cuts(
         )
     if direction == 0:
         return
-    ca, cb = _compile(a, scope), _compile(b, scope)
-    lt = _compare("<", ca, cb, scope).fn
-    gt = _compare(">", ca, cb, scope).fn
+    ca, cb = scope.expr(a), scope.expr(b)
+    lt = scope.callable(scope.compare("<", ca, cb))
+    gt = scope.callable(scope.compare(">", ca, cb))
 
     if var in reals:
         domain = spec.inputs[var].domain

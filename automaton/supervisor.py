@@ -30,11 +30,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
-from fractions import Fraction
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-from ._evaluate import Compiled, Fn, Scope, compile_expr
+from ._evaluate import Codegen, Fragment
 from .model import BoolDomain, EnumDomain, Hold, Input, RealDomain, Spec, Value
 
 if TYPE_CHECKING:
@@ -43,41 +41,64 @@ if TYPE_CHECKING:
 
 __all__ = ["BadLine", "Supervisor", "SupervisorState", "Tick", "compile"]
 
+_MAX_FLOAT = 1.7976931348623157e308
 
-@dataclass(frozen=True, slots=True)
-class BadLine:
+
+class BadLine(NamedTuple):
     """A trace line that is not a JSON object; stepping it gives an invalid tick with ``reason``."""
 
     reason: str
 
 
-@dataclass(frozen=True, slots=True)
-class SupervisorState:
+class SupervisorState(NamedTuple):
     """Everything the supervisor remembers between ticks.
 
     ``state`` indexes :attr:`Supervisor.state_names`; ``counts`` are the timers' tick counts in
     spec order; ``outputs`` the last output values (what ``hold`` keeps); ``last_t`` the time of
-    the last sample whose ``t`` was accepted.
+    the last sample whose ``t`` was accepted (``-inf`` before any).
     """
 
     tick: int
     state: int
     counts: tuple[int, ...]
     outputs: tuple[Value, ...]
-    last_t: float | None = None
+    last_t: float = -math.inf
 
 
-@dataclass(frozen=True, slots=True)
-class Tick:
-    """What one sample did: the state entered, outputs, timers (seconds) and why it was invalid."""
-
+class _TickFields(NamedTuple):
     tick: int
     t: float | None
     state: str
-    outputs: Mapping[str, Value]
-    timers: Mapping[str, float]
+    output_values: tuple[Value, ...]
+    timer_counts: tuple[int, ...]
     invalid: str | None = None
     transition: str | None = None  # the name of the transition taken, None when the state stayed
+
+
+class Tick(_TickFields):
+    """What one sample did: the state entered, its outputs and timers, why it was invalid.
+
+    ``outputs`` maps output names to values and ``timers`` timer names to seconds (exact
+    multiples of the period, rounded once to a double); both are built when read, from
+    :attr:`output_values` and :attr:`timer_counts`, so a tick costs no dicts to make.
+    """
+
+    __slots__ = ()
+    # Set on the per-spec subclass that ``compile`` makes.
+    _output_names: tuple[str, ...] = ()
+    _timer_names: tuple[str, ...] = ()
+    _period: tuple[int, int] = (1, 1)
+
+    @property
+    def outputs(self) -> dict[str, Value]:
+        """Output values by name."""
+        return dict(zip(self._output_names, self[3], strict=True))
+
+    @property
+    def timers(self) -> dict[str, float]:
+        """Timer values by name, in seconds."""
+        num, den = self._period
+        return {n: c * num / den for n, c in zip(self._timer_names, self[4], strict=True)}
 
     def to_json(self) -> dict[str, Any]:
         """The ``taskvet run --json`` record of this tick."""
@@ -85,11 +106,18 @@ class Tick:
             "tick": self.tick,
             "t": self.t,
             "state": self.state,
-            "outputs": dict(self.outputs),
-            "timers": dict(self.timers),
+            "outputs": self.outputs,
+            "timers": self.timers,
             "transition": self.transition,
             "invalid": self.invalid,
         }
+
+    def __repr__(self) -> str:
+        return (
+            f"Tick(tick={self.tick}, t={self.t!r}, state={self.state!r}, "
+            f"outputs={self.outputs!r}, timers={self.timers!r}, invalid={self.invalid!r}, "
+            f"transition={self.transition!r})"
+        )
 
 
 _MISSING = object()
@@ -159,54 +187,32 @@ class Supervisor:
 
     def __init__(self, spec: Spec) -> None:
         self.spec = spec
-        scope = Scope(spec)
         self.state_names: tuple[str, ...] = spec.state_names
         self.timer_names: tuple[str, ...] = tuple(spec.timers)
         self.output_names: tuple[str, ...] = tuple(spec.outputs)
-        self._period: Fraction = spec.period
+        self.input_names: tuple[str, ...] = tuple(spec.inputs)
         self._index = {name: k for k, name in enumerate(self.state_names)}
         self._validators: list[tuple[str, Validator, Any]] = [
             (i.name, _validator(i), _MISSING if i.default is None else i.default)
             for i in spec.inputs.values()
         ]
         self._known_fields = frozenset(spec.inputs) | {"t"}
-        self._whiles: list[Fn] = [compile_expr(t.while_, scope).fn for t in spec.timers.values()]
-        # Per state: the transitions that may leave it, in list order, as (guard, target, resets).
-        by_state: list[list[tuple[Fn, int, tuple[int, ...], str]]] = [[] for _ in self.state_names]
-        timer_index = {name: k for k, name in enumerate(self.timer_names)}
-        self._guards: list[Compiled] = []
-        for tr in spec.transitions:
-            guard = compile_expr(tr.when, scope)
-            self._guards.append(guard)
-            resets = tuple(timer_index[n] for n in tr.reset)
-            for src in tr.sources:
-                if guard.is_const and not guard.const:
-                    continue
-                by_state[self._index[src]].append(
-                    (guard.fn, self._index[tr.target], resets, tr.name)
-                )
-        self._leaving = [tuple(lst) for lst in by_state]
-        # Per state: how to compute each output (a constant, hold, or a closure).
-        self._outputs: list[tuple[tuple[int, Any, Fn | None], ...]] = []
-        for st in spec.states.values():
-            row: list[tuple[int, Any, Fn | None]] = []
-            for name in self.output_names:
-                value = st.outputs[name]
-                if isinstance(value, Hold):
-                    row.append((1, None, None))
-                elif isinstance(value, str | float | bool):
-                    row.append((0, value, None))
-                else:
-                    compiled = compile_expr(value, scope)
-                    real = isinstance(spec.outputs[name].domain, RealDomain)
-                    fn = _as_output(compiled, real)
-                    row.append((2, None, fn))
-            self._outputs.append(tuple(row))
-        self._invalid_state = self._index[spec.on_invalid]
-        self._initial_state = self._index[spec.initial_state]
-        # The loader guarantees the initial state's outputs are constants.
-        self._initial_outputs: tuple[Value, ...] = tuple(
-            const for _kind, const, _fn in self._outputs[self._initial_state]
+        generated = _generate(spec, self)
+        self._advance: Callable[..., tuple[SupervisorState, Tick]] = generated["_advance"]
+        self._invalid: Callable[..., tuple[SupervisorState, Tick]] = generated["_invalid"]
+        self._select_fn: Callable[..., tuple[int, tuple[int, ...], str | None]] = generated[
+            "_select"
+        ]
+        self._count_fn: Callable[..., tuple[bool, ...]] = generated["_count"]
+        self.step: Callable[[SupervisorState, Any], tuple[SupervisorState, Tick]] = generated[
+            "step"
+        ]
+        self._initial = SupervisorState(
+            0,
+            self._index[spec.initial_state],
+            (0,) * len(self.timer_names),
+            tuple(spec.states[spec.initial_state].outputs[n] for n in self.output_names),  # type: ignore[misc]
+            -math.inf,
         )
         self._batch: Any = None
 
@@ -214,14 +220,15 @@ class Supervisor:
 
     def initial(self) -> SupervisorState:
         """The state before any tick."""
-        return SupervisorState(
-            0, self._initial_state, (0,) * len(self.timer_names), self._initial_outputs, None
-        )
+        return self._initial
 
     def validate(
-        self, sample: Any, last_t: float | None = None
+        self, sample: Any, last_t: float = -math.inf
     ) -> tuple[dict[str, Any], float | None, str | None]:
-        """Check one sample: ``(inputs, t, reason)``; ``reason`` is None for a valid sample."""
+        """Check one sample: ``(inputs, t, reason)``; ``reason`` is None for a valid sample.
+
+        ``t`` is the sample's time when it is a finite number after ``last_t``, else None.
+        """
         if isinstance(sample, BadLine):
             return {}, None, sample.reason
         if not isinstance(sample, Mapping):
@@ -236,7 +243,7 @@ class Supervisor:
             reasons.append(f"t: expected a number, got {_describe(t)}")
         elif not math.isfinite(t):
             reasons.append(f"t: {t!r} is not a finite number")
-        elif last_t is not None and not t > last_t:
+        elif not t > last_t:
             reasons.append(f"t: {t!r} does not increase (previous sample at t={last_t!r})")
         else:
             t_ok = float(t)
@@ -261,61 +268,20 @@ class Supervisor:
                 )
         return inputs, t_ok, ("; ".join(reasons) if reasons else None)
 
-    def step(self, state: SupervisorState, sample: Any) -> tuple[SupervisorState, Tick]:
-        """One tick: the new state and what happened. Never raises for a bad sample."""
+    def _slow_step(self, state: SupervisorState, sample: Any) -> tuple[SupervisorState, Tick]:
+        """``step`` for samples the generated fast path does not take (invalid, ints, notes)."""
         inputs, t, reason = self.validate(sample, state.last_t)
-        last_t = state.last_t if t is None else t
-        current = state.state
-        transition: str | None = None
-        if reason is None:
-            try:
-                prev = state.counts
-                held = self._count(current, inputs, prev)
-                counts = [prev[k] + 1 if h else 0 for k, h in enumerate(held)]
-                target, resets, transition = self._select(current, inputs, counts)
-                for k in resets:
-                    counts[k] = 0
-                outputs = self._compute_outputs(target, inputs, counts, state.outputs)
-            except ArithmeticError as exc:  # e.g. a division by an input that was 0
-                reason = f"evaluation failed: {exc}"
         if reason is not None:
-            target = self._invalid_state
-            counts = [0] * len(self._whiles)
-            transition = None
-            outputs = self._compute_outputs(target, {}, counts, state.outputs)
-        new = SupervisorState(state.tick + 1, target, tuple(counts), outputs, last_t)
-        period = self._period
-        tick = Tick(
-            tick=state.tick,
-            t=t,
-            state=self.state_names[target],
-            outputs=dict(zip(self.output_names, outputs, strict=True)),
-            timers={n: _seconds(c, period) for n, c in zip(self.timer_names, counts, strict=True)},
-            invalid=reason,
-            transition=transition,
-        )
-        return new, tick
-
-    def _compute_outputs(
-        self, target: int, inputs: Mapping[str, Any], counts: Sequence[int], last: tuple[Value, ...]
-    ) -> tuple[Value, ...]:
-        out: list[Value] = []
-        for k, (kind, const, fn) in enumerate(self._outputs[target]):
-            if kind == 0:
-                out.append(const)
-            elif kind == 1:
-                out.append(last[k])
-            else:
-                assert fn is not None
-                out.append(fn(inputs, counts, target))
-        return tuple(out)
+            return self._invalid(state, t, reason)
+        return self._advance(state, t, *[inputs[name] for name in self.input_names])
 
     def run(self, samples: Iterable[Any], state: SupervisorState | None = None) -> list[Tick]:
         """Step through ``samples`` from the initial state (or ``state``); one Tick per sample."""
-        current = self.initial() if state is None else state
+        current = self._initial if state is None else state
+        step = self.step
         ticks: list[Tick] = []
         for sample in samples:
-            current, tick = self.step(current, sample)
+            current, tick = step(current, sample)
             ticks.append(tick)
         return ticks
 
@@ -344,35 +310,239 @@ class Supervisor:
         result: np.ndarray = self._batch.run(inputs, valid)
         return result
 
-    # ------------------------------------------------------------------ internals used by
-    # the batch runner and the abstraction, so they share this module's semantics.
+    # ------------------------------------------------------------------ the transition rule
+    # as the batch tables and the abstraction use it: generated from the same code as step.
 
     def _select(
-        self, state: int, inputs: Mapping[str, Any], counts: list[int]
+        self, state: int, inputs: Mapping[str, Any], counts: Sequence[int]
     ) -> tuple[int, tuple[int, ...], str | None]:
-        """The transition rule of step 3: target, timers reset, transition name."""
-        for guard, to, resets, name in self._leaving[state]:
-            if guard(inputs, counts, state):
-                return to, resets, name
-        return state, (), None
+        """Step 3 on counts already updated: target, timers reset, transition name."""
+        return self._select_fn(state, inputs, counts)
 
     def _count(self, state: int, inputs: Mapping[str, Any], prev: Sequence[int]) -> list[bool]:
-        """Which timers' ``while`` holds (step 2)."""
-        return [bool(w(inputs, prev, state)) for w in self._whiles]
+        """Step 2: which timers' ``while`` holds."""
+        return list(self._count_fn(state, inputs, prev))
 
 
-def _seconds(count: int, period: Fraction) -> float:
-    return float(count * period)
+_GENERATED_BUILTINS = {
+    "float": float,
+    "type": type,
+    "str": str,
+    "len": len,
+    "dict": dict,
+    "bool": bool,
+    "ArithmeticError": ArithmeticError,
+    "KeyError": KeyError,
+    "TypeError": TypeError,
+}
 
 
-def _as_output(compiled: Compiled, real: bool) -> Fn:
-    fn = compiled.fn
-    if compiled.is_const:
-        value = float(compiled.const) if real else compiled.const
-        return lambda i, c, s: value
-    if real and compiled.kind == "exact":
-        return lambda i, c, s: float(fn(i, c, s))
-    return fn
+def _dispatch(lo: int, hi: int, body: Callable[[int], list[str]], var: str) -> list[str]:
+    """``if`` tree over ``var`` in [lo, hi): O(log n) comparisons to reach a state's code."""
+    if hi - lo == 1:
+        return body(lo)
+    mid = (lo + hi) // 2
+    lines = [f"if {var} < {mid}:"]
+    lines += ["    " + line for line in _dispatch(lo, mid, body, var)]
+    lines.append("else:")
+    lines += ["    " + line for line in _dispatch(mid, hi, body, var)]
+    return lines
+
+
+def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
+    """Python source for step and its parts, compiled once per spec.
+
+    The transition rule is written out once (``select_lines``) and used both by ``step`` and
+    by ``_select``, which the batch tables and the abstraction call.
+    """
+    gen = Codegen(spec)
+    ns = gen.namespace
+    ns.update(_GENERATED_BUILTINS)
+    tick_type = type(
+        "Tick",
+        (Tick,),
+        {
+            "__slots__": (),
+            "_output_names": tuple(spec.outputs),
+            "_timer_names": tuple(spec.timers),
+            "_period": (spec.period.numerator, spec.period.denominator),
+        },
+    )
+    ns.update(
+        _new=tuple.__new__,
+        _State=SupervisorState,
+        _Tick=tick_type,
+        _M=_MISSING,
+        _NAMES=spec.state_names,
+        _slow=sup._slow_step,
+    )
+    inputs = list(spec.inputs.values())
+    args = ", ".join(f"i_{i.name}" for i in inputs)
+    timers = list(spec.timers)
+    whiles = [gen.expr(t.while_) for t in spec.timers.values()]
+    index = {name: k for k, name in enumerate(spec.states)}
+
+    leaving: list[list[tuple[Fragment, int, tuple[int, ...], str]]] = [[] for _ in spec.states]
+    for tr in spec.transitions:
+        guard = gen.expr(tr.when)
+        if guard.is_const and not guard.const:
+            continue  # can never fire
+        resets = tuple(timers.index(n) for n in tr.reset)
+        for source_state in tr.sources:
+            leaving[index[source_state]].append((guard, index[tr.target], resets, tr.name))
+
+    def select_lines(state: int, emit_resets: bool) -> list[str]:
+        lines: list[str] = []
+        for k, (guard, target, resets, name) in enumerate(leaving[state]):
+            head = "if" if k == 0 else "elif"
+            always = guard.is_const and guard.const
+            if not always:
+                lines.append(f"{head} {guard.code}:")
+            else:
+                lines.append("else:" if k > 0 else "if True:")
+            lines.append(f"    s2 = {target}; tr = {name!r}")
+            if emit_resets:
+                lines += [f"    c_{timers[r]} = 0" for r in resets]
+            else:
+                lines.append(f"    rs = {resets!r}")
+            if always:
+                break
+        else:
+            stay = [f"s2 = {state}; tr = None"] + ([] if emit_resets else ["rs = ()"])
+            if lines:
+                lines.append("else:")
+                lines += ["    " + line for line in stay]
+            else:
+                lines += stay
+        return lines
+
+    def output_lines(state: int) -> list[str]:
+        lines = []
+        values = spec.states[spec.state_names[state]].outputs
+        for k, name in enumerate(spec.outputs):
+            value = values[name]
+            real = isinstance(spec.outputs[name].domain, RealDomain)
+            if isinstance(value, Hold):
+                code = f"o[{k}]"
+            elif isinstance(value, str | float | bool):
+                code = gen.const(value, "bool" if isinstance(value, bool) else "sym").code
+            else:
+                frag = gen.expr(value)
+                if real and frag.kind != "float":
+                    frag = Fragment(f"float({frag.code})", "float")
+                code = frag.code
+            lines.append(f"o_{k} = {code}")
+        return lines or ["pass"]
+
+    n_states = len(spec.states)
+    counts_tuple = "(" + "".join(f"c_{t}, " for t in timers) + ")"
+    outs_tuple = "(" + "".join(f"o_{k}, " for k in range(len(spec.outputs))) + ")"
+    unpack_counts = [f"{''.join(f'c_{t}, ' for t in timers)}= state[2]"] if timers else []
+    src: list[str] = []
+
+    # _advance: one valid sample, from the state tuple to the new state and its Tick.
+    advance = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
+    inner = [f"c_{t} = c_{t} + 1 if {w.code} else 0" for t, w in zip(timers, whiles, strict=True)]
+    inner += _dispatch(0, n_states, lambda k: select_lines(k, True), "s")
+    inner.append("s = s2")
+    inner += _dispatch(0, n_states, output_lines, "s")
+    advance += ["    " + line for line in inner]
+    advance += [
+        "except ArithmeticError as exc:",
+        "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
+        "n = state[0]",
+        f"outs = {outs_tuple}",
+        f"counts = {counts_tuple}",
+        "return (_new(_State, (n + 1, s, counts, outs, t)),",
+        "        _new(_Tick, (n, t, _NAMES[s], outs, counts, None, tr)))",
+    ]
+    src.append(f"def _advance(state, t, {args}):" if args else "def _advance(state, t):")
+    src += ["    " + line for line in advance]
+
+    # _invalid: the on_invalid state, timers reset, outputs constant or held.
+    bad = index[spec.on_invalid]
+    src.append("def _invalid(state, t, reason):")
+    body = ["o = state[3]", f"s = {bad}", *output_lines(bad)]
+    body += [f"c_{t} = 0" for t in timers]
+    body += [
+        "n = state[0]",
+        f"outs = {outs_tuple}",
+        f"counts = {counts_tuple}",
+        "return (_new(_State, (n + 1, s, counts, outs, state[4] if t is None else t)),",
+        "        _new(_Tick, (n, t, _NAMES[s], outs, counts, reason, None)))",
+    ]
+    src += ["    " + line for line in body]
+
+    # _select and _count: the same rule over a dict of inputs, for tables.
+    loads = [f"i_{i.name} = i[{i.name!r}]" for i in inputs]
+    src.append("def _select(s, i, c):")
+    body = [*loads, *([f"{''.join(f'c_{t}, ' for t in timers)}= c"] if timers else [])]
+    body += _dispatch(0, n_states, lambda k: select_lines(k, False), "s")
+    body.append("return s2, rs, tr")
+    src += ["    " + line for line in body]
+    src.append("def _count(s, i, c):")
+    src += ["    " + line for line in loads]
+    src.append("    return (" + "".join(f"bool({w.code}), " for w in whiles) + ")")
+
+    # step: a fast path for a dict that has every field and whose fields all check out (then
+    # no unknown field can hide among them), a second one for omitted fields with defaults,
+    # and _slow for anything else.
+    checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
+    for inp in inputs:
+        var = f"i_{inp.name}"
+        d = inp.domain
+        if isinstance(d, RealDomain):
+            lo, hi = max(d.min, -_MAX_FLOAT), min(d.max, _MAX_FLOAT)
+            checks += [f"type({var}) is float", f"{lo!r} <= {var} <= {hi!r}"]
+        elif isinstance(d, EnumDomain):
+            # An unhashable value raises TypeError here, which sends the sample to _slow.
+            checks.append(f"{var} in {gen.bind(frozenset(d.values))}")
+        else:
+            checks.append(f"({var} is True or {var} is False)")
+    everything = ["t = sample['t']", *(f"i_{i.name} = sample[{i.name!r}]" for i in inputs)]
+    with_defaults = ["get = sample.get", "t = sample['t']", f"required = {1 + len(inputs)}"]
+    for inp in inputs:
+        var = f"i_{inp.name}"
+        if inp.default is None:
+            with_defaults.append(f"{var} = sample[{inp.name!r}]")
+        else:
+            with_defaults += [
+                f"{var} = get({inp.name!r}, _M)",
+                f"if {var} is _M:",
+                f"    {var} = {gen.bind(inp.default)}",
+                "    required -= 1",
+            ]
+    condition = " and ".join(checks)
+    src.append("def step(state, sample):")
+    body = [
+        "if type(sample) is dict:",
+        f"    if len(sample) == {1 + len(inputs)}:",
+        "        try:",
+        *("            " + line for line in everything),
+        f"            valid = {condition}",
+        "        except (KeyError, TypeError):",
+        "            valid = False",
+        "        if valid:",
+        *("            " + line for line in advance),  # inlined: one call less per sample
+    ]
+    if any(i.default is not None for i in inputs):
+        body += [
+            "    try:",
+            *("        " + line for line in with_defaults),
+            f"        valid = len(sample) == required and {condition}",
+            "    except (KeyError, TypeError):",
+            "        valid = False",
+            "    if valid:",
+            f"        return _advance(state, t, {args})"
+            if args
+            else "        return _advance(state, t)",
+        ]
+    body.append("return _slow(state, sample)")
+    src += ["    " + line for line in body]
+    source = "\n".join(src) + "\n"
+    scope: dict[str, Any] = gen.function(source)
+    scope["__source__"] = source
+    return scope
 
 
 def compile(spec: Spec) -> Supervisor:

@@ -103,3 +103,22 @@ def test_unsupported_comparisons_are_named() -> None:
     assert sup.run([{"t": 0.1, "action": "A04", "alpha": 0.8}])[0].state == "GTR"  # step works
     with pytest.raises(UnsupportedSpecError, match="not monotone in alpha"):
         sup.run_batch({"alpha": np.ones((1, 1)), "action": np.zeros((1, 1), dtype=int)})
+
+
+@settings(max_examples=100)
+@given(st.data())
+def test_generated_fast_path_agrees_with_reference_validation(data: st.DataObject) -> None:
+    """step's generated fast paths give what the reference (slow) path gives, sample by sample."""
+    spec = data.draw(specs())
+    arrays = data.draw(batches(spec))
+    sup = compile(spec)
+    rows = samples_of(spec, arrays, 0)
+    # Also samples with defaults written out, ints for floats, and annotations.
+    extra = [{**s, "y": 0.5, "flag": False} for s in rows if isinstance(s, dict)]
+    extra += [{**s, "_note": "x"} for s in rows if isinstance(s, dict)]
+    extra += [{**s, "t": int(s["t"] * 1000)} for s in rows if isinstance(s, dict)]
+    fast = slow = sup.initial()
+    for sample in rows + extra:
+        fast, tick_fast = sup.step(fast, sample)
+        slow, tick_slow = sup._slow_step(slow, sample)
+        assert (fast, tick_fast) == (slow, tick_slow)
