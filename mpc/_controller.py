@@ -510,7 +510,9 @@ class MPC:
             ).reshape(big_n, -1))
             hh = np.full(n.shape[:2], half)
             lo.append(np.stack([hh, hh], axis=2).reshape(big_n, -1))
-            a_blocks.append(np.concatenate([n, one, -one, -n, one, one], axis=-1).reshape(big_n, -1))
+            a_blocks.append(
+                np.concatenate([n, one, -one, -n, one, one], axis=-1).reshape(big_n, -1)
+            )
             lo_a = np.stack([hh, hh], axis=2)
             if cfg.swept:  # stage 0: never ask for more than the current shafts already have
                 gap0 = 0.5 * (np.einsum("pd,pd->p", n[0], p0[ia] - p0[ib]))
