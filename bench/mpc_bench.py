@@ -170,6 +170,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=160)
     parser.add_argument("--no-dompc", action="store_true", help="skip the do-mpc comparison")
+    parser.add_argument(
+        "--repeat", type=int, default=3,
+        help="closed-loop runs per controller; the one with the lowest median time is reported "
+        "(as timeit does), since other jobs on the machine only ever add time",
+    )
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
@@ -184,35 +189,46 @@ def main(argv: list[str] | None = None) -> int:
     wall: dict[str, np.ndarray] = {}
     cpu: dict[str, np.ndarray] = {}
 
-    def run(name: str, ctrl: Any, scenario: Scenario) -> None:
-        timed = _Timed(ctrl)
-        runs[name] = simulate(timed, scenario)
-        wall[name], cpu[name] = np.array(timed.wall), np.array(timed.cpu)
-        if isinstance(ctrl, DoMPCController):  # time make_step alone, not the planner
-            wall[name] = np.array(ctrl.make_step_times) * 1e3
-            cpu[name] = np.array(ctrl.make_step_cpu) * 1e3
+    def run(name: str, make: Any, scenario: Scenario) -> None:
+        best = None
+        for _ in range(max(1, args.repeat)):
+            ctrl = make()
+            timed = _Timed(ctrl)
+            tr = simulate(timed, scenario)
+            w, c = np.array(timed.wall), np.array(timed.cpu)
+            if isinstance(ctrl, DoMPCController):  # time make_step alone, not the planner
+                w = np.array(ctrl.make_step_times) * 1e3
+                c = np.array(ctrl.make_step_cpu) * 1e3
+            if name in runs:  # closed loops are deterministic: every repeat is the same run
+                assert np.array_equal(tr.states, runs[name].states), name
+            runs[name] = tr
+            if best is None or np.median(w) < np.median(best[0]):
+                best = (w, c)
+        assert best is not None
+        wall[name], cpu[name] = best
 
     sc = scene()
     simulate(MPC(sc.config), dataclasses.replace(sc, steps=5))  # warm caches (imports, AMD)
-    run("qp", MPC(sc.config), sc)
-    run("sampled", MPC(scene(swept=False).config), scene(swept=False))
+    run("qp", lambda: MPC(sc.config), sc)
+    run("sampled", lambda: MPC(scene(swept=False).config), scene(swept=False))
     for name, swept in (("qp-graze", True), ("sampled-graze", False)):
         graze = scene(swept=swept)
         graze = dataclasses.replace(
             graze, config=dataclasses.replace(graze.config, use_waypoints=False)
         )
-        run(name, MPC(graze.config), graze)
-    run("ipopt", MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
+        run(name, lambda g=graze: MPC(g.config), graze)
+    run("ipopt", lambda: MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
     if not args.no_dompc:
         try:
             import do_mpc  # noqa: F401
         except ImportError:
             print("do-mpc not installed (pip install 'taskvet[bench]'): comparison skipped")
         else:
-            run("do-mpc", DoMPCController(sc), sc)
+            run("do-mpc", lambda: DoMPCController(sc), sc)
     d_s = sc.config.d_s
-    print("times per step in ms; wall = perf_counter, cpu = process_time (excludes time the OS")
-    print("gave to other jobs); do-mpc rows time make_step alone")
+    print(f"times per step in ms, best of {args.repeat} closed-loop runs per controller; wall =")
+    print("perf_counter, cpu = process_time (excludes time the OS gave to other jobs); do-mpc")
+    print("rows time make_step alone")
     print(f"{'controller':<14} {'wall med':>8} {'wall p95':>8} {'cpu med':>8} {'cpu p95':>8} "
           f"{'clr smp mm':>10} {'clr betw mm':>11} {'|u|/(a umax)':>12} {'goal err m':>10} "
           f"{'fallbk':>6}")

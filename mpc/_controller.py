@@ -170,13 +170,17 @@ class MPC:
     the positions go to the optimiser.
 
     The ``piqp`` solver linearises each collision constraint at the previous plan: for every
-    interval [k, k+1] and pair it takes the closest points, puts a separating plane through the
-    obstacle's support over the interval and requires the arm's tip at both k and k+1 on the far
-    side (the shaft sweeps the triangle trocar–tip(k)–tip(k+1), so the whole motion between the
-    samples stays clear). The speed ball is replaced by an inscribed polytope, rotated so that
-    a vertex points along the previous plan's motion. Collision rows after the first move carry
-    a heavily weighted slack; the first move's rows are hard. A jump of the goal or of alpha
-    re-linearises and solves a second QP.
+    interval [k, k+1] and pair it takes the closest points of the shafts (batched closed form,
+    tested equal to python-fcl), puts a separating plane through the obstacle's support over
+    the whole interval (obstacles move linearly) and requires the arm's tip at both k and k+1
+    on the far side: the shaft sweeps the triangle trocar–tip(k)–tip(k+1), so the motion
+    between the samples stays clear too. Between two arms the plane's offset is a decision
+    variable, so the arms share the clearance where their costs balance. The speed ball is
+    replaced by an inscribed polytope, rotated so that a vertex points along the previous
+    plan's motion. Collision rows after the first move carry a heavily weighted L1 slack (the
+    plan may be relaxed in the future, status ``RELAXED``); the first move's rows are hard and
+    the first move is checked once more on sub-samples with the exact distance. A jump of the
+    goal, of alpha or of the waypoint re-linearises and solves a second QP.
     """
 
     def __init__(self, config: MPCConfig) -> None:
