@@ -466,7 +466,6 @@ class MPC:
             t_lin = (np.arange(big_n) + 1.0) * cfg.dt
         r_tool = cfg.tool_radius / s
         d_s = cfg.d_s / s
-        np.ones((big_n, 1))
         if nh:
             oa_t = oa[None] + t_lin[:, None, None] * va[None]
             ob_t = ob[None] + t_lin[:, None, None] * vb[None]
