@@ -133,10 +133,12 @@ def _validator(inp: Input) -> Validator:
         def real(value: Any) -> tuple[Any, str | None]:
             kind = type(value)
             if kind is not float:
-                if kind is int:
-                    value = float(value)
-                else:
+                if kind is not int:
                     return None, f"{name}: expected a number, got {_describe(value)}"
+                try:
+                    value = float(value)
+                except OverflowError:
+                    return None, f"{name}: {value} is too large for a double"
             if not math.isfinite(value):
                 return None, f"{name}: {value!r} is not a finite number"
             if value < lo:
@@ -241,6 +243,8 @@ class Supervisor:
             reasons.append("t: missing (every sample needs its time t)")
         elif type(t) not in (int, float):
             reasons.append(f"t: expected a number, got {_describe(t)}")
+        elif type(t) is int and not -(2**1023) < t < 2**1023:
+            reasons.append(f"t: {t} is too large for a double")
         elif not math.isfinite(t):
             reasons.append(f"t: {t!r} is not a finite number")
         elif not t > last_t:

@@ -2,19 +2,27 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from automaton import BadLine, Supervisor, Tick, compile, load
 from tests.paths import SPEC
 
 
+@functools.cache
+def _bundled() -> Supervisor:
+    return compile(load(SPEC))
+
+
 @pytest.fixture(scope="module")
 def sup() -> Supervisor:
-    return compile(load(SPEC))
+    return _bundled()
 
 
 def run(sup: Supervisor, rows: Iterable[dict[str, Any]], start: float = 0.0) -> list[Tick]:
@@ -232,3 +240,50 @@ def test_set_override_moves_the_threshold() -> None:
     sup = compile(load(SPEC, overrides={"M_tol": "0.5"}))
     ticks = sup.run([{"t": 0.1 * (k + 1), "action": "A01", "alpha": 0.3} for k in range(6)])
     assert [t.state for t in ticks] == ["I"] * 5 + ["UI"]
+
+
+def test_huge_integers_are_invalid_not_crashes(sup: Supervisor) -> None:
+    state = sup.initial()
+    state, tick = sup.step(state, {"t": 0.1, "action": "A04", "alpha": 10**400})
+    assert tick.state == "ERR" and tick.invalid is not None and "too large" in tick.invalid
+    state, tick = sup.step(state, {"t": 10**400, "action": "A04", "alpha": 1})
+    assert tick.state == "ERR" and tick.invalid is not None and "t: " in tick.invalid
+    state, tick = sup.step(state, {"t": 1, "action": "A04", "alpha": 1, "user": "ack"})
+    assert tick.state == "UI" and tick.invalid is None and tick.t == 1.0
+
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner),
+    max_leaves=8,
+)
+FIELD_VALUES = st.one_of(
+    JSON,
+    st.sampled_from(["A04", "A05", "ack", "none", 0.6, 0.125, 1.0, 0.0, True, False]),
+    st.integers(-(10**400), 10**400),
+)
+
+
+@settings(max_examples=500)
+@given(
+    st.lists(
+        st.one_of(
+            JSON,
+            st.dictionaries(
+                st.sampled_from(["t", "action", "alpha", "at_goal", "user", "_note", "usr"]),
+                FIELD_VALUES,
+            ),
+        ),
+        max_size=20,
+    )
+)
+def test_step_never_raises_and_drops_nothing(samples: list[Any]) -> None:
+    sup = _bundled()
+    ticks = sup.run(samples)
+    assert len(ticks) == len(samples)
+    for k, tick in enumerate(ticks):
+        assert tick.tick == k
+        assert tick.state in sup.state_names
+        assert (tick.invalid is None) or tick.state == "ERR"
+        if tick.invalid is None:
+            assert isinstance(samples[k], dict) and isinstance(tick.t, float)
