@@ -104,13 +104,22 @@ def plan_waypoint(
     # cheap pre-test: the triangle lies in the ball around its centroid
     centre = (trocar + tip + g) / 3.0
     ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
-    d_centre, _, _ = segment_closest(centre, centre, ends_a, ends_b)
-    near = d_centre - ball - radii <= tool.radius + d_s
-    # tool–obstacle distances (weights of eq. 4.12) and each end's distance to the tool
-    d_tool, _, _ = segment_closest(trocar, tip, ends_a, ends_b)
-    d_tool = d_tool - radii - tool.radius
-    d_a, _, _ = segment_closest(ends_a, ends_a, trocar, tip)
-    d_b, _, _ = segment_closest(ends_b, ends_b, trocar, tip)
+    # one batched closed-form call: centroid–obstacle (pre-test), tool–obstacle (weights of
+    # eq. 4.12), and each obstacle end to the tool (line 5)
+    n_obs = ends_a.shape[0]
+    shape = (4, n_obs, dim)
+    p1 = np.broadcast_to(centre, shape).copy()
+    q1 = p1.copy()
+    p2 = np.empty(shape)
+    q2 = np.empty(shape)
+    p2[0], q2[0] = ends_a, ends_b
+    p1[1], q1[1], p2[1], q2[1] = trocar, tip, ends_a, ends_b
+    p1[2], q1[2], p2[2], q2[2] = ends_a, ends_a, trocar, tip
+    p1[3], q1[3], p2[3], q2[3] = ends_b, ends_b, trocar, tip
+    dd, _, _ = segment_closest(p1, q1, p2, q2)
+    near = dd[0] - ball - radii <= tool.radius + d_s
+    d_tool = dd[1] - radii - tool.radius
+    d_a, d_b = dd[2], dd[3]
     for i, obs in enumerate(obstacles):
         if not near[i]:
             continue
