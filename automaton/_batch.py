@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._regions import InputPartition, partition
+from ._tables import RuleTables, strides
 from .errors import TaskvetError, UnsupportedSpecError
 from .model import BoolDomain, EnumDomain, RealDomain
 
@@ -45,9 +46,8 @@ class BatchRunner:
         sizes = [p.size for p in self.inputs]
         n_classes = int(np.prod(sizes, dtype=np.int64)) if sizes else 1
         self.n_classes = n_classes  # the invalid class is n_classes
-        self.strides = _strides(sizes)
+        self.strides = strides(sizes)
         timer_sizes = [t.saturation + 1 for t in self.timers]
-        self.timer_strides = _strides(timer_sizes)
         per_state = int(np.prod(timer_sizes, dtype=np.int64)) if timer_sizes else 1
         n_states = len(sup.state_names)
         n_cfg = n_states * per_state
@@ -60,7 +60,7 @@ class BatchRunner:
             )
         self.width = width
         self.per_state = per_state
-        valid_table = _next_table(sup, self.inputs, self.timers, n_states, per_state, n_classes)
+        valid_table = _next_table(RuleTables(sup, self.inputs, self.timers), n_states)
         self.state_of = (np.arange(n_cfg) // per_state).astype(np.int16)
         self.initial = sup.initial().state * per_state
         # Extended classes fold validity into the class index: a real gets a class below its
@@ -86,7 +86,7 @@ class BatchRunner:
             default = spec.inputs[part.name].default
             if default is not None:
                 self.default_ext[part.name] = _default_region(part, default) + shift
-        self.ext_strides = _strides(ext_sizes)
+        self.ext_strides = strides(ext_sizes)
         n_ext = int(np.prod(ext_sizes, dtype=np.int64)) if ext_sizes else 1
         self.width_ext = n_ext + 1
         if n_cfg * self.width_ext >= 1 << 31:
@@ -203,83 +203,18 @@ class BatchRunner:
         return cls
 
 
-def _strides(sizes: list[int]) -> list[int]:
-    strides = []
-    acc = 1
-    for size in reversed(sizes):
-        strides.append(acc)
-        acc *= size
-    return list(reversed(strides))
-
-
 def _default_region(part: InputPartition, default: Any) -> int:
     from ._regions import region_of
 
     return region_of(part, default)
 
 
-def _next_table(
-    sup: Supervisor,
-    inputs: tuple[InputPartition, ...],
-    timers: tuple[Any, ...],
-    n_states: int,
-    per_state: int,
-    n_classes: int,
-) -> np.ndarray:
+def _next_table(rules: RuleTables, n_states: int) -> np.ndarray:
     """next[cfg * (n_classes + 1) + cls] for every configuration and class."""
-    # Representative inputs of each class, in mixed radix over the inputs.
-    reps: list[dict[str, Any]] = [{}]
-    for part in inputs:
-        reps = [{**r, part.name: v} for r in reps for v in part.representatives]
-    n_timers = len(timers)
-    sat = np.array([t.saturation for t in timers], dtype=np.int64)
-    timer_strides = np.array(_strides([t.saturation + 1 for t in timers]), dtype=np.int64)
-    region_sizes = [t.size for t in timers]
-    region_strides = _strides(region_sizes)
-    n_regions = int(np.prod(region_sizes, dtype=np.int64)) if timers else 1
-
-    # while_held[s, c, k] and the transition rule per (state, timer regions, class).
-    held = np.zeros((n_states, n_classes, max(n_timers, 1)), dtype=bool)
-    sel_target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
-    sel_reset = np.zeros((n_states, n_regions, n_classes, max(n_timers, 1)), dtype=bool)
-    zero = [0] * n_timers
-    for s in range(n_states):
-        for c, rep in enumerate(reps):
-            if n_timers:
-                held[s, c, :] = sup._count(s, rep, zero)
-            for r in range(n_regions):
-                counts = [
-                    timers[k].representative((r // region_strides[k]) % region_sizes[k])
-                    for k in range(n_timers)
-                ]
-                target, resets, _name = sup._select(s, rep, counts)
-                sel_target[s, r, c] = target
-                for k in resets:
-                    sel_reset[s, r, c, k] = True
-
-    # Vectorised over every (configuration, class): timers count, the rule fires, resets apply.
+    per_state = rules.per_state
     cfg = np.arange(n_states * per_state)
-    state = cfg // per_state
-    cfg_counts = (
-        np.stack(
-            [(cfg % per_state) // timer_strides[k] % (sat[k] + 1) for k in range(n_timers)], axis=-1
-        )
-        if n_timers
-        else np.zeros((cfg.size, 0), dtype=np.int64)
-    )
-    table = np.empty((cfg.size, n_classes + 1), dtype=np.int64)
-    cls = np.arange(n_classes)
-    h = held[state][:, :, :n_timers]  # (cfg, class, timer)
-    new_counts = np.where(h, np.minimum(cfg_counts[:, None, :] + 1, sat), 0)
-    regions = np.zeros((cfg.size, n_classes), dtype=np.int64)
-    for k, t in enumerate(timers):
-        region_k = np.zeros_like(new_counts[:, :, k])
-        for cut in t.cuts:
-            region_k += new_counts[:, :, k] >= cut
-        regions += region_k * region_strides[k]
-    targets = sel_target[state[:, None], regions, cls[None, :]]
-    resets_taken = sel_reset[state[:, None], regions, cls[None, :]][:, :, :n_timers]
-    final_counts = np.where(resets_taken, 0, new_counts)
-    table[:, :n_classes] = targets * per_state + (final_counts * timer_strides).sum(axis=-1)
-    table[:, n_classes] = sup._index[sup.spec.on_invalid] * per_state  # timers reset
+    targets, counts, _ = rules.advance(cfg // per_state, rules.decode_counts(cfg % per_state))
+    table = np.empty((cfg.size, rules.n_classes + 1), dtype=np.int64)
+    table[:, : rules.n_classes] = targets * per_state + rules.encode_counts(counts)
+    table[:, rules.n_classes] = rules.sup._index[rules.sup.spec.on_invalid] * per_state
     return table.reshape(-1)

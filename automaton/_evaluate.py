@@ -134,6 +134,12 @@ class Codegen:
                 return self.fold(out) if fa.is_const else out
             case ex.BoolOp(op=op, operands=operands):
                 return self.boolop(op, [self._compile(a) for a in operands])
+            case ex.Implies(left=a, right=b):
+                fa = self._compile(a)
+                negated = self.fold(Fragment(f"(not {fa.code})", "bool")) if fa.is_const else (
+                    Fragment(f"(not {fa.code})", "bool")
+                )
+                return self.boolop("or", [negated, self._compile(b)])
             case ex.Neg(operand=a):
                 fa = self._compile(a)
                 out = Fragment(f"(-{fa.code})", fa.kind)
@@ -149,9 +155,13 @@ class Codegen:
                 return self.boolop(
                     "or", [self.compare("==", fi, self._compile(o)) for o in options]
                 )
-            case ex.Call(func=f, offset=off):
-                raise ex.ExprError(f"{f}() is not available here", off)
+            case ex.Call():
+                return self.call(node)
         raise AssertionError(node)  # pragma: no cover
+
+    def call(self, node: ex.Call) -> Fragment:
+        """A function call; none are available in guards (properties add ``prev``)."""
+        raise ex.ExprError(f"{node.func}() is not available here", node.offset)
 
     def boolop(self, op: str, parts: list[Fragment]) -> Fragment:
         dynamic: list[Fragment] = []

@@ -219,6 +219,8 @@ class _Builder:
                 stack.append(node.operand)
             elif isinstance(node, ex.BoolOp | ex.Compare):
                 stack.extend(node.operands)
+            elif isinstance(node, ex.Implies):
+                stack.extend((node.left, node.right))
             elif isinstance(node, ex.In):
                 stack.extend((node.item, *node.options))
             elif isinstance(node, ex.Call):

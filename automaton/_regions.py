@@ -111,6 +111,9 @@ def _atoms(node: ex.Expr) -> Iterable[tuple[ex.Expr, str, ex.Expr]]:
         case ex.BoolOp(operands=ops):
             for a in ops:
                 yield from _atoms(a)
+        case ex.Implies(left=a, right=b):
+            yield from _atoms(a)
+            yield from _atoms(b)
         case _:
             pass
 
@@ -181,6 +184,8 @@ def _add_cuts(
     reals, timers = ra | rb, ta | tb
     if not reals and not timers:
         return  # enums, bools, state and constants: exact over the product of classes
+    if ex.unparse(a) == ex.unparse(b):
+        return  # x OP x is constant for every valid (finite) value
     text = f"{ex.unparse(a)} {op} {ex.unparse(b)}"
     if len(reals) + len(timers) > 1:
         raise UnsupportedSpecError(

@@ -8,7 +8,8 @@ Guards, timer conditions, outputs and properties are written as expressions::
 
 Grammar, loosest binding first::
 
-    expr    := or
+    expr    := implies
+    implies := or ('->' implies)?                                   # a -> b: not a or b
     or      := and ('or' and)*
     and     := not ('and' not)*
     not     := 'not' not | compare
@@ -40,6 +41,7 @@ __all__ = [
     "Compare",
     "Expr",
     "ExprError",
+    "Implies",
     "In",
     "Literal_",
     "Name",
@@ -96,8 +98,19 @@ class Not:
 
 @dataclass(frozen=True, slots=True)
 class BoolOp:
+    """``and`` / ``or`` of two or more operands; ``->`` is ``Implies``."""
+
     op: Literal["and", "or"]
     operands: tuple[Expr, ...]
+    offset: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Implies:
+    """``a -> b``."""
+
+    left: Expr
+    right: Expr
     offset: int = 0
 
 
@@ -140,7 +153,7 @@ class Call:
     offset: int = 0
 
 
-Expr: TypeAlias = Num | Literal_ | Name | Not | BoolOp | Compare | In | BinOp | Neg | Call
+Expr: TypeAlias = Num | Literal_ | Name | Not | BoolOp | Implies | Compare | In | BinOp | Neg | Call
 
 
 class _Token(NamedTuple):
@@ -152,7 +165,7 @@ class _Token(NamedTuple):
 _TOKEN_RE = re.compile(
     r"\s*(?:(?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
     r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
-    r"|(?P<op><=|>=|==|!=|<|>|\+|-|\*|/|\(|\)|\[|\]|,))"
+    r"|(?P<op>->|<=|>=|==|!=|<|>|\+|-|\*|/|\(|\)|\[|\]|,))"
 )
 
 
@@ -208,11 +221,19 @@ class _Parser:
     def parse(self) -> Expr:
         if self.peek().kind == "end":
             raise ExprError("empty expression", 0)
-        node = self.or_()
+        node = self.implies()
         tok = self.peek()
         if tok.kind != "end":
             raise ExprError(f"unexpected {tok.text!r} after a complete expression", tok.offset)
         return node
+
+    def implies(self) -> Expr:
+        start = self.peek().offset
+        left = self.or_()
+        if self.at("->"):
+            self.take()
+            return Implies(left, self.implies(), start)
+        return left
 
     def or_(self) -> Expr:
         start = self.peek().offset
@@ -290,15 +311,15 @@ class _Parser:
                 raise ExprError(f"expected a value, found the keyword {tok.text!r}", tok.offset)
             if self.at("("):
                 self.take()
-                args = [self.or_()]
+                args = [self.implies()]
                 while self.at(","):
                     self.take()
-                    args.append(self.or_())
+                    args.append(self.implies())
                 self.expect(")")
                 return Call(tok.text, tuple(args), tok.offset)
             return Name(tok.text, tok.offset)
         if tok.kind == "op" and tok.text == "(":
-            inner = self.or_()
+            inner = self.implies()
             self.expect(")")
             return inner
         found = "the end of the expression" if tok.kind == "end" else repr(tok.text)
@@ -338,7 +359,7 @@ def names(expr: Expr) -> set[str]:
             case In(item=item, options=options):
                 stack.append(item)
                 stack.extend(options)
-            case BinOp(left=a, right=b):
+            case BinOp(left=a, right=b) | Implies(left=a, right=b):
                 stack.extend((a, b))
             case Call(args=args):
                 stack.extend(args)
@@ -365,24 +386,38 @@ def unparse(expr: Expr) -> str:
     return _unparse(expr, 0)
 
 
-_PREC = {"or": 1, "and": 2, "not": 3, "cmp": 4, "+": 5, "-": 5, "*": 6, "/": 6, "neg": 7}
+_PREC = {
+    "->": 1,
+    "or": 2,
+    "and": 4,
+    "not": 6,
+    "cmp": 8,
+    "+": 10,
+    "-": 10,
+    "*": 12,
+    "/": 12,
+    "neg": 14,
+}
 
 
 def _unparse(node: Expr, outer: int) -> str:
     match node:
         case Num(value=v):
-            text, prec = _num_text(v), 8
+            text, prec = _num_text(v), 16
         case Literal_(value=v):
-            text, prec = ("true" if v else "false"), 8
+            text, prec = ("true" if v else "false"), 16
         case Name(id=ident):
-            text, prec = ident, 8
+            text, prec = ident, 16
         case Call(func=f, args=args):
-            text, prec = f"{f}({', '.join(_unparse(a, 0) for a in args)})", 8
+            text, prec = f"{f}({', '.join(_unparse(a, 0) for a in args)})", 16
         case Not(operand=a):
             text, prec = f"not {_unparse(a, _PREC['not'])}", _PREC["not"]
         case BoolOp(op=op, operands=ops):
             p = _PREC[op]
             text, prec = f" {op} ".join(_unparse(a, p + 1) for a in ops), p
+        case Implies(left=a, right=b):
+            p = _PREC["->"]
+            text, prec = f"{_unparse(a, p + 1)} -> {_unparse(b, p)}", p
         case Compare(operands=ops, ops=cmps):
             p = _PREC["cmp"]
             parts = [_unparse(ops[0], p + 1)]
@@ -509,6 +544,10 @@ class _Checker:
             case BoolOp(operands=ops):
                 for a in ops:
                     self.need(a, "bool")
+                return "bool"
+            case Implies(left=a, right=b):
+                self.need(a, "bool")
+                self.need(b, "bool")
                 return "bool"
             case Neg(operand=a):
                 self.need(a, "num")

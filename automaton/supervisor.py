@@ -206,6 +206,7 @@ class Supervisor:
             "_select"
         ]
         self._count_fn: Callable[..., tuple[bool, ...]] = generated["_count"]
+        self._outputs_fn: Callable[..., tuple[Value, ...]] = generated["_outputs"]
         self.step: Callable[[SupervisorState, Any], tuple[SupervisorState, Tick]] = generated[
             "step"
         ]
@@ -326,6 +327,16 @@ class Supervisor:
     def _count(self, state: int, inputs: Mapping[str, Any], prev: Sequence[int]) -> list[bool]:
         """Step 2: which timers' ``while`` holds."""
         return list(self._count_fn(state, inputs, prev))
+
+    def _outputs(
+        self,
+        state: int,
+        inputs: Mapping[str, Any],
+        counts: Sequence[int],
+        previous: Sequence[Value],
+    ) -> tuple[Value, ...]:
+        """Step 4: the outputs of ``state``, ``hold`` taking them from ``previous``."""
+        return self._outputs_fn(state, inputs, counts, previous)
 
 
 _GENERATED_BUILTINS = {
@@ -487,6 +498,11 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
     src.append("def _count(s, i, c):")
     src += ["    " + line for line in loads]
     src.append("    return (" + "".join(f"bool({w.code}), " for w in whiles) + ")")
+    src.append("def _outputs(s, i, c, o):")
+    body = [*loads, *([f"{''.join(f'c_{t}, ' for t in timers)}= c"] if timers else [])]
+    body += _dispatch(0, n_states, output_lines, "s")
+    body.append(f"return {outs_tuple}")
+    src += ["    " + line for line in body]
 
     # step: a fast path for a dict that has every field and whose fields all check out (then
     # no unknown field can hide among them), a second one for omitted fields with defaults,

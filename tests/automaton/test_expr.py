@@ -65,7 +65,7 @@ def exprs(depth: int = 3) -> st.SearchStrategy[str]:
     for _ in range(depth):
         boolean = st.one_of(
             boolean,
-            st.tuples(boolean, st.sampled_from(["and", "or"]), boolean).map(
+            st.tuples(boolean, st.sampled_from(["and", "or", "->"]), boolean).map(
                 lambda t: f"({t[0]} {t[1]} {t[2]})"
             ),
             boolean.map(lambda e: f"not ({e})"),

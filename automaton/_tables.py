@@ -1,0 +1,120 @@
+"""The transition rule over finitely many classes: what the batch runner and the abstraction share.
+
+:class:`RuleTables` evaluates the supervisor's generated rule (``Supervisor._count`` and
+``Supervisor._select``) once per (state, timer region, input class), on each class's
+representative, and then advances whole arrays of configurations at once. A configuration here
+is a state and the timers' counts, saturated where no comparison tells them apart.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._regions import InputPartition, TimerPartition
+
+if TYPE_CHECKING:
+    from .supervisor import Supervisor
+
+
+def strides(sizes: list[int]) -> list[int]:
+    """Mixed-radix strides, the last size varying fastest."""
+    out = []
+    acc = 1
+    for size in reversed(sizes):
+        out.append(acc)
+        acc *= size
+    return list(reversed(out))
+
+
+def representatives(inputs: tuple[InputPartition, ...]) -> list[dict[str, Any]]:
+    """One input mapping per class, in mixed radix over the inputs (spec order)."""
+    reps: list[dict[str, Any]] = [{}]
+    for part in inputs:
+        reps = [{**r, part.name: v} for r in reps for v in part.representatives]
+    return reps
+
+
+class RuleTables:
+    def __init__(
+        self,
+        sup: Supervisor,
+        inputs: tuple[InputPartition, ...],
+        timers: tuple[TimerPartition, ...],
+    ) -> None:
+        self.sup = sup
+        self.inputs = inputs
+        self.timers = timers
+        self.reps = representatives(inputs)
+        n_states, n_classes, n_timers = len(sup.state_names), len(self.reps), len(timers)
+        self.n_classes = n_classes
+        self.sat = np.array([t.saturation for t in timers], dtype=np.int64)
+        self.count_strides = np.array(strides([t.saturation + 1 for t in timers]), dtype=np.int64)
+        self.per_state = int(np.prod(self.sat + 1)) if n_timers else 1
+        sizes = [t.size for t in timers]
+        self.region_strides = strides(sizes)
+        n_regions = int(np.prod(sizes, dtype=np.int64)) if timers else 1
+        names = {tr.name: k for k, tr in enumerate(sup.spec.transitions)}
+
+        self.held = np.zeros((n_states, n_classes, n_timers), dtype=bool)
+        self.target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
+        self.reset = np.zeros((n_states, n_regions, n_classes, n_timers), dtype=bool)
+        self.transition = np.full((n_states, n_regions, n_classes), -1, dtype=np.int64)
+        zero = [0] * n_timers
+        region_counts = [
+            [timers[k].representative((r // self.region_strides[k]) % sizes[k])
+             for k in range(n_timers)]
+            for r in range(n_regions)
+        ]
+        for s in range(n_states):
+            for c, rep in enumerate(self.reps):
+                if n_timers:
+                    self.held[s, c, :] = sup._count(s, rep, zero)
+                for r, counts in enumerate(region_counts):
+                    target, resets, name = sup._select(s, rep, counts)
+                    self.target[s, r, c] = target
+                    if name is not None:
+                        self.transition[s, r, c] = names[name]
+                    for k in resets:
+                        self.reset[s, r, c, k] = True
+
+    def region(self, counts: np.ndarray) -> np.ndarray:
+        """The timer-region index of counts shaped (..., n_timers)."""
+        out = np.zeros(counts.shape[:-1], dtype=np.int64)
+        for k, t in enumerate(self.timers):
+            region_k = np.zeros(counts.shape[:-1], dtype=np.int64)
+            for cut in t.cuts:
+                region_k += counts[..., k] >= cut
+            out += region_k * self.region_strides[k]
+        return out
+
+    def advance(
+        self, states: np.ndarray, counts: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """From configurations (states (N,), counts (N, K)), under every valid class:
+
+        returns targets (N, C), counts after the tick (N, C, K), transitions taken (N, C; -1
+        when the state stayed).
+        """
+        cls = np.arange(self.n_classes)
+        h = self.held[states]  # (N, C, K)
+        new_counts = np.where(h, np.minimum(counts[:, None, :] + 1, self.sat), 0)
+        regions = self.region(new_counts)
+        targets = self.target[states[:, None], regions, cls[None, :]]
+        resets = self.reset[states[:, None], regions, cls[None, :]]
+        transitions = self.transition[states[:, None], regions, cls[None, :]]
+        return targets, np.where(resets, 0, new_counts), transitions
+
+    def encode_counts(self, counts: np.ndarray) -> np.ndarray:
+        return (counts * self.count_strides).sum(axis=-1) if self.timers else np.zeros(
+            counts.shape[:-1], dtype=np.int64
+        )
+
+    def decode_counts(self, codes: np.ndarray) -> np.ndarray:
+        if not self.timers:
+            return np.zeros((*codes.shape, 0), dtype=np.int64)
+        return np.stack(
+            [codes // self.count_strides[k] % (self.sat[k] + 1) for k in range(len(self.timers))],
+            axis=-1,
+        )
