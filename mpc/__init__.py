@@ -28,12 +28,15 @@ from a fresh solver state. Bad arguments (NaN, alpha outside [0, 1], a negative 
 
 Two arms in 3D, as in the thesis (state per arm: x, y, z, θ)::
 
+    >>> import numpy as np
     >>> cfg = MPCConfig(trocars=((0.06, 0.0, 0.1), (-0.06, 0.0, 0.1)))
     >>> two = MPC(cfg)
     >>> x = [[0.03, -0.03, 0.0, 0.0], [-0.03, -0.03, 0.0, 0.0]]
     >>> goals = [[0.03, 0.03, 0.0, 0.4], [-0.03, 0.03, 0.0, -0.4]]
     >>> res = two.step(x, goals, alpha=0.5)
-    >>> bool(abs(res.u[0, :3]).max() <= 0.5 * cfg.u_max) and res.iterations
+    >>> bool(np.linalg.norm(res.u[0, :3]) <= 0.5 * cfg.u_max)  # ‖u_lin‖ ≤ α·u_max
+    True
+    >>> res.iterations  # first call: the QP is solved twice (re-linearised)
     2
 
 What the controller does each step:
@@ -46,9 +49,11 @@ What the controller does each step:
    rows are a polytope inscribed in the ball ‖u‖ ≤ α·u_max;
 4. an independent check of the first move (sub-sampled exact distances), else the fallback.
 
-Geometry goes through python-fcl (:func:`capsule_distance`), the optimiser through CasADi
-(PIQP for the fast QP, IPOPT for the exact reference, ``MPCConfig(solver="ipopt")``). Both
-come with the extra: ``pip install 'taskvet[mpc]'``; ``import mpc`` itself needs neither.
+Geometry goes through python-fcl (:func:`capsule_distance`, Algorithm 1's plane test); the
+per-step linearisation uses a batched exact closed form that the tests check against fcl.
+The optimiser goes through CasADi (PIQP for the fast QP, IPOPT for the exact reference,
+``MPCConfig(solver="ipopt")``). Both come with the extra ``pip install 'taskvet[mpc]'``;
+``import mpc`` itself needs neither and names the extra when one is missing.
 """
 
 from __future__ import annotations
