@@ -196,3 +196,26 @@ def test_same_goal_end_state_is_the_constrained_optimum() -> None:
     assert np.max(np.abs(best - final)) < 1e-4
     cost = float(np.sum((final - goal) ** 2))
     assert cost <= float(res["f"]) * (1 + 1e-3) + 1e-12
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_moving_obstacles_never_violate_the_clearance(seed: int) -> None:
+    """Two obstacle shafts at random poses near the paths, drifting at up to 2 mm/s."""
+    rng = np.random.default_rng(seed)
+    base = thesis_scenario()
+    for _ in range(50):  # draw until the start is clear
+        obs = []
+        for _i in range(2):
+            x, y = rng.uniform(-0.04, 0.04), rng.uniform(-0.02, 0.02)
+            tip = (x, y, rng.uniform(-0.005, 0.008))
+            far = (x + rng.uniform(-0.03, 0.03), y + rng.uniform(-0.03, 0.03), -0.08)
+            obs.append(Obstacle(Capsule(far, tip, 0.004),
+                                velocity_b=tuple(rng.uniform(-0.002, 0.002, 3))))
+        sc = dataclasses.replace(base, obstacles=tuple(obs), steps=150)
+        start = simulate(MPC(sc.config), dataclasses.replace(sc, steps=0))
+        if start.clearance_sampled >= D_S + 1e-3:
+            break
+    tr = simulate(MPC(sc.config), sc)
+    assert tr.clearance_sampled >= D_S - TOL
+    assert tr.clearance_between >= D_S - TOL
+    assert tr.speed_ratio <= 1.0 + TOL
