@@ -105,7 +105,51 @@ transitions:
   - {name: release, from: GTT, to: R, when: alpha >= T_h and action == A07 and at_goal}
   - {name: end, from: R, to: End, when: alpha >= T_h and action == A08}
 
-properties: []
+properties:
+  - name: low_confidence_stops
+    description: alpha at or below T_l stops the arm in ERR on that very tick
+    invariant: alpha <= T_l -> state == ERR and speed == 0
+  - name: error_on_the_same_tick
+    description: the stop on low confidence is immediate (a response within 0 ticks)
+    response: {if: alpha <= T_l, then: state == ERR, within: 0 ticks}
+  - name: uncertainty_asks_the_surgeon
+    description: the band timer past M_tol means UI (or already ERR)
+    invariant: band > M_tol -> state in [UI, ERR]
+  - name: ui_only_on_timeout_or_ack
+    description: UI is entered only when the band timer strictly exceeds M_tol, or on the
+      surgeon's acknowledgement in ERR
+    invariant: >-
+      state == UI and prev(state) != UI ->
+      band > M_tol or (prev(state) == ERR and user == ack)
+  - name: release_before_autonomous_end
+    description: the arm moves home on its own only after it has released the ring
+    precedence:
+      before: state == R
+      then: state == End and not (prev(state) in [End, UI])
+  - name: still_outside_motion_states
+    description: speed is 0 outside GTR, GTT and End
+    invariant: not (state in [GTR, GTT, End]) -> speed == 0
+  - name: speed_within_confidence
+    description: the speed scale never exceeds the confidence
+    invariant: speed <= alpha
+  - name: grasp_only_at_the_ring
+    description: the gripper closes autonomously only at the ring
+    invariant: state == G and prev(state) == GTR -> at_goal and gripper == closed
+  - name: release_only_at_the_target
+    description: the ring is released autonomously only at the target
+    invariant: state == R and prev(state) == GTT -> at_goal and gripper == open
+  - name: autonomous_steps_in_order
+    description: >-
+      autonomous moves follow I -> GTR -> G -> GTT -> R -> End one step at a time; only the
+      surgeon's command in UI may jump
+    invariant: >-
+      state == prev(state) or prev(state) == UI or state in [ERR, UI]
+      or (prev(state) == I and state == GTR) or (prev(state) == GTR and state == G)
+      or (prev(state) == G and state == GTT) or (prev(state) == GTT and state == R)
+      or (prev(state) == R and state == End)
+  - name: end_reachable
+    description: the task can be completed
+    reachable: state == End
 assumptions: []
 hazards: {}
 requirements: {}

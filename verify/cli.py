@@ -120,6 +120,72 @@ def graph(spec: str, sets: tuple[str, ...]) -> None:
     click.echo(to_dot(_load(spec, sets)), nl=False)
 
 
+def _table(rows: list[list[str]], header: list[str]) -> str:
+    widths = [max(len(str(r[k])) for r in [header, *rows]) for k in range(len(header))]
+    lines = ["  ".join(str(c).ljust(w) for c, w in zip(header, widths, strict=True)).rstrip()]
+    lines.append("  ".join("-" * w for w in widths))
+    for r in rows:
+        lines.append("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+    return "\n".join(lines)
+
+
+def _steps_table(steps: Sequence[dict[str, Any]]) -> str:
+    rows = []
+    for s in steps:
+        inputs = " ".join(f"{k}={_format_value(v)}" for k, v in s["inputs"].items())
+        outputs = " ".join(f"{k}={_format_value(v)}" for k, v in s["outputs"].items())
+        timers = " ".join(f"{k}={v!r}" for k, v in s["timers"].items())
+        rows.append([str(s["tick"]), inputs, s["state"], outputs, timers])
+    return _table(rows, ["tick", "inputs", "state", "outputs", "timers"])
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--json", "json_out", metavar="FILE|-", help="Write the results as JSON.")
+@click.option(
+    "--cex-dir",
+    type=click.Path(file_okay=False),
+    help="Write each counterexample and witness as DIR/<result name>.jsonl.",
+)
+@_set_option
+def check(spec: str, json_out: str | None, cex_dir: str | None, sets: tuple[str, ...]) -> None:
+    """Prove SPEC's properties and built-in checks over all input sequences.
+
+    Exit 0 when everything holds, 1 when a check fails or a property is vacuous.
+    """
+    from pathlib import Path
+
+    from automaton.trace import dump_samples
+    from verify.check import check as run_check
+
+    report = run_check(_load(spec, sets))
+    rows = [[r.name, r.kind, r.status, r.message] for r in report.results]
+    if json_out != "-":
+        click.echo(_table(rows, ["result", "kind", "status", "detail"]))
+        click.echo(
+            f"\n{report.configurations} configurations, {report.edges} edges, "
+            f"{report.seconds:.2f} s"
+        )
+        for r in report.results:
+            if r.counterexample is not None and r.status != "holds":
+                click.echo(f"\n{r.name} ({r.status}): {r.message}")
+                click.echo(_steps_table(r.counterexample.steps))
+    if json_out is not None:
+        text = json.dumps(report.to_json(), indent=2) + "\n"
+        if json_out == "-":
+            sys.stdout.write(text)
+        else:
+            Path(json_out).write_text(text)
+    if cex_dir is not None:
+        out = Path(cex_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for r in report.results:
+            if r.counterexample is not None:
+                (out / f"{r.name}.jsonl").write_text(dump_samples(r.counterexample.samples))
+    if not report.ok:
+        raise click.exceptions.Exit(1)
+
+
 def _mount_optional() -> None:
     """Commands of packages whose extras may be absent mount themselves when importable."""
     import importlib
@@ -137,7 +203,9 @@ def entry(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code instead of raising SystemExit."""
     _mount_optional()
     try:
-        main.main(args=list(argv) if argv is not None else None, standalone_mode=False)
+        code = main.main(args=list(argv) if argv is not None else None, standalone_mode=False)
+        if isinstance(code, int):  # click returns an Exit's code when not standalone
+            return code
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except click.UsageError as exc:

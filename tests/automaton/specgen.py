@@ -49,8 +49,12 @@ def guards(draw: st.DrawFn, timers: list[str], states: list[str], depth: int = 2
 
 
 @st.composite
-def specs(draw: st.DrawFn) -> Spec:
-    """A random valid spec over inputs x, y (real), e (enum), flag (bool)."""
+def specs(draw: st.DrawFn, abstractable: bool = False) -> Spec:
+    """A random valid spec over inputs x, y (real), e (enum), flag (bool).
+
+    ``abstractable`` keeps the real output from being held where it is computed from inputs,
+    which the exact abstraction cannot remember.
+    """
     n_states = draw(st.integers(2, 5))
     states = [f"S{k}" for k in range(n_states)]
     n_timers = draw(st.integers(0, 2))
@@ -78,11 +82,12 @@ def specs(draw: st.DrawFn) -> Spec:
     lines.append("states:")
     for k, s in enumerate(states):
         fixed = k == 0 or s == on_invalid
-        out = draw(st.sampled_from(["0", "1.5"] if fixed else ["0", "x", "hold", "2 * x - p"]))
+        choices = ["0", "x", "2 * x - p"] if abstractable else ["0", "x", "hold", "2 * x - p"]
+        out = draw(st.sampled_from(["0", "1.5"] if fixed else choices))
         mode = draw(st.sampled_from(["m0", "m1"] if fixed else ["m0", "m1", "hold"]))
         if k != 0 and s == on_invalid:
             mode = draw(st.sampled_from(["m0", "hold"]))
-            out = draw(st.sampled_from(["0", "hold"]))
+            out = draw(st.sampled_from(["0"] if abstractable else ["0", "hold"]))
         flags = "initial: true, " if k == 0 else ""
         lines.append(f'  {s}: {{{flags}outputs: {{out: "{out}", mode: {mode}}}}}')
     lines.append(f"on_invalid: {on_invalid}")

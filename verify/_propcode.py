@@ -1,0 +1,121 @@
+"""Property expressions -> Python functions, with the supervisor's own number semantics.
+
+A property reads a tick's inputs, the state, outputs and timers after it, and ``prev(x)``
+before it. The generated function is ``f(i, s, o, c, ps, po, pc)``: inputs (a mapping), state
+index, outputs tuple, timer counts tuple, and the same three for the previous tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from automaton import Spec
+from automaton import expr as ex
+from automaton._evaluate import Codegen, Fragment, Kind, uses
+from automaton.model import BoolDomain, EnumDomain, RealDomain
+
+PropertyFn = Callable[..., bool]
+
+
+def _kind(domain: object) -> Kind:
+    if isinstance(domain, RealDomain):
+        return "float"
+    if isinstance(domain, EnumDomain):
+        return "enum"
+    assert isinstance(domain, BoolDomain)
+    return "bool"
+
+
+class PropertyCodegen(Codegen):
+    def __init__(self, spec: Spec) -> None:
+        super().__init__(spec)
+        self.output_index = {name: k for k, name in enumerate(spec.outputs)}
+
+    def name(self, ident: str) -> Fragment:
+        if ident in self.spec.outputs:
+            return Fragment(f"o_{ident}", _kind(self.spec.outputs[ident].domain))
+        return super().name(ident)
+
+    def call(self, node: ex.Call) -> Fragment:
+        if node.func != "prev":
+            return super().call(node)
+        (arg,) = node.args
+        assert isinstance(arg, ex.Name)
+        ident = arg.id
+        if ident == "state":
+            return Fragment("ps", "state")
+        if ident in self.spec.outputs:
+            return Fragment(f"po_{ident}", _kind(self.spec.outputs[ident].domain))
+        return Fragment(f"(pc_{ident} * _P)", "exact")
+
+    def property_function(self, node: ex.Expr) -> PropertyFn:
+        frag = self.expr(node)
+        lines = ["def _f(i, s, o, c, ps, po, pc):"]
+        for name in self.spec.inputs:
+            if uses(frag.code, f"i_{name}"):
+                lines.append(f"    i_{name} = i[{name!r}]")
+        for k, name in enumerate(self.spec.outputs):
+            if uses(frag.code, f"o_{name}"):
+                lines.append(f"    o_{name} = o[{k}]")
+            if uses(frag.code, f"po_{name}"):
+                lines.append(f"    po_{name} = po[{k}]")
+        for k, name in enumerate(self.spec.timers):
+            if uses(frag.code, f"c_{name}"):
+                lines.append(f"    c_{name} = c[{k}]")
+            if uses(frag.code, f"pc_{name}"):
+                lines.append(f"    pc_{name} = pc[{k}]")
+        lines.append(f"    return bool({frag.code})")
+        self.namespace["bool"] = bool
+        self.namespace["float"] = float
+        fn: PropertyFn = self.function("\n".join(lines) + "\n")["_f"]
+        return fn
+
+
+def prev_names(node: ex.Expr) -> set[str]:
+    """Names read through ``prev`` in ``node``."""
+    found: set[str] = set()
+    stack: list[Any] = [node]
+    while stack:
+        n = stack.pop()
+        if isinstance(n, ex.Call) and n.func == "prev":
+            arg = n.args[0]
+            if isinstance(arg, ex.Name):
+                found.add(arg.id)
+        for value in getattr(n, "__dataclass_fields__", {}):
+            child = getattr(n, value)
+            if isinstance(child, tuple):
+                stack.extend(c for c in child if hasattr(c, "__dataclass_fields__"))
+            elif hasattr(child, "__dataclass_fields__"):
+                stack.append(child)
+    return found
+
+
+def substitute_outputs(node: ex.Expr, values: dict[str, ex.Expr]) -> ex.Expr:
+    """``node`` with output names (and ``prev`` of them) replaced by expressions."""
+
+    def walk(n: ex.Expr) -> ex.Expr:
+        match n:
+            case ex.Name(id=ident) if ident in values:
+                return values[ident]
+            case ex.Call(func="prev", args=(ex.Name(id=ident),)) if ident in values:
+                return values[ident]
+            case ex.Call(func="prev", args=(arg,)):
+                return walk(arg)
+            case ex.Not(operand=a):
+                return ex.Not(walk(a), n.offset)
+            case ex.Neg(operand=a):
+                return ex.Neg(walk(a), n.offset)
+            case ex.BoolOp(op=op, operands=ops):
+                return ex.BoolOp(op, tuple(walk(a) for a in ops), n.offset)
+            case ex.Implies(left=a, right=b):
+                return ex.Implies(walk(a), walk(b), n.offset)
+            case ex.Compare(operands=ops, ops=cmps):
+                return ex.Compare(tuple(walk(a) for a in ops), cmps, n.offset)
+            case ex.In(item=item, options=options):
+                return ex.In(walk(item), tuple(walk(o) for o in options), n.offset)
+            case ex.BinOp(op=op, left=a, right=b):
+                return ex.BinOp(op, walk(a), walk(b), n.offset)
+        return n
+
+    return walk(node)

@@ -1,0 +1,252 @@
+"""Properties of a spec: the ``properties:`` list, parsed and type-checked.
+
+Each entry has a ``name``, one kind key, and optionally ``requirement`` and ``description``:
+
+.. code-block:: yaml
+
+    properties:
+      - name: low_confidence_stops
+        invariant: alpha <= T_l -> state == ERR and speed == 0
+      - name: end_reachable
+        reachable: state == End
+      - name: error_on_the_same_tick
+        response: {if: alpha <= T_l, then: state == ERR, within: 0 ticks}
+      - name: ui_only_after_ack
+        precedence: {before: user == ack, then: state == UI and prev(state) == ERR}
+
+Expressions see the tick's inputs, the state, outputs and timers *after* the tick, parameters,
+and ``prev(x)`` for the value of a state, output or timer on the previous tick (before the
+first tick: the initial state, its outputs, timers at 0). ``within`` is ``N ticks`` or
+``"X s"`` (a whole number of periods).
+
+    >>> from automaton import load
+    >>> props = parse_properties(load("specs/pick_and_place.yaml"))
+    >>> sorted({p.kind for p in props})
+    ['invariant', 'precedence', 'reachable', 'response']
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any, Literal
+
+from automaton import Spec, SpecError
+from automaton import expr as ex
+from automaton._loader import make_scope
+from automaton.errors import Problem
+
+__all__ = ["KINDS", "Property", "parse_properties"]
+
+Kind = Literal["invariant", "reachable", "response", "leads_to", "precedence", "ltl"]
+KINDS: tuple[str, ...] = ("invariant", "reachable", "response", "leads_to", "precedence", "ltl")
+_PARTS: dict[str, tuple[str, ...]] = {
+    "invariant": ("",),
+    "reachable": ("",),
+    "response": ("if", "then"),
+    "leads_to": ("if", "then"),
+    "precedence": ("before", "then"),
+}
+_WITHIN = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(ticks?|s)\s*\Z")
+
+
+@dataclass(frozen=True, slots=True)
+class Property:
+    """One property: ``parts`` maps ``""`` (invariant, reachable) or ``if``/``then``/``before``
+    to its expression."""
+
+    name: str
+    kind: Kind
+    parts: Mapping[str, ex.Expr]
+    texts: Mapping[str, str]
+    path: str
+    within: int | None = None  # ticks, for response
+    requirement: str | None = None
+    description: str = ""
+    line: int = field(default=0, compare=False)
+
+
+def _scope(spec: Spec) -> dict[str, ex.VarInfo]:
+    return make_scope(spec.state_names, spec.parameters, spec.inputs, spec.timers, spec.outputs)
+
+
+def _check_prev(node: ex.Expr, spec: Spec) -> None:
+    """``prev`` takes a state, output or timer name (inputs: not yet)."""
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        if isinstance(n, ex.Call) and n.func == "prev":
+            (arg,) = n.args
+            if not isinstance(arg, ex.Name) or not (
+                arg.id == "state" or arg.id in spec.outputs or arg.id in spec.timers
+            ):
+                raise ex.ExprError(
+                    "prev() takes the name of the state, an output or a timer", n.offset
+                )
+        for child in _children(n):
+            stack.append(child)
+
+
+def _children(n: ex.Expr) -> list[ex.Expr]:
+    match n:
+        case ex.Not(operand=a) | ex.Neg(operand=a):
+            return [a]
+        case ex.BoolOp(operands=ops) | ex.Compare(operands=ops):
+            return list(ops)
+        case ex.In(item=item, options=options):
+            return [item, *options]
+        case ex.BinOp(left=a, right=b) | ex.Implies(left=a, right=b):
+            return [a, b]
+        case ex.Call(args=args):
+            return list(args)
+    return []
+
+
+def _within(value: Any, spec: Spec) -> tuple[int | None, str | None]:
+    if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+        return value, None
+    text = str(value)
+    m = _WITHIN.match(text) if isinstance(value, str) else None
+    if m is None:
+        return None, (
+            f"within must be a number of ticks ('5 ticks') or seconds ('2.1 s'), got {value!r}"
+        )
+    amount, unit = Fraction(m.group(1)), m.group(2)
+    ticks = amount if unit.startswith("tick") else amount / spec.period
+    if ticks.denominator != 1:
+        what = "ticks" if unit.startswith("tick") else f"{float(spec.period)} s ticks"
+        return None, f"within {text!r} is not a whole number of {what}"
+    return int(ticks), None
+
+
+def parse_properties(spec: Spec) -> tuple[Property, ...]:
+    """The spec's properties, typed; :class:`~automaton.SpecError` lists every problem."""
+    problems: list[Problem] = []
+    out: list[Property] = []
+    scope = _scope(spec)
+    seen: dict[str, int] = {}
+    requirements = set(spec.requirements)
+    for index, raw in enumerate(spec.properties):
+        path = f"$.properties[{index}]"
+
+        def err(where: str, message: str, offset: int = 0) -> None:
+            problems.append(spec.source.problem(where, message, offset))
+
+        if not isinstance(raw, dict):
+            err(path, f"a property must be a mapping with a name and a kind, got {raw!r}")
+            continue
+        name = raw.get("name")
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", name):
+            err(
+                f"{path}.name" if "name" in raw else path,
+                "a property needs a name (letters, digits, _ and -), e.g. 'name: end_reachable'",
+            )
+            continue
+        if name in seen:
+            err(f"{path}.name", f"duplicate property name {name!r} (also property {seen[name]})")
+            continue
+        seen[name] = index
+        kinds = [k for k in KINDS if k in raw]
+        unknown = [k for k in raw if k not in (*KINDS, "name", "requirement", "description")]
+        for key in unknown:
+            err(
+                f"{path}.{key}",
+                f"unknown key {key!r} in property {name} (kinds: {', '.join(KINDS)})",
+            )
+        if len(kinds) != 1:
+            err(
+                path,
+                f"property {name} needs exactly one kind of {', '.join(KINDS)}, "
+                f"got {', '.join(kinds) or 'none'}",
+            )
+            continue
+        kind = kinds[0]
+        requirement = raw.get("requirement")
+        if requirement is not None and (
+            not isinstance(requirement, str) or requirement not in requirements
+        ):
+            known = ", ".join(sorted(requirements)) or "none"
+            err(
+                f"{path}.requirement",
+                f"property {name} names unknown requirement {requirement!r} (requirements: "
+                f"{known})",
+            )
+        if kind == "ltl":
+            err(
+                f"{path}.ltl",
+                f"property {name}: ltl properties are not supported yet; "
+                "write it as invariant, reachable, response or precedence",
+            )
+            continue
+        body = raw[kind]
+        parts: dict[str, ex.Expr] = {}
+        texts: dict[str, str] = {}
+        within: int | None = None
+        keys = _PARTS[kind]
+        if keys == ("",):
+            items = [("", body, f"{path}.{kind}")]
+        elif not isinstance(body, dict):
+            err(f"{path}.{kind}", f"{kind} needs a mapping with {', '.join(keys)}")
+            continue
+        else:
+            allowed = (*keys, "within") if kind == "response" else keys
+            for key in body:
+                if key not in allowed:
+                    err(
+                        f"{path}.{kind}.{key}",
+                        f"unknown key {key!r} in {kind} (expected {', '.join(allowed)})",
+                    )
+            items = []
+            for key in keys:
+                if key not in body:
+                    err(f"{path}.{kind}", f"{kind} of {name} needs '{key}'")
+                else:
+                    items.append((key, body[key], f"{path}.{kind}.{key}"))
+            if kind == "response":
+                if "within" not in body:
+                    err(f"{path}.{kind}", "response needs 'within: N ticks' or 'within: X s'")
+                else:
+                    within, problem = _within(body["within"], spec)
+                    if problem:
+                        err(f"{path}.{kind}.within", problem)
+        ok = True
+        for key, value, where in items:
+            text = "true" if value is True else "false" if value is False else str(value)
+            if value is None or isinstance(value, dict | list):
+                err(where, f"{kind} needs an expression, got {value!r}")
+                ok = False
+                continue
+            try:
+                tree = ex.parse(text)
+                ex.check(tree, scope, functions=frozenset({"prev"}))
+                _check_prev(tree, spec)
+            except ex.ExprError as exc:
+                err(where, f"{exc.message} (in {text!r})", exc.offset)
+                ok = False
+                continue
+            parts[key] = tree
+            texts[key] = text
+        if not ok or len(parts) != len(keys):
+            continue
+        if kind == "response" and within is None:
+            continue
+        node = spec.source.node(path)
+        desc = raw.get("description")
+        out.append(
+            Property(
+                name=name,
+                kind=kind,  # type: ignore[arg-type]
+                parts=parts,
+                texts=texts,
+                path=path,
+                within=within,
+                requirement=requirement if isinstance(requirement, str) else None,
+                description=desc if isinstance(desc, str) else "",
+                line=node.line if node is not None else 0,
+            )
+        )
+    if problems:
+        raise SpecError(problems)
+    return tuple(out)
