@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 demo: $(STAMP)
 	$(BIN)/taskvet validate specs/pick_and_place.yaml
+	$(BIN)/taskvet check specs/pick_and_place.yaml --cex-dir out/witnesses --json out/check.json
 	$(BIN)/taskvet run specs/pick_and_place.yaml specs/traces/nominal.jsonl
 
 test: $(STAMP)
