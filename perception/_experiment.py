@@ -16,7 +16,6 @@ from perception._types import ACTIONS, PerceptionError, require_torch
 from perception.metrics import (
     apply_temperature,
     auroc,
-    bootstrap_interval,
     confusion_matrix,
     expected_calibration_error,
     fit_temperature,
@@ -127,13 +126,22 @@ def _summaries(
 ) -> dict[str, Any]:
     pooled = _pooled(results)
     per_user = {str(r.user): _pooled([r]) for r in results}
-    intervals: dict[str, list[float]] = {}
-    for key in ("accuracy", "edit", "f1@25", "ece", "alpha_gap", "auroc"):
-
-        def stat(group: Sequence[object], key: str = key) -> float:
-            return _pooled([g for g in group if isinstance(g, _UserResult)])[key]
-
-        intervals[key] = list(bootstrap_interval(list(results), stat, n_boot=n_boot, seed=seed))
+    # percentile bootstrap over users: resample users with replacement, recompute pooled scores
+    keys = ("accuracy", "edit", "f1@10", "f1@25", "f1@50", "ece", "alpha_gap", "auroc")
+    rng = np.random.default_rng(seed)
+    draws: dict[str, list[float]] = {k: [] for k in keys}
+    for _ in range(n_boot):
+        pick = rng.integers(0, len(results), size=len(results))
+        p = _pooled([results[i] for i in pick])
+        for k in keys:
+            if np.isfinite(p[k]):
+                draws[k].append(p[k])
+    intervals = {
+        k: [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))]
+        if v
+        else [float("nan"), float("nan")]
+        for k, v in draws.items()
+    }
     return {"pooled": pooled, "per_user": per_user, "interval95": intervals}
 
 

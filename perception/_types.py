@@ -116,10 +116,11 @@ class Estimate:
         )
 
     def to_trace(self) -> dict[str, object]:
-        """The supervisor's trace sample ``{"t", "action", "alpha"}``; alpha null if invalid."""
+        """The supervisor's trace sample ``{"t", "action", "alpha"}``; alpha null if invalid
+        (then ``_reason``, an annotation the supervisor ignores, says why)."""
         out: dict[str, object] = {"t": self.t, "action": self.action, "alpha": self.alpha}
         if not self.valid:
-            out["reason"] = self.reason
+            out["_reason"] = self.reason
         return out
 
 

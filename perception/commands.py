@@ -8,7 +8,8 @@ The ``taskvet`` CLI mounts :data:`group`. Every command is deterministic by ``--
   ``results.json``, reliability diagrams and confusion matrices (PNG).
 * ``stream MODEL FEATURES.jsonl``: run a saved model frame by frame over
   ``{"t": s, "features": [...]}`` lines and write the supervisor's trace format
-  ``{"t", "action", "alpha"}``; invalid frames are written with ``alpha: null`` and a reason.
+  ``{"t", "action", "alpha"}``; invalid frames are written with ``alpha: null`` and a
+  ``_reason`` annotation (the supervisor ignores fields starting with ``_``).
 * ``synth OUT_DIR``: write benchmark trials as feature JSON Lines (input for ``stream``).
 """
 
@@ -136,15 +137,15 @@ def _table(report: dict[str, Any]) -> None:
     keys = ["accuracy", "edit", "f1@10", "f1@25", "f1@50", "ece", "alpha_correct",
             "alpha_wrong", "auroc"]
     table = Table(title="leave-one-user-out, pooled over users")
-    table.add_column("form")
+    table.add_column("form", no_wrap=True)
     for k in keys:
-        table.add_column(k, justify="right")
+        table.add_column(k.replace("alpha_", "α "), justify="right", no_wrap=True)
     for form in ("offline", "online"):
         if form in report:
             p = report[form]["pooled"]
             table.add_row(form, *(f"{p[k]:.3f}" if "alpha" in k or k == "auroc"
                                   else f"{p[k]:.2f}" for k in keys))
-    Console().print(table)
+    Console(width=max(Console().width, 120)).print(table)
 
 
 @group.command(name="eval")
@@ -204,7 +205,7 @@ def _estimate_line(line: str, lineno: int, seg: Any, last_t: float | None) -> di
     est: Estimate = seg.update(raw["features"], raw["t"])
     out = est.to_trace()
     if not est.valid:
-        out["reason"] = f"line {lineno}: {est.reason}"
+        out["_reason"] = f"line {lineno}: {est.reason}"
     return out
 
 

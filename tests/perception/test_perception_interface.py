@@ -38,7 +38,7 @@ def test_trace_sample_matches_supervisor_format() -> None:
     assert est.to_trace() == {"t": 0.3, "action": "A04", "alpha": pytest.approx(0.91)}
     bad = Estimate.invalid(0.4, "features contain NaN")
     line = json.loads(json.dumps(bad.to_trace()))
-    assert line["alpha"] is None and line["action"] is None and "NaN" in line["reason"]
+    assert line["alpha"] is None and line["action"] is None and "NaN" in line["_reason"]
 
 
 def test_replay_segmenter_is_a_segmenter() -> None:

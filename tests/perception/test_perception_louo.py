@@ -99,7 +99,7 @@ def test_train_and_stream_commands(tmp_path: Path) -> None:
     trace = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(trace) == len(lines)  # nothing dropped
     assert [s["alpha"] is None for s in trace].count(True) == 3
-    assert trace[3]["alpha"] is None and "NaN" in trace[3]["reason"]
+    assert trace[3]["alpha"] is None and "NaN" in trace[3]["_reason"]
     valid = [s for s in trace if s["alpha"] is not None]
     ts = [s["t"] for s in valid]
     assert all(b > a for a, b in itertools.pairwise(ts))
