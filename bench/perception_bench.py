@@ -3,9 +3,11 @@
 Run: ``.venv/bin/python bench/perception_bench.py [--out results/perception/bench.json]``
 
 * Streaming step (``StreamingSegmenter.update``, validation included), one thread: p50/p95/max
-  at every buffer length from 1 frame up to the receptive field, plus steady state with the
-  buffer full. ED-TCN's window replay is measured in the same run as the baseline, and the
-  ratio is reported (absolute times depend on the machine; ratios less so).
+  wall time and p95 thread-CPU time at buffer lengths from 1 frame up to the receptive field,
+  plus steady state with the buffer full. On a shared machine, wall-time tails include
+  preemption by other processes (the load average is recorded); CPU time does not. ED-TCN's
+  window replay is measured in the same run as the baseline, and the ratio is reported
+  (absolute times depend on the machine; ratios less so).
 * Parameters and multiply-accumulates of TiFC vs ED-TCN at the same D, C and H.
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -26,37 +29,43 @@ from perception._network import StreamingSegmenter, build_model, count_macs, cou
 from perception.synthetic import FEATURES
 
 
-def _step_times(seg: StreamingSegmenter, frames: np.ndarray, length: int, reps: int) -> np.ndarray:
-    """Time of the update that brings the buffer to ``length`` frames, over ``reps`` streams."""
-    out = np.empty(reps)
+def _step_times(
+    seg: StreamingSegmenter, frames: np.ndarray, length: int, reps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wall and thread-CPU time of the update that brings the buffer to ``length`` frames,
+    over ``reps`` streams."""
+    wall, cpu = np.empty(reps), np.empty(reps)
     for r in range(reps):
         seg.reset()
         for i in range(length - 1):
             seg.update(frames[i], float(i))
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         est = seg.update(frames[length - 1], float(length - 1))
-        out[r] = time.perf_counter() - t0
+        wall[r], cpu[r] = time.perf_counter() - t0, time.thread_time() - c0
         assert est.valid
-    return out
+    return wall, cpu
 
 
-def _steady(seg: StreamingSegmenter, frames: np.ndarray, n: int) -> np.ndarray:
+def _steady(seg: StreamingSegmenter, frames: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     seg.reset()
-    out = np.empty(n)
+    wall, cpu = np.empty(n), np.empty(n)
     for i in range(n):
         row = frames[i % len(frames)]
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         seg.update(row, float(i))
-        out[i] = time.perf_counter() - t0
-    return out
+        wall[i], cpu[i] = time.perf_counter() - t0, time.thread_time() - c0
+    return wall, cpu
 
 
-def _stats(x: np.ndarray) -> dict[str, float]:
-    ms = x * 1e3
+def _stats(times: tuple[np.ndarray, np.ndarray]) -> dict[str, float]:
+    """p50/p95/max of wall time and p95 of thread CPU time (immune to preemption by other
+    processes on a shared machine), in ms."""
+    ms, cpu = times[0] * 1e3, times[1] * 1e3
     return {
         "p50_ms": float(np.percentile(ms, 50)),
         "p95_ms": float(np.percentile(ms, 95)),
         "max_ms": float(ms.max()),
+        "cpu_p95_ms": float(np.percentile(cpu, 95)),
     }
 
 
@@ -98,7 +107,11 @@ def main() -> None:
                               "p95_ratio_edtcn_over_tifc": se["p95_ms"] / st["p95_ms"]}
     worst = max(v["tifc"]["p95_ms"] for v in per_len.values())
     result["tifc_worst_p95_ms"] = max(worst, st["p95_ms"])
+    worst_cpu = max(v["tifc"]["cpu_p95_ms"] for v in per_len.values())
+    result["tifc_worst_cpu_p95_ms"] = max(worst_cpu, st["cpu_p95_ms"])
     result["bar_p95_le_2ms"] = result["tifc_worst_p95_ms"] <= 2.0
+    result["bar_cpu_p95_le_2ms"] = result["tifc_worst_cpu_p95_ms"] <= 2.0
+    result["load_average"] = list(os.getloadavg())
     length = 1000
     pt, pe = count_params(tifc), count_params(ed)
     mt, me = count_macs(tifc.cfg, length), count_macs(ed.cfg, length)

@@ -6,8 +6,6 @@ experiment, the commands) stays importable without torch.
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,7 +18,6 @@ from torch import Tensor, nn
 
 from perception._config import NetworkConfig
 from perception._types import (
-    ACTIONS,
     Estimate,
     FeatureDimensionError,
     PerceptionError,
@@ -458,16 +455,3 @@ def load_model(path: str | Path) -> Model:
 def set_threads(n: int = 1) -> None:
     """Limit torch to ``n`` threads (the online path runs single-threaded)."""
     torch.set_num_threads(n)
-
-
-def config_summary(model: Model) -> dict[str, Any]:
-    """Small JSON-friendly summary: kind, params, receptive field, actions."""
-    return {
-        "kind": model.cfg.kind,
-        "params": count_params(model),
-        "receptive_field": model.cfg.receptive_field,
-        "actions": list(ACTIONS),
-        "config": json.loads(model.cfg.to_json()),
-        "macs_per_frame": count_macs(model.cfg, 1000) / 1000,
-        "log10_params": math.log10(max(count_params(model), 1)),
-    }

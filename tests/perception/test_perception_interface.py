@@ -123,3 +123,10 @@ def test_import_without_torch_gives_interface_and_install_hint() -> None:
     assert "pip install 'taskvet[perception]'" in out
     assert "lazy" in out
     assert issubclass(MissingExtraError, ImportError)
+
+
+def test_command_group_has_train_eval_stream() -> None:
+    from perception.commands import group
+
+    assert group.name == "perception"
+    assert {"train", "eval", "stream"} <= set(group.commands)
