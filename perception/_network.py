@@ -439,7 +439,8 @@ def load_model(path: str | Path) -> Model:
         payload: Any = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise PerceptionError(
-            f"cannot load model {str(p)!r} ({exc}); save it with perception.save_model"
+            f"cannot load model {str(p)!r}: not a file torch.load(weights_only=True) can read "
+            f"({type(exc).__name__}: {exc}); save models with perception.save_model"
         ) from exc
     if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
         raise PerceptionError(f"{str(p)!r} is not a taskvet perception model (format {_FORMAT})")

@@ -12,7 +12,8 @@ Segmentation (Farha & Gall 2019, ``eval.py``, itself adapted from Lea et al.'s T
 * **F1@k**: each predicted segment is matched to the ground-truth segment of the same label with
   the highest IoU; it is a true positive if that IoU >= k and the ground-truth segment is not
   already hit, else a false positive; unmatched ground-truth segments are false negatives.
-  tp/fp/fn are summed over videos, then ``F1 = 2PR/(P+R) * 100`` (0 when undefined).
+  tp/fp/fn are summed over videos, then ``F1 = 2PR/(P+R) * 100`` (0 when undefined). Kept
+  quirk: a final one-frame segment spans ``[len-1, len-1]``, its IoU is 0/0 and it never hits.
 
 Calibration: ECE with 15 equal-width bins on the top probability (alpha), temperature scaling
 fitted by minimising the negative log-likelihood, the AUROC of alpha for telling correct from
