@@ -100,6 +100,10 @@ class Codegen:
             raise ex.ExprError(f"{out.const!r} is a value, not an expression", node.offset)
         return out
 
+    def operand(self, node: ex.Expr) -> Fragment:
+        """Compile one side of a comparison (an enum value or state name is allowed)."""
+        return self._compile(node)
+
     def name(self, ident: str) -> Fragment:
         if ident in self.parameters:
             return self.const(self.parameters[ident], "exact")

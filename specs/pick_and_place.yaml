@@ -147,6 +147,34 @@ properties:
       or (prev(state) == I and state == GTR) or (prev(state) == GTR and state == G)
       or (prev(state) == G and state == GTT) or (prev(state) == GTT and state == R)
       or (prev(state) == R and state == End)
+  - name: err_only_on_low_confidence
+    description: the arm enters ERR only when perception fails (or on an invalid sample)
+    invariant: state == ERR and prev(state) != ERR -> alpha <= T_l
+  - name: ack_restarts_band
+    description: the surgeon's acknowledgement in ERR restarts the band timer
+    invariant: state == UI and prev(state) == ERR -> band == 0
+  - name: ui_follows_the_surgeon
+    description: in UI, the surgeon's command selects the next state
+    invariant: >-
+      prev(state) == UI and alpha > T_l ->
+      (user in [A01, A02, A03] -> state == I) and (user == A04 -> state == GTR)
+      and (user == A05 -> state == G) and (user == A06 -> state == GTT)
+      and (user == A07 -> state == R) and (user == A08 -> state == End)
+      and (user in [none, ack] -> state == UI)
+  - name: confident_actions_advance
+    description: a confident reading of the next action (at the goal where needed) advances
+    invariant: >-
+      alpha >= T_h ->
+      (prev(state) == I and action == A04 -> state == GTR)
+      and (prev(state) == GTR and action == A05 and at_goal -> state == G)
+      and (prev(state) == G and action == A06 -> state == GTT)
+      and (prev(state) == GTT and action == A07 and at_goal -> state == R)
+      and (prev(state) == R and action == A08 -> state == End)
+  - name: autonomous_moves_need_confidence
+    description: the arm changes task state on its own only on a confident reading (alpha >= T_h)
+    invariant: >-
+      state != prev(state) and state in [GTR, G, GTT, R, End] and prev(state) != UI
+      -> alpha >= T_h
   - name: end_reachable
     description: the task can be completed
     reachable: state == End

@@ -100,6 +100,8 @@ def substitute_outputs(node: ex.Expr, values: dict[str, ex.Expr]) -> ex.Expr:
                 return values[ident]
             case ex.Call(func="prev", args=(ex.Name(id=ident),)) if ident in values:
                 return values[ident]
+            case ex.Call(func="prev", args=(ex.Name(id="state"),)):
+                return n  # kept: specialize() fixes it per source state
             case ex.Call(func="prev", args=(arg,)):
                 return walk(arg)
             case ex.Not(operand=a):
@@ -116,6 +118,74 @@ def substitute_outputs(node: ex.Expr, values: dict[str, ex.Expr]) -> ex.Expr:
                 return ex.In(walk(item), tuple(walk(o) for o in options), n.offset)
             case ex.BinOp(op=op, left=a, right=b):
                 return ex.BinOp(op, walk(a), walk(b), n.offset)
+        return n
+
+    return walk(node)
+
+
+def specialize(node: ex.Expr, previous_state: str, states: frozenset[str]) -> ex.Expr:
+    """``node`` with ``prev(state)`` known to be ``previous_state``, simplified.
+
+    Comparisons between state names fold to true or false, and so do the ``and``, ``or``,
+    ``not`` and ``->`` around them, so that only the atoms that matter after
+    ``previous_state`` remain.
+    """
+
+    def lit(n: ex.Expr) -> bool | None:
+        return n.value if isinstance(n, ex.Literal_) else None
+
+    def name_of(n: ex.Expr) -> str | None:
+        if isinstance(n, ex.Call) and n.func == "prev":
+            arg = n.args[0]
+            if isinstance(arg, ex.Name) and arg.id == "state":
+                return previous_state
+        if isinstance(n, ex.Name) and n.id in states:
+            return n.id
+        return None
+
+    def walk(n: ex.Expr) -> ex.Expr:
+        match n:
+            case ex.Compare(operands=(a, b), ops=(op,)) if op in ("==", "!="):
+                x, y = name_of(a), name_of(b)
+                if (
+                    x is not None
+                    and y is not None
+                    and (isinstance(a, ex.Call) or isinstance(b, ex.Call))
+                ):
+                    return ex.Literal_((x == y) == (op == "=="), n.offset)
+                return n
+            case ex.In(item=item, options=options):
+                x = name_of(item)
+                opts = [name_of(o) for o in options]
+                if isinstance(item, ex.Call) and x is not None and None not in opts:
+                    return ex.Literal_(x in opts, n.offset)
+                return n
+            case ex.Not(operand=a):
+                a2 = walk(a)
+                v = lit(a2)
+                return ex.Literal_(not v, n.offset) if v is not None else ex.Not(a2, n.offset)
+            case ex.BoolOp(op=op, operands=ops):
+                kept: list[ex.Expr] = []
+                for o in ops:
+                    o2 = walk(o)
+                    v = lit(o2)
+                    if v is None:
+                        kept.append(o2)
+                    elif v == (op == "or"):
+                        return ex.Literal_(v, n.offset)
+                if not kept:
+                    return ex.Literal_(op == "and", n.offset)
+                return kept[0] if len(kept) == 1 else ex.BoolOp(op, tuple(kept), n.offset)
+            case ex.Implies(left=a, right=b):
+                a2, b2 = walk(a), walk(b)
+                va, vb = lit(a2), lit(b2)
+                if va is False or vb is True:
+                    return ex.Literal_(True, n.offset)
+                if va is True:
+                    return b2
+                if vb is False:
+                    return walk(ex.Not(a2, n.offset))
+                return ex.Implies(a2, b2, n.offset)
         return n
 
     return walk(node)

@@ -32,12 +32,12 @@ import numpy as np
 
 from automaton import Supervisor, UnsupportedSpecError
 from automaton import expr as ex
-from automaton._evaluate import Codegen
+from automaton._evaluate import Codegen, Fn
 from automaton._regions import InputPartition, TimerPartition, _atoms, partition
 from automaton._tables import RuleTables
-from automaton.model import Hold, RealDomain, Value
+from automaton.model import BoolDomain, Hold, RealDomain, Value
 
-from ._propcode import prev_names, substitute_outputs
+from ._propcode import prev_names, specialize, substitute_outputs
 
 __all__ = ["INVALID", "Abstraction", "Config", "Edge", "build"]
 
@@ -176,31 +176,55 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
         for s in range(n_states)
     ]
 
-    # Atoms of properties over inputs alone, evaluated per class: part of a class's behaviour.
+    # Atoms of properties over inputs alone, evaluated per class: part of a class's behaviour
+    # in a state. Each state keeps only the atoms that still matter once prev(state) is known.
     gen = Codegen(spec)
-    atom_fns = []
-    for e in substituted:
-        for left, op, right in _atoms(e):
-            names = ex.names(left) | ex.names(right)
-            if names and names <= set(spec.inputs) | set(spec.parameters):
-                atom_fns.append(gen.callable(gen.compare(op, gen.expr(left), gen.expr(right))))
+    nonconstant = {"state", *spec.inputs, *spec.timers, *spec.outputs}
+    state_set = frozenset(spec.state_names)
+    atom_index: dict[str, int] = {}
+    atom_fns: list[Fn] = []
+    per_state_atoms: list[list[int]] = []
+    bool_inputs = {n for n, i in spec.inputs.items() if isinstance(i.domain, BoolDomain)}
+    for name in spec.state_names:
+        mine: set[int] = set()
+        for e in substituted:
+            special = specialize(e, name, state_set)
+            for flag in sorted(ex.names(special) & bool_inputs):  # a bool input is an atom
+                key = flag
+                if key not in atom_index:
+                    atom_index[key] = len(atom_fns)
+                    atom_fns.append(gen.callable(gen.expr(ex.Name(flag))))
+                mine.add(atom_index[key])
+            for left, op, right in _atoms(special):
+                variables = (ex.names(left) | ex.names(right)) & nonconstant
+                if not variables or not variables <= set(spec.inputs):
+                    continue
+                key = f"{ex.unparse(left)} {op} {ex.unparse(right)}"
+                if key not in atom_index:
+                    atom_index[key] = len(atom_fns)
+                    atom_fns.append(
+                        gen.callable(gen.compare(op, gen.operand(left), gen.operand(right)))
+                    )
+                mine.add(atom_index[key])
+        per_state_atoms.append(sorted(mine))
     atom_values = [tuple(bool(f(rep, (), 0)) for f in atom_fns) for rep in reps]
 
     # Classes grouped per state by everything that can tell them apart there.
     groups: list[list[int]] = []
     for s in range(n_states):
         seen: dict[Any, int] = {}
+        relevant = per_state_atoms[s]
         for c in range(n_classes):
             target_row = tuple(rules.target[s, :, c].tolist())
-            key = (
+            signature = (
                 tuple(rules.held[s, c].tolist()),
                 target_row,
                 tuple(map(tuple, rules.reset[s, :, c].tolist())),
                 tuple(rules.transition[s, :, c].tolist()),
                 tuple(tuple(out_table[t][c]) for t in sorted(set(target_row))),
-                atom_values[c],
+                tuple(atom_values[c][k] for k in relevant),
             )
-            seen.setdefault(key, c)
+            seen.setdefault(signature, c)
         groups.append(sorted(seen.values()))
 
     bad = sup.state_names.index(spec.on_invalid)

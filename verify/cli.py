@@ -147,18 +147,37 @@ def _steps_table(steps: Sequence[dict[str, Any]]) -> str:
     type=click.Path(file_okay=False),
     help="Write each counterexample and witness as DIR/<result name>.jsonl.",
 )
+@click.option(
+    "--mutants",
+    "with_mutants",
+    is_flag=True,
+    help="Also check mutants of the spec's logic and report which the properties kill.",
+)
 @_set_option
-def check(spec: str, json_out: str | None, cex_dir: str | None, sets: tuple[str, ...]) -> None:
+def check(
+    spec: str,
+    json_out: str | None,
+    cex_dir: str | None,
+    with_mutants: bool,
+    sets: tuple[str, ...],
+) -> None:
     """Prove SPEC's properties and built-in checks over all input sequences.
 
-    Exit 0 when everything holds, 1 when a check fails or a property is vacuous.
+    Exit 0 when everything holds, 1 when a check fails or a property is vacuous. Surviving
+    mutants are reported (a hole in the property suite) but do not change the exit code.
     """
     from pathlib import Path
 
     from automaton.trace import dump_samples
     from verify.check import check as run_check
 
-    report = run_check(_load(spec, sets))
+    model = _load(spec, sets)
+    report = run_check(model)
+    mutation = None
+    if with_mutants:
+        from verify.mutants import mutation_run
+
+        mutation = mutation_run(model, report)
     rows = [[r.name, r.kind, r.status, r.message] for r in report.results]
     if json_out != "-":
         click.echo(_table(rows, ["result", "kind", "status", "detail"]))
@@ -170,8 +189,19 @@ def check(spec: str, json_out: str | None, cex_dir: str | None, sets: tuple[str,
             if r.counterexample is not None and r.status != "holds":
                 click.echo(f"\n{r.name} ({r.status}): {r.message}")
                 click.echo(_steps_table(r.counterexample.steps))
+        if mutation is not None:
+            click.echo(
+                f"\nmutants: {len(mutation.killed)} of {mutation.total} killed "
+                f"(score {mutation.score:.3f}); surviving:"
+            )
+            click.echo(
+                _table([[m.name, m.description] for m in mutation.survivors], ["mutant", "change"])
+            )
     if json_out is not None:
-        text = json.dumps(report.to_json(), indent=2) + "\n"
+        data = report.to_json()
+        if mutation is not None:
+            data["mutants"] = mutation.to_json()
+        text = json.dumps(data, indent=2) + "\n"
         if json_out == "-":
             sys.stdout.write(text)
         else:
@@ -232,3 +262,7 @@ def entry(argv: Sequence[str] | None = None) -> int:
 
 def main_entry() -> None:
     sys.exit(entry())
+
+
+from verify._export_cli import export  # noqa: E402, I001
+main.add_command(export)

@@ -232,3 +232,27 @@ def test_cli_check_exit_codes_json_and_replayable_cex(tmp_path: Path) -> None:
 
     res = taskvet("check", "nope.yaml")
     assert res.returncode == 2 and "Traceback" not in res.stderr
+
+
+MUTANTS_MORE = [
+    (
+        "  - {name: go_to_ring, from: I, to: GTR, when: alpha >= T_h and action == A04}\n",
+        "",
+        {"confident_actions_advance"},
+    ),
+    (
+        "  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band]}\n",
+        "",
+        {"ui_follows_the_surgeon"},
+    ),
+    (
+        "    when: user == ack\n    reset: [band]\n",
+        "    when: user == ack\n",
+        {"ack_restarts_band"},
+    ),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "failing"), MUTANTS_MORE)
+def test_more_rules_are_pinned(old: str, new: str, failing: set[str]) -> None:
+    test_each_property_fails_where_its_rule_is_broken(old, new, failing)
