@@ -266,7 +266,3 @@ def main_entry() -> None:
 
 from verify._export_cli import export  # noqa: E402, I001
 main.add_command(export)
-
-
-from verify._export_cli import export  # noqa: E402, I001
-main.add_command(export)
