@@ -6,6 +6,7 @@ experiment, the commands) stays importable without torch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -115,6 +116,29 @@ class TiFC(nn.Module):
         )
         self.acts = nn.ModuleList(NormPReLU() for _ in cfg.filters)
         self.classifier = nn.Linear(cfg.filters[-1], cfg.n_classes)
+        self._stream: StreamingSegmenter | None = None
+
+    # --- the Segmenter protocol, so a fresh TiFC(config) can stand in for a loaded one ---
+    @property
+    def feature_dim(self) -> int:
+        """Number of features per frame."""
+        return self.cfg.feature_dim
+
+    def update(self, features: npt.ArrayLike, t: float) -> Estimate:
+        """One frame through the causal online step (see :class:`StreamingSegmenter`)."""
+        if not self.cfg.causal:
+            return Estimate.invalid(
+                float(t) if isinstance(t, int | float) else math.nan,
+                "this TiFC is the offline (non-causal) form and cannot stream",
+            )
+        if self._stream is None:
+            self._stream = StreamingSegmenter(self)
+        return self._stream.update(features, t)
+
+    def reset(self) -> None:
+        """Forget the streaming history."""
+        if self._stream is not None:
+            self._stream.reset()
 
     def _check(self, x: Tensor) -> None:
         if x.dim() != 3 or x.shape[1] != self.cfg.feature_dim:

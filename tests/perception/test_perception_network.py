@@ -173,3 +173,17 @@ def test_param_count_matches_architecture() -> None:
     t = build_model(NetworkConfig(feature_dim=D, kernel=10))
     convs = (D * 32 * 10 + 32) + (32 * 64 * 10 + 64) + (64 * 96 * 10 + 96)
     assert count_params(t) == convs + 3 + (96 * 8 + 8)  # + 3 NormPReLU slopes + classifier
+
+
+def test_a_fresh_tifc_is_a_segmenter() -> None:
+    m = build_model(NetworkConfig(feature_dim=D, kernel=5))
+    assert isinstance(m, Segmenter)
+    x = _x(30, seed=5)
+    ests = [m.update(row, 0.1 * i) for i, row in enumerate(x)]
+    ref = StreamingSegmenter(m)
+    assert [e.alpha for e in ests] == [ref.update(row, 0.1 * i).alpha for i, row in enumerate(x)]
+    m.reset()
+    assert m.update(x[0], 0.0).alpha == ests[0].alpha
+    off = build_model(NetworkConfig(feature_dim=D, causal=False))
+    est = off.update(x[0], 0.0)  # never raises mid-stream
+    assert not est.valid and "non-causal" in est.reason
