@@ -22,6 +22,13 @@ With the extra installed (``pip install 'taskvet[perception]'``)::
     seg.reset()
 
 ``alpha`` is the top softmax probability (thesis section 5.2); ``action`` its class.
+
+The network classes and functions (``TiFC``, ``EDTCN``, ``StreamingSegmenter``, ``save_model``,
+``load_model``) are loaded on first access, so ``import perception`` (and ``from perception
+import *``) works without torch; touching them without torch raises
+:class:`MissingExtraError`, which says how to install the extra. Metrics live in
+:mod:`perception.metrics`, the benchmark in :mod:`perception.synthetic`, the motion model in
+:mod:`perception.motion`, the commands in :mod:`perception.commands`.
 """
 
 from __future__ import annotations
@@ -42,13 +49,16 @@ from perception._types import (
 )
 from perception.synthetic import FEATURES, Trial, generate_benchmark
 
-if TYPE_CHECKING:
-    from perception._network import EDTCN, StreamingSegmenter, TiFC
+if TYPE_CHECKING:  # provided lazily by __getattr__ (they need torch)
+    from perception._network import EDTCN as EDTCN
+    from perception._network import StreamingSegmenter as StreamingSegmenter
+    from perception._network import TiFC as TiFC
+    from perception._network import load_model as load_model
+    from perception._network import save_model as save_model
 
 __all__ = [
     "ACTIONS",
     "ACTION_NAMES",
-    "EDTCN",
     "FEATURES",
     "Estimate",
     "FeatureDimensionError",
@@ -57,14 +67,10 @@ __all__ = [
     "PerceptionError",
     "ReplaySegmenter",
     "Segmenter",
-    "StreamingSegmenter",
-    "TiFC",
     "Trial",
     "generate_benchmark",
-    "load_model",
     "load_segmenter",
     "receptive_field",
-    "save_model",
 ]
 
 _LAZY = ("EDTCN", "TiFC", "StreamingSegmenter", "load_model", "save_model")
