@@ -80,6 +80,13 @@ def test_train_and_stream_commands(tmp_path: Path) -> None:
     )
     assert res.exit_code == 0, res.output
     assert model.is_file()
+    again = tmp_path / "again" / "tifc.pt"
+    res = runner.invoke(
+        group,
+        ["train", "--users", "3", "--trials", "2", "--epochs", "5", "--no-progress",
+         "--out", str(again)],
+    )
+    assert again.read_bytes() == model.read_bytes()  # same command, same bytes
     res = runner.invoke(group, ["synth", str(tmp_path / "data"), "--users", "1", "--trials", "1"])
     assert res.exit_code == 0, res.output
     feats = tmp_path / "data" / "user0_trial0.features.jsonl"
