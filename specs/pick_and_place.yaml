@@ -175,9 +175,28 @@ properties:
     invariant: >-
       state != prev(state) and state in [GTR, G, GTT, R, End] and prev(state) != UI
       -> alpha >= T_h
+  - name: errors_are_recovered
+    description: >-
+      from ERR the surgeon can always bring the task back to a task state, given that
+      perception eventually recovers and the surgeon acknowledges and answers
+    leads_to: {if: state == ERR, then: "state in [I, GTR, G, GTT, R, End]"}
+  - name: low_confidence_stops_ltl
+    description: the low-confidence stop, in LTL
+    ltl: G (alpha <= T_l -> state == ERR and speed == 0)
+  - name: ui_entry_explained
+    description: past-time form of ui_only_on_timeout_or_ack
+    ltl: >-
+      G (state == UI and not Y state == UI ->
+         band > M_tol or (Y state == ERR and user == ack))
   - name: end_reachable
     description: the task can be completed
     reachable: state == End
-assumptions: []
+assumptions:
+  - name: perception_recovers
+    ltl: F G alpha > T_l
+  - name: surgeon_acknowledges
+    ltl: G F user == ack
+  - name: surgeon_answers
+    ltl: G (state == UI -> F user in [A01, A02, A03, A04, A05, A06, A07, A08])
 hazards: {}
 requirements: {}

@@ -1,8 +1,11 @@
 """Property expressions -> Python functions, with the supervisor's own number semantics.
 
 A property reads a tick's inputs, the state, outputs and timers after it, and ``prev(x)``
-before it. The generated function is ``f(i, s, o, c, ps, po, pc)``: inputs (a mapping), state
-index, outputs tuple, timer counts tuple, and the same three for the previous tick.
+before it. The generated function is ``f(i, s, o, c, ps, po, pc, _inv)``: inputs (a mapping),
+state index, outputs tuple, timer counts tuple, the same three for the previous tick, and
+whether the tick's sample was invalid. On an invalid tick the inputs are unknown, and every
+comparison that reads one is false (a bare bool input too); the logic around it applies as
+usual, so ``alpha <= T_l -> state == ERR`` holds there.
 """
 
 from __future__ import annotations
@@ -33,6 +36,9 @@ class PropertyCodegen(Codegen):
         self.output_index = {name: k for k, name in enumerate(spec.outputs)}
 
     def name(self, ident: str) -> Fragment:
+        inp = self.spec.inputs.get(ident)
+        if inp is not None and isinstance(inp.domain, BoolDomain):
+            return Fragment(f"(not _inv and i_{ident})", "bool")
         if ident in self.spec.outputs:
             return Fragment(f"o_{ident}", _kind(self.spec.outputs[ident].domain))
         return super().name(ident)
@@ -49,12 +55,20 @@ class PropertyCodegen(Codegen):
             return Fragment(f"po_{ident}", _kind(self.spec.outputs[ident].domain))
         return Fragment(f"(pc_{ident} * _P)", "exact")
 
+    def compare(self, op: str, a: Fragment, b: Fragment) -> Fragment:
+        """A comparison; one that reads an input is false on an invalid tick (``_inv``)."""
+        frag = super().compare(op, a, b)
+        if not frag.is_const and any(uses(frag.code, f"i_{n}") for n in self.spec.inputs):
+            return Fragment(f"(not _inv and {frag.code})", "bool")
+        return frag
+
     def property_function(self, node: ex.Expr) -> PropertyFn:
+        """``f(i, s, o, c, ps, po, pc, _inv)``; ``_inv`` marks an invalid tick (no inputs)."""
         frag = self.expr(node)
-        lines = ["def _f(i, s, o, c, ps, po, pc):"]
+        lines = ["def _f(i, s, o, c, ps, po, pc, _inv=False):"]
         for name in self.spec.inputs:
             if uses(frag.code, f"i_{name}"):
-                lines.append(f"    i_{name} = i[{name!r}]")
+                lines.append(f"    i_{name} = i.get({name!r})")
         for k, name in enumerate(self.spec.outputs):
             if uses(frag.code, f"o_{name}"):
                 lines.append(f"    o_{name} = o[{k}]")

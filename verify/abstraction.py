@@ -97,11 +97,18 @@ class Abstraction:
         return steps[::-1]
 
 
-def _property_exprs(properties: Iterable[Any]) -> list[ex.Expr]:
-    out: list[ex.Expr] = []
-    for p in properties:
-        out.extend(p.parts.values())
+def property_expressions(p: Any) -> list[ex.Expr]:
+    """The expressions a property (or an assumption) evaluates on ticks."""
+    from .ltl import expressions
+
+    out: list[ex.Expr] = list(getattr(p, "parts", {}).values())
+    if getattr(p, "formula", None) is not None:
+        out += expressions(p.formula)
     return out
+
+
+def _property_exprs(properties: Iterable[Any]) -> list[ex.Expr]:
+    return [e for p in properties for e in property_expressions(p)]
 
 
 def _output_expr(value: Any) -> ex.Expr | None:
@@ -155,9 +162,8 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
         for k, name in enumerate(sup.output_names)
         if any(isinstance(st.outputs[name], Hold) for st in spec.states.values())
     }
-    for p in properties:
-        for e in p.parts.values():
-            held |= {k for k, name in enumerate(sup.output_names) if name in prev_names(e)}
+    for e in prop_exprs:
+        held |= {k for k, name in enumerate(sup.output_names) if name in prev_names(e)}
     for k in held:
         name = sup.output_names[k]
         domain = spec.outputs[name].domain

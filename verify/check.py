@@ -9,9 +9,9 @@ Every verdict is exact for the executable (see :mod:`verify.abstraction`). A pro
 comes with the shortest counterexample (breadth-first), as a trace that ``taskvet run`` replays
 to the same states. A property whose trigger can never happen is *vacuous*, not proved.
 
-On a tick whose sample was invalid the inputs are unknown: a property part that reads an input
-counts as false there (it neither triggers nor satisfies anything), and an invariant that reads
-an input is not required to hold on that tick.
+On a tick whose sample was invalid the inputs are unknown: every comparison that reads an input
+is false there (the logic around it applies as usual), and an invariant that reads an input is
+not required to hold on that tick.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ from automaton.model import RealDomain
 
 from ._propcode import PropertyCodegen
 from .abstraction import INVALID, Abstraction, Edge, build
-from .properties import Property, parse_properties
+from .ltl import Atom, Binary, Unary, lasso
+from .properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = ["Counterexample", "Report", "Result", "check"]
 
@@ -96,7 +97,7 @@ class Report:
 Path = list[tuple[int, Edge]]
 
 
-def _counterexample(a: Abstraction, path: Path) -> Counterexample:
+def _counterexample(a: Abstraction, path: Path, loop_start: int | None = None) -> Counterexample:
     """Concrete samples along ``path``, replayed through ``step`` for the states and timers."""
     period = a.sup.spec.period
     samples = tuple(a.sample(edge.cls, float(period * (k + 1))) for k, (_, edge) in enumerate(path))
@@ -111,7 +112,7 @@ def _counterexample(a: Abstraction, path: Path) -> Counterexample:
         }
         for sample, tick in zip(samples, ticks, strict=True)
     )
-    return Counterexample(samples, steps)
+    return Counterexample(samples, steps, loop_start)
 
 
 class _Evaluator:
@@ -128,12 +129,18 @@ class _Evaluator:
         a = self.a
 
         def value(i: int, edge: Edge) -> bool:
-            if edge.cls == INVALID and reads_inputs:
-                return False
             pre, post = a.configs[i], a.configs[edge.target]
-            inputs = {} if edge.cls == INVALID else a.representatives[edge.cls]
+            invalid = edge.cls == INVALID
+            inputs = {} if invalid else a.representatives[edge.cls]
             return fn(
-                inputs, post.state, edge.outputs, post.counts, pre.state, pre.memory, pre.counts
+                inputs,
+                post.state,
+                edge.outputs,
+                post.counts,
+                pre.state,
+                pre.memory,
+                pre.counts,
+                invalid,
             )
 
         value.reads_inputs = reads_inputs  # type: ignore[attr-defined]
@@ -348,6 +355,41 @@ def _output_ranges(a: Abstraction) -> Result:
     return Result("output_ranges", "builtin", "holds")
 
 
+def _temporal(
+    a: Abstraction, p: Property, ev: _Evaluator, assumptions: tuple[Assumption, ...]
+) -> Result:
+    """leads_to and ltl: no run satisfies the assumptions and violates the formula."""
+    names = tuple(x.name for x in assumptions)
+    if p.kind == "leads_to" and not _triggered(a, ev.part(p.parts["if"])):
+        return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", None, names, p.line)
+    target: Any = Unary("not", p.formula)
+    for x in assumptions:
+        target = Binary("and", x.formula, target)
+    parts: dict[Atom, Callable[[int, Edge], bool]] = {}
+
+    def atom_value(atom: Atom, i: int, edge: Edge) -> bool:
+        f = parts.get(atom)
+        if f is None:
+            assert atom.expr is not None
+            f = parts[atom] = ev.part(atom.expr)
+        return f(i, edge)
+
+    found = lasso(a, target, atom_value)
+    if found is None:
+        return Result(p.name, p.kind, "holds", "", None, names, p.line)
+    path, loop_start = found
+    cex = _counterexample(a, path, loop_start)
+    return Result(
+        p.name,
+        p.kind,
+        "fails",
+        f"a run that loops from tick {loop_start} violates it",
+        cex,
+        names,
+        p.line,
+    )
+
+
 _CHECKERS = {
     "invariant": _invariant,
     "reachable": _reachable,
@@ -361,14 +403,13 @@ def check(spec: Spec, sup: Supervisor | None = None) -> Report:
     t0 = time.perf_counter()
     properties = parse_properties(spec)
     sup = sup or compile(spec)
-    unsupported = [p for p in properties if p.kind not in _CHECKERS]
-    if unsupported:
-        from automaton import UnsupportedSpecError
-
-        names = ", ".join(f"{p.name} ({p.kind})" for p in unsupported)
-        raise UnsupportedSpecError(f"these properties cannot be checked yet: {names}")
-    a = build(sup, properties)
+    assumptions = parse_assumptions(spec)
+    a = build(sup, [*properties, *assumptions])
     ev = _Evaluator(a)
     results = [_unreachable_states(a), _dead_transitions(a), _traps(a), _output_ranges(a)]
-    results += [_CHECKERS[p.kind](a, p, ev) for p in properties]
+    for p in properties:
+        if p.kind in ("ltl", "leads_to"):
+            results.append(_temporal(a, p, ev, assumptions))
+        else:
+            results.append(_CHECKERS[p.kind](a, p, ev))
     return Report(spec, tuple(results), len(a.configs), a.n_edges, time.perf_counter() - t0)

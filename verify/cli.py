@@ -264,5 +264,6 @@ def main_entry() -> None:
     sys.exit(entry())
 
 
-from verify._export_cli import export  # noqa: E402, I001
+from verify._export_cli import export  # noqa: E402
+
 main.add_command(export)

@@ -11,18 +11,23 @@ Each entry has a ``name``, one kind key, and optionally ``requirement`` and ``de
         reachable: state == End
       - name: error_on_the_same_tick
         response: {if: alpha <= T_l, then: state == ERR, within: 0 ticks}
-      - name: ui_only_after_ack
-        precedence: {before: user == ack, then: state == UI and prev(state) == ERR}
+      - name: release_before_autonomous_end
+        precedence: {before: state == R, then: state == End and prev(state) == R}
+      - name: errors_are_recovered        # unbounded, under the spec's assumptions
+        leads_to: {if: state == ERR, then: "state in [I, GTR, G, GTT, R, End]"}
+      - name: ui_entry_explained          # LTL with past operators (see verify.ltl)
+        ltl: G (state == UI and not Y state == UI -> band > M_tol or Y state == ERR)
 
 Expressions see the tick's inputs, the state, outputs and timers *after* the tick, parameters,
 and ``prev(x)`` for the value of a state, output or timer on the previous tick (before the
 first tick: the initial state, its outputs, timers at 0). ``within`` is ``N ticks`` or
-``"X s"`` (a whole number of periods).
+``"X s"`` (a whole number of periods). ``assumptions:`` lists LTL formulas (strings, or
+mappings with ``name`` and ``ltl``) that ``leads_to`` and ``ltl`` verdicts are checked under.
 
     >>> from automaton import load
     >>> props = parse_properties(load("specs/pick_and_place.yaml"))
     >>> sorted({p.kind for p in props})
-    ['invariant', 'precedence', 'reachable', 'response']
+    ['invariant', 'leads_to', 'ltl', 'precedence', 'reachable', 'response']
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from automaton import expr as ex
 from automaton._loader import make_scope
 from automaton.errors import Problem
 
-__all__ = ["KINDS", "Property", "parse_properties"]
+__all__ = ["KINDS", "Assumption", "Property", "parse_assumptions", "parse_properties"]
 
 Kind = Literal["invariant", "reachable", "response", "leads_to", "precedence", "ltl"]
 KINDS: tuple[str, ...] = ("invariant", "reachable", "response", "leads_to", "precedence", "ltl")
@@ -66,6 +71,16 @@ class Property:
     requirement: str | None = None
     description: str = ""
     line: int = field(default=0, compare=False)
+    formula: Any = None  # the LTL formula (verify.ltl) for ltl and leads_to
+
+
+@dataclass(frozen=True, slots=True)
+class Assumption:
+    """An environment assumption in LTL, under which liveness verdicts are checked."""
+
+    name: str
+    text: str
+    formula: Any
 
 
 def _scope(spec: Spec) -> dict[str, ex.VarInfo]:
@@ -173,14 +188,26 @@ def parse_properties(spec: Spec) -> tuple[Property, ...]:
                 f"property {name} names unknown requirement {requirement!r} (requirements: "
                 f"{known})",
             )
-        if kind == "ltl":
-            err(
-                f"{path}.ltl",
-                f"property {name}: ltl properties are not supported yet; "
-                "write it as invariant, reachable, response or precedence",
-            )
-            continue
         body = raw[kind]
+        if kind == "ltl":
+            formula = _formula(spec, body, f"{path}.ltl", err)
+            if formula is not None:
+                node = spec.source.node(path)
+                desc = raw.get("description")
+                out.append(
+                    Property(
+                        name=name,
+                        kind="ltl",
+                        parts={},
+                        texts={"": str(body)},
+                        path=path,
+                        requirement=requirement if isinstance(requirement, str) else None,
+                        description=desc if isinstance(desc, str) else "",
+                        line=node.line if node is not None else 0,
+                        formula=formula,
+                    )
+                )
+            continue
         parts: dict[str, ex.Expr] = {}
         texts: dict[str, str] = {}
         within: int | None = None
@@ -234,6 +261,18 @@ def parse_properties(spec: Spec) -> tuple[Property, ...]:
             continue
         node = spec.source.node(path)
         desc = raw.get("description")
+        formula = None
+        if kind == "leads_to":
+            from .ltl import Atom, Binary, Unary
+
+            formula = Unary(
+                "G",
+                Binary(
+                    "->",
+                    Atom(texts["if"], parts["if"]),
+                    Unary("F", Atom(texts["then"], parts["then"])),
+                ),
+            )
         out.append(
             Property(
                 name=name,
@@ -245,8 +284,48 @@ def parse_properties(spec: Spec) -> tuple[Property, ...]:
                 requirement=requirement if isinstance(requirement, str) else None,
                 description=desc if isinstance(desc, str) else "",
                 line=node.line if node is not None else 0,
+                formula=formula,
             )
         )
+    if problems:
+        raise SpecError(problems)
+    return tuple(out)
+
+
+def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:
+    from .ltl import parse_ltl
+
+    if not isinstance(body, str):
+        err(where, f"an LTL formula must be a string, got {body!r}")
+        return None
+    try:
+        return parse_ltl(body, spec)
+    except ex.ExprError as exc:
+        err(where, f"{exc.message} (in {body!r})", exc.offset)
+        return None
+
+
+def parse_assumptions(spec: Spec) -> tuple[Assumption, ...]:
+    """``assumptions:``: LTL strings, or mappings with ``name``, ``ltl`` and ``description``."""
+    problems: list[Problem] = []
+    out: list[Assumption] = []
+    for index, raw in enumerate(spec.assumptions):
+        path = f"$.assumptions[{index}]"
+
+        def err(where: str, message: str, offset: int = 0) -> None:
+            problems.append(spec.source.problem(where, message, offset))
+
+        if isinstance(raw, str):
+            name, text, where = f"A{index + 1}", raw, path
+        elif isinstance(raw, dict) and isinstance(raw.get("ltl"), str):
+            name = str(raw.get("name", f"A{index + 1}"))
+            text, where = raw["ltl"], f"{path}.ltl"
+        else:
+            err(path, "an assumption is an LTL string, or a mapping with name and ltl")
+            continue
+        formula = _formula(spec, text, where, err)
+        if formula is not None:
+            out.append(Assumption(name, text, formula))
     if problems:
         raise SpecError(problems)
     return tuple(out)

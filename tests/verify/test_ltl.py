@@ -1,0 +1,219 @@
+"""LTL with past: the parser, and the model checker against an independent evaluator on lassos."""
+
+from __future__ import annotations
+
+import itertools
+import random
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from automaton import compile, expr, load
+from tests.automaton.specgen import specs
+from tests.paths import SPEC
+from verify.abstraction import Abstraction, build
+from verify.check import _Evaluator
+from verify.ltl import FALSE, TRUE, Atom, Binary, Formula, Unary, lasso, parse_ltl
+
+BUNDLED = load(SPEC)
+
+
+def test_operators_and_state_names() -> None:
+    f = parse_ltl("G (state == G -> F state == R)", BUNDLED)
+    assert isinstance(f, Unary) and f.op == "G"
+    inner = parse_ltl("state == G U state == R", BUNDLED)
+    assert isinstance(inner, Binary) and inner.op == "U"
+    assert isinstance(inner.left, Atom) and inner.left.text == "state == G"
+    past = parse_ltl("H (state != End) S Y alpha > T_h", BUNDLED)
+    assert isinstance(past, Binary) and past.op == "S"
+    arith = parse_ltl("G ((alpha + 0.1) * 2 > T_h)", BUNDLED)
+    assert isinstance(arith, Unary) and isinstance(arith.arg, Atom)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("G (alpah > 0)", "unknown name 'alpah'"),
+        ("Y F state == End", "past operators (Y O H S) may contain only atoms"),
+        ("G", "expected a value"),
+        ("state == End U", "expected a value"),
+        ("G (speed)", "expected a boolean"),
+    ],
+)
+def test_bad_formulas(text: str, message: str) -> None:
+    with pytest.raises(expr.ExprError) as info:
+        parse_ltl(text, BUNDLED)
+    assert message in info.value.message
+
+
+# ---------------------------------------------------------------- an independent evaluator
+
+
+def evaluate(f: Formula, word: list[dict[Atom, bool]], loop: int) -> bool:
+    """f at position 0 of the infinite word word[:loop] (word[loop:])^omega."""
+    past_ops = _count_past(f)
+    # Unroll the loop so that past values settle; the last copy loops onto itself.
+    reps = past_ops + 2
+    unrolled = word[:loop] + word[loop:] * reps
+    start_last = loop + (reps - 1) * (len(word) - loop)
+    n = len(unrolled)
+
+    def succ(i: int) -> int:
+        return i + 1 if i + 1 < n else start_last
+
+    def val(g: Formula) -> list[bool]:
+        if isinstance(g, Atom):
+            if g == TRUE:
+                return [True] * n
+            if g == FALSE:
+                return [False] * n
+            return [pos[g] for pos in unrolled]
+        if isinstance(g, Unary):
+            v = val(g.arg)
+            if g.op == "not":
+                return [not x for x in v]
+            if g.op == "X":
+                return [v[succ(i)] for i in range(n)]
+            if g.op == "Y":
+                return [False, *v[:-1]]
+            if g.op == "O":
+                out, acc = [], False
+                for x in v:
+                    acc = acc or x
+                    out.append(acc)
+                return out
+            if g.op == "H":
+                out, acc = [], True
+                for x in v:
+                    acc = acc and x
+                    out.append(acc)
+                return out
+            if g.op == "G":
+                return val(Binary("R", FALSE, g.arg))
+            if g.op == "F":
+                return val(Binary("U", TRUE, g.arg))
+        assert isinstance(g, Binary)
+        a, b = val(g.left), val(g.right)
+        if g.op == "and":
+            return [x and y for x, y in zip(a, b, strict=True)]
+        if g.op == "or":
+            return [x or y for x, y in zip(a, b, strict=True)]
+        if g.op == "->":
+            return [(not x) or y for x, y in zip(a, b, strict=True)]
+        if g.op == "S":
+            out, acc = [], False
+            for x, y in zip(a, b, strict=True):
+                acc = y or (x and acc)
+                out.append(acc)
+            return out
+        if g.op == "W":
+            return val(Binary("R", g.right, Binary("or", g.left, g.right)))
+        least = g.op == "U"
+        v = [not least] * n
+        for _ in range(n + 1):
+            if least:
+                v = [b[i] or (a[i] and v[succ(i)]) for i in range(n)]
+            else:
+                v = [b[i] and (a[i] or v[succ(i)]) for i in range(n)]
+        return v
+
+    return val(f)[0]
+
+
+def _count_past(f: Formula) -> int:
+    if isinstance(f, Atom):
+        return 0
+    if isinstance(f, Unary):
+        return (f.op in "YOH") + _count_past(f.arg)
+    return (f.op == "S") + _count_past(f.left) + _count_past(f.right)
+
+
+def _atoms_of(f: Formula) -> list[Atom]:
+    if isinstance(f, Atom):
+        return [] if f in (TRUE, FALSE) else [f]
+    if isinstance(f, Unary):
+        return _atoms_of(f.arg)
+    return _atoms_of(f.left) + _atoms_of(f.right)
+
+
+def word_of(a: Abstraction, ev: _Evaluator, f: Formula, path: list[Any]) -> list[dict[Atom, bool]]:
+    fns = {x: ev.part(x.expr) for x in _atoms_of(f)}  # type: ignore[arg-type]
+    return [{x: fn(i, e) for x, fn in fns.items()} for i, e in path]
+
+
+def random_lasso(a: Abstraction, rng: random.Random) -> tuple[list[Any], int]:
+    """A random run that returns to a configuration it visited: (path, loop start)."""
+    path: list[Any] = []
+    seen = {0: 0}
+    cfg = 0
+    while True:
+        edge = rng.choice(a.edges[cfg])
+        path.append((cfg, edge))
+        cfg = edge.target
+        if cfg in seen:
+            return path, seen[cfg]
+        seen[cfg] = len(path)
+
+
+# ---------------------------------------------------------------- random formulas
+
+ATOMS = [
+    "x <= p",
+    "x > 0.5",
+    "e == u",
+    "flag",
+    "state == S0",
+    "state == S1",
+    "out > 0.5",
+    "mode == m0",
+]
+
+
+def formulas(depth: int = 3) -> st.SearchStrategy[str]:
+    base: st.SearchStrategy[str] = st.sampled_from(ATOMS)
+    past: st.SearchStrategy[str] = base
+    for _ in range(2):
+        past = st.one_of(
+            past,
+            st.tuples(st.sampled_from(["Y", "O", "H"]), past).map(lambda t: f"{t[0]} ({t[1]})"),
+            st.tuples(past, past).map(lambda t: f"({t[0]}) S ({t[1]})"),
+        )
+    f: st.SearchStrategy[str] = st.one_of(base, past)
+    for _ in range(depth):
+        f = st.one_of(
+            f,
+            st.tuples(st.sampled_from(["G", "F", "X", "not"]), f).map(lambda t: f"{t[0]} ({t[1]})"),
+            st.tuples(f, st.sampled_from(["U", "R", "W", "and", "or", "->"]), f).map(
+                lambda t: f"({t[0]}) {t[1]} ({t[2]})"
+            ),
+        )
+    return f
+
+
+@settings(max_examples=200)
+@given(specs(abstractable=True), formulas(), st.integers(0, 2**32 - 1))
+def test_lassos_agree_with_the_evaluator(spec: Any, text: str, seed: int) -> None:
+    formula = parse_ltl(text.replace("state == S1", f"state == {spec.state_names[-1]}"), spec)
+    a = build(compile(spec), [type("P", (), {"formula": formula})()])
+    ev = _Evaluator(a)
+    cache: dict[Atom, Any] = {}
+
+    def atom_value(x: Atom, i: int, e: Any) -> bool:
+        if x not in cache:
+            cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
+        return bool(cache[x](i, e))
+
+    found = lasso(a, formula, atom_value)
+    if found is not None:
+        path, loop = found
+        for (_, e), (j, _) in itertools.pairwise(path):
+            assert e.target == j  # a real path of the abstraction
+        assert path[-1][1].target == path[loop][0]  # the loop closes
+        assert evaluate(formula, word_of(a, ev, formula, path), loop)
+    rng = random.Random(seed)
+    for _ in range(5):
+        path, loop = random_lasso(a, rng)
+        if evaluate(formula, word_of(a, ev, formula, path), loop):
+            assert found is not None, "a satisfying run exists, the checker found none"
