@@ -129,14 +129,22 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _steps_table(steps: Sequence[dict[str, Any]]) -> str:
+def _steps_table(steps: Sequence[dict[str, Any]], loop_start: int | None = None) -> str:
+    """A counterexample as a table; a lasso's loop is marked where it starts."""
     rows = []
     for s in steps:
         inputs = " ".join(f"{k}={_format_value(v)}" for k, v in s["inputs"].items())
         outputs = " ".join(f"{k}={_format_value(v)}" for k, v in s["outputs"].items())
         timers = " ".join(f"{k}={v!r}" for k, v in s["timers"].items())
-        rows.append([str(s["tick"]), inputs, s["state"], outputs, timers])
-    return _table(rows, ["tick", "inputs", "state", "outputs", "timers"])
+        tick = str(s["tick"])
+        if loop_start is not None and s["tick"] == loop_start:
+            tick += " (loop)"
+        rows.append([tick, inputs, s["state"], outputs, timers])
+    table = _table(rows, ["tick", "inputs", "state", "outputs", "timers"])
+    if loop_start is not None and steps:
+        last = steps[-1]["tick"]
+        table += f"\n(ticks {loop_start} to {last} then repeat forever)"
+    return table
 
 
 @main.command()
@@ -188,7 +196,7 @@ def check(
         for r in report.results:
             if r.counterexample is not None and r.status != "holds":
                 click.echo(f"\n{r.name} ({r.status}): {r.message}")
-                click.echo(_steps_table(r.counterexample.steps))
+                click.echo(_steps_table(r.counterexample.steps, r.counterexample.loop_start))
         if mutation is not None:
             click.echo(
                 f"\nmutants: {len(mutation.killed)} of {mutation.total} killed "

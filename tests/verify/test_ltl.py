@@ -217,3 +217,53 @@ def test_lassos_agree_with_the_evaluator(spec: Any, text: str, seed: int) -> Non
         path, loop = random_lasso(a, rng)
         if evaluate(formula, word_of(a, ev, formula, path), loop):
             assert found is not None, "a satisfying run exists, the checker found none"
+
+
+def test_liveness_counterexample_is_a_replayable_lasso(tmp_path: Any) -> None:
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tests.paths import ROOT
+
+    spec_path = tmp_path / "live.yaml"
+    spec_path.write_text(
+        SPEC.read_text().replace(
+            "  - name: end_reachable",
+            "  - name: always_back_to_end\n    ltl: G F state == End\n  - name: end_reachable",
+        )
+    )
+    exe = Path(sys.executable).with_name("taskvet")
+    res = subprocess.run(
+        [str(exe), "check", str(spec_path), "--json", "-", "--cex-dir", str(tmp_path / "cex")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert res.returncode == 1
+    result = next(r for r in json.loads(res.stdout)["results"] if r["name"] == "always_back_to_end")
+    assert result["status"] == "fails"
+    assert result["assumptions"] == [
+        "perception_recovers",
+        "surgeon_acknowledges",
+        "surgeon_answers",
+    ]
+    cex = result["counterexample"]
+    loop = cex["loop_start"]
+    assert isinstance(loop, int) and 0 <= loop < len(cex["steps"])
+    assert all(s["state"] != "End" for s in cex["steps"][loop:])  # the loop never ends the task
+    replay = subprocess.run(
+        [
+            str(exe),
+            "run",
+            str(spec_path),
+            str(tmp_path / "cex" / "always_back_to_end.jsonl"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    states = [json.loads(line)["state"] for line in replay.stdout.splitlines()]
+    assert states == [s["state"] for s in cex["steps"]]
