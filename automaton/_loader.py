@@ -48,6 +48,7 @@ TOP_KEYS = (
     "states",
     "on_invalid",
     "transitions",
+    "constraints",
     "properties",
     "assumptions",
     "hazards",
@@ -272,6 +273,7 @@ class _Builder:
         on_invalid = self.on_invalid(top.get("on_invalid"), state_names, states)
         transitions = self.transitions(top.get("transitions"), state_names, timers, guard_scope)
 
+        constraints = self.constraints(top.get("constraints"), parameters)
         properties = self.listing(top.get("properties"), "properties")
         assumptions = self.listing(top.get("assumptions"), "assumptions")
         hazards = self.mapping(top.get("hazards"), "hazards") or {}
@@ -291,6 +293,7 @@ class _Builder:
             states=MappingProxyType(states),
             on_invalid=on_invalid,
             transitions=tuple(transitions),
+            constraints=tuple(constraints),
             properties=tuple(n.plain_value() for n in properties),
             assumptions=tuple(n.plain_value() for n in assumptions),
             hazards=MappingProxyType({k: v.plain_value() for k, v in hazards.items()}),
@@ -308,6 +311,18 @@ class _Builder:
             return []
         items: list[Node] = node.value
         return items
+
+    def constraints(
+        self, node: Node | None, parameters: Mapping[str, Parameter]
+    ) -> list[tuple[ex.Expr, str]]:
+        """``constraints: [EXPR]``: what the parameters must satisfy (``T_l < T_h``)."""
+        scope = {p: ex.VarInfo("parameter", "num") for p in parameters}
+        out = []
+        for item in self.listing(node, "constraints"):
+            got = self.expression(item, scope, "constraint")
+            if got is not None:
+                out.append(got)
+        return out
 
     def period(self, node: Node | None) -> Fraction | None:
         if node is None:

@@ -158,6 +158,7 @@ class Spec:
     on_invalid: str
     transitions: tuple[Transition, ...]
     description: str = ""
+    constraints: tuple[tuple[Expr, str], ...] = ()  # (expression, text) over parameters
     properties: tuple[Any, ...] = ()
     assumptions: tuple[Any, ...] = ()
     hazards: Mapping[str, Any] = field(default_factory=dict)

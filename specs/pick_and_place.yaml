@@ -14,6 +14,11 @@ parameters:
   T_h: 0.6      # the lowest confidence at which an action is trusted
   M_tol: 2.0    # seconds of uncertainty tolerated before asking the surgeon
 
+constraints:                    # checked by taskvet check, also after --set
+  - 0 < T_l < T_h < 1
+  - T_l >= 1 / 8                # perception below chance level (8 classes) has failed
+  - M_tol > 0
+
 inputs:
   action:
     type: enum

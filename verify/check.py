@@ -390,6 +390,24 @@ def _temporal(
     )
 
 
+def _parameter_constraints(spec: Spec) -> Result:
+    """The spec's ``constraints`` on its parameters (after ``--set``) hold."""
+    from automaton._evaluate import Codegen
+
+    gen = Codegen(spec)
+    broken = []
+    for expr, text in spec.constraints:
+        frag = gen.expr(expr)
+        if not (frag.is_const and frag.const):
+            values = ", ".join(
+                f"{n} = {float(p.value)}" for n, p in spec.parameters.items() if n in ex.names(expr)
+            )
+            broken.append(f"{text} ({values})")
+    if broken:
+        return Result("parameter_constraints", "builtin", "fails", "violated: " + "; ".join(broken))
+    return Result("parameter_constraints", "builtin", "holds")
+
+
 _CHECKERS = {
     "invariant": _invariant,
     "reachable": _reachable,
@@ -406,7 +424,13 @@ def check(spec: Spec, sup: Supervisor | None = None) -> Report:
     assumptions = parse_assumptions(spec)
     a = build(sup, [*properties, *assumptions])
     ev = _Evaluator(a)
-    results = [_unreachable_states(a), _dead_transitions(a), _traps(a), _output_ranges(a)]
+    results = [
+        _parameter_constraints(spec),
+        _unreachable_states(a),
+        _dead_transitions(a),
+        _traps(a),
+        _output_ranges(a),
+    ]
     for p in properties:
         if p.kind in ("ltl", "leads_to"):
             results.append(_temporal(a, p, ev, assumptions))

@@ -256,3 +256,17 @@ MUTANTS_MORE = [
 @pytest.mark.parametrize(("old", "new", "failing"), MUTANTS_MORE)
 def test_more_rules_are_pinned(old: str, new: str, failing: set[str]) -> None:
     test_each_property_fails_where_its_rule_is_broken(old, new, failing)
+
+
+def test_parameter_constraints() -> None:
+    ok = check(load(SPEC))
+    assert next(r for r in ok.results if r.name == "parameter_constraints").status == "holds"
+    bad = check(load(SPEC, overrides={"T_h": "0.1"}))
+    r = next(r for r in bad.results if r.name == "parameter_constraints")
+    assert r.status == "fails" and "0 < T_l < T_h < 1" in r.message and "T_h = 0.1" in r.message
+    with pytest.raises(SpecError) as info:
+        loads(TEXT.replace("  - M_tol > 0\n", "  - M_tol > alpha\n"), "c.yaml")
+    assert any(
+        "unknown name 'alpha'" in str(p) and "$.constraints[2]" in str(p)
+        for p in info.value.problems
+    )
