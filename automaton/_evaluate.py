@@ -140,9 +140,9 @@ class Codegen:
                 return self.boolop(op, [self._compile(a) for a in operands])
             case ex.Implies(left=a, right=b):
                 fa = self._compile(a)
-                negated = self.fold(Fragment(f"(not {fa.code})", "bool")) if fa.is_const else (
-                    Fragment(f"(not {fa.code})", "bool")
-                )
+                negated = Fragment(f"(not {fa.code})", "bool")
+                if fa.is_const:
+                    negated = self.fold(negated)
                 return self.boolop("or", [negated, self._compile(b)])
             case ex.Neg(operand=a):
                 fa = self._compile(a)

@@ -63,8 +63,10 @@ class RuleTables:
         self.transition = np.full((n_states, n_regions, n_classes), -1, dtype=np.int64)
         zero = [0] * n_timers
         region_counts = [
-            [timers[k].representative((r // self.region_strides[k]) % sizes[k])
-             for k in range(n_timers)]
+            [
+                timers[k].representative((r // self.region_strides[k]) % sizes[k])
+                for k in range(n_timers)
+            ]
             for r in range(n_regions)
         ]
         for s in range(n_states):
@@ -107,8 +109,10 @@ class RuleTables:
         return targets, np.where(resets, 0, new_counts), transitions
 
     def encode_counts(self, counts: np.ndarray) -> np.ndarray:
-        return (counts * self.count_strides).sum(axis=-1) if self.timers else np.zeros(
-            counts.shape[:-1], dtype=np.int64
+        return (
+            (counts * self.count_strides).sum(axis=-1)
+            if self.timers
+            else np.zeros(counts.shape[:-1], dtype=np.int64)
         )
 
     def decode_counts(self, codes: np.ndarray) -> np.ndarray:
