@@ -66,7 +66,15 @@ from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain, Value
 from ._propcode import PropertyCodegen
 from .properties import Property, parse_properties
 
-__all__ = ["SpinVerdict", "block_names", "spin_verdicts", "to_promela"]
+__all__ = [
+    "EXPORTED_KINDS",
+    "SpinVerdict",
+    "block_names",
+    "compile_pan",
+    "exported",
+    "spin_verdicts",
+    "to_promela",
+]
 
 TICK_MARK = "@tick"
 """What the model prints once per tick (``spin -t`` replays count them)."""
@@ -319,11 +327,21 @@ def mangle(name: str) -> str:
     return out
 
 
+EXPORTED_KINDS = ("invariant", "reachable", "response", "precedence")
+"""The property kinds the export writes (``leads_to`` and ``ltl`` are left out, with a note)."""
+
+
+def exported(properties: Iterable[Property]) -> tuple[Property, ...]:
+    """The properties of a kind in :data:`EXPORTED_KINDS`, in order."""
+    return tuple(p for p in properties if p.kind in EXPORTED_KINDS)
+
+
 def block_names(properties: Sequence[Property]) -> dict[str, tuple[str, ...]]:
-    """The ``ltl`` blocks of each property: its own, then (response, precedence) its trigger's."""
+    """The ``ltl`` blocks of each exported property: its own, then (response, precedence) its
+    trigger's."""
     out: dict[str, tuple[str, ...]] = {}
     seen: set[str] = set()
-    for p in properties:
+    for p in exported(properties):
         base = mangle(p.name)
         names = (base, f"{base}__trigger") if p.kind in ("response", "precedence") else (base,)
         for n in names:
@@ -352,8 +370,11 @@ def _int_type(maximum: int) -> str:
 
 class _Model:
     def __init__(self, spec: Spec, properties: Sequence[Property], expose: bool) -> None:
+        self.skipped = tuple(p for p in properties if p.kind not in EXPORTED_KINDS)
+        properties = exported(properties)
         self.spec = spec
         self.expose = expose
+        self.gate = True  # atoms reading inputs are false on invalid ticks (properties)
         self.properties = tuple(properties)
         self.sup: Supervisor = compile(spec)
         self.gen = PropertyCodegen(spec)
@@ -613,7 +634,16 @@ class _Model:
         return fn
 
     def atom(self, node: ex.Expr) -> str:
-        """A boolean leaf (comparison, membership, bool variable) as a Promela boolean."""
+        """A boolean leaf (comparison, membership, bool variable) as a Promela boolean.
+
+        One that reads an input is false on an invalid tick (the inputs are unknown there).
+        """
+        leaf = self._leaf(node)
+        if self.gate and ex.names(node) & self.inputs_set:
+            return _and(["!inv", leaf])
+        return leaf
+
+    def _leaf(self, node: ex.Expr) -> str:
         fast = self._direct_equality(node)
         if fast is not None:
             return fast
@@ -681,6 +711,14 @@ class _Model:
             return None
         return f"({a.var} {node.ops[0]} {b.var})"
 
+    def rule(self, node: ex.Expr) -> str:
+        """A guard or ``while`` (evaluated on valid ticks only, so without the invalid gate)."""
+        self.gate = False
+        try:
+            return self.formula(node)
+        finally:
+            self.gate = True
+
     def formula(self, node: ex.Expr) -> str:
         """A type-checked boolean expression as a Promela boolean over the model's variables."""
         match node:
@@ -696,11 +734,8 @@ class _Model:
         return self.atom(node)
 
     def part(self, node: ex.Expr) -> str:
-        """A property part: false on an invalid tick when it reads an input."""
-        f = self.formula(node)
-        if ex.names(node) & self.inputs_set:
-            return _and(["!inv", f])
-        return f
+        """A property part (its comparisons that read inputs are false on an invalid tick)."""
+        return self.formula(node)
 
     # ---- the model text
 
@@ -857,7 +892,7 @@ class _Model:
         body.append(":: else ->")
         inner: list[str] = []
         for t in self.timers:
-            w = self.formula(spec.timers[t.name].while_)
+            w = self.rule(spec.timers[t.name].while_)
             sat = t.saturation
             if sat == 0:
                 inner.append(f"c_{t.name} = 0;")
@@ -868,7 +903,7 @@ class _Model:
                 )
         for tr in spec.transitions:
             src = _index_in("st", [self.state_names.index(s) for s in tr.sources], n_states)
-            guard = self.formula(tr.when)
+            guard = self.rule(tr.when)
             cond = _and(["!taken", src, guard])
             if cond == FALSE:
                 inner.append(f"/* {tr.name}: never enabled */")
@@ -919,6 +954,8 @@ class _Model:
         L.append("")
         for prop in self.properties:
             L.append(f"/* {prop.name} ({prop.kind}): {_comment(prop)} */")
+        for prop in self.skipped:
+            L.append(f"/* {prop.name} ({prop.kind}): not exported (no safety form here) */")
         L += ltl
         return "\n".join(L) + "\n"
 
@@ -941,7 +978,7 @@ class _Model:
             options.append(f":: {_index_in('st', states, n_states)} -> o_{name} = {idx}")
         for s, v in computed:
             for j, value in enumerate(self.mem_values[k]):
-                cond = self.atom(ex.Compare((v, _output_node(value)), ("==",)))
+                cond = self._leaf(ex.Compare((v, _output_node(value)), ("==",)))
                 if cond != FALSE:
                     options.append(f":: (st == {s} && {cond}) -> o_{name} = {j}")
         if options:
@@ -1007,6 +1044,7 @@ def to_promela(
         A loaded spec.
     properties
         The properties to export; by default the spec's own (:func:`parse_properties`).
+        Kinds outside :data:`EXPORTED_KINDS` are listed in a comment, not exported.
     expose
         Write invariants and reachability properties as ``ltl`` formulas over the tick's
         variables (inputs' regions, ``inv``, prev values), which then stay in SPIN's state;
@@ -1110,6 +1148,7 @@ def spin_verdicts(
     properties: Sequence[Property] | None = None,
     cflags: Sequence[str] = ("-O2",),
     pan_flags: Sequence[str] = ("-w20",),
+    expose: bool = False,
 ) -> tuple[SpinVerdict, ...]:
     """Export ``spec``, build SPIN's verifier in ``workdir`` and check every property.
 
@@ -1125,6 +1164,8 @@ def spin_verdicts(
         gcc flags for ``pan.c`` besides ``-DSAFETY`` (and ``-DBFS``).
     pan_flags
         Flags for ``pan`` besides ``-N`` and ``-m`` (``-w20``: a 2**20-slot hash table).
+    expose
+        Export with formulas over the tick's variables (see :func:`to_promela`).
 
     Each claim is first searched depth-first (atomic ticks: only configurations are
     stored); when that finds an error, the breadth-first verifier finds the shortest trail.
@@ -1132,11 +1173,11 @@ def spin_verdicts(
     Returns
     -------
     tuple of SpinVerdict
-        One per property, in order: ``holds`` / ``fails`` / ``vacuous`` as ``taskvet check``
-        reports them, with the trail's length in ticks.
+        One per exported property (:func:`exported`), in order: ``holds`` / ``fails`` /
+        ``vacuous`` as ``taskvet check`` reports them, with the trail's length in ticks.
     """
-    props = parse_properties(spec) if properties is None else tuple(properties)
-    text = to_promela(spec, props)
+    props = exported(parse_properties(spec) if properties is None else properties)
+    text = to_promela(spec, props, expose=expose)
     compile_pan(text, workdir, cflags)
     names = block_names(props)
     out = []
