@@ -8,26 +8,33 @@ comparison (an *atom*) is evaluated in Python with the spec's own number semanti
 combination of the regions it reads, and written as a Promela boolean over the indices. Promela
 therefore compares no reals and does no arithmetic but saturated counting.
 
-One iteration of the model's loop is one tick:
+One iteration of the model's loop is one tick, inside ``atomic`` (so a depth-first search
+stores only the states between ticks):
 
 1. one nondeterministic choice per input among its regions (the last choice also offers an
-   *invalid sample*);
+   *invalid sample*); enum values that no expression tells apart share one region;
 2. one ``d_step``: the prev values are saved; an invalid sample enters ``on_invalid`` and resets
    every timer; otherwise every timer counts (saturated at its last cut) or drops to 0, the
    first transition whose source and guard hold is taken and its resets applied; the outputs
-   that some state holds (or that a property reads through ``prev``) are updated; the monitors
-   of response and precedence properties advance; ``ticked`` is set.
+   that some state holds (or that a property reads through ``prev``) are updated; each
+   property's bit or monitor is computed; ``ticked`` is set.
 
-Every tick takes the same number of SPIN steps, so SPIN's breadth-first search (``-DBFS``)
-finds counterexamples shortest in ticks. Each property is one ``ltl`` block named after it
-(``-`` becomes ``_``):
+On an invalid tick every comparison of a property that reads an input is false (``!inv &&``),
+and an invariant that reads an input is not required (taskvet's semantics). Every tick takes
+the same number of SPIN steps, so SPIN's breadth-first search (``-DBFS``) finds the trails
+shortest in ticks. Each property is one ``ltl`` block named after it (``-`` becomes ``_``):
 
-* ``invariant: P``: ``[] (ticked -> P)`` (``[] ((ticked && !inv) -> P)`` when P reads an input);
-* ``reachable: P``: ``[] !(ticked && P)``; a SPIN *violation* is the witness, so taskvet's
+* ``invariant: P``: ``[] ok_NAME``, the bit of ``P`` (or ``inv || P`` when P reads an input);
+* ``reachable: P``: ``[] !at_NAME``; a SPIN *violation* is the witness, so taskvet's
   ``holds`` is SPIN's ``errors: 1``;
 * ``response`` / ``precedence``: ``[] !bad_NAME`` over a monitor in the model, plus the block
   ``NAME__trigger`` (``[] !trig_NAME``, a sticky bit set when the ``if`` / the ``then`` holds)
-  whose violation shows the property is not vacuous.
+  whose violation shows the property is not vacuous;
+* ``leads_to`` and ``ltl`` properties are listed in a comment, not exported.
+
+With ``expose=True`` invariants and reachability are written as formulas over the tick's
+variables instead, ``[] ((ticked && !inv) -> P)`` and ``[] !(ticked && P)``; the inputs'
+regions and prev values they read then stay in the state vector (more states, same verdicts).
 
 A tutorial, from Python::
 
