@@ -5,17 +5,19 @@
 
 Each size is a generated spec (:func:`chain_spec`, YAML text): ``n`` task states ``T0 ->
 T1 -> ... -> T{n-1}`` advanced by a confident reading of the next action, an ERR state on low
-confidence, a UI state after ``m`` ticks of uncertainty (``band > M_tol``), and seven properties
-(five safety properties that hold, one that fails, two reachability questions). For each size
-the script prints, from the same run:
+confidence, a UI state after ``m`` ticks of uncertainty (``band > M_tol``), and eight properties
+(five that hold, a response and a precedence among them; one invariant that fails; two
+reachability questions, one of whose witnesses is ``n + m`` ticks deep). For each size the script
+prints, from the same run, wall times of:
 
-* taskvet: wall time of ``load`` + ``check`` (every built-in check and property);
-* SPIN: wall time of the whole cross-check :func:`verify.promela.spin_verdicts` - the
-  Promela export, ``spin -a``, two ``gcc -O2`` builds of ``pan`` (depth-first and
-  breadth-first, in parallel) and one ``pan`` run per ``ltl`` block (plus the breadth-first run
-  and ``spin -t`` replay for each error), of which the export alone is shown too;
+* taskvet: ``loads`` + ``check`` (every built-in check and every property);
+* SPIN DFS: the whole cross-check :func:`verify.promela.spin_verdicts` with depth-first trails -
+  the Promela export, ``spin -a``, two ``gcc -O2`` builds of ``pan`` (in parallel) and one
+  ``pan`` run per ``ltl`` block (and ``spin -t`` for each error);
+* SPIN DFS+BFS: the same, plus a breadth-first run per error for the shortest trail (what the
+  tests compare taskvet's counterexamples with); each ``pan`` is capped at ``MEMLIM`` MB;
 
-and whether the verdicts agree (and taskvet's traces are no longer than SPIN's).
+and whether the verdicts agree and taskvet's traces are no longer than SPIN's BFS trails.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ import time
 from pathlib import Path
 
 from automaton import Spec, loads
-from verify.check import check
-from verify.promela import spin_verdicts, to_promela
+from verify.check import Report, check
+from verify.promela import SpinVerdict, spin_verdicts
 
 
 def chain_spec(n: int, m: int) -> str:
@@ -90,33 +92,59 @@ def chain_spec(n: int, m: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def compare(spec: Spec, workdir: Path) -> tuple[float, float, float, str, int]:
-    """Wall times of taskvet's check, SPIN's whole cross-check and the export; the verdict."""
+MEMLIM = 6000  # MB for each pan run (-DMEMLIM): the machine is shared
+
+
+def _spin(spec: Spec, workdir: Path, shortest: bool) -> tuple[float, tuple[SpinVerdict, ...]]:
+    """Wall time of the whole SPIN cross-check; its verdicts (empty when SPIN gave up)."""
+    t0 = time.perf_counter()
+    try:
+        verdicts = spin_verdicts(
+            spec,
+            workdir,
+            cflags=("-O2", f"-DMEMLIM={MEMLIM}"),
+            pan_flags=("-w22",),
+            shortest=shortest,
+        )
+    except RuntimeError:  # pan ran out of its memory limit
+        verdicts = ()
+    return time.perf_counter() - t0, verdicts
+
+
+def _agree(report: Report, verdicts: tuple[SpinVerdict, ...], lengths: bool) -> str:
+    if not verdicts:
+        return f"gave up (MEMLIM {MEMLIM} MB)"
+    results = {r.name: r for r in report.results}
+    for v in verdicts:
+        r = results[v.name]
+        if v.status != r.status:
+            return f"DISAGREE on {v.name}"
+        steps = None if r.counterexample is None else len(r.counterexample.steps)
+        if lengths and steps is not None and (v.ticks is None or steps > v.ticks):
+            return f"LONGER on {v.name}"
+    return "agree"
+
+
+def compare(spec: Spec, workdir: Path) -> list[str]:
+    """One row: taskvet's check, SPIN depth-first only, SPIN with breadth-first trails."""
     t0 = time.perf_counter()
     report = check(spec)
     t_check = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    to_promela(spec)
-    t_export = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    verdicts = spin_verdicts(spec, workdir, pan_flags=("-w22",))
-    t_spin = time.perf_counter() - t0
-    results = {r.name: r for r in report.results}
-    ok = True
-    for v in verdicts:
-        r = results[v.name]
-        ok &= v.status == r.status
-        if r.counterexample is not None and v.ticks is not None:
-            ok &= len(r.counterexample.steps) <= v.ticks
-    verdict = "agree" if ok else "DISAGREE"
-    traces = "/".join(str(v.ticks) for v in verdicts if v.ticks is not None)
-    return (
-        t_check,
-        t_spin,
-        t_export,
-        f"{verdict} (SPIN trails {traces} ticks)",
-        report.configurations,
+    t_dfs, dfs = _spin(spec, workdir / "dfs", shortest=False)
+    t_bfs, bfs = _spin(spec, workdir / "bfs", shortest=True)
+    traces = "/".join(
+        str(len(r.counterexample.steps))
+        for r in report.results
+        if r.kind != "builtin" and r.counterexample is not None
     )
+    return [
+        str(report.configurations),
+        f"{t_check:.3f}",
+        f"{t_dfs:.3f}",
+        f"{t_bfs:.3f}",
+        f"verdicts {_agree(report, dfs, False)}; BFS trails {_agree(report, bfs, True)}; "
+        f"taskvet traces {traces} ticks",
+    ]
 
 
 def main() -> None:
@@ -126,19 +154,16 @@ def main() -> None:
     sizes = [(5, 20), (10, 50), (25, 100), (50, 20), (5, 200), (50, 200)]
     if args.quick:
         sizes = sizes[:2]
-    print(
-        f"{'states':>6} {'M_tol':>6} {'configs':>8} {'taskvet s':>10} {'SPIN s':>8} "
-        f"{'(export s)':>10}  verdicts"
-    )
+    print("states  M_tol  configs  taskvet s  SPIN DFS s  SPIN DFS+BFS s  notes")
     for n, m in sizes:
         t0 = time.perf_counter()
         spec = loads(chain_spec(n, m), f"chain_{n}_{m}.yaml")
         t_load = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
-            t_check, t_spin, t_export, verdict, configs = compare(spec, Path(tmp))
+            configs, t_check, t_dfs, t_bfs, notes = compare(spec, Path(tmp))
+        t_taskvet = t_load + float(t_check)
         print(
-            f"{n + 2:>6} {m:>6} {configs:>8} {t_load + t_check:>10.3f} {t_spin:>8.3f} "
-            f"{t_export:>10.3f}  {verdict}",
+            f"{n + 2:>6} {m:>6} {configs:>8} {t_taskvet:>10.3f} {t_dfs:>11} {t_bfs:>15}  {notes}",
             flush=True,
         )
 

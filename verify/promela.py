@@ -1116,12 +1116,16 @@ def _pan(binary: str, block: str, workdir: Path, pan_flags: Sequence[str]) -> in
     return int(m.group(1))
 
 
-def _search(block: str, workdir: Path, pan_flags: Sequence[str]) -> int | None:
-    """The depth-first verdict for ``block``; on an error, the breadth-first trail's length
-    in ticks (counted in ``spin -t``'s replay), else None."""
+def _search(
+    block: str, workdir: Path, pan_flags: Sequence[str], shortest: bool = True
+) -> int | None:
+    """The depth-first verdict for ``block``; on an error, the trail's length in ticks
+    (counted in ``spin -t``'s replay; the breadth-first trail when ``shortest``), else None."""
     if _pan("pan_dfs", block, workdir, pan_flags) == 0:
         return None
-    if _pan("pan_bfs", block, workdir, pan_flags) == 0:  # pragma: no cover - SPIN disagrees
+    if (
+        shortest and _pan("pan_bfs", block, workdir, pan_flags) == 0
+    ):  # pragma: no cover - SPIN disagrees
         raise RuntimeError(f"{block}: depth-first search found an error, breadth-first none")
     replay = _run(["spin", "-t", "model.pml"], workdir)
     return sum(1 for line in replay.splitlines() if line.strip() == TICK_MARK)
@@ -1156,6 +1160,7 @@ def spin_verdicts(
     cflags: Sequence[str] = ("-O2",),
     pan_flags: Sequence[str] = ("-w20",),
     expose: bool = False,
+    shortest: bool = True,
 ) -> tuple[SpinVerdict, ...]:
     """Export ``spec``, build SPIN's verifier in ``workdir`` and check every property.
 
@@ -1173,6 +1178,9 @@ def spin_verdicts(
         Flags for ``pan`` besides ``-N`` and ``-m`` (``-w20``: a 2**20-slot hash table).
     expose
         Export with formulas over the tick's variables (see :func:`to_promela`).
+    shortest
+        Find each trail breadth-first (shortest in ticks); False keeps the depth-first one
+        (any length), which spares the breadth-first search its memory.
 
     Each claim is first searched depth-first (atomic ticks: only configurations are
     stored); when that finds an error, the breadth-first verifier finds the shortest trail.
@@ -1190,10 +1198,10 @@ def spin_verdicts(
     out = []
     for p in props:
         blocks = names[p.name]
-        if len(blocks) == 2 and _search(blocks[1], workdir, pan_flags) is None:
+        if len(blocks) == 2 and _search(blocks[1], workdir, pan_flags, False) is None:
             out.append(SpinVerdict(p.name, p.kind, "vacuous"))
             continue
-        ticks = _search(blocks[0], workdir, pan_flags)
+        ticks = _search(blocks[0], workdir, pan_flags, shortest)
         if p.kind == "reachable":
             status: Status = "fails" if ticks is None else "holds"
         else:

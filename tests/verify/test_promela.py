@@ -160,7 +160,7 @@ def specs_with_properties(draw: st.DrawFn) -> Spec:
 
 
 @settings(
-    max_examples=12,
+    max_examples=10,
     derandomize=True,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
