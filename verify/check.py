@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -29,7 +29,7 @@ from automaton.model import RealDomain
 
 from ._propcode import PropertyCodegen
 from .abstraction import INVALID, Abstraction, Edge, build
-from .ltl import Atom, Binary, Unary, lasso
+from .ltl import Atom, Binary, Unary, lasso, state_formula
 from .properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = ["Counterexample", "Report", "Result", "check"]
@@ -363,8 +363,16 @@ def _temporal(
     if p.kind == "leads_to" and not _triggered(a, ev.part(p.parts["if"])):
         return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", None, names, p.line)
     target: Any = Unary("not", p.formula)
+    justice, persistence = [], []
     for x in assumptions:
-        target = Binary("and", x.formula, target)
+        f = x.formula
+        inner = f.arg.arg if isinstance(f, Unary) and isinstance(f.arg, Unary) else None
+        if inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("G", "F"):
+            justice.append(inner)  # G F p: a fairness condition on the loop
+        elif inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("F", "G"):
+            persistence.append(inner)  # F G p: the loop stays where p holds
+        else:
+            target = Binary("and", f, target)
     parts: dict[Atom, Callable[[int, Edge], bool]] = {}
 
     def atom_value(atom: Atom, i: int, edge: Edge) -> bool:
@@ -374,7 +382,7 @@ def _temporal(
             f = parts[atom] = ev.part(atom.expr)
         return f(i, edge)
 
-    found = lasso(a, target, atom_value)
+    found = lasso(a, target, atom_value, justice, persistence)
     if found is None:
         return Result(p.name, p.kind, "holds", "", None, names, p.line)
     path, loop_start = found
@@ -416,24 +424,40 @@ _CHECKERS = {
 }
 
 
+def abstraction_of(spec: Spec, sup: Supervisor | None = None) -> Abstraction:
+    """The abstraction ``check`` uses: guards, outputs, properties and assumptions."""
+    return build(sup or compile(spec), [*parse_properties(spec), *parse_assumptions(spec)])
+
+
+def results(
+    spec: Spec, sup: Supervisor | None = None, a: Abstraction | None = None
+) -> Iterator[Result]:
+    """Every result, lazily, cheapest first: built-ins, then safety, then temporal properties."""
+    properties = parse_properties(spec)
+    assumptions = parse_assumptions(spec)
+    a = a or abstraction_of(spec, sup)
+    ev = _Evaluator(a)
+    yield _parameter_constraints(spec)
+    yield _unreachable_states(a)
+    yield _dead_transitions(a)
+    yield _traps(a)
+    yield _output_ranges(a)
+    temporal = [p for p in properties if p.kind in ("ltl", "leads_to")]
+    for p in properties:
+        if p not in temporal:
+            yield _CHECKERS[p.kind](a, p, ev)
+    for p in temporal:
+        yield _temporal(a, p, ev, assumptions)
+    yield Result("__model__", "model", "holds", f"{len(a.configs)} {a.n_edges}")
+
+
 def check(spec: Spec, sup: Supervisor | None = None) -> Report:
     """Run every built-in check and every property of ``spec``."""
     t0 = time.perf_counter()
-    properties = parse_properties(spec)
-    sup = sup or compile(spec)
-    assumptions = parse_assumptions(spec)
-    a = build(sup, [*properties, *assumptions])
-    ev = _Evaluator(a)
-    results = [
-        _parameter_constraints(spec),
-        _unreachable_states(a),
-        _dead_transitions(a),
-        _traps(a),
-        _output_ranges(a),
-    ]
-    for p in properties:
-        if p.kind in ("ltl", "leads_to"):
-            results.append(_temporal(a, p, ev, assumptions))
-        else:
-            results.append(_CHECKERS[p.kind](a, p, ev))
-    return Report(spec, tuple(results), len(a.configs), a.n_edges, time.perf_counter() - t0)
+    order = {p.name: k for k, p in enumerate(parse_properties(spec))}
+    collected = list(results(spec, sup))
+    model = collected.pop()
+    configurations, edges = (int(x) for x in model.message.split())
+    builtins = [r for r in collected if r.kind == "builtin"]
+    props = sorted((r for r in collected if r.kind != "builtin"), key=lambda r: order[r.name])
+    return Report(spec, tuple(builtins + props), configurations, edges, time.perf_counter() - t0)

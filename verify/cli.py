@@ -199,8 +199,8 @@ def check(
                 click.echo(_steps_table(r.counterexample.steps, r.counterexample.loop_start))
         if mutation is not None:
             click.echo(
-                f"\nmutants: {len(mutation.killed)} of {mutation.total} killed "
-                f"(score {mutation.score:.3f}); surviving:"
+                f"\nmutants: {len(mutation.killed)} of {mutation.total} killed, "
+                f"{len(mutation.equivalent)} equivalent (score {mutation.score:.3f}); surviving:"
             )
             click.echo(
                 _table([[m.name, m.description] for m in mutation.survivors], ["mutant", "change"])

@@ -30,7 +30,7 @@ formula is expected; inside a comparison (``state == G``) they are state names.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -434,17 +434,44 @@ class _PastMonitor:
 # ---------------------------------------------------------------------------- emptiness
 
 Lasso = tuple[list[tuple[int, Edge]], int]  # the path of edges and where its loop starts
+Step = tuple[Any, int, Edge, int]  # (next product node, configuration, edge, literal bits)
+
+
+def state_formula(f: Formula) -> bool:
+    """Whether ``f`` has no temporal operator (a condition on one tick)."""
+    if isinstance(f, Atom):
+        return True
+    if isinstance(f, Unary):
+        return f.op == "not" and state_formula(f.arg)
+    return f.op in ("and", "or", "->") and state_formula(f.left) and state_formula(f.right)
+
+
+def _state_value(f: Formula, look: Callable[[Atom], bool]) -> bool:
+    if isinstance(f, Atom):
+        return look(f)
+    if isinstance(f, Unary):
+        return not _state_value(f.arg, look)
+    left, right = _state_value(f.left, look), _state_value(f.right, look)
+    return {"and": left and right, "or": left or right, "->": (not left) or right}[f.op]
 
 
 def lasso(
     a: Abstraction,
     formula: Formula,
     atom_value: Callable[[Atom, int, Edge], bool],
+    justice: Sequence[Formula] = (),
+    persistence: Sequence[Formula] = (),
 ) -> Lasso | None:
-    """A run of the abstraction satisfying ``formula``, as a lasso; None when there is none."""
+    """A run of the abstraction satisfying ``formula``, as a lasso; None when there is none.
+
+    ``justice`` (``G F p``) and ``persistence`` (``F G p``) conditions, each ``p`` a state
+    formula, restrict the runs as fairness constraints on the loop rather than through the
+    automaton, which keeps the product small.
+    """
     automaton = buchi(nnf(formula))
     monitor = _PastMonitor([formula])
-    occurrences = [x for x in _atoms(formula) if x != TRUE and x != FALSE]
+    fair = [*justice, *persistence]
+    occurrences = [x for f in (formula, *fair) for x in _atoms(f) if x != TRUE and x != FALSE]
     distinct = {x: k for k, x in enumerate(dict.fromkeys(occurrences))}
     atoms = list(distinct)
     index = {id(x): distinct[x] for x in occurrences}  # every occurrence, by identity
@@ -493,7 +520,11 @@ def lasso(
                 look = atom_lookup(vals)
                 past_vals = tuple(monitor.value(f, look, memory) for f in pasts)
                 nxt = monitor.update(look, memory) if monitor.stored else memory
-                bits = sum(1 << k for k, v in enumerate(vals + past_vals) if v)
+                fair_vals = (
+                    *(_state_value(f, look) for f in justice),
+                    all(_state_value(f, look) for f in persistence),
+                )
+                bits = sum(1 << k for k, v in enumerate(vals + past_vals + fair_vals) if v)
                 seen.setdefault((edge.target, bits, nxt), (edge, bits, nxt))
             got = vectors[key] = list(seen.values())
         return got
@@ -501,22 +532,23 @@ def lasso(
     # Product states: (configuration after the tick, monitor memory, automaton node).
     Node = tuple[int, tuple[bool, ...], int]
     parent: dict[Node, tuple[Node | None, int, Edge]] = {}
-    graph: dict[Node, list[tuple[Node, int, Edge]]] = {}
+    graph: dict[Node, list[Step]] = {}
     queue: deque[Node] = deque()
+    first_fair = len(atoms) + len(pasts)
+    justice_bits = [1 << (first_fair + k) for k in range(len(justice))]
+    persist_bit = 1 << (first_fair + len(justice))
 
-    def successors(
-        cfg: int, memory: tuple[bool, ...], nodes: Iterable[int]
-    ) -> list[tuple[Node, int, Edge]]:
+    def successors(cfg: int, memory: tuple[bool, ...], nodes: Iterable[int]) -> list[Step]:
         out = []
         tests = [(q, *checks[q][:2]) for q in nodes if not checks[q][2]]
         for edge, bits, new_memory in edge_vectors(cfg, memory):
             target = edge.target
             for q, need, forbid in tests:
                 if bits & need == need and not bits & forbid:
-                    out.append(((target, new_memory, q), cfg, edge))
+                    out.append(((target, new_memory, q), cfg, edge, bits))
         return out
 
-    for node, cfg, edge in successors(0, monitor.initial(), automaton.initial):
+    for node, cfg, edge, _bits in successors(0, monitor.initial(), automaton.initial):
         if node not in parent:
             parent[node] = (None, cfg, edge)
             queue.append(node)
@@ -524,30 +556,54 @@ def lasso(
         node = queue.popleft()
         cfg, memory, q = node
         graph[node] = successors(cfg, memory, automaton.successors[q])
-        for nxt, i, edge in graph[node]:
+        for nxt, i, edge, _bits in graph[node]:
             if nxt not in parent:
                 parent[nxt] = (node, i, edge)
                 queue.append(nxt)
 
-    # Accepting strongly connected components: reachable, non-trivial, meeting every set.
+    # The loop may use only ticks where every persistence condition holds.
+    loop_graph = (
+        graph
+        if not persistence
+        else {
+            node: [step for step in steps if step[3] & persist_bit] for node, steps in graph.items()
+        }
+    )
+    # Accepting strongly connected components: reachable, non-trivial, meeting every
+    # acceptance set, and with a tick of each justice condition inside.
     order = {node: k for k, node in enumerate(parent)}  # breadth-first discovery order
     best: Lasso | None = None
-    for members in _components(graph):
+    for members in _components(loop_graph):
         start = min(members, key=order.__getitem__)
-        if len(members) == 1 and not any(n == start for n, _i, _e in graph[start]):
+        inside = [step for n in members for step in loop_graph[n] if step[0] in members]
+        if not inside:
             continue
         if not all(any(n[2] in acc for n in members) for acc in automaton.accepting):
+            continue
+        if not all(any(step[3] & bit for step in inside) for bit in justice_bits):
             continue
         prefix = _prefix(parent, start)
         if best is not None and len(prefix) >= len(best[0]):
             continue
-        loop = _cycle(graph, members, start, automaton.accepting)
+        goals = [_node_goal(acc) for acc in automaton.accepting]
+        goals += [_edge_goal(bit) for bit in justice_bits]
+        loop = _cycle(loop_graph, members, start, goals)
         if best is None or len(prefix) + len(loop) < len(best[0]):
             best = (prefix + loop, len(prefix))
     return best
 
 
-def _components(graph: dict[Any, list[tuple[Any, int, Edge]]]) -> list[set[Any]]:
+def _node_goal(acc: frozenset[int]) -> Callable[[Step], bool]:
+    """A step into an automaton node of the acceptance set ``acc``."""
+    return lambda step: step[0][2] in acc
+
+
+def _edge_goal(bit: int) -> Callable[[Step], bool]:
+    """A step whose tick meets the justice condition at ``bit``."""
+    return lambda step: bool(step[3] & bit)
+
+
+def _components(graph: dict[Any, list[Step]]) -> list[set[Any]]:
     """Strongly connected components (Tarjan's algorithm, iterative)."""
     index: dict[Any, int] = {}
     low: dict[Any, int] = {}
@@ -566,7 +622,7 @@ def _components(graph: dict[Any, list[tuple[Any, int, Edge]]]) -> list[set[Any]]
         while work:
             node, it = work[-1]
             advanced = False
-            for nxt, _i, _e in it:
+            for nxt, _i, _e, _b in it:
                 if nxt not in graph:
                     continue
                 if nxt not in index:
@@ -607,51 +663,50 @@ def _prefix(parent: dict[Any, tuple[Any, int, Edge]], node: Any) -> list[tuple[i
 
 
 def _path(
-    graph: dict[Any, list[tuple[Any, int, Edge]]],
+    graph: dict[Any, list[Step]],
     members: set[Any],
     source: Any,
-    goal: Callable[[Any], bool],
+    goal: Callable[[Step], bool],
 ) -> tuple[list[tuple[int, Edge]], Any]:
-    """The shortest non-empty path within ``members`` from ``source`` to a ``goal`` node."""
+    """The shortest non-empty path within ``members`` from ``source`` whose last step meets
+    ``goal``; the path and the node it ends in."""
     parent: dict[Any, tuple[Any, int, Edge]] = {}
-    queue: deque[Any] = deque()
-    for nxt, i, edge in graph[source]:
-        if nxt in members and nxt not in parent:
-            parent[nxt] = (source, i, edge)
-            queue.append(nxt)
+    queue: deque[Any] = deque([source])
+    seen = {source}
     while queue:
         node = queue.popleft()
-        if goal(node):
-            steps = []
-            cur = node
-            while True:
-                prev, i, edge = parent[cur]
-                steps.append((i, edge))
-                if prev == source:
-                    return steps[::-1], node
-                cur = prev
-        for nxt, i, edge in graph[node]:
-            if nxt in members and nxt not in parent:
+        for step in graph[node]:
+            nxt, i, edge, _bits = step
+            if nxt not in members:
+                continue
+            if goal(step):
+                steps = [(i, edge)]
+                cur = node
+                while cur != source:
+                    prev, pi, pe = parent[cur]
+                    steps.append((pi, pe))
+                    cur = prev
+                return steps[::-1], nxt
+            if nxt not in seen:
+                seen.add(nxt)
                 parent[nxt] = (node, i, edge)
                 queue.append(nxt)
     raise AssertionError("a strongly connected component reaches all its members")
 
 
 def _cycle(
-    graph: dict[Any, list[tuple[Any, int, Edge]]],
+    graph: dict[Any, list[Step]],
     members: set[Any],
     start: Any,
-    accepting: list[frozenset[int]],
+    goals: list[Callable[[Step], bool]],
 ) -> list[tuple[int, Edge]]:
-    """A cycle from ``start`` within ``members`` through each acceptance set, back to start."""
+    """A cycle from ``start`` within ``members`` meeting each goal on the way, back to start."""
     loop: list[tuple[int, Edge]] = []
     here = start
-    for acc in accepting:
-
-        def in_set(n: Any, acc: frozenset[int] = acc) -> bool:
-            return n[2] in acc
-
-        steps, here = _path(graph, members, here, in_set)
+    for goal in goals:
+        steps, here = _path(graph, members, here, goal)
         loop += steps
-    steps, _ = _path(graph, members, here, lambda n: n == start)
-    return loop + steps
+    if here != start or not loop:
+        steps, _ = _path(graph, members, here, lambda step: step[0] == start)
+        loop += steps
+    return loop

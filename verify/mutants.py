@@ -19,12 +19,14 @@ import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Any
 
-from automaton import Spec, UnsupportedSpecError, compile
+from automaton import Spec, UnsupportedSpecError
 from automaton import expr as ex
 from automaton.model import Transition
 
-from .check import Report, check
+from .abstraction import Abstraction
+from .check import Report, abstraction_of, check, results
 
 __all__ = ["Mutant", "MutationRun", "mutants", "mutation_run"]
 
@@ -40,19 +42,25 @@ class Mutant:
 
 @dataclass(frozen=True, slots=True)
 class MutationRun:
+    """``score`` is killed over non-equivalent mutants; an *equivalent* mutant has the very same
+    abstraction as the spec (e.g. two transitions swapped that are never enabled together)."""
+
     total: int
     killed: tuple[str, ...]
     survivors: tuple[Mutant, ...]
-    killed_by: dict[str, tuple[str, ...]]
+    killed_by: dict[str, tuple[str, ...]]  # the first result that broke, cheapest first
+    equivalent: tuple[str, ...] = ()
 
     @property
     def score(self) -> float:
-        return len(self.killed) / self.total if self.total else 1.0
+        judged = self.total - len(self.equivalent)
+        return len(self.killed) / judged if judged else 1.0
 
     def to_json(self) -> dict[str, object]:
         return {
             "total": self.total,
             "killed": len(self.killed),
+            "equivalent": list(self.equivalent),
             "score": round(self.score, 4),
             "survivors": [{"name": m.name, "description": m.description} for m in self.survivors],
             "killed_by": {k: list(v) for k, v in self.killed_by.items()},
@@ -216,6 +224,8 @@ def _verdicts(report: Report) -> dict[str, str]:
 def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
     """Check every mutant; killed when a result that holds on ``spec`` does not hold on it."""
     base = _verdicts(baseline or check(spec))
+    reference = _behaviour(abstraction_of(spec))
+    equivalent: list[str] = []
     killed: list[str] = []
     killed_by: dict[str, tuple[str, ...]] = {}
     survivors: list[Mutant] = []
@@ -223,14 +233,42 @@ def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
     for m in mutants(spec):
         total += 1
         try:
-            got = _verdicts(check(m.spec, compile(m.spec)))
+            a = abstraction_of(m.spec)
+            if _behaviour(a) == reference:  # the same graph: no property can tell them apart
+                equivalent.append(m.name)
+                continue
+            # Cheapest results first; the first one that breaks kills the mutant.
+            broken = next(
+                (
+                    r.name
+                    for r in results(m.spec, a.sup, a)
+                    if base.get(r.name) == "holds" and r.status != "holds"
+                ),
+                None,
+            )
         except UnsupportedSpecError:
             survivors.append(m)
             continue
-        broken = tuple(n for n, s in base.items() if s == "holds" and got.get(n) != "holds")
-        if broken:
+        if broken is not None:
             killed.append(m.name)
-            killed_by[m.name] = broken
+            killed_by[m.name] = (broken,)
         else:
             survivors.append(m)
-    return MutationRun(total, tuple(killed), tuple(survivors), killed_by)
+    return MutationRun(total, tuple(killed), tuple(survivors), killed_by, tuple(equivalent))
+
+
+def _behaviour(a: Abstraction) -> tuple[Any, ...]:
+    """The abstraction as data independent of transition order: configurations and edges."""
+    names = [t.name for t in a.sup.spec.transitions]
+    return (
+        tuple(a.configs),
+        tuple(tuple(p.cuts) for p in a.inputs),
+        tuple(tuple(t.cuts) for t in a.timers),
+        tuple(
+            tuple(
+                (e.cls, e.target, names[e.transition] if e.transition >= 0 else None, e.outputs)
+                for e in edges
+            )
+            for edges in a.edges
+        ),
+    )

@@ -267,3 +267,42 @@ def test_liveness_counterexample_is_a_replayable_lasso(tmp_path: Any) -> None:
     )
     states = [json.loads(line)["state"] for line in replay.stdout.splitlines()]
     assert states == [s["state"] for s in cex["steps"]]
+
+
+@settings(max_examples=80)
+@given(
+    specs(abstractable=True),
+    formulas(2),
+    st.sampled_from(ATOMS),
+    st.sampled_from(ATOMS),
+    st.booleans(),
+    st.booleans(),
+)
+def test_fairness_conditions_agree_with_the_tableau(
+    spec: Any, text: str, j: str, p: str, use_j: bool, use_p: bool
+) -> None:
+    last = spec.state_names[-1]
+    formula = parse_ltl(text.replace("state == S1", f"state == {last}"), spec)
+    justice = [parse_ltl(j.replace("state == S1", f"state == {last}"), spec)] if use_j else []
+    persistence = [parse_ltl(p.replace("state == S1", f"state == {last}"), spec)] if use_p else []
+    whole: Formula = formula
+    for f in justice:
+        whole = Binary("and", whole, Unary("G", Unary("F", f)))
+    for f in persistence:
+        whole = Binary("and", whole, Unary("F", Unary("G", f)))
+    a = build(compile(spec), [type("P", (), {"formula": whole})()])
+    ev = _Evaluator(a)
+    cache: dict[Atom, Any] = {}
+
+    def atom_value(x: Atom, i: int, e: Any) -> bool:
+        if x not in cache:
+            cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
+        return bool(cache[x](i, e))
+
+    fair = lasso(a, formula, atom_value, justice, persistence)
+    tableau = lasso(a, whole, atom_value)
+    assert (fair is None) == (tableau is None)
+    if fair is not None:
+        path, loop = fair
+        assert path[-1][1].target == path[loop][0]
+        assert evaluate(whole, word_of(a, ev, whole, path), loop)

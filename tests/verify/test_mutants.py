@@ -62,15 +62,16 @@ def test_tiny_suite_kills_and_misses_what_it_should() -> None:
     assert run.killed_by["drop_resume"] == ("traps",)  # Stop would never reach Move again
     assert "keep_wait_on_resume" in run.killed
     assert 0 < run.score < 1
-    assert run.total == len(run.killed) + len(run.survivors)
+    assert run.total == len(run.killed) + len(run.survivors) + len(run.equivalent)
 
 
 def test_bundled_suite_is_adequate() -> None:
     run = mutation_run(load(SPEC))
-    survivors = {m.name for m in run.survivors}
-    # The survivors are swaps of transitions that can never be enabled together.
-    assert all(name.startswith("swap_") for name in survivors), survivors
-    assert run.score >= 0.95, run.score
+    assert not run.survivors, [m.name for m in run.survivors]
+    # Equivalent: swaps of transitions that can never be enabled together.
+    assert run.equivalent and all(name.startswith("swap_") for name in run.equivalent)
+    assert run.score == 1.0
+    assert run.total == len(run.killed) + len(run.equivalent)
 
 
 def test_cli_mutants_json(tmp_path: Path) -> None:
@@ -87,7 +88,8 @@ def test_cli_mutants_json(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
     assert set(data["mutants"]) >= {"total", "killed", "score", "survivors"}
-    assert data["mutants"]["total"] == data["mutants"]["killed"] + len(data["mutants"]["survivors"])
+    m = data["mutants"]
+    assert m["total"] == m["killed"] + len(m["survivors"]) + len(m["equivalent"])
     human = subprocess.run(
         [str(exe), "check", str(tiny), "--mutants"],
         cwd=ROOT,
