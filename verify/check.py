@@ -373,13 +373,13 @@ def _temporal(
             persistence.append(inner)  # F G p: the loop stays where p holds
         else:
             target = Binary("and", f, target)
-    parts: dict[Atom, Callable[[int, Edge], bool]] = {}
+    parts: dict[int, Callable[[int, Edge], bool]] = {}  # by identity: atoms hash deeply
 
     def atom_value(atom: Atom, i: int, edge: Edge) -> bool:
-        f = parts.get(atom)
+        f = parts.get(id(atom))
         if f is None:
             assert atom.expr is not None
-            f = parts[atom] = ev.part(atom.expr)
+            f = parts[id(atom)] = ev.part(atom.expr)
         return f(i, edge)
 
     found = lasso(a, target, atom_value, justice, persistence)

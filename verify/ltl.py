@@ -366,7 +366,43 @@ def buchi(formula: Any) -> Buchi:
         frozenset(k for k, q in enumerate(done) if u not in q.old or u.right in q.old)
         for u in sorted(untils, key=repr)
     ]
-    return Buchi(literals, initial, successors, accepting or [frozenset(range(len(done)))])
+    return _quotient(
+        Buchi(literals, initial, successors, accepting or [frozenset(range(len(done)))])
+    )
+
+
+def _quotient(b: Buchi) -> Buchi:
+    """Merge bisimilar nodes (same literals, same acceptance, same successor blocks).
+
+    The quotient accepts the same runs: merged nodes are interchangeable step by step.
+    """
+    n = len(b.literals)
+    member = [tuple(k in acc for acc in b.accepting) for k in range(n)]
+    labels: dict[Any, int] = {}
+    block = [labels.setdefault((b.literals[k], member[k]), len(labels)) for k in range(n)]
+    while True:
+        signatures: dict[Any, int] = {}
+        refined = [
+            signatures.setdefault(
+                (block[k], frozenset(block[j] for j in b.successors[k])), len(signatures)
+            )
+            for k in range(n)
+        ]
+        if len(signatures) == len(set(block)):
+            break
+        block = refined
+    size = max(block) + 1 if block else 0
+    literals: list[frozenset[Any]] = [frozenset()] * size
+    successors: list[set[int]] = [set() for _ in range(size)]
+    for k in range(n):
+        literals[block[k]] = b.literals[k]
+        successors[block[k]].update(block[j] for j in b.successors[k])
+    return Buchi(
+        literals,
+        frozenset(block[k] for k in b.initial),
+        [sorted(s) for s in successors],
+        [frozenset(block[k] for k in acc) for acc in b.accepting],
+    )
 
 
 # ---------------------------------------------------------------------------- past monitor
