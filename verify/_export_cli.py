@@ -10,17 +10,7 @@ from __future__ import annotations
 
 import click
 
-from automaton import load
-
-
-def _parse_sets(values: tuple[str, ...]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for item in values:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip() or not value.strip():
-            raise click.BadParameter(f"expected NAME=VALUE, got {item!r}", param_hint="--set")
-        out[name.strip()] = value.strip()
-    return out
+from verify._options import load_spec, set_option
 
 
 @click.group()
@@ -33,13 +23,7 @@ def export() -> None:
 @click.option(
     "-o", "--output", "output", type=click.Path(dir_okay=False), help="Write to FILE, not stdout."
 )
-@click.option(
-    "--set",
-    "sets",
-    multiple=True,
-    metavar="NAME=VALUE",
-    help="Override a parameter of the spec (repeatable), e.g. --set T_h=0.7.",
-)
+@set_option
 def promela(spec: str, output: str | None, sets: tuple[str, ...]) -> None:
     """Write SPEC as a Promela model for SPIN, one `ltl NAME` block per property.
 
@@ -50,7 +34,7 @@ def promela(spec: str, output: str | None, sets: tuple[str, ...]) -> None:
 
     from verify.promela import to_promela
 
-    text = to_promela(load(spec, _parse_sets(sets)))
+    text = to_promela(load_spec(spec, sets))
     if output is None:
         click.echo(text, nl=False)
     else:

@@ -111,7 +111,8 @@ def _property_exprs(properties: Iterable[Any]) -> list[ex.Expr]:
     return [e for p in properties for e in property_expressions(p)]
 
 
-def _output_expr(value: Any) -> ex.Expr | None:
+def output_expr(value: Any) -> ex.Expr | None:
+    """What a state gives an output, as an expression (None for ``hold``)."""
     if isinstance(value, Hold):
         return None
     if isinstance(value, bool):
@@ -134,7 +135,7 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
     for state in spec.states.values():
         values = {}
         for name, value in state.outputs.items():
-            e = _output_expr(value)
+            e = output_expr(value)
             if e is not None:
                 values[name] = e
         substituted += [substitute_outputs(e, values) for e in prop_exprs]

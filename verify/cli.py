@@ -12,40 +12,15 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from collections.abc import Sequence
+from typing import Any
 
 import click
 
-from automaton import Spec, TaskvetError, compile, load, read_trace
+from automaton import TaskvetError, compile, read_trace
 from automaton.graph import to_dot
 from automaton.supervisor import Tick
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def _parse_sets(values: Sequence[str]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for item in values:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip() or not value.strip():
-            raise click.BadParameter(f"expected NAME=VALUE, got {item!r}", param_hint="--set")
-        out[name.strip()] = value.strip()
-    return out
-
-
-def _set_option(fn: F) -> F:
-    return click.option(
-        "--set",
-        "sets",
-        multiple=True,
-        metavar="NAME=VALUE",
-        help="Override a parameter of the spec (repeatable), e.g. --set T_h=0.7.",
-    )(fn)
-
-
-def _load(spec: str, sets: Sequence[str]) -> Spec:
-    return load(spec, _parse_sets(sets))
+from verify._options import load_spec, set_option
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -57,10 +32,10 @@ def main() -> None:
 
 @main.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
-@_set_option
+@set_option
 def validate(spec: str, sets: tuple[str, ...]) -> None:
     """Check SPEC; print its problems (FILE:LINE:COL: message @ path) and exit 2 if any."""
-    model = _load(spec, sets)
+    model = load_spec(spec, sets)
     click.echo(
         f"{spec}: ok ({len(model.states)} states, {len(model.transitions)} transitions, "
         f"{len(model.inputs)} inputs, {len(model.timers)} timers)"
@@ -91,7 +66,7 @@ def _human(tick: Tick, line: int) -> str:
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.argument("trace", type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per sample.")
-@_set_option
+@set_option
 def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
     """Run SPEC's supervisor over TRACE (JSON Lines; '-' reads stdin), one line per sample.
 
@@ -99,7 +74,7 @@ def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
     says why. With --json each line has the keys tick, t, line, state, outputs, timers,
     transition and invalid (null when the sample was valid).
     """
-    sup = compile(_load(spec, sets))
+    sup = compile(load_spec(spec, sets))
     state = sup.initial()
     out = sys.stdout
     for line, sample in enumerate(read_trace(trace), start=1):
@@ -114,10 +89,10 @@ def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
 
 @main.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
-@_set_option
+@set_option
 def graph(spec: str, sets: tuple[str, ...]) -> None:
     """Print SPEC's automaton as Graphviz DOT (pipe it to `dot -Tsvg`)."""
-    click.echo(to_dot(_load(spec, sets)), nl=False)
+    click.echo(to_dot(load_spec(spec, sets)), nl=False)
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -161,7 +136,7 @@ def _steps_table(steps: Sequence[dict[str, Any]], loop_start: int | None = None)
     is_flag=True,
     help="Also check mutants of the spec's logic and report which the properties kill.",
 )
-@_set_option
+@set_option
 def check(
     spec: str,
     json_out: str | None,
@@ -179,7 +154,7 @@ def check(
     from automaton.trace import dump_samples
     from verify.check import check as run_check
 
-    model = _load(spec, sets)
+    model = load_spec(spec, sets)
     report = run_check(model)
     mutation = None
     if with_mutants:

@@ -61,7 +61,6 @@ import re
 import subprocess
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Any, Literal
 
@@ -71,6 +70,7 @@ from automaton._regions import InputPartition, _atoms, partition
 from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain, Value
 
 from ._propcode import PropertyCodegen
+from .abstraction import output_expr
 from .properties import Property, parse_properties
 
 __all__ = [
@@ -262,13 +262,8 @@ def _float_key(v: Value) -> Any:
 
 
 def _output_node(value: Any) -> ex.Expr:
-    if isinstance(value, bool):
-        return ex.Literal_(value)
-    if isinstance(value, float):
-        return ex.Num(Fraction(value))
-    if isinstance(value, str):
-        return ex.Name(value)
-    node: ex.Expr = value
+    node = output_expr(value)
+    assert node is not None, "a held output has no expression"
     return node
 
 

@@ -1,0 +1,39 @@
+"""Options shared by the ``taskvet`` commands."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+import click
+
+from automaton import Spec, load
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def parse_sets(values: Sequence[str]) -> dict[str, str]:
+    """``--set NAME=VALUE`` options as a mapping; a usage error for a malformed one."""
+    out: dict[str, str] = {}
+    for item in values:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise click.BadParameter(f"expected NAME=VALUE, got {item!r}", param_hint="--set")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def set_option(fn: F) -> F:
+    """The repeatable ``--set NAME=VALUE`` option."""
+    return click.option(
+        "--set",
+        "sets",
+        multiple=True,
+        metavar="NAME=VALUE",
+        help="Override a parameter of the spec (repeatable), e.g. --set T_h=0.7.",
+    )(fn)
+
+
+def load_spec(spec: str, sets: Sequence[str]) -> Spec:
+    """The spec at ``spec`` with the ``--set`` overrides applied."""
+    return load(spec, parse_sets(sets))
