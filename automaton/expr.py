@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import difflib
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Literal, NamedTuple, TypeAlias
@@ -366,6 +366,42 @@ def names(expr: Expr) -> set[str]:
             case _:
                 pass
     return found
+
+
+def replace(node: Expr, fn: Callable[[Expr], Expr | None]) -> Expr:
+    """``node`` with every sub-node for which ``fn`` returns a node replaced by it.
+
+    ``fn`` sees each node top-down; returning None keeps the node and visits its children.
+
+    >>> unparse(replace(parse("a < T and b"), lambda n: Num(Fraction(1)) if n == Name("T", 4)
+    ...                 else None))
+    'a < 1 and b'
+    """
+    got = fn(node)
+    if got is not None:
+        return got
+
+    def r(n: Expr) -> Expr:
+        return replace(n, fn)
+
+    match node:
+        case Not(operand=a):
+            return Not(r(a), node.offset)
+        case Neg(operand=a):
+            return Neg(r(a), node.offset)
+        case BoolOp(op=op, operands=ops):
+            return BoolOp(op, tuple(r(a) for a in ops), node.offset)
+        case Implies(left=a, right=b):
+            return Implies(r(a), r(b), node.offset)
+        case Compare(operands=ops, ops=cmps):
+            return Compare(tuple(r(a) for a in ops), cmps, node.offset)
+        case In(item=item, options=options):
+            return In(r(item), tuple(r(o) for o in options), node.offset)
+        case BinOp(op=op, left=a, right=b):
+            return BinOp(op, r(a), r(b), node.offset)
+        case Call(func=f, args=args):
+            return Call(f, tuple(r(a) for a in args), node.offset)
+    return node
 
 
 def _num_text(value: Fraction) -> str:

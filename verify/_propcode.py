@@ -106,35 +106,25 @@ def prev_names(node: ex.Expr) -> set[str]:
 
 
 def substitute_outputs(node: ex.Expr, values: dict[str, ex.Expr]) -> ex.Expr:
-    """``node`` with output names (and ``prev`` of them) replaced by expressions."""
+    """``node`` with output names (and ``prev`` of them) replaced by expressions.
 
-    def walk(n: ex.Expr) -> ex.Expr:
+    ``prev(state)`` is kept (:func:`specialize` fixes it per source state); ``prev`` of a timer
+    becomes the timer, which is all the input partition needs.
+    """
+
+    def swap(n: ex.Expr) -> ex.Expr | None:
         match n:
             case ex.Name(id=ident) if ident in values:
                 return values[ident]
             case ex.Call(func="prev", args=(ex.Name(id=ident),)) if ident in values:
                 return values[ident]
             case ex.Call(func="prev", args=(ex.Name(id="state"),)):
-                return n  # kept: specialize() fixes it per source state
+                return n
             case ex.Call(func="prev", args=(arg,)):
-                return walk(arg)
-            case ex.Not(operand=a):
-                return ex.Not(walk(a), n.offset)
-            case ex.Neg(operand=a):
-                return ex.Neg(walk(a), n.offset)
-            case ex.BoolOp(op=op, operands=ops):
-                return ex.BoolOp(op, tuple(walk(a) for a in ops), n.offset)
-            case ex.Implies(left=a, right=b):
-                return ex.Implies(walk(a), walk(b), n.offset)
-            case ex.Compare(operands=ops, ops=cmps):
-                return ex.Compare(tuple(walk(a) for a in ops), cmps, n.offset)
-            case ex.In(item=item, options=options):
-                return ex.In(walk(item), tuple(walk(o) for o in options), n.offset)
-            case ex.BinOp(op=op, left=a, right=b):
-                return ex.BinOp(op, walk(a), walk(b), n.offset)
-        return n
+                return ex.replace(arg, swap)
+        return None
 
-    return walk(node)
+    return ex.replace(node, swap)
 
 
 def specialize(node: ex.Expr, previous_state: str, states: frozenset[str]) -> ex.Expr:

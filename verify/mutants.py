@@ -120,32 +120,9 @@ def _flip_site(node: ex.Expr, site: int) -> tuple[ex.Expr, int, str | None]:
 
 
 def _replace_name(node: ex.Expr, name: str, value: Fraction) -> ex.Expr:
-    match node:
-        case ex.Name(id=ident) if ident == name:
-            return ex.Num(value, node.offset)
-        case ex.Compare(operands=ops, ops=cmps):
-            return ex.Compare(tuple(_replace_name(o, name, value) for o in ops), cmps, node.offset)
-        case ex.Not(operand=a):
-            return ex.Not(_replace_name(a, name, value), node.offset)
-        case ex.Neg(operand=a):
-            return ex.Neg(_replace_name(a, name, value), node.offset)
-        case ex.BoolOp(op=op, operands=ops):
-            return ex.BoolOp(op, tuple(_replace_name(o, name, value) for o in ops), node.offset)
-        case ex.Implies(left=a, right=b):
-            return ex.Implies(
-                _replace_name(a, name, value), _replace_name(b, name, value), node.offset
-            )
-        case ex.BinOp(op=op, left=a, right=b):
-            return ex.BinOp(
-                op, _replace_name(a, name, value), _replace_name(b, name, value), node.offset
-            )
-        case ex.In(item=item, options=options):
-            return ex.In(
-                _replace_name(item, name, value),
-                tuple(_replace_name(o, name, value) for o in options),
-                node.offset,
-            )
-    return node
+    return ex.replace(
+        node, lambda n: ex.Num(value, n.offset) if isinstance(n, ex.Name) and n.id == name else None
+    )
 
 
 def mutants(spec: Spec) -> Iterator[Mutant]:

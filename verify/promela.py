@@ -286,35 +286,6 @@ def _walk(node: ex.Expr) -> Iterable[ex.Expr]:
                 stack.extend(args)
 
 
-def _replace(node: ex.Expr, fn: Callable[[ex.Expr], ex.Expr | None]) -> ex.Expr:
-    """``node`` with every sub-node for which ``fn`` returns a node replaced by it."""
-    got = fn(node)
-    if got is not None:
-        return got
-
-    def r(n: ex.Expr) -> ex.Expr:
-        return _replace(n, fn)
-
-    match node:
-        case ex.Not(operand=a):
-            return ex.Not(r(a), node.offset)
-        case ex.Neg(operand=a):
-            return ex.Neg(r(a), node.offset)
-        case ex.BoolOp(op=op, operands=ops):
-            return ex.BoolOp(op, tuple(r(a) for a in ops), node.offset)
-        case ex.Implies(left=a, right=b):
-            return ex.Implies(r(a), r(b), node.offset)
-        case ex.Compare(operands=ops, ops=cmps):
-            return ex.Compare(tuple(r(a) for a in ops), cmps, node.offset)
-        case ex.In(item=item, options=options):
-            return ex.In(r(item), tuple(r(o) for o in options), node.offset)
-        case ex.BinOp(op=op, left=a, right=b):
-            return ex.BinOp(op, r(a), r(b), node.offset)
-        case ex.Call(func=f, args=args):
-            return ex.Call(f, tuple(r(a) for a in args), node.offset)
-    return node
-
-
 def _prev_arg(node: ex.Expr) -> str | None:
     if isinstance(node, ex.Call) and node.func == "prev" and isinstance(node.args[0], ex.Name):
         return node.args[0].id
@@ -533,7 +504,7 @@ class _Model:
                 return ex.Name(arg)
             return None
 
-        return _replace(node, fn)
+        return ex.replace(node, fn)
 
     def _expand_memory(self, atom: ex.Expr) -> list[ex.Expr]:
         """``atom`` with each remembered output (or prev of it) replaced by each of its values."""
@@ -559,7 +530,7 @@ class _Model:
                     return _output_node(table[key])
                 return None
 
-            out.append(_replace(atom, fn))
+            out.append(ex.replace(atom, fn))
         return out
 
     # ---- slots
