@@ -143,6 +143,18 @@ def word_of(a: Abstraction, ev: _Evaluator, f: Formula, path: list[Any]) -> list
     return [{x: fn(i, e) for x, fn in fns.items()} for i, e in path]
 
 
+def atom_values(ev: _Evaluator) -> Any:
+    """An atom_value function for lasso(), memoising each atom's part."""
+    cache: dict[Atom, Any] = {}
+
+    def atom_value(x: Atom, i: int, e: Any) -> bool:
+        if x not in cache:
+            cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
+        return bool(cache[x](i, e))
+
+    return atom_value
+
+
 def random_lasso(a: Abstraction, rng: random.Random) -> tuple[list[Any], int]:
     """A random run that returns to a configuration it visited: (path, loop start)."""
     path: list[Any] = []
@@ -198,12 +210,7 @@ def test_lassos_agree_with_the_evaluator(spec: Any, text: str, seed: int) -> Non
     formula = parse_ltl(text.replace("state == S1", f"state == {spec.state_names[-1]}"), spec)
     a = build(compile(spec), [type("P", (), {"formula": formula})()])
     ev = _Evaluator(a)
-    cache: dict[Atom, Any] = {}
-
-    def atom_value(x: Atom, i: int, e: Any) -> bool:
-        if x not in cache:
-            cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
-        return bool(cache[x](i, e))
+    atom_value = atom_values(ev)
 
     found = lasso(a, formula, atom_value)
     if found is not None:
@@ -292,12 +299,7 @@ def test_fairness_conditions_agree_with_the_tableau(
         whole = Binary("and", whole, Unary("F", Unary("G", f)))
     a = build(compile(spec), [type("P", (), {"formula": whole})()])
     ev = _Evaluator(a)
-    cache: dict[Atom, Any] = {}
-
-    def atom_value(x: Atom, i: int, e: Any) -> bool:
-        if x not in cache:
-            cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
-        return bool(cache[x](i, e))
+    atom_value = atom_values(ev)
 
     fair = lasso(a, formula, atom_value, justice, persistence)
     tableau = lasso(a, whole, atom_value)
