@@ -308,3 +308,21 @@ def test_fairness_conditions_agree_with_the_tableau(
         path, loop = fair
         assert path[-1][1].target == path[loop][0]
         assert evaluate(whole, word_of(a, ev, whole, path), loop)
+
+
+def test_yesterday_is_false_on_the_first_tick() -> None:
+    """Y p is false on the first tick, even when p is H q (which is true before the start)."""
+    from automaton import loads
+    from verify.check import check
+
+    extra = (
+        '  - {name: y_h, ltl: "Y (H true)"}\n'
+        '  - {name: x_y_h, ltl: "X (Y (H true))"}\n'
+        '  - {name: not_y, ltl: "not Y (state == I)"}\n'
+        "  - name: end_reachable"
+    )
+    report = check(loads(SPEC.read_text().replace("  - name: end_reachable", extra), "y.yaml"))
+    status = {r.name: r.status for r in report.results}
+    assert status["y_h"] == "fails"
+    assert status["x_y_h"] == "holds"
+    assert status["not_y"] == "holds"
