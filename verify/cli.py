@@ -188,6 +188,7 @@ def check(
         if json_out == "-":
             sys.stdout.write(text)
         else:
+            Path(json_out).parent.mkdir(parents=True, exist_ok=True)
             Path(json_out).write_text(text)
     if cex_dir is not None:
         out = Path(cex_dir)
@@ -237,6 +238,10 @@ def entry(argv: Sequence[str] | None = None) -> int:
         return 2
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # an output file or folder that cannot be written
+        where = f" {exc.filename}" if exc.filename else ""
+        click.echo(f"taskvet: error: cannot write{where}: {exc.strerror or exc}", err=True)
+        return 2
     except KeyboardInterrupt:
         click.echo("taskvet: interrupted", err=True)
         return 130

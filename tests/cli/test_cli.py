@@ -138,3 +138,14 @@ def test_graph_is_valid_dot(tmp_path: Path) -> None:
     svg = subprocess.run([dot, "-Tsvg"], input=res.stdout, capture_output=True, text=True)
     assert svg.returncode == 0, svg.stderr
     assert "<svg" in svg.stdout and "uncertain_too_long" in svg.stdout
+
+
+def test_check_writes_json_into_a_new_folder_and_reports_unwritable_paths(tmp_path: Path) -> None:
+    target = tmp_path / "new" / "folder" / "check.json"
+    res = taskvet("check", str(SPEC), "--json", str(target))
+    assert res.returncode == 0 and target.exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    res = taskvet("check", str(SPEC), "--json", str(blocker / "x.json"))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("taskvet: error: cannot write")
