@@ -429,13 +429,11 @@ def abstraction_of(spec: Spec, sup: Supervisor | None = None) -> Abstraction:
     return build(sup or compile(spec), [*parse_properties(spec), *parse_assumptions(spec)])
 
 
-def results(
-    spec: Spec, sup: Supervisor | None = None, a: Abstraction | None = None
-) -> Iterator[Result]:
-    """Every result, lazily, cheapest first: built-ins, then safety, then temporal properties."""
+def results(spec: Spec, a: Abstraction) -> Iterator[Result]:
+    """Every result on ``a`` (see :func:`abstraction_of`), lazily, cheapest first: built-ins,
+    then safety properties, then temporal ones."""
     properties = parse_properties(spec)
     assumptions = parse_assumptions(spec)
-    a = a or abstraction_of(spec, sup)
     ev = _Evaluator(a)
     yield _parameter_constraints(spec)
     yield _unreachable_states(a)
@@ -448,16 +446,16 @@ def results(
             yield _CHECKERS[p.kind](a, p, ev)
     for p in temporal:
         yield _temporal(a, p, ev, assumptions)
-    yield Result("__model__", "model", "holds", f"{len(a.configs)} {a.n_edges}")
 
 
 def check(spec: Spec, sup: Supervisor | None = None) -> Report:
-    """Run every built-in check and every property of ``spec``."""
+    """Run every built-in check and every property of ``spec``; results in spec order."""
     t0 = time.perf_counter()
+    a = abstraction_of(spec, sup)
     order = {p.name: k for k, p in enumerate(parse_properties(spec))}
-    collected = list(results(spec, sup))
-    model = collected.pop()
-    configurations, edges = (int(x) for x in model.message.split())
+    collected = list(results(spec, a))
     builtins = [r for r in collected if r.kind == "builtin"]
     props = sorted((r for r in collected if r.kind != "builtin"), key=lambda r: order[r.name])
-    return Report(spec, tuple(builtins + props), configurations, edges, time.perf_counter() - t0)
+    return Report(
+        spec, tuple(builtins + props), len(a.configs), a.n_edges, time.perf_counter() - t0
+    )

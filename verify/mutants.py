@@ -218,7 +218,7 @@ def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
             broken = next(
                 (
                     r.name
-                    for r in results(m.spec, a.sup, a)
+                    for r in results(m.spec, a)
                     if base.get(r.name) == "holds" and r.status != "holds"
                 ),
                 None,
