@@ -64,7 +64,15 @@ class PropertyCodegen(Codegen):
 
     def property_function(self, node: ex.Expr) -> PropertyFn:
         """``f(i, s, o, c, ps, po, pc, _inv)``; ``_inv`` marks an invalid tick (no inputs)."""
-        frag = self.expr(node)
+        fn: PropertyFn = self._function(self.expr(node), "bool")
+        return fn
+
+    def numeric_function(self, node: ex.Expr) -> Callable[..., float]:
+        """The value of a numeric operand, as a float, with the same arguments."""
+        fn: Callable[..., float] = self._function(self.operand(node), "float")
+        return fn
+
+    def _function(self, frag: Fragment, result: str) -> Any:
         lines = ["def _f(i, s, o, c, ps, po, pc, _inv=False):"]
         for name in self.spec.inputs:
             if uses(frag.code, f"i_{name}"):
@@ -79,11 +87,10 @@ class PropertyCodegen(Codegen):
                 lines.append(f"    c_{name} = c[{k}]")
             if uses(frag.code, f"pc_{name}"):
                 lines.append(f"    pc_{name} = pc[{k}]")
-        lines.append(f"    return bool({frag.code})")
+        lines.append(f"    return {result}({frag.code})")
         self.namespace["bool"] = bool
         self.namespace["float"] = float
-        fn: PropertyFn = self.function("\n".join(lines) + "\n")["_f"]
-        return fn
+        return self.function("\n".join(lines) + "\n")["_f"]
 
 
 def prev_names(node: ex.Expr) -> set[str]:

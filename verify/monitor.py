@@ -1,0 +1,378 @@
+"""Runtime monitors: the spec's finite-trace properties, checked tick by tick as it runs.
+
+Every property with a meaning on a finite trace becomes a :class:`Monitor` — invariants,
+bounded responses, precedences, and LTL formulas ``G p`` where ``p`` uses past operators only
+(``Y O H S``). ``reachable`` and ``leads_to`` (and LTL with future operators) have no verdict on
+a finite prefix and get none. A monitor keeps O(1) memory and does O(1) work a tick: the
+previous tick's values, the oldest pending obligation of a response, whether a precedence's
+``before`` has held, and the past operators' one-tick memory.
+
+    >>> from automaton import load, compile
+    >>> spec = load("specs/pick_and_place.yaml")
+    >>> sup = compile(spec)
+    >>> m = next(m for m in monitors(spec) if m.name == "low_confidence_stops")
+    >>> state = sup.initial()
+    >>> sample = {"t": 0.1, "action": "A01", "alpha": 0.05}
+    >>> state, tick = sup.step(state, sample)
+    >>> m.step(tick, sample), m.margin
+    (True, inf)
+
+The verdicts are those of ``taskvet check`` on the same run (the same generated code evaluates
+the same expressions): an invariant that reads an input is not required on a tick whose sample
+was invalid; elsewhere, on an invalid tick, every comparison that reads an input is false.
+:attr:`Monitor.margin` is the robustness of the latest tick, in the units of the real values
+involved: how far an input, timer or output was from the value that would flip the verdict
+(positive: satisfied, negative: violated, infinite where no real value matters). Only
+comparisons that read a real input or a timer are measured; the others count as infinitely
+satisfied or violated.
+:func:`monitor_trace` runs every monitor over a trace; ``taskvet monitor SPEC TRACE`` does it
+from the command line.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
+
+from automaton import Spec, Tick, compile
+from automaton import expr as ex
+from automaton.model import RealDomain, Value
+
+from ._propcode import PropertyCodegen
+from .ltl import Atom, Binary, Formula, Unary, _future_free, _PastMonitor
+from .properties import Property, parse_properties
+
+__all__ = ["Monitor", "MonitorRun", "Violation", "monitor_trace", "monitorable", "monitors"]
+
+_INF = math.inf
+
+
+class Violation(NamedTuple):
+    """A property violated on a tick (0-based index into the trace) of the trace's line."""
+
+    property: str
+    tick: int
+    line: int
+    t: float | None
+    margin: float
+
+
+class MonitorRun(NamedTuple):
+    """What :func:`monitor_trace` saw: every tick, and each property's first violation."""
+
+    ticks: tuple[Tick, ...]
+    violations: tuple[Violation, ...]
+    monitored: tuple[str, ...]
+
+
+def monitorable(p: Property) -> bool:
+    """Whether ``p`` has a verdict on every finite prefix of a run."""
+    if p.kind in ("invariant", "response", "precedence"):
+        return True
+    if p.kind == "ltl":
+        f = p.formula
+        return isinstance(f, Unary) and f.op == "G" and _future_free(f.arg)
+    return False
+
+
+class _Context:
+    """Compiled property parts of one spec, shared by its monitors."""
+
+    def __init__(self, spec: Spec) -> None:
+        self.spec = spec
+        self.gen = PropertyCodegen(spec)
+        self.state_index = {name: k for k, name in enumerate(spec.state_names)}
+        self.inputs = frozenset(spec.inputs)
+        self.defaults = {n: i.default for n, i in spec.inputs.items() if i.default is not None}
+        # Comparisons measured by distance: those that read a real input or a timer (what a
+        # trace controls); the others count as satisfied or violated by any amount.
+        self.measured = {n for n, i in spec.inputs.items() if isinstance(i.domain, RealDomain)}
+        self.measured |= set(spec.timers)
+        sup = compile(spec)
+        init = sup.initial()
+        self.initial = (init.state, init.outputs, init.counts)
+        self._bool: dict[int, Callable[..., bool]] = {}
+        self._num: dict[int, Callable[..., float]] = {}
+        self._keep: list[ex.Expr] = []  # keeps the nodes alive, so ids stay unique
+
+    def truth(self, node: ex.Expr) -> Callable[..., bool]:
+        fn = self._bool.get(id(node))
+        if fn is None:
+            fn = self._bool[id(node)] = self.gen.property_function(node)
+            self._keep.append(node)
+        return fn
+
+    def number(self, node: ex.Expr) -> Callable[..., float]:
+        fn = self._num.get(id(node))
+        if fn is None:
+            fn = self._num[id(node)] = self.gen.numeric_function(node)
+            self._keep.append(node)
+        return fn
+
+    def numeric(self, node: ex.Expr) -> bool:
+        kind = self.gen.operand(node).kind
+        return kind in ("exact", "float")
+
+    def robustness(self, node: ex.Expr, args: tuple[Any, ...]) -> float:
+        """Quantitative value of ``node``: its sign is its truth (where not 0)."""
+        match node:
+            case ex.Not(operand=a):
+                return -self.robustness(a, args)
+            case ex.BoolOp(op=op, operands=ops):
+                values = [self.robustness(o, args) for o in ops]
+                return min(values) if op == "and" else max(values)
+            case ex.Implies(left=a, right=b):
+                return max(-self.robustness(a, args), self.robustness(b, args))
+            case ex.Compare(operands=operands, ops=ops) if (
+                len(ops) == 1
+                and ex.names(node) & self.measured
+                and all(self.numeric(o) for o in operands)
+            ):
+                holds = self.truth(node)(*args)
+                if args[-1] and ex.names(node) & self.inputs:
+                    return _INF if holds else -_INF  # no inputs on an invalid tick
+                left, right = (self.number(o)(*args) for o in operands)
+                distance = abs(left - right)
+                return distance if holds else -distance
+            case ex.Compare(operands=operands, ops=ops) if len(ops) > 1:
+                pairs = [
+                    ex.Compare((operands[k], operands[k + 1]), (op,), node.offset)
+                    for k, op in enumerate(ops)
+                ]
+                self._keep.extend(pairs)
+                return min(self.robustness(p, args) for p in pairs)
+        return _INF if self.truth(node)(*args) else -_INF
+
+
+class Monitor:
+    """One property, checked online. Build them with :func:`monitors`.
+
+    Call :meth:`step` with each tick the supervisor returned and the sample it was given, in
+    order; it returns False on the tick where the property is violated. :meth:`reset` starts
+    a new run.
+    """
+
+    name: str
+    kind: str
+    line: int
+
+    def __init__(self, prop: Property, ctx: _Context) -> None:
+        self.name = prop.name
+        self.kind = prop.kind
+        self.line = prop.line
+        self.property = prop
+        self._ctx = ctx
+        self._args: tuple[Any, ...] = ()
+        self.violated_at: int | None = None
+        self._count = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the run: the next :meth:`step` is its first tick."""
+        self._prev = self._ctx.initial
+        self._args = ()
+        self.violated_at = None
+        self._count = 0
+        self._reset()
+
+    def _reset(self) -> None:
+        pass
+
+    def step(self, tick: Tick, sample: Mapping[str, Any] | Any) -> bool:
+        """Advance one tick; False when the property is violated on this tick."""
+        ctx = self._ctx
+        invalid = tick.invalid is not None
+        inputs: Mapping[str, Any]
+        if invalid or not isinstance(sample, Mapping):
+            inputs = {}
+        elif ctx.defaults and not ctx.defaults.keys() <= sample.keys():
+            inputs = {**ctx.defaults, **sample}
+        else:
+            inputs = sample
+        ps, po, pc = self._prev
+        s = ctx.state_index[tick.state]
+        o: tuple[Value, ...] = tick.output_values
+        c: tuple[int, ...] = tick.timer_counts
+        self._args = (inputs, s, o, c, ps, po, pc, invalid)
+        self._prev = (s, o, c)
+        ok = self._check(self._args)
+        if not ok and self.violated_at is None:
+            self.violated_at = self._count
+        self._count += 1
+        return ok
+
+    def _check(self, args: tuple[Any, ...]) -> bool:
+        raise NotImplementedError
+
+    @property
+    def margin(self) -> float:
+        """Robustness of the latest tick (``inf`` before the first)."""
+        return self._margin(self._args) if self._args else _INF
+
+    def _margin(self, args: tuple[Any, ...]) -> float:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"<Monitor {self.kind} {self.name}>"
+
+
+class _Invariant(Monitor):
+    def __init__(self, prop: Property, ctx: _Context) -> None:
+        self._expr = prop.parts[""]
+        self._fn = ctx.truth(self._expr)
+        self._skip_invalid = bool(ex.names(self._expr) & ctx.inputs)
+        super().__init__(prop, ctx)
+
+    def _check(self, args: tuple[Any, ...]) -> bool:
+        if args[-1] and self._skip_invalid:
+            return True
+        return self._fn(*args)
+
+    def _margin(self, args: tuple[Any, ...]) -> float:
+        if args[-1] and self._skip_invalid:
+            return _INF
+        return self._ctx.robustness(self._expr, args)
+
+
+class _Response(Monitor):
+    """``if`` -> ``then`` within N ticks. The triggers of the last N ticks not yet answered
+    are bits of one integer (a ``then`` answers them all): O(1) for a fixed N."""
+
+    def __init__(self, prop: Property, ctx: _Context) -> None:
+        self._if, self._then = prop.parts["if"], prop.parts["then"]
+        self._trigger, self._goal = ctx.truth(self._if), ctx.truth(self._then)
+        self._within = prop.within or 0
+        self._due_bit = 1 << self._within
+        super().__init__(prop, ctx)
+
+    def _reset(self) -> None:
+        self._pending = 0  # bit k: a trigger k ticks ago, unanswered since
+        self._due = False
+
+    def _check(self, args: tuple[Any, ...]) -> bool:
+        self._due = False
+        if self._goal(*args):
+            self._pending = 0
+            return True
+        self._pending = (self._pending << 1) | self._trigger(*args)
+        if self._pending & self._due_bit:
+            self._due = True
+            self._pending ^= self._due_bit
+            return False
+        return True
+
+    def _margin(self, args: tuple[Any, ...]) -> float:
+        rob_then = self._ctx.robustness(self._then, args)
+        if self._due:
+            return rob_then
+        if self._within == 0:
+            return max(-self._ctx.robustness(self._if, args), rob_then)
+        return _INF
+
+
+class _Precedence(Monitor):
+    def __init__(self, prop: Property, ctx: _Context) -> None:
+        self._before, self._then = prop.parts["before"], prop.parts["then"]
+        self._b, self._t = ctx.truth(self._before), ctx.truth(self._then)
+        super().__init__(prop, ctx)
+
+    def _reset(self) -> None:
+        self._seen = False
+        self._seen_before_tick = False
+
+    def _check(self, args: tuple[Any, ...]) -> bool:
+        self._seen_before_tick = self._seen
+        ok = self._seen or not self._t(*args)
+        self._seen = self._seen or self._b(*args)
+        return ok
+
+    def _margin(self, args: tuple[Any, ...]) -> float:
+        return _INF if self._seen_before_tick else -self._ctx.robustness(self._then, args)
+
+
+class _PastLTL(Monitor):
+    """``G p`` with ``p`` over atoms and past operators: p on every tick."""
+
+    def __init__(self, prop: Property, ctx: _Context) -> None:
+        assert isinstance(prop.formula, Unary)
+        self._body: Formula = prop.formula.arg
+        self._past = _PastMonitor([self._body])
+        super().__init__(prop, ctx)
+
+    def _reset(self) -> None:
+        self._memory = self._past.initial()
+        self._before = self._memory
+
+    def _atom(self, args: tuple[Any, ...]) -> Callable[[Atom], bool]:
+        ctx = self._ctx
+
+        def look(atom: Atom) -> bool:
+            if atom.expr is None:
+                return atom.text == "true"
+            return ctx.truth(atom.expr)(*args)
+
+        return look
+
+    def _check(self, args: tuple[Any, ...]) -> bool:
+        look = self._atom(args)
+        self._before = self._memory
+        ok = self._past.value(self._body, look, self._memory)
+        self._memory = self._past.update(look, self._memory)
+        return ok
+
+    def _margin(self, args: tuple[Any, ...]) -> float:
+        return self._rob(self._body, args)
+
+    def _rob(self, f: Formula, args: tuple[Any, ...]) -> float:
+        if isinstance(f, Atom):
+            if f.expr is None:
+                return _INF if f.text == "true" else -_INF
+            return self._ctx.robustness(f.expr, args)
+        if isinstance(f, Unary) and f.op == "not":
+            return -self._rob(f.arg, args)
+        if isinstance(f, Binary) and f.op in ("and", "or", "->"):
+            left, right = self._rob(f.left, args), self._rob(f.right, args)
+            if f.op == "and":
+                return min(left, right)
+            return max(right, left if f.op == "or" else -left)
+        # A past operator: its truth on this tick, from the memory before it.
+        return _INF if self._past.value(f, self._atom(args), self._before) else -_INF
+
+
+_KINDS: dict[str, type[Monitor]] = {
+    "invariant": _Invariant,
+    "response": _Response,
+    "precedence": _Precedence,
+    "ltl": _PastLTL,
+}
+
+
+def monitors(spec: Spec, names: Iterable[str] | None = None) -> tuple[Monitor, ...]:
+    """A fresh monitor for each monitorable property of ``spec`` (or of those ``names``)."""
+    ctx = _Context(spec)
+    wanted = None if names is None else set(names)
+    return tuple(
+        _KINDS[p.kind](p, ctx)
+        for p in parse_properties(spec)
+        if monitorable(p) and (wanted is None or p.name in wanted)
+    )
+
+
+def monitor_trace(spec: Spec, samples: Sequence[Any]) -> MonitorRun:
+    """Run the supervisor and every monitor over ``samples``; first violation of each."""
+    sup = compile(spec)
+    ms = monitors(spec)
+    state = sup.initial()
+    ticks: list[Tick] = []
+    found: dict[str, Violation] = {}
+    for k, sample in enumerate(samples):
+        state, tick = sup.step(state, sample)
+        ticks.append(tick)
+        for m in ms:
+            if not m.step(tick, sample) and m.name not in found:
+                line = sample.get("_line", k + 1) if isinstance(sample, Mapping) else k + 1
+                found[m.name] = Violation(m.name, k, int(line), tick.t, m.margin)
+    order = {m.name: j for j, m in enumerate(ms)}
+    violations = tuple(sorted(found.values(), key=lambda v: (v.tick, order[v.property])))
+    return MonitorRun(tuple(ticks), violations, tuple(m.name for m in ms))
