@@ -75,6 +75,9 @@ class Abstraction:
     configs: list[Config] = field(default_factory=list)
     edges: list[list[Edge]] = field(default_factory=list)
     parent: list[tuple[int, int]] = field(default_factory=list)  # (config, edge index) or (-1, -1)
+    # Per state: for every class (and INVALID, last), the index of its edge in a configuration
+    # of that state (edges follow the state's class groups, then the invalid edge).
+    edge_of_class: list[np.ndarray] = field(default_factory=list)
 
     @property
     def n_edges(self) -> int:
@@ -218,8 +221,10 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
 
     # Classes grouped per state by everything that can tell them apart there.
     groups: list[list[int]] = []
+    members: list[list[int]] = []  # per state: the representative of each class
     for s in range(n_states):
         seen: dict[Any, int] = {}
+        rep_of: list[int] = []
         relevant = per_state_atoms[s]
         for c in range(n_classes):
             target_row = tuple(rules.target[s, :, c].tolist())
@@ -231,8 +236,9 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
                 tuple(tuple(out_table[t][c]) for t in sorted(set(target_row))),
                 tuple(atom_values[c][k] for k in relevant),
             )
-            seen.setdefault(signature, c)
+            rep_of.append(seen.setdefault(signature, c))
         groups.append(sorted(seen.values()))
+        members.append(rep_of)
 
     bad = sup.state_names.index(spec.on_invalid)
     initial = sup.initial()
@@ -243,6 +249,11 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
     )
     index: dict[Config, int] = {start: 0}
     a = Abstraction(sup, inputs, timers, reps, [start], [], [(-1, -1)])
+    for s in range(n_states):
+        position = {c: k for k, c in enumerate(groups[s])}
+        a.edge_of_class.append(
+            np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
+        )
     queue = deque([0])
     while queue:
         i = queue.popleft()

@@ -145,12 +145,17 @@ class _Context:
         return _INF if self.truth(node)(*args) else -_INF
 
 
+Truth = Callable[[ex.Expr], bool]  # an expression's value on the tick being judged
+MonitorState = Any  # what a monitor remembers between ticks: hashable, small
+
+
 class Monitor:
     """One property, checked online. Build them with :func:`monitors`.
 
     Call :meth:`step` with each tick the supervisor returned and the sample it was given, in
     order; it returns False on the tick where the property is violated. :meth:`reset` starts
-    a new run.
+    a new run. The verdict logic is one pure function, :meth:`advance`, which the fuzzer's
+    tables also evaluate on the abstraction's edges, so both judge alike.
     """
 
     name: str
@@ -164,20 +169,26 @@ class Monitor:
         self.property = prop
         self._ctx = ctx
         self._args: tuple[Any, ...] = ()
+        self._due = False
         self.violated_at: int | None = None
-        self._count = 0
         self.reset()
 
     def reset(self) -> None:
         """Forget the run: the next :meth:`step` is its first tick."""
         self._prev = self._ctx.initial
         self._args = ()
+        self._memory = self.initial()
+        self._before = self._memory
         self.violated_at = None
         self._count = 0
-        self._reset()
 
-    def _reset(self) -> None:
-        pass
+    def initial(self) -> MonitorState:
+        """What the monitor remembers before the first tick."""
+        return None
+
+    def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
+        """One tick: the new memory, and whether the property held on it."""
+        raise NotImplementedError
 
     def step(self, tick: Tick, sample: Mapping[str, Any] | Any) -> bool:
         """Advance one tick; False when the property is violated on this tick."""
@@ -194,16 +205,16 @@ class Monitor:
         s = ctx.state_index[tick.state]
         o: tuple[Value, ...] = tick.output_values
         c: tuple[int, ...] = tick.timer_counts
-        self._args = (inputs, s, o, c, ps, po, pc, invalid)
+        args = self._args = (inputs, s, o, c, ps, po, pc, invalid)
         self._prev = (s, o, c)
-        ok = self._check(self._args)
+        truth = ctx.truth
+        self._before = self._memory
+        self._memory, ok = self.advance(self._memory, lambda node: truth(node)(*args), invalid)
         if not ok and self.violated_at is None:
             self.violated_at = self._count
+        self._due = not ok
         self._count += 1
         return ok
-
-    def _check(self, args: tuple[Any, ...]) -> bool:
-        raise NotImplementedError
 
     @property
     def margin(self) -> float:
@@ -220,14 +231,11 @@ class Monitor:
 class _Invariant(Monitor):
     def __init__(self, prop: Property, ctx: _Context) -> None:
         self._expr = prop.parts[""]
-        self._fn = ctx.truth(self._expr)
         self._skip_invalid = bool(ex.names(self._expr) & ctx.inputs)
         super().__init__(prop, ctx)
 
-    def _check(self, args: tuple[Any, ...]) -> bool:
-        if args[-1] and self._skip_invalid:
-            return True
-        return self._fn(*args)
+    def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
+        return None, (invalid and self._skip_invalid) or truth(self._expr)
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         if args[-1] and self._skip_invalid:
@@ -237,30 +245,24 @@ class _Invariant(Monitor):
 
 class _Response(Monitor):
     """``if`` -> ``then`` within N ticks. The triggers of the last N ticks not yet answered
-    are bits of one integer (a ``then`` answers them all): O(1) for a fixed N."""
+    are the bits of one integer (a ``then`` answers them all): O(1) for a fixed N."""
 
     def __init__(self, prop: Property, ctx: _Context) -> None:
         self._if, self._then = prop.parts["if"], prop.parts["then"]
-        self._trigger, self._goal = ctx.truth(self._if), ctx.truth(self._then)
         self._within = prop.within or 0
         self._due_bit = 1 << self._within
         super().__init__(prop, ctx)
 
-    def _reset(self) -> None:
-        self._pending = 0  # bit k: a trigger k ticks ago, unanswered since
-        self._due = False
+    def initial(self) -> MonitorState:
+        return 0  # bit k: a trigger k ticks ago, unanswered since
 
-    def _check(self, args: tuple[Any, ...]) -> bool:
-        self._due = False
-        if self._goal(*args):
-            self._pending = 0
-            return True
-        self._pending = (self._pending << 1) | self._trigger(*args)
-        if self._pending & self._due_bit:
-            self._due = True
-            self._pending ^= self._due_bit
-            return False
-        return True
+    def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
+        if truth(self._then):
+            return 0, True
+        pending = (memory << 1) | truth(self._if)
+        if pending & self._due_bit:
+            return pending ^ self._due_bit, False  # reported once; the others stay pending
+        return pending, True
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         rob_then = self._ctx.robustness(self._then, args)
@@ -273,22 +275,18 @@ class _Response(Monitor):
 
 class _Precedence(Monitor):
     def __init__(self, prop: Property, ctx: _Context) -> None:
-        self._before, self._then = prop.parts["before"], prop.parts["then"]
-        self._b, self._t = ctx.truth(self._before), ctx.truth(self._then)
+        self._b, self._t = prop.parts["before"], prop.parts["then"]
         super().__init__(prop, ctx)
 
-    def _reset(self) -> None:
-        self._seen = False
-        self._seen_before_tick = False
+    def initial(self) -> MonitorState:
+        return False  # whether 'before' has held on an earlier tick
 
-    def _check(self, args: tuple[Any, ...]) -> bool:
-        self._seen_before_tick = self._seen
-        ok = self._seen or not self._t(*args)
-        self._seen = self._seen or self._b(*args)
-        return ok
+    def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
+        ok = memory or not truth(self._t)
+        return memory or truth(self._b), ok
 
     def _margin(self, args: tuple[Any, ...]) -> float:
-        return _INF if self._seen_before_tick else -self._ctx.robustness(self._then, args)
+        return _INF if self._before else -self._ctx.robustness(self._t, args)
 
 
 class _PastLTL(Monitor):
@@ -300,35 +298,25 @@ class _PastLTL(Monitor):
         self._past = _PastMonitor([self._body])
         super().__init__(prop, ctx)
 
-    def _reset(self) -> None:
-        self._memory = self._past.initial()
-        self._before = self._memory
+    def initial(self) -> MonitorState:
+        return self._past.initial()
 
-    def _atom(self, args: tuple[Any, ...]) -> Callable[[Atom], bool]:
-        ctx = self._ctx
-
+    def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         def look(atom: Atom) -> bool:
-            if atom.expr is None:
-                return atom.text == "true"
-            return ctx.truth(atom.expr)(*args)
+            return atom.text == "true" if atom.expr is None else truth(atom.expr)
 
-        return look
-
-    def _check(self, args: tuple[Any, ...]) -> bool:
-        look = self._atom(args)
-        self._before = self._memory
-        ok = self._past.value(self._body, look, self._memory)
-        self._memory = self._past.update(look, self._memory)
-        return ok
+        ok = self._past.value(self._body, look, memory)
+        return self._past.update(look, memory), ok
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         return self._rob(self._body, args)
 
     def _rob(self, f: Formula, args: tuple[Any, ...]) -> float:
+        ctx = self._ctx
         if isinstance(f, Atom):
             if f.expr is None:
                 return _INF if f.text == "true" else -_INF
-            return self._ctx.robustness(f.expr, args)
+            return ctx.robustness(f.expr, args)
         if isinstance(f, Unary) and f.op == "not":
             return -self._rob(f.arg, args)
         if isinstance(f, Binary) and f.op in ("and", "or", "->"):
@@ -336,8 +324,12 @@ class _PastLTL(Monitor):
             if f.op == "and":
                 return min(left, right)
             return max(right, left if f.op == "or" else -left)
+
+        def look(atom: Atom) -> bool:
+            return atom.text == "true" if atom.expr is None else ctx.truth(atom.expr)(*args)
+
         # A past operator: its truth on this tick, from the memory before it.
-        return _INF if self._past.value(f, self._atom(args), self._before) else -_INF
+        return _INF if self._past.value(f, look, self._before) else -_INF
 
 
 _KINDS: dict[str, type[Monitor]] = {
