@@ -19,15 +19,19 @@ from . import expr as ex
 from ._source import Node, SourceMap, parse_yaml
 from .errors import Problem, SpecError
 from .model import (
+    SEVERITIES,
     BoolDomain,
     Domain,
     EnumDomain,
+    Hazard,
     Hold,
     Input,
     Output,
     OutputValue,
     Parameter,
     RealDomain,
+    Requirement,
+    Severity,
     Spec,
     State,
     Timer,
@@ -276,8 +280,8 @@ class _Builder:
         constraints = self.constraints(top.get("constraints"), parameters)
         properties = self.listing(top.get("properties"), "properties")
         assumptions = self.listing(top.get("assumptions"), "assumptions")
-        hazards = self.mapping(top.get("hazards"), "hazards") or {}
-        requirements = self.mapping(top.get("requirements"), "requirements") or {}
+        hazards = self.hazards(top.get("hazards"))
+        requirements = self.requirements(top.get("requirements"), top.get("hazards"), hazards)
         self.unused_overrides(parameters)
 
         if self.problems or name is None or period is None or on_invalid is None:
@@ -296,12 +300,101 @@ class _Builder:
             constraints=tuple(constraints),
             properties=tuple(n.plain_value() for n in properties),
             assumptions=tuple(n.plain_value() for n in assumptions),
-            hazards=MappingProxyType({k: v.plain_value() for k, v in hazards.items()}),
-            requirements=MappingProxyType({k: v.plain_value() for k, v in requirements.items()}),
+            hazards=MappingProxyType(hazards),
+            requirements=MappingProxyType(requirements),
             file=self.source.file,
             sha256=sha256,
             source=self.source,
         )
+
+    def hazards(self, node: Node | None) -> dict[str, Hazard]:
+        """``hazards: {H1: {description, harm, severity}}``; severity from :data:`SEVERITIES`."""
+        out: dict[str, Hazard] = {}
+        for key, child in (self.mapping(node, "hazards") or {}).items():
+            what = f"hazard {key}"
+            if not self.identifier(key, child, "hazard"):
+                continue
+            fields = self.mapping(child, what)
+            if fields is None:
+                continue
+            self.keys(child, ("description", "harm", "severity"), what)
+            texts = {}
+            for name in ("description", "harm"):
+                if name not in fields:
+                    self.err(child, f"{what} needs '{name}:' (a sentence)")
+                texts[name] = self.string(fields.get(name), f"{what} {name}", required=True)
+            severity = self.severity(fields.get("severity"), child, what)
+            description, harm = texts["description"], texts["harm"]
+            if description is not None and harm is not None and severity is not None:
+                out[key] = Hazard(description, harm, severity)
+        return out
+
+    def severity(self, node: Node | None, parent: Node, what: str) -> Severity | None:
+        scale = ", ".join(SEVERITIES)
+        if node is None:
+            self.err(parent, f"{what} needs 'severity:' (one of {scale})")
+            return None
+        for level in SEVERITIES:
+            if node.kind == "scalar" and node.value == level:
+                return level
+        word = node.value if isinstance(node.value, str) else ""
+        self.err(
+            node,
+            f"{what} severity must be one of {scale}, got {_show(node)}"
+            f"{_suggest(word, SEVERITIES) if word else ''}",
+        )
+        return None
+
+    def requirements(
+        self, node: Node | None, hazards_node: Node | None, hazards: Mapping[str, Hazard]
+    ) -> dict[str, Requirement]:
+        """``requirements: {R1: {text, hazards: [H1, ...]}}``; every hazard named must exist."""
+        out: dict[str, Requirement] = {}
+        known = [k for k, _ in hazards_node.items()] if hazards_node is not None else []
+        for key, child in (self.mapping(node, "requirements") or {}).items():
+            what = f"requirement {key}"
+            if not self.identifier(key, child, "requirement"):
+                continue
+            fields = self.mapping(child, what)
+            if fields is None:
+                continue
+            self.keys(child, ("text", "hazards"), what)
+            if "text" not in fields:
+                self.err(child, f"{what} needs 'text:' (what must hold)")
+            text = self.string(fields.get("text"), f"{what} text", required=True)
+            names: list[str] = []
+            ok = True
+            hazards_node = fields.get("hazards")
+            if hazards_node is None:
+                self.err(child, f"{what} needs 'hazards: [H1, ...]' (the hazards it mitigates)")
+                ok = False
+            else:
+                items = self.listing(hazards_node, f"{what} hazards")
+                if not items:
+                    if hazards_node.kind == "list" or hazards_node.value is None:
+                        self.err(hazards_node, f"{what} must name at least one hazard")
+                    ok = False
+                for item in items:
+                    name = item.value
+                    if not isinstance(name, str):
+                        self.err(item, f"{what}: a hazard is named by a string, got {_show(item)}")
+                        ok = False
+                    elif name not in known:
+                        listed = ", ".join(known) or "none"
+                        self.err(
+                            item,
+                            f"{what} names unknown hazard {name!r}{_suggest(name, known)} "
+                            f"(hazards: {listed})",
+                        )
+                        ok = False
+                    elif name in names:
+                        self.err(item, f"{what} names hazard {name!r} twice")
+                        ok = False
+                    else:
+                        names.append(name)
+            if text is not None and ok and all(n in hazards for n in names):
+                out[key] = Requirement(text, tuple(names))
+        return out
 
     def listing(self, node: Node | None, what: str) -> list[Node]:
         if node is None or node.value is None:

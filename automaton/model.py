@@ -17,21 +17,25 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any, TypeAlias
+from typing import Any, Literal, TypeAlias
 
 from ._source import SourceMap
 from .expr import Expr
 
 __all__ = [
+    "SEVERITIES",
     "BoolDomain",
     "Domain",
     "EnumDomain",
+    "Hazard",
     "Hold",
     "Input",
     "Output",
     "OutputValue",
     "Parameter",
     "RealDomain",
+    "Requirement",
+    "Severity",
     "Spec",
     "State",
     "Timer",
@@ -144,6 +148,43 @@ class Transition:
         return f"$.transitions[{self.index}]"
 
 
+Severity: TypeAlias = Literal["negligible", "minor", "serious", "critical", "catastrophic"]
+"""How bad a hazard's harm is, on a fixed five-level scale (after ISO 14971's examples)."""
+
+SEVERITIES: tuple[Severity, ...] = ("negligible", "minor", "serious", "critical", "catastrophic")
+"""The severity scale, least severe first:
+
+* ``negligible``: inconvenience or temporary discomfort, no intervention needed;
+* ``minor``: temporary injury or impairment that needs no surgical intervention;
+* ``serious``: injury or impairment that needs intervention (e.g. a repair of tissue);
+* ``critical``: permanent impairment or life-threatening injury;
+* ``catastrophic``: death.
+"""
+
+
+@dataclass(frozen=True, slots=True)
+class Hazard:
+    """One entry of ``hazards``: a situation that can lead to harm.
+
+    ``severity`` is one of :data:`SEVERITIES`.
+
+    >>> Hazard("the arm moves while perception has failed", "tissue injury", "serious").severity
+    'serious'
+    """
+
+    description: str
+    harm: str
+    severity: Severity
+
+
+@dataclass(frozen=True, slots=True)
+class Requirement:
+    """One entry of ``requirements``: what must hold, and the hazards (names) it mitigates."""
+
+    text: str
+    hazards: tuple[str, ...]
+
+
 @dataclass(frozen=True, slots=True)
 class Spec:
     """A loaded, validated spec. Build it with :func:`automaton.load`."""
@@ -161,8 +202,8 @@ class Spec:
     constraints: tuple[tuple[Expr, str], ...] = ()  # (expression, text) over parameters
     properties: tuple[Any, ...] = ()
     assumptions: tuple[Any, ...] = ()
-    hazards: Mapping[str, Any] = field(default_factory=dict)
-    requirements: Mapping[str, Any] = field(default_factory=dict)
+    hazards: Mapping[str, Hazard] = field(default_factory=dict)
+    requirements: Mapping[str, Requirement] = field(default_factory=dict)
     file: str = "<string>"
     sha256: str = ""
     source: SourceMap = field(default_factory=lambda: SourceMap("<string>", None), compare=False)

@@ -112,38 +112,48 @@ transitions:
 
 properties:
   - name: low_confidence_stops
+    requirement: SR1
     description: alpha at or below T_l stops the arm in ERR on that very tick
     invariant: alpha <= T_l -> state == ERR and speed == 0
   - name: error_on_the_same_tick
+    requirement: SR1
     description: the stop on low confidence is immediate (a response within 0 ticks)
     response: {if: alpha <= T_l, then: state == ERR, within: 0 ticks}
   - name: uncertainty_asks_the_surgeon
+    requirement: SR2
     description: the band timer past M_tol means UI (or already ERR)
     invariant: band > M_tol -> state in [UI, ERR]
   - name: ui_only_on_timeout_or_ack
+    requirement: SR2
     description: UI is entered only when the band timer strictly exceeds M_tol, or on the
       surgeon's acknowledgement in ERR
     invariant: >-
       state == UI and prev(state) != UI ->
       band > M_tol or (prev(state) == ERR and user == ack)
   - name: release_before_autonomous_end
+    requirement: SR5
     description: the arm moves home on its own only after it has released the ring
     precedence:
       before: state == R
       then: state == End and not (prev(state) in [End, UI])
   - name: still_outside_motion_states
+    requirement: SR3
     description: speed is 0 outside GTR, GTT and End
     invariant: not (state in [GTR, GTT, End]) -> speed == 0
   - name: speed_within_confidence
+    requirement: SR3
     description: the speed scale never exceeds the confidence
     invariant: speed <= alpha
   - name: grasp_only_at_the_ring
+    requirement: SR4
     description: the gripper closes autonomously only at the ring
     invariant: state == G and prev(state) == GTR -> at_goal and gripper == closed
   - name: release_only_at_the_target
+    requirement: SR4
     description: the ring is released autonomously only at the target
     invariant: state == R and prev(state) == GTT -> at_goal and gripper == open
   - name: autonomous_steps_in_order
+    requirement: SR5
     description: >-
       autonomous moves follow I -> GTR -> G -> GTT -> R -> End one step at a time; only the
       surgeon's command in UI may jump
@@ -153,12 +163,15 @@ properties:
       or (prev(state) == G and state == GTT) or (prev(state) == GTT and state == R)
       or (prev(state) == R and state == End)
   - name: err_only_on_low_confidence
+    requirement: SR6
     description: the arm enters ERR only when perception fails (or on an invalid sample)
     invariant: state == ERR and prev(state) != ERR -> alpha <= T_l
   - name: ack_restarts_band
+    requirement: SR2
     description: the surgeon's acknowledgement in ERR restarts the band timer
     invariant: state == UI and prev(state) == ERR -> band == 0
   - name: ui_follows_the_surgeon
+    requirement: SR7
     description: in UI, the surgeon's command selects the next state
     invariant: >-
       prev(state) == UI and alpha > T_l ->
@@ -167,6 +180,7 @@ properties:
       and (user == A07 -> state == R) and (user == A08 -> state == End)
       and (user in [none, ack] -> state == UI)
   - name: confident_actions_advance
+    requirement: SR8
     description: a confident reading of the next action (at the goal where needed) advances
     invariant: >-
       alpha >= T_h ->
@@ -176,19 +190,23 @@ properties:
       and (prev(state) == GTT and action == A07 and at_goal -> state == R)
       and (prev(state) == R and action == A08 -> state == End)
   - name: autonomous_moves_need_confidence
+    requirement: SR5
     description: the arm changes task state on its own only on a confident reading (alpha >= T_h)
     invariant: >-
       state != prev(state) and state in [GTR, G, GTT, R, End] and prev(state) != UI
       -> alpha >= T_h
   - name: errors_are_recovered
+    requirement: SR9
     description: >-
       from ERR the surgeon can always bring the task back to a task state, given that
       perception eventually recovers and the surgeon acknowledges and answers
     leads_to: {if: state == ERR, then: "state in [I, GTR, G, GTT, R, End]"}
   - name: low_confidence_stops_ltl
+    requirement: SR1
     description: the low-confidence stop, in LTL
     ltl: G (alpha <= T_l -> state == ERR and speed == 0)
   - name: ui_entry_explained
+    requirement: SR2
     description: past-time form of ui_only_on_timeout_or_ack
     ltl: >-
       G (state == UI and not Y state == UI ->
@@ -203,5 +221,103 @@ assumptions:
     ltl: G F user == ack
   - name: surgeon_answers
     ltl: G (state == UI -> F user in [A01, A02, A03, A04, A05, A06, A07, A08])
-hazards: {}
-requirements: {}
+# Hazard analysis of the task (severity scale, least severe first: negligible, minor, serious,
+# critical, catastrophic). Each requirement names the hazards it mitigates; each property names
+# the requirement it verifies. taskvet report traces hazard -> requirement -> property -> evidence.
+hazards:
+  H1:
+    description: >-
+      the assistant's tool collides with the surgeon's instrument (or tissue next to it) while
+      it moves autonomously in the shared workspace
+    harm: instrument displacement, tissue laceration or bleeding near the operating site
+    severity: serious
+  H2:
+    description: >-
+      the arm moves on a misread action: perception labels the surgeon's action wrongly and the
+      supervisor acts on it (goes to the ring, grasps or releases at the wrong moment)
+    harm: unexpected motion into the surgeon's workspace, collision or a grasp of tissue
+    severity: serious
+  H3:
+    description: the gripper opens away from the target, dropping the ring outside it
+    harm: a foreign body loose in the abdomen, retrieved with extra manoeuvres and time
+    severity: serious
+  H4:
+    description: >-
+      the arm keeps moving (or starts) while perception has failed: confidence at or below
+      chance level, or an invalid sample (tracker lost, NaN, malformed frame)
+    harm: blind motion near organs and the surgeon's instrument; collision at full speed
+    severity: critical
+  H5:
+    description: >-
+      the robot acts on the surgeon's behalf when it should have asked: it stays autonomous
+      through prolonged uncertainty, or ignores the surgeon's command on the console
+    harm: the surgeon's intent is overridden; wrong action, collision or a prolonged procedure
+    severity: serious
+  H6:
+    description: the gripper closes away from the ring
+    harm: tissue pinched or torn by the jaws
+    severity: serious
+  H7:
+    description: the arm moves faster than the confidence in the reading justifies
+    harm: a collision (H1) with more energy, less time for the surgeon to react
+    severity: serious
+  H8:
+    description: >-
+      the task stalls: the arm stops without cause, does not advance on a confident reading, or
+      cannot be brought back from an error
+    harm: a prolonged procedure and the surgeon finishing the exchange by hand
+    severity: minor
+  H9:
+    description: >-
+      an autonomous step is skipped or taken out of order (e.g. to the target without a grasp)
+    harm: an empty or failed transfer, repeated manoeuvres near tissue
+    severity: minor
+  H10:
+    description: >-
+      the ring slips out of the closed gripper during transport (GTT); the supervisor has no
+      grasp sensor, so nothing in this spec detects it
+    harm: a foreign body loose in the abdomen (as H3)
+    severity: serious
+requirements:
+  SR1:
+    text: >-
+      when perception fails (alpha <= T_l) the arm is in ERR with speed 0 on that very tick, and
+      an invalid sample sends it to ERR
+    hazards: [H4, H1]
+  SR2:
+    text: >-
+      uncertainty (T_l < alpha < T_h) for longer than M_tol hands control to the surgeon (UI);
+      UI is entered only on that timeout or on the surgeon's acknowledgement in ERR
+    hazards: [H5, H2]
+  SR3:
+    text: >-
+      the arm moves only in GTR, GTT and End, and its speed scale never exceeds the confidence
+      alpha (the controller limits the speed to alpha * u_max)
+    hazards: [H1, H7, H4]
+  SR4:
+    text: the gripper closes autonomously only at the ring and opens only at the target
+    hazards: [H3, H6]
+  SR5:
+    text: >-
+      autonomous moves follow I -> GTR -> G -> GTT -> R -> End one step at a time, only on a
+      confident reading (alpha >= T_h); only the surgeon may jump
+    hazards: [H2, H9]
+  SR6:
+    text: the arm enters ERR only when perception fails (or on an invalid sample)
+    hazards: [H8]
+  SR7:
+    text: in UI the surgeon's command on the console selects the next state
+    hazards: [H5]
+  SR8:
+    text: a confident reading of the next action (at the goal where needed) advances the task
+    hazards: [H8]
+  SR9:
+    text: >-
+      the task can be completed, and from ERR the surgeon can always bring it back to a task
+      state (given that perception recovers and the surgeon answers)
+    hazards: [H8]
+  SR10:
+    text: >-
+      the controller keeps a clearance of at least d_s between the assistant's tool and the
+      surgeon's instrument, at the samples and between them
+    hazards: [H1]

@@ -178,11 +178,13 @@ def problems_with(text: str, overrides: dict[str, str]) -> list[str]:
 
 def test_reserved_sections_are_kept() -> None:
     text = (
-        GOOD + "properties:\n  - {name: p, invariant: speed <= 1}\nhazards: {H1: {severity: 3}}\n"
+        GOOD
+        + "properties:\n  - {name: p, invariant: speed <= 1}\n"
+        + "hazards: {H1: {description: d, harm: h, severity: minor}}\n"
     )
     spec = loads(text, "spec.yaml")
     assert spec.properties == ({"name": "p", "invariant": "speed <= 1"},)
-    assert spec.hazards["H1"] == {"severity": 3}
+    assert spec.hazards["H1"].severity == "minor"
     node = spec.source.node("$.properties[0].invariant")
     assert (
         node is not None
