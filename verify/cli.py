@@ -255,3 +255,7 @@ def main_entry() -> None:
 from verify._export_cli import export  # noqa: E402
 
 main.add_command(export)
+
+from verify._replay_cli import replay  # noqa: E402
+
+main.add_command(replay)
