@@ -105,6 +105,31 @@ def segment_distance(
     return out
 
 
+def _segment_distance_2d(
+    p0: tuple[float, float], p1: tuple[float, float], q0: tuple[float, float],
+    q1: tuple[float, float],
+) -> float:
+    """Scalar :func:`segment_distance` for two planar segments (plain floats, no numpy)."""
+    if _cross_2d(p0, p1, q0) * _cross_2d(p0, p1, q1) < 0.0 and (
+        _cross_2d(q0, q1, p0) * _cross_2d(q0, q1, p1) < 0.0
+    ):
+        return 0.0  # proper crossing
+    return min(_point_segment(p0, q0, q1), _point_segment(p1, q0, q1),
+               _point_segment(q0, p0, p1), _point_segment(q1, p0, p1))
+
+
+def _cross_2d(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+
+def _point_segment(p: tuple[float, float], a: tuple[float, float],
+                   b: tuple[float, float]) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    ll = dx * dx + dy * dy
+    t = 0.0 if ll <= 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / ll))
+    return math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy)
+
+
 @dataclass(frozen=True, slots=True)
 class Layout:
     """Geometry of the pick-and-place scene, in metres (after the perception benchmark's
@@ -168,6 +193,7 @@ class Scene:
         self.space = pm.Space()
         self._tools: dict[str, tuple[Any, Any, FloatArray, float]] = {}
         self._cmd: dict[str, FloatArray] = {}
+        self._cmd_xy: dict[str, tuple[float, float]] = {}
         self.time = 0.0
 
     # -------------------------------------------------------------- tools
@@ -186,6 +212,7 @@ class Scene:
         self.space.add(body, shape)
         self._tools[name] = (body, shape, tro, float(radius))
         self._cmd[name] = np.zeros(2)
+        self._cmd_xy[name] = (0.0, 0.0)
 
     def add_marker(self, position: Sequence[float], radius: float) -> Any:
         """A static circular area (target, exchange area), for point queries."""
@@ -199,23 +226,29 @@ class Scene:
     def set_velocity(self, name: str, velocity: Sequence[float] | FloatArray) -> None:
         """The tip velocity (m/s) of tool ``name`` from now on."""
         self._cmd[name] = np.asarray(velocity, dtype=np.float64).copy()
+        self._cmd_xy[name] = (float(self._cmd[name][0]), float(self._cmd[name][1]))
 
     def step(self, dt: float) -> None:
         """Advance the physics by ``dt`` seconds."""
+        pi, two_pi = math.pi, 2.0 * math.pi
         for name, (body, _shape, tro, _r) in self._tools.items():
-            v = self._cmd[name]
-            tip = np.array(body.position) + dt * v
-            rel = tro - tip
-            target = math.atan2(float(rel[1]), float(rel[0]))
-            turn = (target - body.angle + math.pi) % (2.0 * math.pi) - math.pi
-            body.velocity = (float(v[0]), float(v[1]))
+            vx, vy = self._cmd_xy[name]
+            px, py = body.position
+            target = math.atan2(tro[1] - (py + dt * vy), tro[0] - (px + dt * vx))
+            turn = (target - body.angle + pi) % two_pi - pi
+            body.velocity = (vx, vy)
             body.angular_velocity = turn / dt
         self.space.step(dt)
         for body, shape, tro, _r in self._tools.values():
-            length = float(np.hypot(*(tro - np.array(body.position))))
-            shape.unsafe_set_endpoints((0.0, 0.0), (length, 0.0))
+            px, py = body.position
+            shape.unsafe_set_endpoints((0.0, 0.0), (math.hypot(tro[0] - px, tro[1] - py), 0.0))
             self.space.reindex_shapes_for_body(body)
         self.time += dt
+
+    def tip_xy(self, name: str) -> tuple[float, float]:
+        """Tip position of tool ``name`` as two floats (cheaper than :meth:`tip`)."""
+        x, y = self._tools[name][0].position
+        return (x, y)
 
     # -------------------------------------------------------------- reading
     def tip(self, name: str) -> FloatArray:
@@ -235,9 +268,13 @@ class Scene:
 
     def clearance(self, first: str, second: str) -> float:
         """Surface-to-surface distance between two tool capsules (negative: overlap)."""
-        a0, a1, ra = self.shaft(first)
-        b0, b1, rb = self.shaft(second)
-        return float(segment_distance(a0, a1, b0, b1)) - ra - rb
+        _b, _s, ta, ra = self._tools[first]
+        _b2, _s2, tb, rb = self._tools[second]
+        d = _segment_distance_2d(
+            (float(ta[0]), float(ta[1])), self.tip_xy(first),
+            (float(tb[0]), float(tb[1])), self.tip_xy(second),
+        )
+        return d - ra - rb
 
     def overlapping(self, first: str, second: str) -> bool:
         """True when pymunk's shape query finds the two capsules touching."""
@@ -334,7 +371,8 @@ class PickAndPlace:
         """Advance the physics; a held ring moves with its holder's tip."""
         self.scene.step(dt)
         if self.holder is not None:
-            self.ring = self.scene.tip(self.holder) + self._offset
+            x, y = self.scene.tip_xy(self.holder)
+            self.ring = np.array([x + self._offset[0], y + self._offset[1]])
 
     def ring_target(self) -> str | None:
         """The target the free ring lies on (its centre inside the target), or None."""

@@ -427,7 +427,9 @@ def replay(
                     i += 1
                     consumed = True
             else:
-                if last_sample is None:
+                if last_sample is None or settle >= cfg.settle - 1e-9 or (
+                    at_rest >= 1.0 - 1e-9 and surgeon.idle
+                ):
                     break
                 feed = {
                     key: v for key, v in last_sample.items()
@@ -461,8 +463,6 @@ def replay(
             if task_time is None and tick_state in final and world.at_goal(str(outputs["goal"])):
                 task_time = t_now - period
             timings["supervisor"] += clock() - c0
-            if i >= len(samples) and (settle >= cfg.settle or (at_rest >= 1.0 and surgeon.idle)):
-                break
         if k % per_mpc == 0:
             c0 = clock()
             goal = str(outputs["goal"])
@@ -496,10 +496,11 @@ def replay(
             ring_now, holder_now = _pt(world.ring), world.holder or ""
             clear_now = world.clearance()
             tip_hist[0, 0], tip_hist[0, 1] = start_as, start_ms
+            tip_xy = world.scene.tip_xy
             for j in range(per_mpc):
                 world.step(dt_phys)
-                tip_hist[j + 1, 0] = world.scene.tip(_AS)
-                tip_hist[j + 1, 1] = world.scene.tip(_MS)
+                tip_hist[j + 1, 0] = tip_xy(_AS)
+                tip_hist[j + 1, 1] = tip_xy(_MS)
             k += per_mpc
             collision = collision or world.scene.overlapping(_AS, _MS)
             timings["physics"] += clock() - c0

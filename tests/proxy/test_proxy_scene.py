@@ -34,6 +34,14 @@ def test_segment_distance_matches_brute_force() -> None:
     # the brute force samples, so it can only be larger, by at most a sampling step
     assert np.all(got <= want + 1e-12)
     assert np.all(want - got < 6e-3)
+    # the scalar planar version the scene uses per step agrees, crossings included
+    from verify.proxy import _segment_distance_2d
+
+    for p in pts:
+        pp = [(float(x), float(y)) for x, y in p]
+        assert _segment_distance_2d(*pp) == pytest.approx(
+            float(segment_distance(*p)), abs=1e-12
+        )
 
 
 def test_tools_are_driven_by_velocity_through_their_trocars() -> None:
