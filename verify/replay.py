@@ -10,9 +10,12 @@ script of the trace's actions, moving along paths of the perception benchmark's 
 (:mod:`perception.motion`), seeded by ``seed``.
 
 Realisability: the trace is *realisable* when the loop does what the trace claims tick by tick
-— the trace's own ``at_goal`` (where it gives one) equals the proxy's, and the supervisor in
-the loop enters the same state as on the trace alone. The first tick where either fails is
-``diverged_at``. From there on the replay lets the plant catch up: a sample that claims
+— the trace's own ``at_goal`` (where it gives one) equals the proxy's wherever the value
+matters (stepping the supervisor with the trace's value would give another configuration or
+transition), and the supervisor in the loop enters the same state as on the trace alone. The
+first tick where either fails is ``diverged_at``; disagreements that change nothing (a
+counterexample's don't-care ``at_goal: false`` while the arm is in fact at its goal) are
+only counted, ``at_goal_mismatches``. From there on the replay lets the plant catch up: a sample that claims
 ``at_goal`` is held (repeated, with the proxy's ``at_goal``) while the arm is still moving to
 its goal, up to ``max_wait`` seconds, so a reviewer still sees what the intended sequence of
 actions does physically. After the last sample the replay keeps the last inputs until the
@@ -112,7 +115,33 @@ class Step(NamedTuple):
 
 @dataclass(frozen=True, slots=True)
 class Outcome:
-    """What a replay shows (see :func:`replay`)."""
+    """What a replay shows (see :func:`replay`).
+
+    Attributes
+    ----------
+    realisable, diverged_at, divergence
+        Whether the loop did what the trace claims, tick by tick; else the first tick (0-based,
+        the trace's line minus one) and why.
+    ring_delivered, ring_target
+        The ring lies free on the target of its colour; the target it lies on (or None).
+    min_clearance, min_clearance_between, d_s
+        Smallest clearance between the two tools' capsules at the control samples and between
+        them (every physics step, sub-sampled), and the safety distance.
+    speed_ok, max_speed_ratio
+        ``‖v‖ ≤ α·u_max`` held at every control step (commanded and actual velocity), and the
+        largest ratio (inf when the arm moved with a limit of 0).
+    task_time
+        Seconds until the final state was entered at its goal; the replay's length otherwise.
+    states_visited
+        The supervisor's states in the order first entered, the initial state first.
+    safe
+        Every physical safety condition held: both clearances ≥ d_s (within
+        ``clearance_tolerance``), the speed limit kept, no contact.
+    collision, fallbacks, held_ticks, invalid_samples, missed_grasps, at_goal_mismatches
+        The capsules touched (pymunk's shape query); MPC fallback steps; ticks a sample was
+        held for the plant; invalid samples; gripper closings away from the ring; ticks where
+        the trace's ``at_goal`` disagreed with the proxy's without changing anything.
+    """
 
     realisable: bool
     diverged_at: int | None
@@ -132,6 +161,7 @@ class Outcome:
     held_ticks: int = 0
     invalid_samples: int = 0
     missed_grasps: int = 0
+    at_goal_mismatches: int = 0
 
 
 def _json_float(x: float) -> float | None:
@@ -365,6 +395,7 @@ def replay(
     settle = 0.0
     at_rest = 0.0
     held_ticks = 0
+    mismatches = 0
     theta = 0.0
     last_sample: Mapping[str, Any] | None = None
     last_line = 0
@@ -388,44 +419,53 @@ def replay(
             t_now = (n_ticks + 1) * period
             at_goal = world.at_goal(str(outputs["goal"]))
             held = False
-            consumed = False
             if i < len(samples):
-                raw = samples[i]
-                line = i + 1
-                exp = expected[i]
+                raw, line, exp = samples[i], i + 1, expected[i]
+                claim: object = None
                 if isinstance(raw, BadLine) or exp.invalid is not None:
                     feed: Mapping[str, Any] | BadLine = BadLine(
                         str(exp.invalid or getattr(raw, "reason", "invalid"))
                     )
-                    claim = None
                 else:
                     sample = dict(raw)
                     claim = sample.get("at_goal") if has_at_goal else None
-                    if (realisable is False and claim is True and not at_goal
-                            and float(outputs["speed"]) > 0.0 and wait < cfg.max_wait):
-                        held = True
                     sample["t"] = t_now
                     if has_at_goal:
                         sample["at_goal"] = at_goal
                     feed = sample
                     last_sample, last_line = sample, line
-                if realisable and claim is not None and bool(claim) != at_goal:
+                new_state, tick = sup.step(state, feed)
+                material = False
+                if isinstance(claim, bool) and claim != at_goal and isinstance(feed, dict):
+                    # does the trace's value change what the supervisor does?
+                    alt_state, alt_tick = sup.step(state, {**feed, "at_goal": claim})
+                    material = alt_state != new_state or alt_tick.transition != tick.transition
+                    mismatches += 0 if material else 1
+                if realisable and material:
                     realisable, diverged_at = False, i
                     divergence = (
                         f"tick {i} (trace line {line}): the trace has at_goal="
                         f"{'true' if claim else 'false'}, the proxy gives "
                         f"{'true' if at_goal else 'false'} (the tool is "
                         f"{1000 * world.goal_distance(str(outputs['goal'])):.1f} mm from its "
-                        f"goal '{outputs['goal']}')"
+                        f"goal '{outputs['goal']}'), so the supervisor would enter "
+                        f"{alt_tick.state}, not {tick.state}"
                     )
-                    held = bool(claim) and float(outputs["speed"]) > 0.0
+                elif realisable and tick.state != exp.state:
+                    realisable, diverged_at = False, i
+                    divergence = (
+                        f"tick {i} (trace line {line}): in the loop the supervisor enters "
+                        f"{tick.state}, on the trace alone {exp.state} (the proxy's at_goal is "
+                        f"{'true' if at_goal else 'false'})"
+                    )
+                held = (material and claim is True and float(outputs["speed"]) > 0.0
+                        and wait < cfg.max_wait)
                 if held:
                     wait += period
                     held_ticks += 1
                 else:
                     wait = 0.0
                     i += 1
-                    consumed = True
             else:
                 if last_sample is None or settle >= cfg.settle - 1e-9 or (
                     at_rest >= 1.0 - 1e-9 and surgeon.idle
@@ -441,17 +481,11 @@ def replay(
                 line = last_line
                 held = True
                 settle += period
-            state, tick = sup.step(state, feed)
+                new_state, tick = sup.step(state, feed)
+            state = new_state
             n_ticks += 1
             tick_state = tick.state
             outputs = tick.outputs
-            if realisable and consumed and tick.state != exp.state:
-                realisable, diverged_at = False, i - 1
-                divergence = (
-                    f"tick {i - 1} (trace line {line}): in the loop the supervisor enters "
-                    f"{tick.state}, on the trace alone {exp.state} (the proxy's at_goal is "
-                    f"{'true' if at_goal else 'false'})"
-                )
             if tick_state != visited[-1] and tick_state not in visited:
                 visited.append(tick_state)
             if isinstance(feed, dict) and tick.invalid is None:
@@ -528,6 +562,7 @@ def replay(
             records, cfg, realisable, diverged_at, divergence, world,
             end_time if task_time is None else task_time, tuple(visited), collision,
             fallbacks, held_ticks, sum(1 for e in expected if e.invalid is not None),
+            mismatches,
         ),
         records=tuple(records),
         config=cfg,
@@ -579,7 +614,7 @@ def _between(tips: np.ndarray[Any, Any], lay: Layout) -> float:
 def _outcome(
     records: list[Step], cfg: ReplayConfig, realisable: bool, diverged_at: int | None,
     divergence: str, world: PickAndPlace, task_time: float, visited: tuple[str, ...],
-    collision: bool, fallbacks: int, held_ticks: int, invalid: int,
+    collision: bool, fallbacks: int, held_ticks: int, invalid: int, mismatches: int,
 ) -> Outcome:
     sampled = min((r.clearance for r in records), default=math.inf)
     between = min(min((r.clearance_between for r in records), default=math.inf), sampled)
@@ -617,4 +652,5 @@ def _outcome(
         held_ticks=held_ticks,
         invalid_samples=invalid,
         missed_grasps=world.missed_grasps[_AS],
+        at_goal_mismatches=mismatches,
     )

@@ -130,6 +130,20 @@ def test_state_divergence_without_an_at_goal_claim() -> None:
     assert "G" in o.states_visited
 
 
+def test_an_at_goal_claim_that_changes_nothing_is_not_a_divergence() -> None:
+    """In I no transition reads at_goal: the trace's at_goal=true is counted, not a
+    divergence; from GTR on it matters (grasp), and there it diverges."""
+    idle = [{"t": 0.1 * (k + 1), "action": "A02", "alpha": 0.9, "at_goal": True}
+            for k in range(5)]
+    o = replay(load(SPEC), idle).outcome
+    assert o.realisable and o.at_goal_mismatches == 5
+    grasp = [*idle, {"t": 0.6, "action": "A04", "alpha": 0.9, "at_goal": True},
+             {"t": 0.7, "action": "A05", "alpha": 0.9, "at_goal": True}]
+    o = replay(load(SPEC), grasp).outcome
+    assert not o.realisable and o.diverged_at == 6
+    assert "would enter G, not GTR" in o.divergence
+
+
 def _interception(stop: bool) -> list[dict[str, Any]]:
     """The arm goes to the ring; the surgeon's tool (scripted by `_ms`) sweeps through it.
     With ``stop`` perception fails meanwhile, so the arm stands still (ERR) and is hit."""
