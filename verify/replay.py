@@ -15,11 +15,11 @@ matters (stepping the supervisor with the trace's value would give another confi
 transition), and the supervisor in the loop enters the same state as on the trace alone. The
 first tick where either fails is ``diverged_at``; disagreements that change nothing (a
 counterexample's don't-care ``at_goal: false`` while the arm is in fact at its goal) are
-only counted, ``at_goal_mismatches``. From there on the replay lets the plant catch up: a sample that claims
-``at_goal`` is held (repeated, with the proxy's ``at_goal``) while the arm is still moving to
-its goal, up to ``max_wait`` seconds, so a reviewer still sees what the intended sequence of
-actions does physically. After the last sample the replay keeps the last inputs until the
-arm comes to rest (at most ``settle`` seconds).
+only counted, ``at_goal_mismatches``. From there on the replay lets the plant catch up: a
+sample that claims ``at_goal`` is held (repeated, with the proxy's ``at_goal``) while the arm
+is still moving to its goal, up to ``max_wait`` seconds, so a reviewer still sees what the
+intended sequence of actions does physically. After the last sample the replay keeps the
+last inputs until the arm comes to rest (at most ``settle`` seconds).
 
 >>> from automaton import load, read_trace
 >>> spec = load("specs/pick_and_place.yaml")
