@@ -14,9 +14,11 @@ turns it into something that runs.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import copyreg
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
+from types import MappingProxyType
 from typing import Any, Literal, TypeAlias
 
 from ._source import SourceMap
@@ -221,3 +223,18 @@ class Spec:
     @property
     def final_states(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.states.values() if s.final)
+
+
+def _read_only(items: dict[Any, Any]) -> MappingProxyType[Any, Any]:
+    return MappingProxyType(items)
+
+
+def _reduce_read_only(
+    m: MappingProxyType[Any, Any],
+) -> tuple[Callable[[dict[Any, Any]], MappingProxyType[Any, Any]], tuple[dict[Any, Any]]]:
+    return _read_only, (dict(m),)
+
+
+# A Spec holds read-only mappings; pickled as plain dicts, so that specs (mutants included)
+# can go to worker processes.
+copyreg.pickle(MappingProxyType, _reduce_read_only)

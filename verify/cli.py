@@ -259,3 +259,8 @@ main.add_command(export)
 from verify._replay_cli import replay  # noqa: E402
 
 main.add_command(replay)
+
+from verify._fuzz_cli import fuzz, monitor  # noqa: E402
+
+main.add_command(fuzz)
+main.add_command(monitor)

@@ -43,7 +43,15 @@ from ._propcode import PropertyCodegen
 from .ltl import Atom, Binary, Formula, Unary, _future_free, _PastMonitor
 from .properties import Property, parse_properties
 
-__all__ = ["Monitor", "MonitorRun", "Violation", "monitor_trace", "monitorable", "monitors"]
+__all__ = [
+    "Monitor",
+    "MonitorRun",
+    "Violation",
+    "monitor_trace",
+    "monitorable",
+    "monitors",
+    "step_all",
+]
 
 _INF = math.inf
 
@@ -95,6 +103,22 @@ class _Context:
         self._bool: dict[int, Callable[..., bool]] = {}
         self._num: dict[int, Callable[..., float]] = {}
         self._keep: list[ex.Expr] = []  # keeps the nodes alive, so ids stay unique
+
+    def arguments(
+        self, tick: Tick, sample: Mapping[str, Any] | Any, prev: tuple[Any, ...]
+    ) -> tuple[Any, ...]:
+        """What the generated property functions take, for this tick."""
+        invalid = tick.invalid is not None
+        inputs: Mapping[str, Any]
+        if invalid or not (type(sample) is dict or isinstance(sample, Mapping)):
+            inputs = {}
+        elif self.defaults and not self.defaults.keys() <= sample.keys():
+            inputs = {**self.defaults, **sample}
+        else:
+            inputs = sample
+        s = self.state_index[tick.state]
+        o: tuple[Value, ...] = tick.output_values
+        return (inputs, s, o, tick.timer_counts, *prev, invalid)
 
     def truth(self, node: ex.Expr) -> Callable[..., bool]:
         fn = self._bool.get(id(node))
@@ -192,29 +216,22 @@ class Monitor:
 
     def step(self, tick: Tick, sample: Mapping[str, Any] | Any) -> bool:
         """Advance one tick; False when the property is violated on this tick."""
-        ctx = self._ctx
-        invalid = tick.invalid is not None
-        inputs: Mapping[str, Any]
-        if invalid or not isinstance(sample, Mapping):
-            inputs = {}
-        elif ctx.defaults and not ctx.defaults.keys() <= sample.keys():
-            inputs = {**ctx.defaults, **sample}
-        else:
-            inputs = sample
-        ps, po, pc = self._prev
-        s = ctx.state_index[tick.state]
-        o: tuple[Value, ...] = tick.output_values
-        c: tuple[int, ...] = tick.timer_counts
-        args = self._args = (inputs, s, o, c, ps, po, pc, invalid)
-        self._prev = (s, o, c)
-        truth = ctx.truth
+        return self._step_args(self._ctx.arguments(tick, sample, self._prev))
+
+    def _step_args(self, args: tuple[Any, ...]) -> bool:
+        self._args = args
+        self._prev = (args[1], args[2], args[3])
         self._before = self._memory
-        self._memory, ok = self.advance(self._memory, lambda node: truth(node)(*args), invalid)
+        self._memory, ok = self._advance_on(args)
         if not ok and self.violated_at is None:
             self.violated_at = self._count
         self._due = not ok
         self._count += 1
         return ok
+
+    def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
+        truth = self._ctx.truth
+        return self.advance(self._memory, lambda node: truth(node)(*args), args[-1])
 
     @property
     def margin(self) -> float:
@@ -232,10 +249,15 @@ class _Invariant(Monitor):
     def __init__(self, prop: Property, ctx: _Context) -> None:
         self._expr = prop.parts[""]
         self._skip_invalid = bool(ex.names(self._expr) & ctx.inputs)
+        self._fn = ctx.truth(self._expr)
         super().__init__(prop, ctx)
 
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         return None, (invalid and self._skip_invalid) or truth(self._expr)
+
+    def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
+        # The same as advance, without the indirection (invariants are most monitors).
+        return None, (args[-1] and self._skip_invalid) or self._fn(*args)
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         if args[-1] and self._skip_invalid:
@@ -351,6 +373,19 @@ def monitors(spec: Spec, names: Iterable[str] | None = None) -> tuple[Monitor, .
     )
 
 
+def step_all(ms: Sequence[Monitor], tick: Tick, sample: Mapping[str, Any] | Any) -> int:
+    """Step monitors of one spec that have seen the same ticks; bit j set when ``ms[j]``
+    is violated on this tick. Cheaper than stepping each."""
+    if not ms:
+        return 0
+    args = ms[0]._ctx.arguments(tick, sample, ms[0]._prev)
+    bits = 0
+    for j, m in enumerate(ms):
+        if not m._step_args(args):
+            bits |= 1 << j
+    return bits
+
+
 def monitor_trace(spec: Spec, samples: Sequence[Any]) -> MonitorRun:
     """Run the supervisor and every monitor over ``samples``; first violation of each."""
     sup = compile(spec)
@@ -361,8 +396,9 @@ def monitor_trace(spec: Spec, samples: Sequence[Any]) -> MonitorRun:
     for k, sample in enumerate(samples):
         state, tick = sup.step(state, sample)
         ticks.append(tick)
-        for m in ms:
-            if not m.step(tick, sample) and m.name not in found:
+        bits = step_all(ms, tick, sample)
+        for j, m in enumerate(ms):
+            if bits >> j & 1 and m.name not in found:
                 line = sample.get("_line", k + 1) if isinstance(sample, Mapping) else k + 1
                 found[m.name] = Violation(m.name, k, int(line), tick.t, m.margin)
     order = {m.name: j for j, m in enumerate(ms)}
