@@ -37,7 +37,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -45,7 +45,10 @@ from automaton import BadLine, Spec, TaskvetError, compile
 from automaton.model import EnumDomain
 from verify.proxy import Layout, PickAndPlace
 
-__all__ = ["Outcome", "Replay", "ReplayConfig", "ReplayError", "Step", "replay"]
+if TYPE_CHECKING:
+    from perception import Estimate, Segmenter
+
+__all__ = ["Outcome", "Replay", "ReplayConfig", "ReplayError", "Step", "features", "replay"]
 
 _AS, _MS = PickAndPlace.AS, PickAndPlace.MS
 
@@ -111,6 +114,7 @@ class Step(NamedTuple):
     clearance: float
     clearance_between: float
     mpc_status: str
+    surgeon_action: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -333,6 +337,7 @@ def replay(
     samples: Sequence[Mapping[str, Any] | BadLine],
     seed: int = 0,
     config: ReplayConfig | None = None,
+    segmenter: Segmenter | None = None,
 ) -> Replay:
     """Replay ``samples`` (as :func:`automaton.read_trace` yields them) in the proxy.
 
@@ -347,6 +352,12 @@ def replay(
         Seeds the surgeon's motion (style, path bow, tremor); same seed, same replay.
     config
         Rates and tolerances (:class:`ReplayConfig`).
+    segmenter
+        A :class:`perception.Segmenter` (e.g. ``perception.load_segmenter("models/tifc.pt")``)
+        that reads the proxy's kinematics every tick, laid out as the perception benchmark's
+        features (:func:`features`); its action and alpha then replace the trace's as the
+        supervisor's inputs (an invalid estimate is an invalid tick), while the trace's action
+        still drives the surgeon. The trace's own run stays the reference for realisability.
 
     Raises
     ------
@@ -400,6 +411,7 @@ def replay(
     last_sample: Mapping[str, Any] | None = None
     last_line = 0
     action, alpha, user = "A01", 0.0, "none"
+    surgeon_action = "A01"
     ms_goal: tuple[float, float] | None = None
     task_time: float | None = None
     fallbacks = 0
@@ -419,6 +431,9 @@ def replay(
             t_now = (n_ticks + 1) * period
             at_goal = world.at_goal(str(outputs["goal"]))
             held = False
+            estimate = None
+            if segmenter is not None:
+                estimate = segmenter.update(features(world), t_now)
             if i < len(samples):
                 raw, line, exp = samples[i], i + 1, expected[i]
                 claim: object = None
@@ -428,12 +443,14 @@ def replay(
                     )
                 else:
                     sample = dict(raw)
+                    surgeon_action = str(sample.get("action", surgeon_action))
                     claim = sample.get("at_goal") if has_at_goal else None
                     sample["t"] = t_now
                     if has_at_goal:
                         sample["at_goal"] = at_goal
                     feed = sample
                     last_sample, last_line = sample, line
+                    feed = _perceived(sample, estimate)
                 new_state, tick = sup.step(state, feed)
                 material = False
                 if isinstance(claim, bool) and claim != at_goal and isinstance(feed, dict):
@@ -478,6 +495,7 @@ def replay(
                 feed["t"] = t_now
                 if has_at_goal:
                     feed["at_goal"] = at_goal
+                feed = _perceived(feed, estimate)
                 line = last_line
                 held = True
                 settle += period
@@ -504,7 +522,7 @@ def replay(
             tip = world.scene.tip(_AS)
             gp = world.goal_position(goal)
             goal_pos = tip if gp is None else gp
-            v_ms = surgeon.velocity(action, ms_goal)
+            v_ms = surgeon.velocity(surgeon_action, ms_goal)
             world.scene.set_velocity(_MS, v_ms)
             if speed <= 0.0:
                 v_cmd = np.zeros(2)
@@ -545,6 +563,7 @@ def replay(
             records.append(Step(
                 t=round((k - per_mpc) * dt_phys, 9), tick=n_ticks - 1, line=line,
                 state=tick_state, action=action, alpha=alpha, user=user, at_goal=at_goal,
+                surgeon_action=surgeon_action,
                 held=held, goal=goal, gripper=str(outputs["gripper"]), speed=speed,
                 limit=speed * cfg.u_max, v_cmd=_pt(v_cmd), v_actual=_pt(v_act),
                 tip=_pt(start_as), surgeon_tip=_pt(start_ms), waypoint=_pt(waypoint),
@@ -571,6 +590,31 @@ def replay(
         ticks=n_ticks,
         timings=timings,
     )
+
+
+def features(world: PickAndPlace) -> list[float]:
+    """The proxy's kinematics as one perception frame, laid out like the perception
+    benchmark's (:data:`perception.synthetic.FEATURES`: ``ms_x, ms_y, ms_grip, as_x, as_y,
+    as_grip, ring_x, ring_y, ring_visible``; positions in its unit square, grip 1 open, 0
+    closed)."""
+    lay = world.layout
+    ms = lay.to_unit(world.scene.tip_xy(_MS))
+    ts = lay.to_unit(world.scene.tip_xy(_AS))
+    ring = lay.to_unit(world.ring)
+    return [
+        float(ms[0]), float(ms[1]), 0.0 if world.gripper_closed[_MS] else 1.0,
+        float(ts[0]), float(ts[1]), 0.0 if world.gripper_closed[_AS] else 1.0,
+        float(ring[0]), float(ring[1]), 1.0,
+    ]
+
+
+def _perceived(sample: dict[str, Any], estimate: Estimate | None) -> dict[str, Any] | BadLine:
+    """The sample with perception's reading in place of the trace's action and alpha."""
+    if estimate is None:
+        return sample
+    if not estimate.valid or estimate.alpha is None or estimate.action is None:
+        return BadLine(f"perception: {estimate.reason or 'no estimate'}")
+    return {**sample, "action": estimate.action, "alpha": float(estimate.alpha)}
 
 
 def _ms_annotation(sample: Mapping[str, Any], line: int) -> tuple[float, float]:

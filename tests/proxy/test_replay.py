@@ -274,3 +274,46 @@ def test_pictures_repeat_byte_for_byte(nominal: Replay, tmp_path: Path) -> None:
         assert im.n_frames == len(nominal.records)
     with Image.open(tmp_path / "0.png") as im:
         assert im.size[0] > 500
+
+
+def _surgeon_script(phases: list[tuple[str, float]]) -> list[dict[str, Any]]:
+    samples: list[dict[str, Any]] = []
+    for action, seconds in phases:
+        for _ in range(round(seconds * 10)):
+            samples.append({"t": round(0.1 * (len(samples) + 1), 1), "action": action,
+                            "alpha": 0.9})
+    return samples
+
+
+def test_a_segmenter_replaces_the_trace_readings_and_invalid_estimates_are_invalid_ticks(
+) -> None:
+    from perception import ReplaySegmenter
+
+    samples = _surgeon_script([("A01", 0.5), ("A04", 3.0)])
+    script = [("A01", 0.9)] * 5 + [("A04", 0.95)] * 30
+    r = replay(load(SPEC), samples, segmenter=ReplaySegmenter(script, feature_dim=9))
+    assert r.records[-1].state == "GTR" and r.records[-1].alpha == 0.95
+    assert r.outcome.realisable  # the readings equal the trace's, up to alpha
+
+    class Broken(ReplaySegmenter):
+        def update(self, features: Any, t: float) -> Any:
+            return super().update([float("nan")] * 9 if t > 0.25 else features, t)
+
+    r = replay(load(SPEC), samples, segmenter=Broken(script, feature_dim=9))
+    assert r.outcome.invalid_samples == 0  # the trace is fine; perception is not
+    assert r.records[-1].state == "ERR"
+    assert not r.outcome.realisable and "enters ERR" in r.outcome.divergence
+
+
+def test_the_real_network_reads_the_surgeon_from_the_proxy_kinematics() -> None:
+    """models/tifc.pt on features built from the proxy (the perception benchmark's layout):
+    it recognises the surgeon's A01-A04 and the supervisor starts the arm (GTR)."""
+    pytest.importorskip("torch")
+    from perception import load_segmenter
+
+    seg = load_segmenter(str(ROOT / "models" / "tifc.pt"))
+    samples = _surgeon_script([("A01", 3.5), ("A02", 1.5), ("A03", 4.0), ("A04", 4.0)])
+    r = replay(load(SPEC), samples, seed=0, segmenter=seg)
+    agree = sum(s.action == s.surgeon_action for s in r.records[: len(samples)])
+    assert agree / len(samples) > 0.7, agree
+    assert "GTR" in r.outcome.states_visited
