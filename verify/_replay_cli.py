@@ -101,6 +101,8 @@ def replay(
             extra.append(f"{o.invalid_samples} invalid samples")
         click.echo(f"safe:           {'yes' if o.safe else 'NO'}"
                    + (f" ({', '.join(extra)})" if extra else ""))
+        for n, why in r.invalid:
+            click.echo(f"invalid:        line {n}: {why}")
     if gif is not None or mp4 is not None or plot is not None:
         from verify.pictures import write_animation, write_timeline
 

@@ -184,6 +184,8 @@ class Replay:
     samples: int
     ticks: int
     timings: Mapping[str, float] = field(compare=False)
+    invalid: tuple[tuple[int, str], ...] = ()
+    """(trace line, reason) of every invalid sample."""
 
     @property
     def u_max(self) -> float:
@@ -218,6 +220,7 @@ class Replay:
                 "final_state": last.state if last else None,
                 "ring": list(last.ring) if last else None,
                 "ring_holder": (last.holder or None) if last else None,
+                "invalid": [{"line": n, "reason": why} for n, why in self.invalid],
             },
         }
         if steps:
@@ -589,6 +592,9 @@ def replay(
         samples=len(samples),
         ticks=n_ticks,
         timings=timings,
+        invalid=tuple(
+            (n, str(e.invalid)) for n, e in enumerate(expected, start=1) if e.invalid is not None
+        ),
     )
 
 

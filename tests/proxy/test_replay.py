@@ -208,6 +208,19 @@ def test_cli_nominal_exit_0_with_pictures_and_json(tmp_path: Path) -> None:
     assert (out / "a.svg").read_text().lstrip().startswith("<?xml")
 
 
+def test_cli_names_invalid_lines_and_fields(tmp_path: Path) -> None:
+    trace = tmp_path / "bad.jsonl"
+    trace.write_text('{"t": 0.1, "action": "A01", "alpha": 0.9}\n'
+                     '{"t": 0.2, "action": "A01", "alpah": 0.9}\nnot json\n')
+    res = taskvet("replay", str(SPEC), str(trace))
+    assert res.returncode == 0, res.stderr  # replayed as invalid ticks: ERR, the arm still
+    assert "line 2: alpha: missing" in res.stdout and "alpah: unknown field" in res.stdout
+    assert "line 3: not valid JSON" in res.stdout
+    assert "states visited: I ERR" in res.stdout
+    res = taskvet("replay", str(SPEC), str(trace), "--json", "-")
+    assert [i["line"] for i in json.loads(res.stdout)["summary"]["invalid"]] == [2, 3]
+
+
 def test_cli_exit_1_on_a_safety_violation(tmp_path: Path) -> None:
     trace = tmp_path / "hit.jsonl"
     trace.write_text(dump_samples(_interception(stop=True)))
