@@ -264,3 +264,7 @@ from verify._fuzz_cli import fuzz, monitor  # noqa: E402
 
 main.add_command(fuzz)
 main.add_command(monitor)
+
+from verify._report_cli import report  # noqa: E402
+
+main.add_command(report)

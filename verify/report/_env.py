@@ -1,0 +1,84 @@
+"""The reproducibility header: what ran, where, with which versions (no timings, no paths of
+temporary files), so two runs of the same command differ only in the report's date."""
+
+from __future__ import annotations
+
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+from collections.abc import Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _git(*args: str) -> str | None:
+    if shutil.which("git") is None or not (_ROOT / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(
+            ["git", *args], cwd=_ROOT, capture_output=True, text=True, timeout=20, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def _tool_version(cmd: Sequence[str]) -> str | None:
+    if shutil.which(cmd[0]) is None:
+        return None
+    try:
+        out = subprocess.run(list(cmd), capture_output=True, text=True, timeout=20, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    text = (out.stdout + out.stderr).strip().splitlines()
+    return text[0].strip() if text else None
+
+
+def _version(name: str) -> str | None:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def dependencies() -> dict[str, str]:
+    """Every distribution installed in this environment, by normalised name, sorted."""
+    out: dict[str, str] = {}
+    for dist in metadata.distributions():
+        name = dist.metadata["Name"]
+        if name:
+            out[name.lower().replace("_", "-")] = dist.version
+    return dict(sorted(out.items()))
+
+
+def environment(command: Sequence[str]) -> dict[str, Any]:
+    """The header's machine part: taskvet version and commit, Python, OS, tools, packages."""
+    commit = _git("rev-parse", "HEAD")
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return {
+        "command": list(command),
+        "command_line": shlex.join(command),
+        "taskvet": {
+            "version": _version("taskvet") or "unknown",
+            "commit": commit,
+            "dirty": None if status is None else bool(status),
+        },
+        "python": {
+            "version": platform.python_version(),
+            "implementation": platform.python_implementation(),
+            "executable": sys.executable,
+        },
+        "os": {
+            "system": platform.system(),
+            "release": platform.release(),
+            "machine": platform.machine(),
+            "platform": platform.platform(),
+        },
+        "tools": {"dot": _tool_version(["dot", "-V"])},
+        "dependencies": dependencies(),
+    }
