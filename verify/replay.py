@@ -36,7 +36,7 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -376,6 +376,14 @@ def replay(
     period = float(spec.period)
     per_tick = _steps_per(period, cfg.physics_hz, "the spec's period")
     per_mpc = _steps_per(1.0 / cfg.mpc_hz, cfg.physics_hz, "the MPC's period")
+    if per_tick % per_mpc:
+        if per_tick > per_mpc:
+            raise ReplayError(
+                f"the spec's period ({period} s) must be a multiple of the MPC's "
+                f"({per_mpc / cfg.physics_hz} s), or shorter"
+            )
+        per_mpc = per_tick  # a faster supervisor: the MPC runs at its rate
+        cfg = replace(cfg, mpc_hz=round(cfg.physics_hz / per_tick))
     dt_phys = 1.0 / cfg.physics_hz
     dt_mpc = per_mpc * dt_phys
     has_at_goal = "at_goal" in spec.inputs
@@ -574,9 +582,6 @@ def replay(
                 clearance=clear_now, clearance_between=between, mpc_status=status,
             ))
             timings["recording"] += clock() - c0
-        else:  # pragma: no cover - only when the supervisor runs faster than the MPC
-            world.step(dt_phys)
-            k += 1
     end_time = len(records) * dt_mpc
     return Replay(
         spec=spec,

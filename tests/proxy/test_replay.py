@@ -330,3 +330,27 @@ def test_the_real_network_reads_the_surgeon_from_the_proxy_kinematics() -> None:
     agree = sum(s.action == s.surgeon_action for s in r.records[: len(samples)])
     assert agree / len(samples) > 0.7, agree
     assert "GTR" in r.outcome.states_visited
+
+
+@pytest.mark.parametrize(("period", "mpc_hz"), [("0.05", 20), ("0.2", 10)])
+def test_other_periods_run_the_mpc_at_a_rate_that_divides(
+    tmp_path: Path, period: str, mpc_hz: int
+) -> None:
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC.read_text().replace("period: 0.1\n", f"period: {period}\n", 1))
+    spec = load(path)
+    assert str(spec.period) == {"0.05": "1/20", "0.2": "1/5"}[period]
+    samples = _surgeon_script([("A04", 2.0)])
+    r = replay(spec, samples)
+    assert r.config.mpc_hz == mpc_hz
+    assert r.to_json()["rates"]["mpc_hz"] == mpc_hz
+    dt = 1.0 / mpc_hz
+    assert all(abs(b.t - a.t - dt) < 1e-9 for a, b in zip(r.records, r.records[1:]))
+    assert "GTR" in r.outcome.states_visited and r.outcome.safe
+
+
+def test_a_period_the_physics_cannot_divide_is_an_error(tmp_path: Path) -> None:
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC.read_text().replace("period: 0.1\n", "period: 0.15\n", 1))
+    with pytest.raises(ReplayError, match="multiple of the MPC's"):
+        replay(load(path), _surgeon_script([("A04", 1.0)]))
