@@ -7,6 +7,7 @@ import hashlib
 import json
 import subprocess
 import sys
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -345,7 +346,8 @@ def test_other_periods_run_the_mpc_at_a_rate_that_divides(
     assert r.config.mpc_hz == mpc_hz
     assert r.to_json()["rates"]["mpc_hz"] == mpc_hz
     dt = 1.0 / mpc_hz
-    assert all(abs(b.t - a.t - dt) < 1e-9 for a, b in zip(r.records, r.records[1:]))
+    times = [s.t for s in r.records]
+    assert all(abs(b - a - dt) < 1e-9 for a, b in pairwise(times))
     assert "GTR" in r.outcome.states_visited and r.outcome.safe
 
 
