@@ -98,7 +98,8 @@ def write_animation(r: Replay, path: str | Path) -> None:
 
     Each frame shows both tools as capsules of their true radius through their trocars, the
     ring, the targets, the exchange area, home, the MPC's waypoint, the state and alpha.
-    At most 300 frames (every k-th control step); GIF bytes repeat for the same replay.
+    At most 300 frames (every k-th control step). The same replay gives the same bytes (the
+    MP4 is encoded single-threaded with ``-bitexact``).
     """
     out = Path(path)
     suffix = out.suffix.lower()
@@ -125,7 +126,7 @@ def write_animation(r: Replay, path: str | Path) -> None:
     cmd = [
         str(ffmpeg), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
         "-s", f"{w2}x{h2}", "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p",
-        "-vcodec", "libx264", "-bitexact", str(out),
+        "-vcodec", "libx264", "-threads", "1", "-bitexact", str(out),
     ]
     data = b"".join(np.asarray(f)[:h2, :w2].tobytes() for f in frames)
     proc = subprocess.run(cmd, input=data, capture_output=True, check=False)

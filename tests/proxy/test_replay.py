@@ -356,3 +356,23 @@ def test_a_period_the_physics_cannot_divide_is_an_error(tmp_path: Path) -> None:
     path.write_text(SPEC.read_text().replace("period: 0.1\n", "period: 0.15\n", 1))
     with pytest.raises(ReplayError, match="multiple of the MPC's"):
         replay(load(path), _surgeon_script([("A04", 1.0)]))
+
+
+def test_mp4_through_ffmpeg_repeats(nominal: Replay, tmp_path: Path) -> None:
+    import shutil
+
+    if shutil.which("ffmpeg") is None:
+        pytest.skip("ffmpeg is not installed (the error path is tested above)")
+    from verify.pictures import write_animation
+
+    write_animation(nominal, tmp_path / "a.mp4")
+    write_animation(nominal, tmp_path / "b.mp4")
+    data = (tmp_path / "a.mp4").read_bytes()
+    assert data == (tmp_path / "b.mp4").read_bytes()
+    assert data[4:8] == b"ftyp"
+    probe = subprocess.run(
+        ["ffprobe", "-v", "error", "-count_frames", "-show_entries", "stream=nb_read_frames",
+         "-of", "csv=p=0", str(tmp_path / "a.mp4")], capture_output=True, text=True, check=False,
+    )
+    if probe.returncode == 0:
+        assert int(probe.stdout.strip()) == len(nominal.records)
