@@ -70,9 +70,10 @@ def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
     for s in r.records[::stride]:
         im = Image.new("RGB", (w, h), (250, 250, 247))
         d = ImageDraw.Draw(im)
-        d.rectangle([0, 0, w, 23], fill=(40, 40, 40))
-        d.text((6, 5), f"t={s.t:5.1f}s  {s.state:<4} alpha={s.alpha:.2f}  {s.action}",
-               fill=(255, 255, 255))
+        close = min(s.clearance, s.clearance_between) < r.outcome.d_s
+        d.rectangle([0, 0, w, 23], fill=(170, 20, 20) if close else (40, 40, 40))
+        d.text((6, 5), f"t={s.t:5.1f}s  {s.state:<4} alpha={s.alpha:.2f}  {s.action}  "
+               f"clearance {1000 * s.clearance:.1f} mm", fill=(255, 255, 255))
         disc(d, lay.exchange, lay.exchange_radius, outline=(150, 150, 150), width=1)
         for name, pos in lay.targets:
             disc(d, pos, lay.target_radius, fill=_TARGET_RGB.get(name, (120, 120, 120)))
@@ -97,7 +98,8 @@ def write_animation(r: Replay, path: str | Path) -> None:
     """Write the replay as an animation: ``.gif`` (PIL) or ``.mp4`` (ffmpeg).
 
     Each frame shows both tools as capsules of their true radius through their trocars, the
-    ring, the targets, the exchange area, home, the MPC's waypoint, the state and alpha.
+    ring, the targets, the exchange area, home, the MPC's waypoint, the state, alpha and the
+    clearance (the header turns red below d_s).
     At most 300 frames (every k-th control step). The same replay gives the same bytes (the
     MP4 is encoded single-threaded with ``-bitexact``).
     """
