@@ -180,11 +180,8 @@ class Layout:
 class Scene:
     """A pymunk space with velocity-driven tool capsules through fixed trocars.
 
-    Parameters
-    ----------
-    substeps
-        Not used by pymunk itself (tools are kinematic): kept 1. Step sizes come from
-        :meth:`step`.
+    Tools and markers are sensors (pymunk computes no contact response for them): the tools
+    move exactly as commanded, and contacts are found by :meth:`overlapping`.
     """
 
     def __init__(self) -> None:
