@@ -12,8 +12,9 @@ a *recording*, which the second replay finds realisable. That recording is then 
 * the whole command ``taskvet replay SPEC TRACE`` as a subprocess, interpreter start and
   imports included, best of 3.
 
-The ratio is simulated task time over wall-clock time; the bar is >= 50x real time for the
-whole command. Rates: supervisor 10 Hz (the spec's period), MPC 10 Hz, physics 100 Hz.
+The ratio is simulated task time over wall-clock time (and over CPU time, which depends less on
+what else the machine runs); the bar is >= 50x real time for the whole command. Rates:
+supervisor 10 Hz (the spec's period), MPC 10 Hz, physics 100 Hz.
 
 Run: ``.venv/bin/python bench/proxy_bench.py``.
 """
@@ -21,6 +22,7 @@ Run: ``.venv/bin/python bench/proxy_bench.py``.
 from __future__ import annotations
 
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -72,11 +74,12 @@ def main() -> None:
     trace = tmp / "task.jsonl"
     trace.write_text(dump_samples(recorded))
 
-    best, rep = float("inf"), None
+    best, best_cpu, rep = float("inf"), float("inf"), None
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = replay(load(SPEC), list(read_trace(trace)), seed=0)
         dt = time.perf_counter() - t0
+        best_cpu = min(best_cpu, time.process_time() - c0)
         if dt < best:
             best, rep = dt, r
     assert rep is not None
@@ -88,13 +91,16 @@ def main() -> None:
 
     exe = Path(sys.executable).with_name("taskvet")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "verify"]
-    cli_best = float("inf")
+    cli_best = cli_cpu = float("inf")
     out = ""
     for _ in range(3):
         t0 = time.perf_counter()
+        u0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         res = subprocess.run([*cmd, "replay", str(SPEC), str(trace), "--json", "-"],
                              capture_output=True, text=True, cwd=ROOT, check=False)
         cli_best = min(cli_best, time.perf_counter() - t0)
+        u1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cli_cpu = min(cli_cpu, u1.ru_utime - u0.ru_utime + u1.ru_stime - u0.ru_stime)
         out = res.stdout
         if res.returncode not in (0, 1):
             raise SystemExit(f"taskvet replay failed: {res.stderr.strip()}")
@@ -109,9 +115,11 @@ def main() -> None:
           f"delivered={o.ring_delivered}, min clearance {1000 * o.min_clearance:.2f} mm "
           f"(between {1000 * o.min_clearance_between:.2f} mm, d_s {1000 * o.d_s:.1f}), "
           f"speed ok={o.speed_ok}, safe={o.safe}, MPC fallbacks {o.fallbacks}")
-    print(f"  replay() in-process, best of 3: {best:.3f} s  ->  {sim / best:.1f}x real time")
+    print(f"  replay() in-process, best of 3: {best:.3f} s wall ({sim / best:.1f}x real time), "
+          f"{best_cpu:.3f} s CPU ({sim / best_cpu:.1f}x)")
     print(f"  taskvet replay (subprocess, interpreter start included), best of 3: "
-          f"{cli_best:.3f} s  ->  {sim / cli_best:.1f}x real time   (bar: >= 50x)")
+          f"{cli_best:.3f} s wall ({sim / cli_best:.1f}x real time), {cli_cpu:.3f} s CPU "
+          f"({sim / cli_cpu:.1f}x)   bar: >= 50x")
     print("  per-step cost (best in-process run):")
     print(f"    supervisor  {1e6 * tm['supervisor'] / max(rep.ticks, 1):8.1f} us per tick"
           f"   ({tm['supervisor']:.3f} s)")

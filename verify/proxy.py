@@ -8,10 +8,10 @@ A tool is a capsule whose shaft runs from its fixed trocar through its tip: a ki
 body placed at the tip, turned toward the trocar, whose segment shape reaches the trocar.
 Tools are driven by velocity only (:meth:`Scene.set_velocity`), never teleported; the angular
 velocity is chosen every step so that the shaft still passes through the trocar after the step,
-and the shaft's length (the part inside the patient) follows. Distances between capsules are
-exact segment-to-segment distances (:func:`segment_distance`), since pymunk's
-``shapes_collide`` crashes on separated shapes in pymunk 7; overlaps are confirmed with
-``Space.shape_query`` and point distances with ``Shape.point_query``, after
+and the shaft's length (the part inside the patient) follows before any query. Distances
+between capsules are exact segment-to-segment distances (:func:`segment_distance`), since
+pymunk's ``shapes_collide`` crashes on separated shapes in pymunk 7; overlaps are confirmed
+with ``Space.shape_query`` and point distances with ``Shape.point_query``, after
 ``Space.reindex_shapes_for_body`` so that queries never see stale geometry.
 
 >>> scene = Scene()
@@ -191,6 +191,7 @@ class Scene:
         self._tools: dict[str, tuple[Any, Any, FloatArray, float]] = {}
         self._cmd: dict[str, FloatArray] = {}
         self._cmd_xy: dict[str, tuple[float, float]] = {}
+        self._stale = False
         self.time = 0.0
 
     # -------------------------------------------------------------- tools
@@ -236,11 +237,19 @@ class Scene:
             body.velocity = (vx, vy)
             body.angular_velocity = turn / dt
         self.space.step(dt)
+        self._stale = True
+        self.time += dt
+
+    def _sync(self) -> None:
+        """Fit every shaft's length to its trocar and reindex, so queries see the geometry
+        of now (done lazily, before the first query after a step)."""
+        if not self._stale:
+            return
         for body, shape, tro, _r in self._tools.values():
             px, py = body.position
             shape.unsafe_set_endpoints((0.0, 0.0), (math.hypot(tro[0] - px, tro[1] - py), 0.0))
             self.space.reindex_shapes_for_body(body)
-        self.time += dt
+        self._stale = False
 
     def tip_xy(self, name: str) -> tuple[float, float]:
         """Tip position of tool ``name`` as two floats (cheaper than :meth:`tip`)."""
@@ -258,6 +267,7 @@ class Scene:
 
     def shaft(self, name: str) -> tuple[FloatArray, FloatArray, float]:
         """Shaft of tool ``name`` as pymunk has it: (trocar end, tip end, radius), world frame."""
+        self._sync()
         body, shape, _tro, r = self._tools[name]
         a = np.array(body.local_to_world(shape.b), dtype=np.float64)
         b = np.array(body.local_to_world(shape.a), dtype=np.float64)
@@ -275,11 +285,13 @@ class Scene:
 
     def overlapping(self, first: str, second: str) -> bool:
         """True when pymunk's shape query finds the two capsules touching."""
+        self._sync()
         other = self._tools[second][1]
         return any(hit.shape is other for hit in self.space.shape_query(self._tools[first][1]))
 
     def point_distance(self, shape: Any, point: Sequence[float] | FloatArray) -> float:
         """Distance from ``point`` to a shape's surface (negative inside), by point query."""
+        self._sync()
         return float(shape.point_query((float(point[0]), float(point[1]))).distance)
 
 

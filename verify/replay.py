@@ -43,7 +43,7 @@ import numpy as np
 
 from automaton import BadLine, Spec, TaskvetError, compile
 from automaton.model import EnumDomain
-from verify.proxy import Layout, PickAndPlace
+from verify.proxy import Layout, PickAndPlace, segment_distance
 
 if TYPE_CHECKING:
     from perception import Estimate, Segmenter
@@ -653,12 +653,12 @@ def _initial_outputs(spec: Spec, sup: Any) -> dict[str, Any]:
 
 
 def _between(tips: np.ndarray[Any, Any], lay: Layout) -> float:
-    """Smallest clearance over a control step: every physics step, 4 sub-samples each."""
+    """Smallest clearance over a control step: at every physics step (pymunk's positions) and
+    at 3 points between consecutive ones (both tips move linearly within a step)."""
     fr = np.linspace(0.0, 1.0, 5)[:-1]
     a = tips[:-1, None, :, :] * (1.0 - fr)[None, :, None, None] + \
         tips[1:, None, :, :] * fr[None, :, None, None]
     a = np.concatenate([a.reshape(-1, 2, 2), tips[-1:]], axis=0)
-    from verify.proxy import segment_distance
 
     d = segment_distance(
         np.asarray(lay.assist_trocar)[None], a[:, 0], np.asarray(lay.surgeon_trocar)[None], a[:, 1]
