@@ -883,10 +883,15 @@ def _levels(spec: Spec, shape: TaskShape) -> _Levels:
         st.sampled_from((low, math.nextafter(low, -math.inf), lo)),
         st.floats(lo, low, allow_nan=False, allow_infinity=False),
     ).filter(shape.low_values)
-    inside = st.one_of(
-        st.sampled_from((math.nextafter(low, math.inf), math.nextafter(high, -math.inf))),
-        st.floats(low, high, exclude_min=True, exclude_max=True, allow_nan=False),
-    ).filter(shape.in_band)
+    inside: st.SearchStrategy[float]
+    if math.nextafter(low, math.inf) < high:
+        inside = st.one_of(
+            st.sampled_from((math.nextafter(low, math.inf), math.nextafter(high, -math.inf))),
+            st.floats(low, high, exclude_min=True, exclude_max=True, allow_nan=False),
+        ).filter(shape.in_band)
+    else:  # one threshold, no band between: "uncertain" is just around it
+        around = {math.nextafter(low, -math.inf), low, high, math.nextafter(high, math.inf)}
+        inside = st.sampled_from(sorted(_clip(x, lo, hi) for x in around))
     return _Levels(lo, hi, confident, drops, inside, {})
 
 
