@@ -72,7 +72,7 @@ def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None
         return {"status": run["status"], "detail": run.get("reason", "")}
     o = run["outcome"]
     detail = (
-        f"{'safe' if o.get('safe') else 'UNSAFE'}; ring delivered: {o.get('ring_delivered')}; "
+        f"ring delivered: {o.get('ring_delivered')}; "
         f"min clearance {o.get('min_clearance')} m (d_s {o.get('d_s')}); "
         f"realisable: {o.get('realisable')}"
     )
@@ -103,7 +103,8 @@ def build_report(
         Where the report goes; artifacts (counterexample traces, fuzz traces, replay
         animations) are written under ``out_dir/artifacts`` now.
     command : sequence of str
-        The command line that made the report, for its header.
+        The command line that made the report, for its header (by default the
+        ``taskvet report`` command that makes the same report).
     seed : int
         Seed of the fuzz campaign, the replays and the perception benchmark.
     fuzz_budget : int
@@ -291,7 +292,15 @@ def build_report(
                 ("property", "builtin", "fuzzing", "disagreement")]
     counts = {s: sum(1 for i in properties if i["verdict"] == s)
               for s in ("holds", "fails", "vacuous")}
-    env = environment(command)
+    cmd = list(command)
+    if not cmd:
+        cmd = ["taskvet", "report", spec.file, "--out", str(out_dir), "--fuzz-budget",
+               str(fuzz_budget), "--seed", str(seed)]
+        if perception is not None:
+            cmd += ["--perception", str(perception)]
+        for pair in sets:
+            cmd += ["--set", pair]
+    env = environment(cmd)
     return {
         "schema_version": SCHEMA_VERSION,
         "date": date or _now(),

@@ -299,9 +299,15 @@ class Collector:
             return _not_run("--fuzz-budget 0")
         self.progress("fuzz", 0, self.fuzz_budget)
         fuzz_dir = self.artifact("fuzz", "x").parent
+        budget = self.fuzz_budget
+
+        def tick(done: int, *_: Any) -> None:
+            self.progress("fuzz", done, budget)
+
         try:
             c = campaign.fuzz(
-                self.spec, budget=self.fuzz_budget, seed=self.seed, workers=1, out_dir=fuzz_dir
+                self.spec, budget=budget, seed=self.seed, workers=1, out_dir=fuzz_dir,
+                progress=tick,
             )
         except TaskvetError as exc:
             return _not_run(f"the fuzz campaign refused this spec: {exc}")

@@ -8,9 +8,16 @@ YAML; the counterexample is a code flow whose steps point at the transition take
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import PurePosixPath
 from typing import Any
 
 SARIF_SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
+
+
+def _uri(file: str) -> str:
+    """A relative path stays relative (to the repository root); an absolute one is a file URI."""
+    path = PurePosixPath(file)
+    return path.as_uri() if path.is_absolute() else path.as_posix()
 
 
 def _region(line: int, column: int = 1) -> dict[str, int]:
@@ -54,7 +61,7 @@ def _flow(report: Mapping[str, Any], cex: Mapping[str, Any], uri: str) -> dict[s
 def render_sarif(report: Mapping[str, Any]) -> dict[str, Any]:
     """The SARIF log as JSON data."""
     spec = report["identification"]["spec"]
-    uri = spec["file"]
+    uri = _uri(spec["file"])
     hazards_of = {q["id"]: q["hazards"] for q in report["requirements"]}
     rules, results = [], []
     items = [(p, "property") for p in report["properties"]] + [

@@ -111,7 +111,7 @@ def timeline(
                                f'y2="{_f(y(value))}" stroke="#555555" stroke-dasharray="4 3"/>')
                     out.append(f'<text x="{left + plot_w - 4 - 60 * k}" y="{_f(y(value) - 3)}" '
                                f'text-anchor="end" fill="#333333">'
-                               f"{escape(pname)} = {_f(value)}</text>")
+                               f"{escape(pname)} = {value:g}</text>")
         for j, var in enumerate(series):
             colour = LINE_COLOURS[j % len(LINE_COLOURS)]
             key = "inputs" if name == "inputs" else "outputs"

@@ -1,0 +1,57 @@
+"""Reports shared by the report tests: the bundled spec, and a copy with a seeded bug.
+
+Each is built once per session through the public API (mutation analysis off: it takes about a
+minute on the bundled spec; the CLI test runs it on a small spec), with a small fuzz budget.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from automaton import load
+from tests.paths import ROOT, SPEC
+from verify.report import build_report, write_report
+
+#: The seeded bug: low confidence no longer stops the arm at alpha == T_l exactly.
+BUG_OLD = "    when: alpha <= T_l\n  - name: ack_error"
+BUG_NEW = "    when: alpha < T_l\n  - name: ack_error"
+FUZZ_BUDGET = 300
+
+
+def make_buggy_spec(folder: Path) -> Path:
+    text = SPEC.read_text()
+    assert BUG_OLD in text
+    spec = folder / "buggy.yaml"
+    spec.write_text(text.replace(BUG_OLD, BUG_NEW))
+    (folder / "traces").mkdir(exist_ok=True)
+    shutil.copy(ROOT / "specs" / "traces" / "nominal.jsonl", folder / "traces" / "nominal.jsonl")
+    return spec
+
+
+def build(spec: Path, out: Path, **kw: Any) -> dict[str, Any]:
+    data = build_report(
+        load(spec), out, command=["taskvet", "report", str(spec), "--out", str(out)],
+        fuzz_budget=FUZZ_BUDGET, mutants=False, **kw,
+    )
+    write_report(data, out)
+    return data
+
+
+@pytest.fixture(scope="session")
+def buggy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, Any]]:
+    """(spec, out dir, report data) of the seeded-bug spec."""
+    folder = tmp_path_factory.mktemp("buggy")
+    spec = make_buggy_spec(folder)
+    out = folder / "report"
+    return spec, out, build(spec, out)
+
+
+@pytest.fixture(scope="session")
+def bundled(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """(out dir, report data) of the bundled spec, with the shipped perception model."""
+    out = tmp_path_factory.mktemp("bundled") / "report"
+    return out, build(SPEC, out, perception=ROOT / "models" / "tifc.pt")

@@ -1,0 +1,82 @@
+"""``taskvet report`` end to end on a small spec: files, exit codes, mutants, --set, --pdf."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.paths import ROOT
+from verify.report import validate
+
+TINY = Path(__file__).with_name("tiny.yaml")
+
+
+def taskvet(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).with_name("taskvet")
+    return subprocess.run(
+        [str(exe), *args], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+
+
+def test_report_writes_every_file_and_runs_mutants(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = taskvet("report", str(TINY), "--out", str(out), "--fuzz-budget", "40", "--pdf")
+    assert res.returncode == 0, res.stdout + res.stderr
+    for name in ("report.json", "index.html", "junit.xml", "results.sarif", "report.pdf"):
+        assert (out / name).is_file(), name
+        assert f"wrote {out / name}" in res.stdout
+    assert (out / "report.pdf").read_bytes()[:5] == b"%PDF-"
+    data = json.loads((out / "report.json").read_text())
+    assert validate(data) == []
+    rep = data["reproducibility"]
+    assert rep["command"] == ["taskvet", "report", str(TINY), "--out", str(out),
+                              "--fuzz-budget", "40", "--seed", "0", "--pdf"]
+    assert rep["fuzz_budget"] == 40 and data["fuzzing"]["traces"] == 40
+    m = data["mutation"]
+    assert m["status"] == "run" and m["total"] == 14
+    survivors = {s["name"] for s in m["survivors"]}
+    assert "boundary_go_0" in survivors  # the suite does not pin the go boundary
+    assert m["killed"] + len(m["equivalent"]) + len(survivors) == m["total"]
+    kinds = {a["kind"] for a in data["anomalies"]}
+    assert {"mutant", "traceability"} <= kinds  # H2 has no requirement
+    # the proxy cannot replay this task: said, not faked
+    (run,) = data["replay"]["runs"]
+    assert run["status"] == "not run" and "pick-and-place" in run["reason"]
+    assert "pass: 3 hold" in res.stdout
+
+
+def test_set_seeds_a_bug_exit_1_and_sarif_result(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = taskvet("report", str(TINY), "--out", str(out), "--fuzz-budget", "40", "--set",
+                  "T=0.2", "--no-progress")
+    assert res.returncode == 1, res.stdout + res.stderr
+    data = json.loads((out / "report.json").read_text())
+    assert data["reproducibility"]["sets"] == ["T=0.2"]
+    assert data["reproducibility"]["command"][-2:] == ["--set", "T=0.2"]
+    prop = next(p for p in data["properties"] if p["name"] == "moves_only_when_confident")
+    assert prop["verdict"] == "fails"
+    assert prop["evidence"]["fuzzing"]["status"] == "violated"  # the fuzzer finds it too
+    sarif = json.loads((out / "results.sarif").read_text())
+    (result,) = sarif["runs"][0]["results"]
+    line = TINY.read_text().splitlines().index("  - name: moves_only_when_confident") + 1
+    assert result["locations"][0]["physicalLocation"]["region"]["startLine"] == line
+    assert result["locations"][0]["physicalLocation"]["artifactLocation"]["uri"] == TINY.as_uri()
+
+
+def test_spec_and_usage_errors_exit_2(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(TINY.read_text().replace("hazards: [H1]", "hazards: [H9]"))
+    res = taskvet("report", str(bad), "--out", str(tmp_path / "o"))
+    assert res.returncode == 2
+    (line,) = [x for x in res.stderr.splitlines() if x.startswith(str(bad))]
+    assert line.startswith(f"{bad}:") and "unknown hazard 'H9'" in line
+    assert "@ $.requirements.R1.hazards[0]" in line
+    assert not (tmp_path / "o").exists()
+    res = taskvet("report", str(TINY))
+    assert res.returncode == 2 and "--out" in res.stderr
+    res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--perception", "nope.pt")
+    assert res.returncode == 2 and "nope.pt" in res.stderr
+    res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--fuzz-budget", "-1")
+    assert res.returncode == 2
