@@ -55,6 +55,14 @@ def _write_json(data: dict[str, Any], target: str) -> None:
     metavar="ADDRESS",
     help="Run the batches on this Dask scheduler (taskvet[dask]).",
 )
+@click.option(
+    "--falsify",
+    "falsify_budget",
+    type=click.IntRange(min=0),
+    default=1000,
+    show_default=True,
+    help="Traces of robustness-guided falsification after the random ones (0: none).",
+)
 @click.option("--json", "json_out", metavar="FILE|-", help="Write the summary as JSON.")
 @click.option(
     "--out",
@@ -72,6 +80,7 @@ def fuzz(
     ticks: int,
     workers: int,
     dask_address: str | None,
+    falsify_budget: int,
     json_out: str | None,
     out_dir: str,
     sets: tuple[str, ...],
@@ -103,8 +112,10 @@ def fuzz(
         TextColumn("{task.fields[found]} violated"),
         TimeElapsedColumn(),
     )
-    command = f"taskvet fuzz {spec} --budget {budget} --seed {seed}" + "".join(
-        f" --set {s}" for s in sets
+    command = (
+        f"taskvet fuzz {spec} --budget {budget} --seed {seed} --ticks {ticks}"
+        + (f" --falsify {falsify_budget}")
+        + "".join(f" --set {s}" for s in sets)
     )
     with Progress(*columns, console=console, disable=not console.is_terminal) as bar:
         task = bar.add_task("fuzz", total=budget, rate=0.0, found=0)
@@ -126,6 +137,7 @@ def fuzz(
             out_dir=out_dir,
             spec_path=spec,
             progress=progress,
+            falsify_budget=falsify_budget,
         )
     data = campaign.to_json()
     data["command"] = command
@@ -147,8 +159,9 @@ def fuzz(
             click.echo("never exercised: " + ", ".join(cov["unexercised_transitions"]))
         for v in campaign.violations:
             n = campaign.violating_traces[v.property]
+            how = f"{n:,} traces" if n else "found by robustness-guided falsification"
             click.echo(
-                f"VIOLATED {v.property}: {n} traces; minimal trace of {v.ticks} ticks "
+                f"VIOLATED {v.property}: {how}; minimal trace of {v.ticks} ticks "
                 f"(last transition {v.transition or 'none'}): {v.command}"
             )
         for d in campaign.disagreements:

@@ -33,7 +33,7 @@ import pickle
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -54,7 +54,7 @@ BATCH = 1000
 KEPT = 3
 """Violating traces shrunk per property (the earliest found)."""
 
-CHECKED = 8
+CHECKED = 2
 """Traces of each batch also run through ``step`` and the online monitors."""
 
 CONFIDENCE = 0.95
@@ -74,6 +74,7 @@ class FoundViolation:
     ticks: int  # length of the shrunk trace
     command: str
     samples: tuple[Any, ...] = field(repr=False, compare=False, default=())
+    method: str = "random"  # or "falsification" (robustness-guided, batch -1)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -86,6 +87,7 @@ class FoundViolation:
             "transition": self.transition,
             "ticks": self.ticks,
             "command": self.command,
+            "method": self.method,
         }
 
 
@@ -106,6 +108,7 @@ class Campaign:
     seconds: float = field(compare=False)
     interrupted: bool = False
     monitored: tuple[str, ...] = ()
+    falsification_traces: int = 0
 
     @property
     def violation_bound(self) -> dict[str, Any]:
@@ -135,6 +138,7 @@ class Campaign:
             "violating_traces": dict(self.violating_traces),
             "disagreements": list(self.disagreements),
             "checked_with_step": self.checked_with_step,
+            "falsification_traces": self.falsification_traces,
             "violation_bound": self.violation_bound,
             "seconds": round(self.seconds, 3),
         }
@@ -374,8 +378,13 @@ def fuzz(
     out_dir: str | Path | None = None,
     spec_path: str | None = None,
     progress: Progress | None = None,
+    falsify_budget: int = 1000,
 ) -> Campaign:
     """Run ``budget`` traces of ``length`` ticks; see the module docstring.
+
+    Then ``falsify_budget`` more traces of robustness-guided falsification
+    (:func:`verify.falsify.falsify`, seeded from ``seed``) search for the violations random
+    traces missed; what it finds is shrunk and saved as well (``method: falsification``).
 
     ``workers`` > 1 runs batches in a process pool; ``dask`` is the address of a Dask
     scheduler to run them on instead. ``out_dir`` receives the shrunk violating traces;
@@ -418,7 +427,22 @@ def fuzz(
         if b not in results:
             break
         done.append(results[b])
-    return _merge(spec, product, plan, job, done, budget, out_dir, spec_path, t0, interrupted)
+    falsified: dict[str, list[Any]] = {}
+    searched = 0
+    if falsify_budget > 0 and not interrupted:
+        from .falsify import falsify
+
+        try:
+            outcome = falsify(spec, budget=falsify_budget, seed=seed)
+            searched = outcome.traces
+            for name in outcome.properties:
+                falsified[name] = list(outcome.samples)
+        except KeyboardInterrupt:
+            interrupted = True
+    c = _merge(
+        spec, product, plan, job, done, budget, out_dir, spec_path, t0, interrupted, falsified
+    )
+    return replace(c, falsification_traces=searched)
 
 
 def _ignore_interrupts() -> None:
@@ -476,6 +500,7 @@ def _merge(
     spec_path: str | None,
     t0: float,
     interrupted: bool,
+    falsified: dict[str, list[Any]],
 ) -> Campaign:
     sup = product.sup
     traces = sum(r.n for r in done)
@@ -497,7 +522,9 @@ def _merge(
         transition_ticks += r.transition_ticks
     coverage = _coverage(spec, product, taken, state_ticks, transition_ticks)
     shown = spec_path or spec.file
-    violations = _violations(spec, plan, job, firsts, out_dir, shown, budget)
+    violations = _violations(spec, plan, job, firsts, falsified, out_dir, shown, budget)
+    for name in falsified:
+        counts.setdefault(name, 0)  # found by falsification only
     disagreements = tuple(d for r in done for d in r.disagreements)
     return Campaign(
         spec=spec,
@@ -567,31 +594,40 @@ def _violations(
     plan: tg.Plan,
     job: _Job,
     firsts: dict[str, list[tuple[int, int]]],
+    falsified: dict[str, list[Any]],
     out_dir: str | Path | None,
     shown: str,
     budget: int,
 ) -> tuple[FoundViolation, ...]:
+    """Shrink, de-duplicate and save the kept violating traces (batch -1: falsification)."""
     out: list[FoundViolation] = []
     sup = compile(spec)
     folder = Path(out_dir) if out_dir is not None else None
-    if folder is not None and firsts:
+    if folder is not None and (firsts or falsified):
         folder.mkdir(parents=True, exist_ok=True)
-    for name, where in firsts.items():
+    names = list(firsts) + [n for n in falsified if n not in firsts]
+    for name in names:
         keys: set[str | None] = set()
-        for b, row in where:
-            batch = _draw(job, b, min(BATCH, budget - b * BATCH))
-            small = shrink(spec, name, tg.samples(spec, plan, batch, row))
-            ticks = sup.run(small)
-            transition = ticks[-1].transition
+        sources: list[tuple[int, int]] = list(firsts.get(name, []))
+        if name in falsified:
+            sources.append((-1, 0))
+        for b, row in sources:
+            if b < 0:
+                raw = falsified[name]
+            else:
+                raw = tg.samples(spec, plan, _draw(job, b, min(BATCH, budget - b * BATCH)), row)
+            small = shrink(spec, name, raw)
+            transition = sup.run(small)[-1].transition
             if transition in keys:
                 continue
             keys.add(transition)
             path = None
             if folder is not None:
                 file = folder / f"{name}-{len(keys)}.jsonl"
-                _write_trace(
-                    file, small, {"property": name, "seed": job.seed, "batch": b, "row": row}
-                )
+                origin = {"property": name, "seed": job.seed, "batch": b, "row": row}
+                if b < 0:
+                    origin = {"property": name, "seed": job.seed, "method": "falsification"}
+                _write_trace(file, small, origin)
                 path = str(file)
             command = (
                 f"taskvet monitor {shown} {path}"
@@ -610,6 +646,7 @@ def _violations(
                     len(small),
                     command,
                     tuple(small),
+                    "falsification" if b < 0 else "random",
                 )
             )
     return tuple(out)

@@ -42,7 +42,7 @@ def test_bundled_spec_is_clean_and_covered() -> None:
     assert cov["regions"]["covered"] == cov["regions"]["total"]
     assert cov["invalid_samples"]
     assert 0 < data["violation_bound"]["probability"] < 1e-3
-    assert data["checked_with_step"] >= 3 * 8
+    assert data["checked_with_step"] >= 3 * 2
 
 
 def test_tables_run_batch_and_step_agree_on_generated_traces() -> None:

@@ -1,0 +1,167 @@
+"""Fuzzing benchmarks, with baselines measured in the same run.
+
+    python bench/fuzz_bench.py                 # throughput, falsification, mutation gap
+    python bench/fuzz_bench.py --quick         # smaller sizes (a smoke run)
+    python bench/fuzz_bench.py --skip-mutants  # no mutation gap (the longest part)
+
+1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
+   the tables alone (the abstraction's prediction with every monitor), a whole campaign
+   (generation, tables, run_batch cross-check, step cross-check of 2 traces a batch and of
+   every violating one), and the baseline, a plain Python loop over ``step`` with the online
+   monitors (and without them).
+   Bar: 100,000 traces a second a core with all monitors.
+2. Robustness-guided falsification against plain random search of the same traces, on a
+   seeded bug (the low-confidence stop fires only below ``T_l - 1e-7``): traces until the
+   first violation, per seed, and the ratio of the medians.
+3. Mutation gap: every mutant of the bundled spec that ``taskvet check --mutants`` kills, fuzzed
+   with the default campaign of 10^5 traces (stopped at the first batch that violates
+   something, which is where the full campaign would first report it); the mutants it misses
+   are listed with the result that killed them in ``check``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from automaton import compile, load, loads  # noqa: E402
+from verify import _tracegen as tg  # noqa: E402
+from verify._product import Product  # noqa: E402
+from verify.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
+from verify.falsify import falsify, random_search  # noqa: E402
+from verify.monitor import monitors, step_all  # noqa: E402
+from verify.mutants import mutation_run  # noqa: E402
+
+SPEC = ROOT / "specs" / "pick_and_place.yaml"
+
+
+def cpu(fn: object) -> float:
+    t0 = time.process_time()
+    fn()  # type: ignore[operator]
+    return time.process_time() - t0
+
+
+def throughput(n: int) -> None:
+    spec = load(SPEC)
+    product = Product(spec)
+    plan = tg.plan(spec, product.a)
+    batch = tg.generate(spec, plan, n, 200, [0, 0])
+    invalid = batch.invalid != 0
+    cls = product.classes(batch.arrays, invalid)
+    t_tables = min(cpu(lambda: product.walk(cls)) for _ in range(3))
+    t_classes = min(cpu(lambda: product.classes(batch.arrays, invalid)) for _ in range(3))
+    t_gen = min(cpu(lambda: tg.generate(spec, plan, n, 200, [0, 0])) for _ in range(3))
+    fuzz(spec, budget=BATCH, seed=0)  # warm the per-process cache (tables built once)
+    t_campaign = cpu(lambda: fuzz(spec, budget=n, seed=0))
+    sup = compile(spec)
+    ms = monitors(spec)
+    rows = 100
+    traces = [tg.samples(spec, plan, batch, r) for r in range(rows)]
+
+    def loop(with_monitors: bool) -> None:
+        for samples in traces:
+            for m in ms:
+                m.reset()
+            state = sup.initial()
+            for sample in samples:
+                state, tick = sup.step(state, sample)
+                if with_monitors:
+                    step_all(ms, tick, sample)
+
+    t_loop = cpu(lambda: loop(True)) / rows
+    t_bare = cpu(lambda: loop(False)) / rows
+    print(f"1. throughput, {n:,} traces x 200 ticks, 17 monitors, one core (CPU time)")
+    rate_tables = n / t_tables
+    rate_camp = n / t_campaign
+    print(
+        f"   tables (supervisor + all monitors): {rate_tables:12,.0f} traces/s "
+        f"({rate_tables / (1 / t_loop):,.0f}x the step loop)"
+    )
+    print(f"   + classes of the samples:           {n / (t_tables + t_classes):12,.0f} traces/s")
+    print(f"   generation alone:                   {n / t_gen:12,.0f} traces/s")
+    print(
+        f"   whole campaign (fuzz()):            {rate_camp:12,.0f} traces/s "
+        f"({rate_camp / (1 / t_loop):,.0f}x the step loop)"
+    )
+    print(f"   baseline: loop over step + monitors: {1 / t_loop:11,.0f} traces/s")
+    print(f"   baseline: loop over step alone:      {1 / t_bare:11,.0f} traces/s")
+    print("   bar: 100,000 traces/s/core with all monitors")
+
+
+def falsification(seeds: int, budget: int) -> None:
+    text = SPEC.read_text().replace("    when: alpha <= T_l\n", "    when: alpha < T_l - 1e-7\n", 1)
+    spec = loads(text, "seeded_bug.yaml")
+    guided, plain = [], []
+    print("2. seeded bug (low-confidence stop only below T_l - 1e-7): traces to a violation")
+    for seed in range(seeds):
+        g = falsify(spec, budget=20_000, seed=seed)
+        r = random_search(spec, budget=budget, seed=seed)
+        guided.append(g.traces if g.found else float("inf"))
+        plain.append(r.traces if r.found else float("inf"))
+        gs, rs = ("found" if x.found else "not found" for x in (g, r))
+        print(f"   seed {seed}: guided {g.traces:>9,} ({gs}), random {r.traces:>10,} ({rs})")
+    ratio = statistics.median(plain) / statistics.median(guided)
+    print(
+        f"   median: guided {statistics.median(guided):,.0f}, random "
+        f"{statistics.median(plain):,.0f}: random needs {ratio:,.0f}x more traces"
+    )
+
+
+def mutation_gap(budget: int) -> None:
+    spec = load(SPEC)
+    t0 = time.perf_counter()
+    run = mutation_run(spec)
+    killed = {m.name: m for m in _all_mutants(spec) if m.name in set(run.killed)}
+    print(
+        f"3. mutation gap: {len(killed)} mutants killed by check ({time.perf_counter() - t0:.0f} s)"
+    )
+    missed = []
+    t0 = time.perf_counter()
+    for name, mutant in killed.items():
+        job = _job(mutant.spec, 200, 0)
+        caught = False
+        for b in range(budget // BATCH):
+            if _run_batch(job, b, BATCH).counts:
+                caught = True
+                break
+        if not caught:
+            missed.append(name)
+    print(
+        f"   fuzzed each with up to {budget:,} traces in {time.perf_counter() - t0:.0f} s: "
+        f"{len(killed) - len(missed)} caught, {len(missed)} missed"
+    )
+    for name in missed:
+        print(
+            f"   missed {name}: {killed[name].description}; check killed it with "
+            f"{', '.join(run.killed_by[name])}"
+        )
+
+
+def _all_mutants(spec: object) -> list:  # type: ignore[type-arg]
+    from verify.mutants import mutants
+
+    return list(mutants(spec))  # type: ignore[arg-type]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-mutants", action="store_true")
+    args = ap.parse_args()
+    np.seterr(all="ignore")
+    throughput(20_000 if args.quick else 200_000)
+    falsification(2 if args.quick else 5, 200_000 if args.quick else 5_000_000)
+    if not args.skip_mutants:
+        mutation_gap(10_000 if args.quick else 100_000)
+
+
+if __name__ == "__main__":
+    main()
