@@ -1,5 +1,5 @@
 # Two commands do all the set-up on a fresh machine:
-#   make demo   - install into .venv, then run the main job on specs/pick_and_place.yaml
+#   make demo   - install into .venv, then write the safety report of specs/pick_and_place.yaml
 #   make test   - install into .venv, then ruff, mypy and the whole test suite
 PYTHON ?= python3
 VENV := .venv
@@ -16,8 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 demo: $(STAMP)
 	$(BIN)/taskvet validate specs/pick_and_place.yaml
-	$(BIN)/taskvet check specs/pick_and_place.yaml --cex-dir out/witnesses --json out/check.json
-	$(BIN)/taskvet run specs/pick_and_place.yaml specs/traces/nominal.jsonl
+	$(BIN)/taskvet report specs/pick_and_place.yaml --out out/report
 
 test: $(STAMP)
 	$(BIN)/ruff check automaton mpc perception verify tests bench

@@ -50,7 +50,7 @@ def _progress(enabled: bool) -> Iterator[Any]:
 )
 @click.option(
     "--fuzz-budget", type=click.IntRange(min=0), default=None, metavar="N",
-    help="Traces of the fuzz campaign (default: DEFAULT_FUZZ_BUDGET; 0: no campaign).",
+    help="Traces of the fuzz campaign (default: 20000; 0: no campaign).",
 )
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of fuzzing, replays and the perception benchmark.")

@@ -22,7 +22,7 @@ from ._collect import (
 from ._env import environment
 
 SCHEMA_VERSION = "1.0"
-DEFAULT_FUZZ_BUDGET = 2000
+DEFAULT_FUZZ_BUDGET = 20_000
 _ORDER = {"fails": 0, "vacuous": 1, "holds": 2}
 
 
