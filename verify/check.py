@@ -29,7 +29,16 @@ from automaton.model import RealDomain
 
 from ._propcode import PropertyCodegen
 from .abstraction import INVALID, Abstraction, Edge, build
-from .ltl import Atom, Binary, Unary, lasso, state_formula
+from .ltl import (
+    Atom,
+    Binary,
+    Unary,
+    _atoms,
+    _future_free,
+    _PastMonitor,
+    lasso,
+    state_formula,
+)
 from .properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = ["Counterexample", "Report", "Result", "check"]
@@ -122,6 +131,46 @@ class _Evaluator:
         self.a = a
         self.gen = PropertyCodegen(a.sup.spec)
         self.inputs = set(a.sup.spec.inputs)
+        self._args: list[list[tuple[Any, ...]]] | None = None
+        self._columns: dict[str, list[list[bool]]] = {}
+
+    def arguments(self) -> list[list[tuple[Any, ...]]]:
+        """The property functions' arguments for every edge, per configuration (made once)."""
+        if self._args is None:
+            a = self.a
+            reps, configs = a.representatives, a.configs
+            self._args = [
+                [
+                    (
+                        {} if e.cls == INVALID else reps[e.cls],
+                        configs[e.target].state,
+                        e.outputs,
+                        configs[e.target].counts,
+                        pre.state,
+                        pre.memory,
+                        pre.counts,
+                        e.cls == INVALID,
+                    )
+                    for e in a.edges[i]
+                ]
+                for i, pre in enumerate(configs)
+            ]
+        return self._args
+
+    def values(self, node: ex.Expr) -> list[list[bool]]:
+        """``node`` on every edge, per configuration; memoised by its text."""
+        key = ex.unparse(node)
+        got = self._columns.get(key)
+        if got is None:
+            fn = self.gen.property_function(node)
+            got = self._columns[key] = [[fn(*x) for x in row] for row in self.arguments()]
+        return got
+
+    def atom_values(self, atom: Atom, i: int) -> list[bool]:
+        """An LTL atom on every edge of configuration ``i`` (formulas and assumptions share
+        atoms, and their values)."""
+        assert atom.expr is not None
+        return self.values(atom.expr)[i]
 
     def part(self, node: ex.Expr) -> Callable[[int, Edge], bool]:
         fn = self.gen.property_function(node)
@@ -153,12 +202,16 @@ def _edges(a: Abstraction) -> list[tuple[int, Edge]]:
 
 
 def _invariant(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
-    f = ev.part(p.parts[""])
-    skip_invalid = getattr(f, "reads_inputs", False)
-    for i, edge in _edges(a):
-        if edge.cls == INVALID and skip_invalid:
+    expr = p.parts[""]
+    values = ev.values(expr)
+    skip_invalid = bool(ex.names(expr) & ev.inputs)
+    for i, edges in enumerate(a.edges):  # configurations in breadth-first order
+        row = values[i]
+        if all(row):
             continue
-        if not f(i, edge):
+        for k, edge in enumerate(edges):
+            if row[k] or (edge.cls == INVALID and skip_invalid):
+                continue
             cex = _counterexample(a, [*a.path_to(i), (i, edge)])
             return Result(
                 p.name, p.kind, "fails", f"violated at tick {len(cex.steps) - 1}", cex, line=p.line
@@ -355,6 +408,37 @@ def _output_ranges(a: Abstraction) -> Result:
     return Result("output_ranges", "builtin", "holds")
 
 
+def _holds_on_every_prefix(a: Abstraction, p: Property, ev: _Evaluator) -> bool:
+    """For ``G p`` with ``p`` over atoms and past operators: no reachable tick falsifies it.
+
+    False when some tick does, or when the formula is not of that form.
+    """
+    f = p.formula
+    if p.kind != "ltl" or not (isinstance(f, Unary) and f.op == "G" and _future_free(f.arg)):
+        return False
+    body = f.arg
+    past = _PastMonitor([body])
+    columns = {id(x): ev.values(x.expr) for x in _atoms(body) if x.expr is not None}
+    start = (0, past.initial())
+    seen = {start}
+    stack = [start]
+    while stack:
+        i, memory = stack.pop()
+        for k, edge in enumerate(a.edges[i]):
+
+            def look(atom: Atom, i: int = i, k: int = k) -> bool:
+                got = columns.get(id(atom))
+                return atom.text == "true" if got is None else got[i][k]
+
+            if not past.value(body, look, memory):
+                return False
+            nxt = (edge.target, past.update(look, memory) if past.stored else memory)
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return True
+
+
 def _temporal(
     a: Abstraction, p: Property, ev: _Evaluator, assumptions: tuple[Assumption, ...]
 ) -> Result:
@@ -362,6 +446,10 @@ def _temporal(
     names = tuple(x.name for x in assumptions)
     if p.kind == "leads_to" and not _triggered(a, ev.part(p.parts["if"])):
         return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", None, names, p.line)
+    if _holds_on_every_prefix(a, p, ev):
+        # A safety formula that no finite run violates holds on every run, whatever the
+        # assumptions (they only remove runs); only a violation needs the fair-lasso search.
+        return Result(p.name, p.kind, "holds", "", None, names, p.line)
     target: Any = Unary("not", p.formula)
     justice, persistence = [], []
     for x in assumptions:
@@ -373,16 +461,7 @@ def _temporal(
             persistence.append(inner)  # F G p: the loop stays where p holds
         else:
             target = Binary("and", f, target)
-    parts: dict[int, Callable[[int, Edge], bool]] = {}  # by identity: atoms hash deeply
-
-    def atom_value(atom: Atom, i: int, edge: Edge) -> bool:
-        f = parts.get(id(atom))
-        if f is None:
-            assert atom.expr is not None
-            f = parts[id(atom)] = ev.part(atom.expr)
-        return f(i, edge)
-
-    found = lasso(a, target, atom_value, justice, persistence)
+    found = lasso(a, target, ev.atom_values, justice, persistence)
     if found is None:
         return Result(p.name, p.kind, "holds", "", None, names, p.line)
     path, loop_start = found

@@ -501,11 +501,14 @@ def _state_value(f: Formula, look: Callable[[Atom], bool]) -> bool:
 def lasso(
     a: Abstraction,
     formula: Formula,
-    atom_value: Callable[[Atom, int, Edge], bool],
+    atom_values: Callable[[Atom, int], Sequence[bool]],
     justice: Sequence[Formula] = (),
     persistence: Sequence[Formula] = (),
 ) -> Lasso | None:
     """A run of the abstraction satisfying ``formula``, as a lasso; None when there is none.
+
+    ``atom_values(atom, cfg)`` gives the atom's value on each edge of configuration ``cfg``
+    (callers memoise it across formulas that share atoms).
 
     ``justice`` (``G F p``) and ``persistence`` (``F G p``) conditions, each ``p`` a state
     formula, restrict the runs as fairness constraints on the loop rather than through the
@@ -557,7 +560,10 @@ def lasso(
         got = vectors.get(key)
         if got is None:
             if cfg not in values:
-                values[cfg] = [tuple(atom_value(x, cfg, e) for x in atoms) for e in a.edges[cfg]]
+                columns = [atom_values(x, cfg) for x in atoms]
+                values[cfg] = (
+                    list(zip(*columns, strict=True)) if columns else [()] * len(a.edges[cfg])
+                )
             seen: dict[Any, tuple[Edge, int, Any]] = {}
             for edge, vals in zip(a.edges[cfg], values[cfg], strict=True):
                 look = atom_lookup(vals)

@@ -147,10 +147,10 @@ def atom_values(ev: _Evaluator) -> Any:
     """An atom_value function for lasso(), memoising each atom's part."""
     cache: dict[Atom, Any] = {}
 
-    def atom_value(x: Atom, i: int, e: Any) -> bool:
+    def atom_value(x: Atom, i: int) -> list[bool]:
         if x not in cache:
             cache[x] = ev.part(x.expr)  # type: ignore[arg-type]
-        return bool(cache[x](i, e))
+        return [bool(cache[x](i, e)) for e in ev.a.edges[i]]
 
     return atom_value
 
