@@ -220,3 +220,50 @@ def test_missing_evidence_module_is_reported_not_faked(
     section = data["fuzzing"] if missing == "verify.campaign" else data["replay"]
     assert section["status"] == "not run" and missing in section["reason"]
     assert validate(data) == []
+
+
+def test_a_fuzz_violation_of_a_proved_property_is_a_disagreement_and_is_replayed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import importlib
+    import types
+
+    from automaton import load
+    from tests.paths import ROOT
+    from verify.report import build_report
+
+    trace = tmp_path / "v.jsonl"
+    trace.write_text((ROOT / "specs" / "traces" / "nominal.jsonl").read_text())
+
+    class Campaign:
+        def to_json(self) -> dict[str, Any]:
+            return {
+                "traces": 10, "seed": 0, "budget": 10, "seconds": 1.5,
+                "coverage": {"states": {}, "transitions": {}, "unexercised_transitions": [],
+                             "regions": {"covered": 1, "total": 1}},
+                "violations": [{"property": "speed_within_confidence", "trace": str(trace),
+                                "seed": 0, "command": "taskvet run", "tick": 3,
+                                "transition": None}],
+                "disagreements": [],
+                "violation_bound": {"confidence": 0.95, "probability": 0.26},
+            }
+
+    fake = types.SimpleNamespace(fuzz=lambda spec, **kw: Campaign())
+    real = importlib.import_module
+    monkeypatch.setattr(
+        importlib, "import_module",
+        lambda name, *a: fake if name == "verify.campaign" else real(name, *a),
+    )
+    spec = make_buggy_spec(tmp_path)
+    data = build_report(load(spec), tmp_path / "r", fuzz_budget=10, mutants=False, nominal=None)
+    assert validate(data) == []
+    assert "seconds" not in data["fuzzing"]  # timings never enter the report
+    prop = next(p for p in data["properties"] if p["name"] == "speed_within_confidence")
+    assert prop["status"] == "holds" and prop["verdict"] == "fails"
+    assert prop["evidence"]["fuzzing"]["status"] == "violated"
+    assert {"kind": "disagreement", "name": "speed_within_confidence",
+            "message": "proved to hold, but a fuzz trace or the nominal trace violates it"
+            } in data["anomalies"]
+    run = next(r for r in data["replay"]["runs"] if r["name"] == "fuzz-speed_within_confidence")
+    assert run["status"] == "run" and run["samples"] == 10
+    assert prop["evidence"]["replay"] is not None

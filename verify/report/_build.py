@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from automaton import Spec
+from automaton import Spec, read_trace
 
 from ._collect import (
     CONTEXT_OF_USE,
@@ -66,6 +66,8 @@ def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None
     if replay.get("status") != "run":
         return None
     run = next((r for r in replay["runs"] if r["name"] == name), None)
+    if run is None:
+        run = next((r for r in replay["runs"] if r["name"] == f"fuzz-{name}"), None)
     if run is None:
         return None
     if run["status"] != "run":
@@ -161,6 +163,15 @@ def build_report(
         if r.counterexample is not None:
             kind = "witness" if r.status == "holds" else "counterexample"
             jobs.append((r.name, f"{kind} of {r.name}", list(r.counterexample.samples)))
+    # a fuzz violation of a property without a counterexample of its own: its first trace
+    seen = {r.name for r in report.results if r.counterexample is not None}
+    for v in fuzz.get("violations", []):
+        name, trace = str(v.get("property")), out / str(v.get("trace"))
+        if name in seen or name not in props or not trace.is_file():
+            continue
+        seen.add(name)
+        jobs.append((f"fuzz-{name}", f"fuzz trace {v['trace']} violating {name}",
+                     list(read_trace(str(trace)))))
     replay = col.replays(jobs)
     perception_data = col.perception(Path(perception) if perception is not None else None)
 
