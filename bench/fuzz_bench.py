@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import time
@@ -96,23 +97,42 @@ def throughput(n: int) -> None:
     print("   bar: 100,000 traces/s/core with all monitors")
 
 
+BUGS = {
+    "the low-confidence stop fires only below T_l - 1e-7": (
+        "    when: alpha <= T_l\n",
+        "    when: alpha < T_l - 1e-7\n",
+    ),
+    "the arm leaves for the ring from T_h - 1e-7": (
+        "when: alpha >= T_h and action == A04}",
+        "when: alpha >= T_h - 1e-7 and action == A04}",
+    ),
+}
+
+
 def falsification(seeds: int, budget: int) -> None:
-    text = SPEC.read_text().replace("    when: alpha <= T_l\n", "    when: alpha < T_l - 1e-7\n", 1)
-    spec = loads(text, "seeded_bug.yaml")
-    guided, plain = [], []
-    print("2. seeded bug (low-confidence stop only below T_l - 1e-7): traces to a violation")
-    for seed in range(seeds):
-        g = falsify(spec, budget=20_000, seed=seed)
-        r = random_search(spec, budget=budget, seed=seed)
-        guided.append(g.traces if g.found else float("inf"))
-        plain.append(r.traces if r.found else float("inf"))
-        gs, rs = ("found" if x.found else "not found" for x in (g, r))
-        print(f"   seed {seed}: guided {g.traces:>9,} ({gs}), random {r.traces:>10,} ({rs})")
-    ratio = statistics.median(plain) / statistics.median(guided)
-    print(
-        f"   median: guided {statistics.median(guided):,.0f}, random "
-        f"{statistics.median(plain):,.0f}: random needs {ratio:,.0f}x more traces"
-    )
+    print("2. seeded bugs: traces until the first violation (random: the same traces, uniform)")
+    for title, (old, new) in BUGS.items():
+        text = SPEC.read_text()
+        assert old in text
+        spec = loads(text.replace(old, new, 1), "seeded_bug.yaml")
+        guided, plain = [], []
+        print(f"   {title}")
+        for seed in range(seeds):
+            g = falsify(spec, budget=20_000, seed=seed)
+            r = random_search(spec, budget=budget, seed=seed)
+            guided.append(g.traces if g.found else float("inf"))
+            plain.append(r.traces if r.found else float("inf"))
+            gs, rs = ("found" if x.found else "not found" for x in (g, r))
+            print(f"   seed {seed}: guided {g.traces:>9,} ({gs}), random {r.traces:>10,} ({rs})")
+        found = sum(math.isfinite(x) for x in plain)
+        median_random = statistics.median(plain)
+        shown = format(median_random, ",.0f") if math.isfinite(median_random) else f">{budget:,}"
+        ratio = min(median_random, budget) / statistics.median(guided)
+        bound = "" if math.isfinite(median_random) else "at least "
+        print(
+            f"   median: guided {statistics.median(guided):,.0f}, random {shown} (found in "
+            f"{found} of {seeds} runs): random needs {bound}{ratio:,.0f}x more traces"
+        )
 
 
 def mutation_gap(budget: int) -> None:
