@@ -325,7 +325,7 @@ def build_report(
             "title": f"Safety report: {spec.name}",
             "spec": {"name": spec.name, "file": spec.file, "sha256": spec.sha256,
                      "description": spec.description.strip()},
-            "context_of_use": CONTEXT_OF_USE,
+            "context_of_use": CONTEXT_OF_USE.format(name=spec.name, file=spec.file),
             "proxy": {"is": PROXY_IS, "is_not": PROXY_IS_NOT},
         },
         "reproducibility": {

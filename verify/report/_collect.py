@@ -30,10 +30,11 @@ Progress = Callable[[str, float, float], None]
 ARTIFACTS = "artifacts"
 
 CONTEXT_OF_USE = (
-    "The supervisor of a semi-autonomous surgical-assistant arm (the SARAS ring-transfer task): "
-    "it turns the perception network's reading of the surgeon's action and its confidence into "
-    "the arm's goal, gripper command and speed scale. This report reviews the supervisor's "
-    "logic as specified; it is not a clinical validation of the robot."
+    "The task supervisor of a semi-autonomous surgical-assistant arm (modelled on the SARAS "
+    "ring-transfer task): it turns perception's reading of the surgeon's action and its "
+    "confidence into the arm's commands. This report reviews the supervisor '{name}' as "
+    "specified in {file}, its hazard analysis and the evidence for it; it is not a clinical "
+    "validation of the robot, its controller or its perception."
 )
 PROXY_IS = [
     "a closed-loop check that a supervisor trace drives the thesis MPC and a rigid-body 2D "
