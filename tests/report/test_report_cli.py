@@ -80,3 +80,38 @@ def test_spec_and_usage_errors_exit_2(tmp_path: Path) -> None:
     assert res.returncode == 2 and "nope.pt" in res.stderr
     res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--fuzz-budget", "-1")
     assert res.returncode == 2
+
+
+def test_vacuous_property_and_a_spec_without_hazards(tmp_path: Path) -> None:
+    import xml.etree.ElementTree as ET
+
+    from automaton import load
+    from verify.report import build_report, write_report
+
+    text = TINY.read_text()
+    text = text[: text.index("hazards:")]  # no hazard analysis at all
+    text = text.replace("    requirement: R1\n", "")
+    text = text.replace(
+        "  - name: can_stop\n",
+        "  - name: never_triggered\n    response: {if: alpha > 1, then: state == Stop, "
+        "within: 0 ticks}\n  - name: can_stop\n",
+    )
+    spec = tmp_path / "plain.yaml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    data = build_report(load(spec), out, fuzz_budget=20, mutants=False)
+    write_report(data, out)
+    assert validate(data) == []
+    assert data["hazards"] == [] and data["traceability"]["rows"] == []
+    assert data["traceability"]["properties_without_requirement"] == [
+        "moves_only_when_confident", "stops_when_unsure", "never_triggered", "can_stop"]
+    assert data["summary"]["verdict"] == "findings"  # vacuous is a finding
+    sarif = json.loads((out / "results.sarif").read_text())
+    (result,) = sarif["runs"][0]["results"]
+    assert result["ruleId"] == "never_triggered" and result["level"] == "warning"
+    assert "codeFlows" not in result  # nothing to show: the trigger never happens
+    case = next(c for c in ET.parse(out / "junit.xml").getroot().iter("testcase")
+                if c.get("name") == "never_triggered")
+    failure = case.find("failure")
+    assert failure is not None and failure.get("type") == "vacuous"
+    assert "its 'if' can never hold" in (failure.get("message") or "")
