@@ -408,6 +408,19 @@ def _output_ranges(a: Abstraction) -> Result:
     return Result("output_ranges", "builtin", "holds")
 
 
+def _response_pair(f: Any) -> tuple[Any, Any] | None:
+    """``(p, q)`` when ``f`` is ``G (p -> F q)`` with state formulas p and q."""
+    if not (isinstance(f, Unary) and f.op == "G" and isinstance(f.arg, Binary)):
+        return None
+    body = f.arg
+    if body.op != "->" or not state_formula(body.left):
+        return None
+    right = body.right
+    if isinstance(right, Unary) and right.op == "F" and state_formula(right.arg):
+        return body.left, right.arg
+    return None
+
+
 def _holds_on_every_prefix(a: Abstraction, p: Property, ev: _Evaluator) -> bool:
     """For ``G p`` with ``p`` over atoms and past operators: no reachable tick falsifies it.
 
@@ -450,8 +463,11 @@ def _temporal(
         # A safety formula that no finite run violates holds on every run, whatever the
         # assumptions (they only remove runs); only a violation needs the fair-lasso search.
         return Result(p.name, p.kind, "holds", "", None, names, p.line)
-    target: Any = Unary("not", p.formula)
+    negated: Any = Unary("not", p.formula)
+    target = negated
     justice, persistence = [], []
+    responses: list[tuple[Any, Any]] = []
+    rest: list[Any] = []
     for x in assumptions:
         f = x.formula
         inner = f.arg.arg if isinstance(f, Unary) and isinstance(f.arg, Unary) else None
@@ -461,6 +477,19 @@ def _temporal(
             persistence.append(inner)  # F G p: the loop stays where p holds
         else:
             target = Binary("and", f, target)
+            pair = _response_pair(f)
+            if pair is None:
+                rest.append(f)
+            else:
+                responses.append(pair)
+    if responses:
+        # First with each G (p -> F q) as a loop condition: more runs than the assumption
+        # allows, so no lasso proves the property; a lasso is confirmed by the exact search.
+        loose = negated
+        for f in rest:
+            loose = Binary("and", f, loose)
+        if lasso(a, loose, ev.atom_values, justice, persistence, responses) is None:
+            return Result(p.name, p.kind, "holds", "", None, names, p.line)
     found = lasso(a, target, ev.atom_values, justice, persistence)
     if found is None:
         return Result(p.name, p.kind, "holds", "", None, names, p.line)

@@ -504,8 +504,14 @@ def lasso(
     atom_values: Callable[[Atom, int], Sequence[bool]],
     justice: Sequence[Formula] = (),
     persistence: Sequence[Formula] = (),
+    responses: Sequence[tuple[Formula, Formula]] = (),
 ) -> Lasso | None:
     """A run of the abstraction satisfying ``formula``, as a lasso; None when there is none.
+
+    ``responses`` are pairs ``(p, q)`` of state formulas, each a loop condition: the loop has
+    a tick where q holds, or none where p does (a Streett pair). For ``G (p -> F q)`` this
+    over-approximates the runs (a ``p`` in the prefix may stay unanswered), so a result of
+    None proves the formula under that assumption; a lasso found this way needs confirming.
 
     ``atom_values(atom, cfg)`` gives the atom's value on each edge of configuration ``cfg``
     (callers memoise it across formulas that share atoms).
@@ -516,7 +522,7 @@ def lasso(
     """
     automaton = buchi(nnf(formula))
     monitor = _PastMonitor([formula])
-    fair = [*justice, *persistence]
+    fair = [*justice, *persistence, *(f for pair in responses for f in pair)]
     occurrences = [x for f in (formula, *fair) for x in _atoms(f) if x != TRUE and x != FALSE]
     distinct = {x: k for k, x in enumerate(dict.fromkeys(occurrences))}
     atoms = list(distinct)
@@ -572,6 +578,7 @@ def lasso(
                 fair_vals = (
                     *(_state_value(f, look) for f in justice),
                     all(_state_value(f, look) for f in persistence),
+                    *(_state_value(f, look) for pair in responses for f in pair),
                 )
                 bits = sum(1 << k for k, v in enumerate(vals + past_vals + fair_vals) if v)
                 seen.setdefault((edge.target, bits, nxt), (edge, bits, nxt))
@@ -586,6 +593,10 @@ def lasso(
     first_fair = len(atoms) + len(pasts)
     justice_bits = [1 << (first_fair + k) for k in range(len(justice))]
     persist_bit = 1 << (first_fair + len(justice))
+    pair_bits = [
+        (1 << (first_fair + len(justice) + 1 + 2 * k), 1 << (first_fair + len(justice) + 2 + 2 * k))
+        for k in range(len(responses))
+    ]
 
     def successors(cfg: int, memory: tuple[bool, ...], nodes: Iterable[int]) -> list[Step]:
         out = []
@@ -622,21 +633,37 @@ def lasso(
     # acceptance set, and with a tick of each justice condition inside.
     order = {node: k for k, node in enumerate(parent)}  # breadth-first discovery order
     best: Lasso | None = None
-    for members in _components(loop_graph):
+    work = deque((members, loop_graph) for members in _components(loop_graph))
+    while work:
+        members, sub = work.popleft()
         start = min(members, key=order.__getitem__)
-        inside = [step for n in members for step in loop_graph[n] if step[0] in members]
+        inside = [step for n in members for step in sub[n] if step[0] in members]
         if not inside:
             continue
         if not all(any(n[2] in acc for n in members) for acc in automaton.accepting):
             continue
         if not all(any(step[3] & bit for step in inside) for bit in justice_bits):
             continue
+        # A response pair whose p occurs in the loop but q never: the loop may not use p.
+        banned = 0
+        for p_bit, q_bit in pair_bits:
+            if any(st[3] & p_bit for st in inside) and not any(st[3] & q_bit for st in inside):
+                banned |= p_bit
+        if banned:
+            smaller = {
+                n: [st for st in sub[n] if st[0] in members and not st[3] & banned] for n in members
+            }
+            work.extend((part, smaller) for part in _components(smaller))
+            continue
         prefix = _prefix(parent, start)
         if best is not None and len(prefix) >= len(best[0]):
             continue
         goals = [_node_goal(acc) for acc in automaton.accepting]
         goals += [_edge_goal(bit) for bit in justice_bits]
-        loop = _cycle(loop_graph, members, start, goals)
+        goals += [
+            _edge_goal(q_bit) for p_bit, q_bit in pair_bits if any(st[3] & p_bit for st in inside)
+        ]
+        loop = _cycle(sub, members, start, goals)
         if best is None or len(prefix) + len(loop) < len(best[0]):
             best = (prefix + loop, len(prefix))
     return best

@@ -33,7 +33,8 @@ mappings with ``name`` and ``ltl``) that ``leads_to`` and ``ltl`` verdicts are c
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any, Literal
@@ -136,8 +137,31 @@ def _within(value: Any, spec: Spec) -> tuple[int | None, str | None]:
     return int(ticks), None
 
 
+_PARSED: OrderedDict[tuple[str, int], tuple[Spec, Any]] = OrderedDict()
+
+
+def _memo(kind: str, spec: Spec, parse: Callable[[Spec], Any]) -> Any:
+    """``parse(spec)``, remembered for the last few specs (by identity: a Spec never changes,
+    and the entry holds it, so its id cannot be reused while remembered)."""
+    key = (kind, id(spec))
+    got = _PARSED.get(key)
+    if got is not None and got[0] is spec:
+        _PARSED.move_to_end(key)
+        return got[1]
+    value = parse(spec)
+    _PARSED[key] = (spec, value)
+    while len(_PARSED) > 32:
+        _PARSED.popitem(last=False)
+    return value
+
+
 def parse_properties(spec: Spec) -> tuple[Property, ...]:
     """The spec's properties, typed; :class:`~automaton.SpecError` lists every problem."""
+    result: tuple[Property, ...] = _memo("properties", spec, _parse_properties)
+    return result
+
+
+def _parse_properties(spec: Spec) -> tuple[Property, ...]:
     problems: list[Problem] = []
     out: list[Property] = []
     scope = _scope(spec)
@@ -307,6 +331,11 @@ def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:
 
 def parse_assumptions(spec: Spec) -> tuple[Assumption, ...]:
     """``assumptions:``: LTL strings, or mappings with ``name``, ``ltl`` and ``description``."""
+    result: tuple[Assumption, ...] = _memo("assumptions", spec, _parse_assumptions)
+    return result
+
+
+def _parse_assumptions(spec: Spec) -> tuple[Assumption, ...]:
     problems: list[Problem] = []
     out: list[Assumption] = []
     for index, raw in enumerate(spec.assumptions):

@@ -326,3 +326,37 @@ def test_yesterday_is_false_on_the_first_tick() -> None:
     assert status["y_h"] == "fails"
     assert status["x_y_h"] == "holds"
     assert status["not_y"] == "holds"
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    specs(abstractable=True),
+    formulas(2),
+    st.sampled_from(ATOMS),
+    st.sampled_from(ATOMS),
+)
+def test_response_pairs_over_approximate_the_assumption(
+    spec: Any, text: str, p: str, q: str
+) -> None:
+    """G (p -> F q) as a loop condition admits every run the assumption admits (no lasso
+    there means none under the assumption), and its lassos answer p within the loop."""
+    last = spec.state_names[-1]
+    fix = lambda s: s.replace("state == S1", f"state == {last}")  # noqa: E731
+    formula = parse_ltl(fix(text), spec)
+    left, right = parse_ltl(fix(p), spec), parse_ltl(fix(q), spec)
+    assumption = Unary("G", Binary("->", left, Unary("F", right)))
+    whole: Formula = Binary("and", formula, assumption)
+    a = build(compile(spec), [type("P", (), {"formula": whole})()])
+    ev = _Evaluator(a)
+    atom_value = atom_values(ev)
+    loose = lasso(a, formula, atom_value, responses=[(left, right)])
+    exact = lasso(a, whole, atom_value)
+    if loose is None:
+        assert exact is None
+    else:
+        path, loop = loose
+        assert path[-1][1].target == path[loop][0]
+        assert evaluate(formula, word_of(a, ev, formula, path), loop)
+        cycle = word_of(a, ev, Binary("and", left, right), path[loop:])
+        values = [evaluate(left, [w], 0) for w in cycle], [evaluate(right, [w], 0) for w in cycle]
+        assert any(values[1]) or not any(values[0])
