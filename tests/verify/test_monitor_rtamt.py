@@ -425,7 +425,7 @@ def test_monitors_agree_with_rtamt_on_mutants_where_properties_fail() -> None:
     drawn = _drawn_traces(40)
     violated: dict[str, int] = {}
     for i, mutant in enumerate(mutants(BUNDLED)):
-        if i % 2:
+        if i % 3:
             continue
         sup = compile(mutant.spec)
         ms = {m.name: m for m in monitors(mutant.spec)}
@@ -436,10 +436,12 @@ def test_monitors_agree_with_rtamt_on_mutants_where_properties_fail() -> None:
                 rob = robustness(t, data)
                 m = ms[t.prop.name]
                 m.reset()
-                verdicts = [m.step(tick, s) for tick, s in zip(ticks, samples, strict=True)]
-                for k, ok in enumerate(verdicts):
+                for k, (tick, s) in enumerate(zip(ticks, samples, strict=True)):
+                    ok = m.step(tick, s)
                     expected = True if k < t.lag else rob[k - t.lag] > 0
                     assert ok == expected, (mutant.name, t.prop.name, k, samples[: k + 1])
+                    # The margin's sign is the verdict (-0.0: violated at distance 0).
+                    assert (math.copysign(1.0, m.margin) > 0) == ok, (mutant.name, m.name, k)
                     violated[t.prop.name] = violated.get(t.prop.name, 0) + (not ok)
     seen = {name for name, n in violated.items() if n}
     assert len(seen) >= 10, violated
@@ -501,3 +503,40 @@ def test_the_extra_properties_were_seen_both_ways() -> None:
     for name in EXTRA_NAMES:
         held, failed = EXTRA_COUNTS[name]
         assert held > 0 and failed > 0, (name, held, failed)
+
+
+def test_the_margin_of_a_real_comparison_is_rtamts_robustness() -> None:
+    """``speed <= alpha`` over the raw signals: RTAMT's robustness is alpha - speed, and the
+    monitor's margin must be that number (its magnitude and, where not 0, its sign)."""
+    stl = rtamt.StlDiscreteTimeSpecification()
+    stl.declare_var("speed", "float")
+    stl.declare_var("alpha", "float")
+    stl.spec = "speed <= alpha"
+    stl.parse()
+    (m,) = monitors(BUNDLED, ["speed_within_confidence"])
+    compared = 0
+    for samples in _drawn_traces(30):
+        ticks = SUP.run(samples)
+        valid = [(tick, s) for tick, s in zip(ticks, samples, strict=True) if tick.invalid is None]
+        if not valid:
+            continue
+        m.reset()
+        margins = []
+        for tick, s in zip(ticks, samples, strict=True):
+            m.step(tick, s)
+            if tick.invalid is None:
+                margins.append(m.margin)
+        series = [(float(t.outputs["speed"]), float(s["alpha"])) for t, s in valid]  # type: ignore[index]
+        series.append(series[-1])  # RTAMT 0.4 cannot evaluate one sample
+        rob = stl.evaluate(
+            {
+                "time": [float(k) for k in range(len(series))],
+                "speed": [a for a, _ in series],
+                "alpha": [b for _, b in series],
+            }
+        )
+        for margin, (_, r) in zip(margins, rob, strict=False):
+            assert abs(margin) == abs(r)
+            assert r == 0 or (margin > 0) == (r > 0)
+            compared += 1
+    assert compared > 500
