@@ -13,7 +13,8 @@ regions and timer thresholds), so the same generator serves any spec:
 * a bool input holds a value per segment, with a per-trace rate;
 * segment lengths are geometric, or one tick either side of a timer's threshold (hovering for
   just under and just over a tolerance time);
-* a few traces carry invalid samples of every kind the supervisor recognises.
+* a few traces carry invalid samples of every kind the supervisor recognises
+  (:data:`INVALID_KINDS`, the vocabulary of :mod:`verify.fuzz`).
 
 :func:`generate` draws a batch; :func:`samples` renders one trace as the samples ``step`` and
 trace files take.
@@ -40,15 +41,17 @@ _REAL_WEIGHTS = np.array([0.30, 0.16, 0.07, 0.07, 0.08, 0.09, 0.07, 0.07, 0.09])
 # Invalid-sample kinds (0: a valid sample).
 INVALID_KINDS = (
     "valid",
+    "bad_type",
+    "missing",
+    "nan",
+    "inf",
     "out_of_range",
-    "not_a_number",
-    "unknown_value",
-    "wrong_type",
-    "missing_field",
+    "unknown_enum",
     "unknown_field",
-    "time_not_increasing",
-    "not_an_object",
+    "t_not_increasing",
+    "bad_line",
 )
+"""The kinds of :data:`verify.fuzz.INVALID_KINDS`, after ``valid`` (index 0)."""
 
 
 class Batch(NamedTuple):
@@ -295,21 +298,23 @@ def _spoil(spec: Spec, p: Plan, sample: dict[str, Any], kind: int, before: list[
             return {**sample, r: d.max + 0.5 * (hi - lo or 1.0)}
         if math.isfinite(d.min):
             return {**sample, r: d.min - 0.5 * (hi - lo or 1.0)}
-    if name == "not_a_number" and reals:
+    if name == "nan" and reals:
         return {**sample, reals[0]: math.nan}
-    if name == "unknown_value" and enums:
+    if name == "inf" and reals:
+        return {**sample, reals[0]: math.inf}
+    if name == "unknown_enum" and enums:
         return {**sample, enums[0]: "?" + str(sample[enums[0]])}
-    if name == "missing_field" and required:
+    if name == "missing" and required:
         return {k: v for k, v in sample.items() if k != required[0]}
     if name == "unknown_field":
         return {**sample, "unexpected": 1}
-    if name == "time_not_increasing" and before:
+    if name == "t_not_increasing" and before:
         last = next((s["t"] for s in reversed(before) if isinstance(s, dict) and "t" in s), None)
         if isinstance(last, float):
             return {**sample, "t": last}
-    if name == "not_an_object":
+    if name == "bad_line":
         return BadLine("not a JSON object")
-    # wrong_type, and the fallback for kinds the spec cannot have: a string where a value is
+    # bad_type, and the fallback for kinds the spec cannot have: a list where a value is
     first = p.names[0] if p.names else None
     if first is None:
         return BadLine("not a JSON object")

@@ -658,6 +658,6 @@ def _write_trace(path: Path, samples: Sequence[Any], origin: dict[str, Any]) -> 
         if isinstance(s, BadLine):
             lines.append('{"t": ')  # not JSON: the supervisor reads it as an invalid line
             continue
-        record = {"_fuzz": origin, **s} if k == 0 else s
+        record = {"_campaign": origin, **s} if k == 0 else s
         lines.append(json.dumps(record))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
