@@ -434,11 +434,12 @@ class _Builder:
                 continue
             if key in self.overrides:
                 text = self.overrides[key].strip()
-                if not _DECIMAL.match(text):
-                    self.err(child, f"--set {key}={text}: the value must be a decimal number")
+                if _DECIMAL.match(text):
+                    out[key] = Parameter(key, Fraction(text))
                     continue
-                out[key] = Parameter(key, Fraction(text))
-                continue
+                # Reported once; the spec's own value keeps the parameter defined, so that
+                # every expression naming it is not reported as well.
+                self.err(child, f"--set {key}={text}: the value must be a decimal number")
             value = self.number(child, f"parameter {key}")
             if value is not None:
                 out[key] = Parameter(key, value)

@@ -167,7 +167,8 @@ def test_set_overrides_parameters() -> None:
     msgs = problems_with(GOOD, {"Tx": "0.7"})
     assert any("--set Tx=0.7 names no parameter; did you mean 'T'?" in m for m in msgs)
     msgs = problems_with(GOOD, {"T": "high"})
-    assert any("--set T=high: the value must be a decimal number" in m for m in msgs)
+    assert len(msgs) == 1  # no cascade: expressions naming T are not reported too
+    assert "--set T=high: the value must be a decimal number" in msgs[0]
 
 
 def problems_with(text: str, overrides: dict[str, str]) -> list[str]:
