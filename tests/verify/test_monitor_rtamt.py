@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import math
 import struct
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -41,7 +41,9 @@ from verify.ltl import Atom, Formula, Unary
 from verify.monitor import Monitor, monitors
 from verify.properties import Property, parse_properties
 
-rtamt = pytest.importorskip("rtamt")
+with warnings.catch_warnings():  # its ANTLR runtime imports the deprecated typing.io
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import rtamt  # the dev extra installs it: missing, it is a failure, never a skip
 
 BUNDLED = load(SPEC)
 SUP = compile(BUNDLED)
