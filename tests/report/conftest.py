@@ -7,6 +7,8 @@ minute on the bundled spec; the CLI test runs it on a small spec), with a small 
 from __future__ import annotations
 
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -41,13 +43,43 @@ def build(spec: Path, out: Path, **kw: Any) -> dict[str, Any]:
     return data
 
 
+@contextmanager
+def frozen_git() -> Iterator[None]:
+    """The header's git facts held still: the shared working tree changes under the tests as
+    other work is committed, and a report reads its commit and status from it."""
+    from verify.report import _env
+
+    answers = {("rev-parse", "HEAD"): "0" * 40, ("status", "--porcelain",
+                                                 "--untracked-files=no"): ""}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_env, "_git", lambda *args: answers.get(args))
+        yield
+
+
+def tree(out: Path) -> dict[Path, bytes]:
+    """Every file under ``out``, by relative path."""
+    return {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+
 @pytest.fixture(scope="session")
-def buggy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, Any]]:
-    """(spec, out dir, report data) of the seeded-bug spec."""
+def buggy_run(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[Path, Path, dict[str, Any], dict[Path, bytes]]:
+    """The seeded-bug report: spec, out dir, data, and the files as written."""
     folder = tmp_path_factory.mktemp("buggy")
     spec = make_buggy_spec(folder)
     out = folder / "report"
-    return spec, out, build(spec, out)
+    with frozen_git():
+        data = build(spec, out)
+    return spec, out, data, tree(out)
+
+
+@pytest.fixture(scope="session")
+def buggy(
+    buggy_run: tuple[Path, Path, dict[str, Any], dict[Path, bytes]],
+) -> tuple[Path, Path, dict[str, Any]]:
+    """(spec, out dir, report data) of the seeded-bug spec."""
+    return buggy_run[:3]
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,7 @@ from typing import Any
 import jsonschema
 import pytest
 
-from tests.report.conftest import build, make_buggy_spec
+from tests.report.conftest import build, frozen_git, tree
 from verify.report import SCHEMA_VERSION, load_schema, validate
 
 
@@ -139,27 +139,14 @@ def test_junit_has_one_testcase_per_property_with_trace_properties(
         p["line"] for p in data["properties"] if p["name"] == "low_confidence_stops"))
 
 
-def _tree(out: Path) -> dict[Path, bytes]:
-    return {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-
-
-def _git_state() -> tuple[str | None, str | None]:
-    from verify.report._env import _git
-
-    return _git("rev-parse", "HEAD"), _git("status", "--porcelain", "--untracked-files=no")
-
-
-def test_two_runs_differ_only_in_the_date(tmp_path: Path) -> None:
-    spec = make_buggy_spec(tmp_path)
-    out = tmp_path / "report"
-    for _attempt in range(3):  # other engineers' commits change the header's commit: retry
-        state = _git_state()
-        first = build(spec, out)
-        before = _tree(out)
-        second = build(spec, out, date="2099-01-01T00:00:00Z")  # the same command, same folder
-        after = _tree(out)
-        if _git_state() == state:
-            break
+def test_two_runs_differ_only_in_the_date(
+    buggy_run: tuple[Path, Path, dict[str, Any], dict[Path, bytes]],
+) -> None:
+    spec, out, first, before = buggy_run
+    with frozen_git():  # the same commit, as the same command on the same checkout would see
+        # the same command again, into the same folder (the command names it)
+        second = build(spec, out, date="2099-01-01T00:00:00Z")
+    after = tree(out)
     assert set(before) == set(after)
     assert first["date"] != second["date"]
     assert {k: v for k, v in first.items() if k != "date"} == {
@@ -179,23 +166,26 @@ def test_two_runs_differ_only_in_the_date(tmp_path: Path) -> None:
         assert b.count(b"DATE") >= 1
 
 
+TINY = Path(__file__).with_name("tiny.yaml")
+
+
 def test_not_run_sections_say_why(tmp_path: Path) -> None:
-    spec = make_buggy_spec(tmp_path)
-    (tmp_path / "traces" / "nominal.jsonl").unlink()
-    out = tmp_path / "r"
     from automaton import load
     from verify.report import build_report, write_report
 
-    data = build_report(load(spec), out, fuzz_budget=0, mutants=False)
+    out = tmp_path / "r"
+    data = build_report(load(TINY), out, fuzz_budget=0, mutants=False)
     write_report(data, out)
     reasons = {x["section"]: x["reason"] for x in data["not_run"]}
     assert reasons["fuzzing"] == "--fuzz-budget 0"
-    assert reasons["monitor"].startswith("no nominal trace at ")
+    assert reasons["monitor"] == f"no nominal trace at {TINY.parent / 'traces' / 'nominal.jsonl'}"
     assert reasons["perception"] == "no --perception MODEL was given"
     html = (out / "index.html").read_text()
     assert "Not run: --fuzz-budget 0" in html
-    # the counterexamples are still replayed without a nominal trace
-    assert {r["name"] for r in data["replay"]["runs"]} >= {"low_confidence_stops"}
+    # the witness of can_stop is offered to the proxy, which says why it cannot replay it
+    (run,) = data["replay"]["runs"]
+    assert run["name"] == "can_stop" and run["status"] == "not run"
+    assert "Not replayed: " in html
 
 
 @pytest.mark.parametrize("missing", ["verify.campaign", "verify.replay"])
@@ -215,8 +205,7 @@ def test_missing_evidence_module_is_reported_not_faked(
         return real(name, *a)
 
     monkeypatch.setattr(importlib, "import_module", fake)
-    spec = make_buggy_spec(tmp_path)
-    data = build_report(load(spec), tmp_path / "r", fuzz_budget=20, mutants=False)
+    data = build_report(load(TINY), tmp_path / "r", fuzz_budget=20, mutants=False)
     section = data["fuzzing"] if missing == "verify.campaign" else data["replay"]
     assert section["status"] == "not run" and missing in section["reason"]
     assert validate(data) == []
@@ -254,8 +243,9 @@ def test_a_fuzz_violation_of_a_proved_property_is_a_disagreement_and_is_replayed
         importlib, "import_module",
         lambda name, *a: fake if name == "verify.campaign" else real(name, *a),
     )
-    spec = make_buggy_spec(tmp_path)
-    data = build_report(load(spec), tmp_path / "r", fuzz_budget=10, mutants=False, nominal=None)
+    from tests.paths import SPEC
+
+    data = build_report(load(SPEC), tmp_path / "r", fuzz_budget=10, mutants=False, nominal=None)
     assert validate(data) == []
     assert "seconds" not in data["fuzzing"]  # timings never enter the report
     prop = next(p for p in data["properties"] if p["name"] == "speed_within_confidence")

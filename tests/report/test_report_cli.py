@@ -34,6 +34,12 @@ def test_report_writes_every_file_and_runs_mutants(tmp_path: Path) -> None:
     assert rep["command"] == ["taskvet", "report", str(TINY), "--out", str(out),
                               "--fuzz-budget", "40", "--seed", "0", "--pdf"]
     assert rep["fuzz_budget"] == 40 and data["fuzzing"]["traces"] == 40
+    commit = rep["taskvet"]["commit"]  # a commit of this checkout (HEAD may move meanwhile)
+    assert isinstance(commit, str) and len(commit) == 40
+    kind = subprocess.run(["git", "cat-file", "-t", commit], capture_output=True, text=True,
+                          cwd=ROOT, check=False)
+    assert kind.stdout.strip() == "commit", kind.stderr
+    assert rep["dependencies"]["jinja2"] and rep["python"]["version"].startswith("3.")
     m = data["mutation"]
     assert m["status"] == "run" and m["total"] == 14
     survivors = {s["name"] for s in m["survivors"]}
