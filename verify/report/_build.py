@@ -43,7 +43,7 @@ def _fuzz_evidence(fuzz: dict[str, Any], name: str) -> dict[str, Any]:
             f"{first.get('tick')} ({first.get('trace')})",
             "violations": len(hits),
         }
-    return {"status": "no violation", "detail": f"no violation in {traces} traces", "violations": 0}
+    return {"status": "no violation", "detail": f"{traces} traces", "violations": 0}
 
 
 def _monitor_evidence(monitor: dict[str, Any], name: str) -> dict[str, Any]:
@@ -62,6 +62,10 @@ def _monitor_evidence(monitor: dict[str, Any], name: str) -> dict[str, Any]:
             f"({monitor['ticks']} ticks)"}
 
 
+def _g(x: Any) -> str:
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
 def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None:
     if replay.get("status") != "run":
         return None
@@ -75,7 +79,7 @@ def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None
     o = run["outcome"]
     detail = (
         f"ring delivered: {o.get('ring_delivered')}; "
-        f"min clearance {o.get('min_clearance')} m (d_s {o.get('d_s')}); "
+        f"min clearance {_g(o.get('min_clearance'))} m (d_s {_g(o.get('d_s'))} m); "
         f"realisable: {o.get('realisable')}"
     )
     return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
