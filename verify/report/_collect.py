@@ -11,7 +11,6 @@ import contextlib
 import hashlib
 import importlib
 import math
-import time
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
@@ -299,7 +298,8 @@ class Collector:
         if self.fuzz_budget <= 0:
             return _not_run("--fuzz-budget 0")
         self.progress("fuzz", 0, self.fuzz_budget)
-        fuzz_dir = self.artifact("fuzz", "x").parent
+        fuzz_dir = self.artifacts / "fuzz"
+        fuzz_dir.mkdir(parents=True, exist_ok=True)
         budget = self.fuzz_budget
 
         def tick(done: int, *_: Any) -> None:
@@ -408,7 +408,3 @@ def read_nominal(path: Path | None) -> tuple[list[Any] | None, str]:
     if not path.exists():
         return None, f"no nominal trace at {path}"
     return list(read_trace(str(path))), str(path)
-
-
-def clock() -> float:
-    return time.perf_counter()
