@@ -30,7 +30,12 @@ shortest in ticks. Each property is one ``ltl`` block named after it (``-`` beco
 * ``response`` / ``precedence``: ``[] !bad_NAME`` over a monitor in the model, plus the block
   ``NAME__trigger`` (``[] !trig_NAME``, a sticky bit set when the ``if`` / the ``then`` holds)
   whose violation shows the property is not vacuous;
-* ``leads_to`` and ``ltl`` properties are listed in a comment, not exported.
+* ``leads_to`` and ``ltl``: ``!ticked U (ticked && F)`` with F the formula in SPIN's LTL over
+  one bit per atom (computed on the tick; between ticks the bits stay, so a formula without X
+  means the same), plus a trigger block for ``leads_to``; checked for acceptance cycles
+  (``pan -a``). Formulas with past operators or X, and every temporal property of a spec with
+  ``assumptions`` (SPIN's LTL translation of fairness in the claim does not finish on the
+  bundled spec), are listed in a comment instead.
 
 With ``expose=True`` invariants and reachability are written as formulas over the tick's
 variables instead, ``[] ((ticked && !inv) -> P)`` and ``[] !(ticked && P)``; the inputs'
@@ -71,7 +76,8 @@ from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain, Value
 
 from ._propcode import PropertyCodegen
 from .abstraction import output_expr
-from .properties import Property, parse_properties
+from .ltl import Atom, Formula, Unary, expressions
+from .properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = [
     "EXPORTED_KINDS",
@@ -300,23 +306,58 @@ def mangle(name: str) -> str:
     return out
 
 
-EXPORTED_KINDS = ("invariant", "reachable", "response", "precedence")
-"""The property kinds the export writes (``leads_to`` and ``ltl`` are left out, with a note)."""
+EXPORTED_KINDS = ("invariant", "reachable", "response", "precedence", "leads_to", "ltl")
+"""The property kinds the export writes; ``leads_to`` and ``ltl`` only when SPIN's LTL can say
+them (see :func:`spin_formula`)."""
 
 
-def exported(properties: Iterable[Property]) -> tuple[Property, ...]:
-    """The properties of a kind in :data:`EXPORTED_KINDS`, in order."""
-    return tuple(p for p in properties if p.kind in EXPORTED_KINDS)
+def spin_formula(f: Formula, atom: Callable[[Atom], str]) -> str | None:
+    """``f`` in SPIN's LTL, atoms named by ``atom``; None when it has a past operator or X
+    (a tick is several SPIN steps, so only stutter-invariant formulas keep their meaning)."""
+    if isinstance(f, Atom):
+        return atom(f) if f.expr is not None else ("true" if f.text == "true" else "false")
+    if isinstance(f, Unary):
+        arg = spin_formula(f.arg, atom)
+        if arg is None or f.op not in ("not", "G", "F"):
+            return None
+        return {"not": "!", "G": "[]", "F": "<>"}[f.op] + f"({arg})"
+    left, right = spin_formula(f.left, atom), spin_formula(f.right, atom)
+    if left is None or right is None:
+        return None
+    if f.op == "W":
+        return f"(({left}) U ({right}) || []({left}))"
+    ops = {"and": "&&", "or": "||", "->": "->", "U": "U", "R": "V"}
+    return f"(({left}) {ops[f.op]} ({right}))" if f.op in ops else None
 
 
-def block_names(properties: Sequence[Property]) -> dict[str, tuple[str, ...]]:
-    """The ``ltl`` blocks of each exported property: its own, then (response, precedence) its
-    trigger's."""
+def _temporal_ok(p: Property, assumptions: Sequence[Assumption]) -> bool:
+    """Whether the export states ``p``: an LTL formula SPIN can say, in a spec without
+    assumptions (SPIN's own LTL translation of fairness assumptions such as ``F G p`` and
+    ``G (p -> F q)`` in a claim ran for minutes on the bundled spec without finishing)."""
+    if p.kind not in ("leads_to", "ltl"):
+        return True
+    return not assumptions and spin_formula(p.formula, lambda _a: "a") is not None
+
+
+def exported(
+    properties: Iterable[Property], assumptions: Sequence[Assumption]
+) -> tuple[Property, ...]:
+    """The properties the export writes, in order: every kind in :data:`EXPORTED_KINDS`,
+    ``leads_to``/``ltl`` only without past operators or X, in a spec without assumptions."""
+    return tuple(p for p in properties if p.kind in EXPORTED_KINDS and _temporal_ok(p, assumptions))
+
+
+def block_names(
+    properties: Sequence[Property], assumptions: Sequence[Assumption]
+) -> dict[str, tuple[str, ...]]:
+    """The ``ltl`` blocks of each exported property: its own, then (response, precedence,
+    leads_to) its trigger's."""
     out: dict[str, tuple[str, ...]] = {}
     seen: set[str] = set()
-    for p in exported(properties):
+    for p in exported(properties, assumptions):
         base = mangle(p.name)
-        names = (base, f"{base}__trigger") if p.kind in ("response", "precedence") else (base,)
+        triggered = p.kind in ("response", "precedence", "leads_to")
+        names = (base, f"{base}__trigger") if triggered else (base,)
         for n in names:
             if n in seen:
                 raise UnsupportedSpecError(
@@ -343,9 +384,20 @@ def _int_type(maximum: int) -> str:
 
 class _Model:
     def __init__(self, spec: Spec, properties: Sequence[Property], expose: bool) -> None:
-        self.skipped = tuple(p for p in properties if p.kind not in EXPORTED_KINDS)
-        properties = exported(properties)
+        self.assumptions = parse_assumptions(spec)
+        chosen = exported(properties, self.assumptions)
+        self.skipped = tuple(p for p in properties if p not in chosen)
+        properties = chosen
         self.spec = spec
+        # Atoms of the exported LTL formulas (and of the assumptions they are checked under),
+        # each a bit the tick computes; by text, so that formulas share them.
+        self.atoms: dict[str, ex.Expr] = {}
+        temporal = [p for p in properties if p.kind in ("leads_to", "ltl")]
+        for f in [p.formula for p in temporal] + (
+            [x.formula for x in self.assumptions] if temporal else []
+        ):
+            for e in expressions(f):
+                self.atoms.setdefault(ex.unparse(e), e)
         self.expose = expose
         self.gate = True  # atoms reading inputs are false on invalid ticks (properties)
         self.properties = tuple(properties)
@@ -384,13 +436,16 @@ class _Model:
             for k, name in enumerate(self.out_names)
             if any(isinstance(st.outputs[name], Hold) for st in self.spec.states.values())
         }
-        for p in self.properties:
-            for e in p.parts.values():
-                for n in _walk(e):
-                    arg = _prev_arg(n)
-                    if arg in self.spec.outputs:
-                        held.add(self.out_names.index(arg))
+        for e in self._property_exprs():
+            for n in _walk(e):
+                arg = _prev_arg(n)
+                if arg in self.spec.outputs:
+                    held.add(self.out_names.index(arg))
         return sorted(held)
+
+    def _property_exprs(self) -> list[ex.Expr]:
+        """Every expression a property or an exported atom evaluates on ticks."""
+        return [e for p in self.properties for e in p.parts.values()] + list(self.atoms.values())
 
     def _memory_values(self, k: int) -> tuple[Value, ...]:
         name = self.out_names[k]
@@ -431,22 +486,21 @@ class _Model:
             for name, value in st.outputs.items():
                 if name in mem_names and not isinstance(value, Hold | str | float | bool):
                     exprs.append(value)  # a bool output computed from inputs, remembered
-        for p in self.properties:
-            for part in p.parts.values():
-                for st in spec.states.values():
-                    sub = self._substitute_state(part, st.name)
-                    for a, op, b in _atoms(sub):
-                        atom = ex.Compare((a, b), (op,))
-                        if not (ex.names(atom) & (self.real_inputs | set(spec.timers))):
-                            continue
-                        exprs.extend(self._expand_memory(atom))
+        for part in self._property_exprs():
+            for st in spec.states.values():
+                sub = self._substitute_state(part, st.name)
+                for a, op, b in _atoms(sub):
+                    atom = ex.Compare((a, b), (op,))
+                    if not (ex.names(atom) & (self.real_inputs | set(spec.timers))):
+                        continue
+                    exprs.extend(self._expand_memory(atom))
         return exprs
 
     def _all_exprs(self) -> list[ex.Expr]:
         spec = self.spec
         out: list[ex.Expr] = [t.when for t in spec.transitions]
         out += [t.while_ for t in spec.timers.values()]
-        out += [e for p in self.properties for e in p.parts.values()]
+        out += self._property_exprs()
         for st in spec.states.values():
             out += [v for v in st.outputs.values() if not isinstance(v, Hold | str | float | bool)]
         return out
@@ -714,7 +768,7 @@ class _Model:
 
     def render(self) -> str:
         spec = self.spec
-        names = block_names(self.properties)
+        names = block_names(self.properties, self.assumptions)
         L: list[str] = []
         L.append(f"/* taskvet Promela export of {spec.name} ({Path(spec.file).name}) */")
         L.append(f"/* sha256 {spec.sha256} */")
@@ -756,6 +810,11 @@ class _Model:
         # properties
         ltl: list[str] = []
         monitors: list[str] = []
+        atom_bit: dict[str, str] = {}
+        for k, (text, e) in enumerate(self.atoms.items()):
+            atom_bit[text] = f"a{k}"
+            L.append(f"bit a{k} = 0;  /* LTL atom {text} on the tick */")
+            monitors.append(f"if :: ({self.part(e)}) -> a{k} = 1 :: else -> a{k} = 0 fi;")
         for prop in self.properties:
             block = names[prop.name]
             base = block[0]
@@ -825,6 +884,23 @@ class _Model:
                 ]
                 ltl.append(f"ltl {block[0]} {{ [] !bad_{base} }}")
                 ltl.append(f"ltl {block[1]} {{ [] !trig_{base} }}")
+            elif prop.kind in ("leads_to", "ltl"):
+
+                def bit(atom: Atom) -> str:
+                    assert atom.expr is not None
+                    return atom_bit[ex.unparse(atom.expr)]
+
+                claim = spin_formula(prop.formula, bit)
+                given = [spin_formula(x.formula, bit) for x in self.assumptions]
+                if given:
+                    claim = f"({' && '.join(f'({g})' for g in given)}) -> ({claim})"
+                # From the first tick on: before it, every bit is 0 and means nothing.
+                ltl.append(f"ltl {base} {{ !ticked U (ticked && ({claim})) }}")
+                if prop.kind == "leads_to":
+                    trigger = self.part(prop.parts["if"])
+                    L.append(f"bit trig_{base} = 0;  /* its 'if' has held */")
+                    monitors.append(f"if :: ({trigger}) -> trig_{base} = 1 :: else fi;")
+                    ltl.append(f"ltl {block[1]} {{ [] !trig_{base} }}")
             else:
                 raise UnsupportedSpecError(f"property {prop.name}: {prop.kind} has no Promela form")
         # prev values
@@ -928,7 +1004,10 @@ class _Model:
         for prop in self.properties:
             L.append(f"/* {prop.name} ({prop.kind}): {_comment(prop)} */")
         for prop in self.skipped:
-            L.append(f"/* {prop.name} ({prop.kind}): not exported (no safety form here) */")
+            L.append(
+                f"/* {prop.name} ({prop.kind}): not exported (past operators or X have no SPIN "
+                "form; assumptions are not exported) */"
+            )
         L += ltl
         return "\n".join(L) + "\n"
 
@@ -1097,9 +1176,12 @@ def _search(
     return sum(1 for line in replay.splitlines() if line.strip() == TICK_MARK)
 
 
-def compile_pan(text: str, workdir: Path, cflags: Sequence[str] = ("-O2",)) -> None:
+def compile_pan(
+    text: str, workdir: Path, cflags: Sequence[str] = ("-O2",), live: bool = False
+) -> None:
     """Write ``text`` to ``workdir/model.pml``; build ``pan_dfs`` (``-DSAFETY``) and
-    ``pan_bfs`` (``-DBFS -DSAFETY``, shortest trails) there, the two compiles in parallel."""
+    ``pan_bfs`` (``-DBFS -DSAFETY``, shortest trails) there, and with ``live`` ``pan_live``
+    (acceptance cycles, for liveness), the compiles in parallel."""
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / "model.pml").write_text(text)
     _run(["spin", "-a", "model.pml"], workdir)
@@ -1111,7 +1193,11 @@ def compile_pan(text: str, workdir: Path, cflags: Sequence[str] = ("-O2",)) -> N
             stderr=subprocess.PIPE,
             text=True,
         )
-        for name, defs in (("pan_dfs", ["-DSAFETY"]), ("pan_bfs", ["-DBFS", "-DSAFETY"]))
+        for name, defs in (
+            ("pan_dfs", ["-DSAFETY"]),
+            ("pan_bfs", ["-DBFS", "-DSAFETY"]),
+            *((("pan_live", []),) if live else ()),
+        )
     ]
     for job in jobs:
         _, err = job.communicate()
@@ -1157,15 +1243,22 @@ def spin_verdicts(
         One per exported property (:func:`exported`), in order: ``holds`` / ``fails`` /
         ``vacuous`` as ``taskvet check`` reports them, with the trail's length in ticks.
     """
-    props = exported(parse_properties(spec) if properties is None else properties)
+    assumptions = parse_assumptions(spec)
+    props = exported(parse_properties(spec) if properties is None else properties, assumptions)
     text = to_promela(spec, props, expose=expose)
-    compile_pan(text, workdir, cflags)
-    names = block_names(props)
+    temporal = any(p.kind in ("leads_to", "ltl") for p in props)
+    compile_pan(text, workdir, cflags, live=temporal)
+    names = block_names(props, assumptions)
     out = []
     for p in props:
         blocks = names[p.name]
         if len(blocks) == 2 and _search(blocks[1], workdir, pan_flags, False) is None:
             out.append(SpinVerdict(p.name, p.kind, "vacuous"))
+            continue
+        if p.kind in ("leads_to", "ltl"):
+            # An acceptance cycle is a run that satisfies the assumptions and not the formula.
+            errors = _pan("pan_live", blocks[0], workdir, [*pan_flags, "-a"])
+            out.append(SpinVerdict(p.name, p.kind, "holds" if errors == 0 else "fails"))
             continue
         ticks = _search(blocks[0], workdir, pan_flags, shortest)
         if p.kind == "reachable":

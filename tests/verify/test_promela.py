@@ -22,7 +22,7 @@ from tests.paths import SPEC
 from verify.check import Result, check
 from verify.cli import entry
 from verify.promela import SpinVerdict, block_names, exported, spin_verdicts, to_promela
-from verify.properties import Property, parse_properties
+from verify.properties import Property, parse_assumptions, parse_properties
 
 CFLAGS = ("-O0",)  # the models are small: compile fast
 
@@ -44,12 +44,13 @@ def assert_agree(
     """
     results = _results(spec)
     compared = 0
-    expected = exported(parse_properties(spec)) if props is None else props
+    expected = exported(parse_properties(spec), parse_assumptions(spec)) if props is None else props
     assert [v.name for v in verdicts] == [p.name for p in expected]
     for v in verdicts:
         r = results[v.name]
         assert v.status == r.status, (v, r.status, r.message)
         has_trace = (v.kind == "reachable") == (v.status == "holds") and v.status != "vacuous"
+        has_trace &= v.kind not in ("leads_to", "ltl")  # lassos: SPIN's are not comparable
         if has_trace:
             assert r.counterexample is not None and v.ticks is not None
             assert len(r.counterexample.steps) <= v.ticks, (v, len(r.counterexample.steps))
@@ -93,7 +94,7 @@ def test_broken_bundled_spec_same_counterexamples(tmp_path: Path, mutant: int) -
     # The properties the mutant breaks, and the witness: SPIN runs those.
     props = [
         p
-        for p in exported(parse_properties(spec))
+        for p in exported(parse_properties(spec), parse_assumptions(spec))
         if results[p.name].status != "holds" or p.kind == "reachable"
     ]
     assert len(props) >= 2
@@ -123,6 +124,16 @@ ATOMS = [
     "mode != prev(mode)",
 ]
 TIMER_ATOMS = ["{t} > r", "{t} >= 0.3", "{t} == 0", "prev({t}) < 0.5"]
+LTL_SHAPES = [
+    "G ({a})",
+    "G (({a}) -> F ({b}))",
+    "F G ({a})",
+    "G F ({a})",
+    "({a}) U ({b})",
+    "({a}) R ({b})",
+    "({a}) W ({b})",
+    "F (({a}) and G ({b}))",
+]
 
 
 @st.composite
@@ -143,10 +154,16 @@ def specs_with_properties(draw: st.DrawFn) -> Spec:
     spec = draw(specs(abstractable=True))
     props: list[dict[str, Any]] = []
     for k in range(draw(st.integers(2, 5))):
-        kind = draw(st.sampled_from(["invariant", "reachable", "response", "precedence"]))
+        kinds = ["invariant", "reachable", "response", "precedence", "leads_to", "ltl"]
+        kind = draw(st.sampled_from(kinds))
         body: Any
         if kind in ("invariant", "reachable"):
             body = draw(formulas(spec))
+        elif kind == "leads_to":
+            body = {"if": draw(formulas(spec, 1)), "then": draw(formulas(spec, 1))}
+        elif kind == "ltl":
+            shape = draw(st.sampled_from(LTL_SHAPES))
+            body = shape.format(a=draw(formulas(spec, 1)), b=draw(formulas(spec, 1)))
         elif kind == "response":
             body = {
                 "if": draw(formulas(spec, 1)),
@@ -185,8 +202,8 @@ def test_generated_specs_same_verdicts(
 
 def test_block_names_per_property() -> None:
     spec = load(SPEC)
-    props = exported(parse_properties(spec))
-    names = block_names(props)
+    props = exported(parse_properties(spec), parse_assumptions(spec))
+    names = block_names(props, parse_assumptions(spec))
     text = to_promela(spec)
     for p in props:
         assert len(names[p.name]) == (2 if p.kind in ("response", "precedence") else 1)
