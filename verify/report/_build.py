@@ -85,6 +85,58 @@ def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None
     return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
 
 
+def _traceability(spec: Spec, properties: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rows hazard -> requirement -> property -> methods -> verdict -> evidence, and the gaps."""
+    by_requirement: dict[str, list[str]] = {k: [] for k in spec.requirements}
+    untraced = []
+    for item in properties:
+        req = item["requirement"]
+        if req is None:
+            untraced.append(item["name"])
+        else:
+            by_requirement.setdefault(req, []).append(item["name"])
+    verdict_of = {item["name"]: item for item in properties}
+    rows: list[dict[str, Any]] = []
+    for hid, h in spec.hazards.items():
+        reqs = [rid for rid, r in spec.requirements.items() if hid in r.hazards]
+        if not reqs:
+            rows.append({"hazard": hid, "severity": h.severity, "requirement": None,
+                         "property": None, "methods": [], "verdict": "untraced",
+                         "evidence": "no requirement mitigates this hazard"})
+        for rid in reqs:
+            names = by_requirement.get(rid, [])
+            if not names:
+                rows.append({"hazard": hid, "severity": h.severity, "requirement": rid,
+                             "property": None, "methods": [], "verdict": "untraced",
+                             "evidence": "no property verifies this requirement"})
+            for pname in names:
+                item = verdict_of[pname]
+                methods = [
+                    {"method": m, **ev}
+                    for m, ev in item["evidence"].items()
+                    if ev is not None and ev["status"] not in ("not run", "not monitorable")
+                ]
+                evidence = (
+                    f"counterexample: {item['counterexample']['trace']}"
+                    if item["counterexample"] is not None and item["status"] != "holds"
+                    else item["evidence"]["proof"]["detail"]
+                )
+                rows.append({"hazard": hid, "severity": h.severity, "requirement": rid,
+                             "property": pname, "methods": methods,
+                             "verdict": item["verdict"], "evidence": evidence})
+    hazards_without = [h for h in spec.hazards
+                       if not any(h in r.hazards for r in spec.requirements.values())]
+    requirements_without = [rid for rid in spec.requirements if not by_requirement.get(rid)]
+
+    return {
+        "rows": rows,
+        "hazards_without_requirement": hazards_without,
+        "requirements_without_property": requirements_without,
+        "properties_without_requirement": untraced,
+        "by_requirement": by_requirement,
+    }
+
+
 def build_report(
     spec: Spec,
     out_dir: str | Path,
@@ -225,46 +277,10 @@ def build_report(
     builtin = [r for r in check_data["results"] if r["kind"] == "builtin"]
 
     # ---------------------------------------------------------------- traceability matrix
-    by_requirement: dict[str, list[str]] = {k: [] for k in spec.requirements}
-    untraced = []
-    for item in properties:
-        req = item["requirement"]
-        if req is None:
-            untraced.append(item["name"])
-        else:
-            by_requirement.setdefault(req, []).append(item["name"])
-    verdict_of = {item["name"]: item for item in properties}
-    rows: list[dict[str, Any]] = []
-    for hid, h in spec.hazards.items():
-        reqs = [rid for rid, r in spec.requirements.items() if hid in r.hazards]
-        if not reqs:
-            rows.append({"hazard": hid, "severity": h.severity, "requirement": None,
-                         "property": None, "methods": [], "verdict": "untraced",
-                         "evidence": "no requirement mitigates this hazard"})
-        for rid in reqs:
-            names = by_requirement.get(rid, [])
-            if not names:
-                rows.append({"hazard": hid, "severity": h.severity, "requirement": rid,
-                             "property": None, "methods": [], "verdict": "untraced",
-                             "evidence": "no property verifies this requirement"})
-            for pname in names:
-                item = verdict_of[pname]
-                methods = [
-                    {"method": m, **ev}
-                    for m, ev in item["evidence"].items()
-                    if ev is not None and ev["status"] not in ("not run", "not monitorable")
-                ]
-                evidence = (
-                    f"counterexample: {item['counterexample']['trace']}"
-                    if item["counterexample"] is not None and item["status"] != "holds"
-                    else item["evidence"]["proof"]["detail"]
-                )
-                rows.append({"hazard": hid, "severity": h.severity, "requirement": rid,
-                             "property": pname, "methods": methods,
-                             "verdict": item["verdict"], "evidence": evidence})
-    hazards_without = [h for h in spec.hazards
-                       if not any(h in r.hazards for r in spec.requirements.values())]
-    requirements_without = [rid for rid in spec.requirements if not by_requirement.get(rid)]
+    traceability = _traceability(spec, properties)
+    hazards_without = traceability["hazards_without_requirement"]
+    requirements_without = traceability["requirements_without_property"]
+    by_requirement = traceability.pop("by_requirement")
 
     # ---------------------------------------------------------------------- anomalies
     anomalies = list(col.anomalies)
@@ -350,12 +366,7 @@ def build_report(
         "requirements": [{"id": k, "text": r.text, "hazards": list(r.hazards),
                           "properties": by_requirement.get(k, [])}
                          for k, r in spec.requirements.items()],
-        "traceability": {
-            "rows": rows,
-            "hazards_without_requirement": hazards_without,
-            "requirements_without_property": requirements_without,
-            "properties_without_requirement": untraced,
-        },
+        "traceability": traceability,
         "properties": properties,
         "builtin": builtin,
         "model": {"configurations": check_data["configurations"], "edges": check_data["edges"]},
