@@ -1053,7 +1053,11 @@ def _confidence(
 _TEMPI = ((1, 8), (4, 16), (10, 30))
 """Per-user timing: the ticks one action lasts for a fast, a medium and a slow user."""
 _EVENTS = ("next", "next", "next", "next", "next", "repeat", "skip", "back")  # 5 in 8 nominal
-_QUANTILE = st.floats(-0.4986, 0.4986)
+# Jitter quantiles from a fixed table, smallest first (so shrinking removes jitter): a float
+# strategy would take hypothesis's "interesting" constants — the bounds, and literals of
+# whatever local modules are loaded — 15% of the time, which makes the jitter depend on what
+# else the process has imported.
+_QUANTILE = st.sampled_from(tuple(sorted((k / 200 for k in range(-99, 100)), key=abs)))
 _TENTHS = st.integers(-4, 4)
 _RARE_50 = _rare(50)
 _SHOWN = st.integers(0, 19)
