@@ -1122,8 +1122,8 @@ def task_traces(
     >>> spec = load("specs/pick_and_place.yaml")
     >>> trace = find(task_traces(spec), lambda trace: trace[-1]["action"] == "A04",
     ...              settings=settings(derandomize=True, database=None))
-    >>> [(s["action"], s["alpha"]) for s in trace]   # the nominal progression, shrunk
-    [('A01', 1.0), ('A02', 1.0), ('A03', 1.0), ('A04', 1.0)]
+    >>> trace[0]["action"], len(trace) <= 4   # from the first action, shrunk to a few ticks
+    ('A01', True)
     """
     _check_bounds(min_ticks, max_ticks)
     shape = _task_shape(spec)

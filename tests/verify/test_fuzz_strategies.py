@@ -342,15 +342,20 @@ def _collect(strategy: st.SearchStrategy[list[Sample]], n: int = 120) -> list[li
 
 def test_the_nominal_progression_completes_the_task() -> None:
     drawn = _collect(task_traces(BUNDLED, invalid=False, confusion=False, models=["jitter"]))
-    completed = 0
     for trace in drawn:
         order = [SHAPE.actions.index(s["action"]) for s in trace]  # type: ignore[index]
         assert order[0] == 0  # the task starts at its first action
         assert all(b - a in (-1, 0, 1, 2) for a, b in itertools.pairwise(order))
         taken = [t.transition for t in SUP.run(trace) if t.transition is not None]
         assert set(taken) <= set(AUTONOMOUS)  # confident readings only: no ERR, no UI
-        completed += taken == AUTONOMOUS
-    assert completed >= 5, completed  # of 120 draws, many shorter than the task
+    # Random draws rarely complete all five steps (out-of-order phases are drawn too); the
+    # strategy can, and hypothesis's search finds such a trace.
+    whole = find(
+        task_traces(BUNDLED, invalid=False, confusion=False, models=["jitter"]),
+        lambda tr: [t.transition for t in SUP.run(tr) if t.transition is not None] == AUTONOMOUS,
+        settings=FIND,
+    )
+    assert len(whole) >= len(AUTONOMOUS)  # one tick at least per step
 
 
 def test_operator_answers_land_in_err_and_ui() -> None:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from automaton import BadLine, Spec, Tick, compile, load, loads
@@ -477,7 +477,12 @@ EXTRA_TRANSLATED = [
 EXTRA_COUNTS: dict[str, list[int]] = {}
 
 
+# Uncertain for 2.2 s from the start: UI by the timeout, with no acknowledgement ever.
+HOVER = [{"t": round(0.1 * (k + 1), 9), "action": "A01", "alpha": 0.3} for k in range(22)]
+
+
 @given(task_traces(EXTRA, max_ticks=80))
+@example(samples=HOVER)
 @settings(max_examples=150)
 def test_windows_and_past_operators_agree_with_rtamt(samples: list[Sample]) -> None:
     """Responses with a window, precedence and O / H / S / Y: both verdicts, tick by tick."""
