@@ -10,6 +10,7 @@ Both exit 0 when no property was violated, 1 when one was, 2 on spec, trace or u
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -135,7 +136,8 @@ def fuzz(
             dask=dask_address,
             length=ticks,
             out_dir=out_dir,
-            spec_path=spec,
+            # how the saved traces' commands name the spec: with the same overrides
+            spec_path=" ".join([shlex.quote(spec), *(f"--set {shlex.quote(x)}" for x in sets)]),
             progress=progress,
             falsify_budget=falsify_budget,
         )

@@ -388,7 +388,8 @@ def fuzz(
 
     ``workers`` > 1 runs batches in a process pool; ``dask`` is the address of a Dask
     scheduler to run them on instead. ``out_dir`` receives the shrunk violating traces;
-    ``spec_path`` is how commands in the result name the spec (default: ``spec.file``).
+    ``spec_path`` is how commands in the result name the spec, overrides included (default:
+    ``spec.file``).
     A KeyboardInterrupt stops the campaign and returns what the finished batches found, with
     ``interrupted`` set.
     """

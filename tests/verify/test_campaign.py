@@ -157,6 +157,32 @@ def test_cli_fuzz_exit_codes_and_json(tmp_path: Path) -> None:
         check=False,
     )
     assert replay.returncode == 1 and "autonomous_moves_need_confidence violated" in replay.stdout
+    # With --set, the command that replays a saved trace carries the same overrides.
+    over = run_cli(
+        "fuzz",
+        str(bug),
+        "--budget",
+        "1000",
+        "--seed",
+        "3",
+        "--set",
+        "M_tol=1.5",
+        "--out",
+        str(tmp_path / "cex2"),
+        "--json",
+        "-",
+    )
+    assert over.returncode == 1, over.stderr
+    command = json.loads(over.stdout)["violations"][0]["command"]
+    assert "--set M_tol=1.5" in command
+    again = subprocess.run(
+        command.replace("taskvet", f"{sys.executable} -m verify", 1).split(),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert again.returncode == 1, again.stdout + again.stderr
     assert run_cli("fuzz", str(SPEC), "--budget", "0").returncode == 2
     broken = tmp_path / "broken.yaml"
     broken.write_text("taskvet: 1\nname: x\n")
