@@ -11,23 +11,11 @@ from __future__ import annotations
 
 import json
 import shlex
-import sys
-from pathlib import Path
-from typing import Any
 
 import click
 
 from automaton import read_trace
-from verify._options import load_spec, set_option
-
-
-def _write_json(data: dict[str, Any], target: str) -> None:
-    text = json.dumps(data, indent=2) + "\n"
-    if target == "-":
-        sys.stdout.write(text)
-    else:
-        Path(target).parent.mkdir(parents=True, exist_ok=True)
-        Path(target).write_text(text)
+from verify._options import load_spec, set_option, write_json
 
 
 @click.command()
@@ -176,7 +164,7 @@ def fuzz(
                 f"{bound['probability']:.2g}"
             )
     if json_out is not None:
-        _write_json(data, json_out)
+        write_json(data, json_out)
     if campaign.interrupted:
         raise click.exceptions.Exit(130)
     if campaign.violations or campaign.disagreements:
@@ -217,6 +205,6 @@ def monitor(spec: str, trace: str, json_out: str | None, sets: tuple[str, ...]) 
         for v in run.violations:
             click.echo(f"{trace}:{v.line}: {v.property} violated at tick {v.tick} (t={v.t})")
     if json_out is not None:
-        _write_json(data, json_out)
+        write_json(data, json_out)
     if run.violations:
         raise click.exceptions.Exit(1)

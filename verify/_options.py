@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
@@ -32,6 +35,16 @@ def set_option(fn: F) -> F:
         metavar="NAME=VALUE",
         help="Override a parameter of the spec (repeatable), e.g. --set T_h=0.7.",
     )(fn)
+
+
+def write_json(data: Any, target: str) -> None:
+    """``--json FILE|-``: indented JSON to stdout (``-``) or to FILE, its folder created."""
+    text = json.dumps(data, indent=2) + "\n"
+    if target == "-":
+        sys.stdout.write(text)
+    else:
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        Path(target).write_text(text)
 
 
 def load_spec(spec: str, sets: Sequence[str]) -> Spec:

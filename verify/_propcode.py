@@ -93,6 +93,13 @@ class PropertyCodegen(Codegen):
         return self.function("\n".join(lines) + "\n")["_f"]
 
 
+def required_on_invalid_ticks(node: ex.Expr, spec: Spec) -> bool:
+    """Whether an invariant ``node`` must hold on a tick whose sample was invalid: only when
+    it reads no input (the inputs of such a tick are unknown). ``check``, the monitors and the
+    fuzz tables all judge invariants by this rule."""
+    return not (ex.names(node) & set(spec.inputs))
+
+
 def prev_names(node: ex.Expr) -> set[str]:
     """Names read through ``prev`` in ``node``."""
     found: set[str] = set()

@@ -32,6 +32,7 @@ from automaton import BadLine, Spec
 from automaton.model import BoolDomain, EnumDomain, RealDomain
 
 from .abstraction import Abstraction
+from .fuzz import INVALID_KINDS as _FUZZ_KINDS
 
 # Real-input models, per segment.
 HIGH, BAND, LOW, EXACT, NEAR, DRIFT, OSCILLATE, SPIKE, UNIFORM = range(9)
@@ -39,18 +40,7 @@ REAL_MODELS = ("high", "band", "low", "exact", "near", "drift", "oscillate", "sp
 _REAL_WEIGHTS = np.array([0.30, 0.16, 0.07, 0.07, 0.08, 0.09, 0.07, 0.07, 0.09])
 
 # Invalid-sample kinds (0: a valid sample).
-INVALID_KINDS = (
-    "valid",
-    "bad_type",
-    "missing",
-    "nan",
-    "inf",
-    "out_of_range",
-    "unknown_enum",
-    "unknown_field",
-    "t_not_increasing",
-    "bad_line",
-)
+INVALID_KINDS = ("valid", *_FUZZ_KINDS)
 """The kinds of :data:`verify.fuzz.INVALID_KINDS`, after ``valid`` (index 0)."""
 
 

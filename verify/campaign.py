@@ -44,7 +44,7 @@ from automaton import BadLine, Spec, compile
 
 from . import _tracegen as tg
 from ._product import Product
-from .monitor import monitors, step_all
+from .monitor import first_violation, step_all
 
 __all__ = ["BATCH", "Campaign", "FoundViolation", "fuzz"]
 
@@ -271,25 +271,9 @@ def _step_disagreement(
 # ---------------------------------------------------------------------------- shrinking
 
 
-def _violates(spec: Spec, name: str) -> Callable[[Sequence[Any]], int | None]:
-    sup = compile(spec)
-    (m,) = monitors(spec, [name])
-
-    def first(samples: Sequence[Any]) -> int | None:
-        m.reset()
-        state = sup.initial()
-        for k, sample in enumerate(samples):
-            state, tick = sup.step(state, sample)
-            if not m.step(tick, sample):
-                return k
-        return None
-
-    return first
-
-
 def shrink(spec: Spec, name: str, samples: Sequence[Any]) -> list[Any]:
     """A small trace that still violates property ``name`` on its last tick."""
-    first = _violates(spec, name)
+    first = first_violation(spec, name)
     at = first(samples)
     if at is None:
         raise ValueError(f"the trace does not violate {name}")

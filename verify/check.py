@@ -27,7 +27,7 @@ from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
 from automaton.model import RealDomain
 
-from ._propcode import PropertyCodegen
+from ._propcode import PropertyCodegen, required_on_invalid_ticks
 from .abstraction import INVALID, Abstraction, Edge, build
 from .ltl import (
     Atom,
@@ -134,26 +134,29 @@ class _Evaluator:
         self._args: list[list[tuple[Any, ...]]] | None = None
         self._columns: dict[str, list[list[bool]]] = {}
 
+    def edge_arguments(self, i: int, e: Edge) -> tuple[Any, ...]:
+        """The property functions' arguments for the tick of edge ``e`` out of configuration
+        ``i`` (an invalid tick has no inputs)."""
+        a = self.a
+        pre, post = a.configs[i], a.configs[e.target]
+        invalid = e.cls == INVALID
+        inputs = {} if invalid else a.representatives[e.cls]
+        return (
+            inputs,
+            post.state,
+            e.outputs,
+            post.counts,
+            pre.state,
+            pre.memory,
+            pre.counts,
+            invalid,
+        )
+
     def arguments(self) -> list[list[tuple[Any, ...]]]:
-        """The property functions' arguments for every edge, per configuration (made once)."""
+        """:meth:`edge_arguments` of every edge, per configuration (made once)."""
         if self._args is None:
-            a = self.a
-            reps, configs = a.representatives, a.configs
             self._args = [
-                [
-                    (
-                        {} if e.cls == INVALID else reps[e.cls],
-                        configs[e.target].state,
-                        e.outputs,
-                        configs[e.target].counts,
-                        pre.state,
-                        pre.memory,
-                        pre.counts,
-                        e.cls == INVALID,
-                    )
-                    for e in a.edges[i]
-                ]
-                for i, pre in enumerate(configs)
+                [self.edge_arguments(i, e) for e in edges] for i, edges in enumerate(self.a.edges)
             ]
         return self._args
 
@@ -174,25 +177,11 @@ class _Evaluator:
 
     def part(self, node: ex.Expr) -> Callable[[int, Edge], bool]:
         fn = self.gen.property_function(node)
-        reads_inputs = bool(ex.names(node) & self.inputs)
-        a = self.a
+        arguments = self.edge_arguments
 
         def value(i: int, edge: Edge) -> bool:
-            pre, post = a.configs[i], a.configs[edge.target]
-            invalid = edge.cls == INVALID
-            inputs = {} if invalid else a.representatives[edge.cls]
-            return fn(
-                inputs,
-                post.state,
-                edge.outputs,
-                post.counts,
-                pre.state,
-                pre.memory,
-                pre.counts,
-                invalid,
-            )
+            return fn(*arguments(i, edge))
 
-        value.reads_inputs = reads_inputs  # type: ignore[attr-defined]
         return value
 
 
@@ -204,7 +193,7 @@ def _edges(a: Abstraction) -> list[tuple[int, Edge]]:
 def _invariant(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
     expr = p.parts[""]
     values = ev.values(expr)
-    skip_invalid = bool(ex.names(expr) & ev.inputs)
+    skip_invalid = not required_on_invalid_ticks(expr, a.sup.spec)
     for i, edges in enumerate(a.edges):  # configurations in breadth-first order
         row = values[i]
         if all(row):

@@ -20,7 +20,7 @@ import click
 from automaton import TaskvetError, compile, read_trace
 from automaton.graph import to_dot
 from automaton.supervisor import Tick
-from verify._options import load_spec, set_option
+from verify._options import load_spec, set_option, write_json
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -184,12 +184,7 @@ def check(
         data = report.to_json()
         if mutation is not None:
             data["mutants"] = mutation.to_json()
-        text = json.dumps(data, indent=2) + "\n"
-        if json_out == "-":
-            sys.stdout.write(text)
-        else:
-            Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-            Path(json_out).write_text(text)
+        write_json(data, json_out)
     if cex_dir is not None:
         out = Path(cex_dir)
         out.mkdir(parents=True, exist_ok=True)

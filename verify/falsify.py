@@ -168,12 +168,9 @@ def falsify(
                 (rng.random(size) < explore)[:, None], fresh, np.clip(guided, 0.0, 1.0)
             )
         arrays = space.arrays(theta)
-        hit = judge.violations(arrays)
-        if hit is not None:
-            row, names = hit
-            history.append(-math.inf)
-            samples = tuple(space.samples(arrays, row))
-            return Falsification(True, used + row + 1, names, samples, tuple(history))
+        found = _found(judge, space, arrays, used, history)
+        if found is not None:
+            return found
         used += size
         generation += 1
         if target is None:
@@ -190,15 +187,24 @@ def falsify(
             candidates, cost = _newton(judge, space, theta[order[0]], scores[order[0]], target)
             used += cost
             if candidates.size:
-                arrays = space.arrays(candidates)
-                hit = judge.violations(arrays)
-                if hit is not None:
-                    row, names = hit
-                    history.append(-math.inf)
-                    samples = tuple(space.samples(arrays, row))
-                    return Falsification(True, used + row + 1, names, samples, tuple(history))
+                found = _found(judge, space, space.arrays(candidates), used, history)
+                if found is not None:
+                    return found
                 used += candidates.shape[0]
     return Falsification(False, used, (), (), tuple(history))
+
+
+def _found(
+    judge: _Judge, space: _Space, arrays: dict[str, np.ndarray], used: int, history: list[float]
+) -> Falsification | None:
+    """The search's result when a trace of ``arrays`` violates something (the first such
+    row, counted after the ``used`` traces before it), else None."""
+    hit = judge.violations(arrays)
+    if hit is None:
+        return None
+    row, names = hit
+    samples = tuple(space.samples(arrays, row))
+    return Falsification(True, used + row + 1, names, samples, (*history, -math.inf))
 
 
 _AIMS = (0.0, -1e-12, -1e-9, -1e-6)  # margins to aim at: the threshold, then just past it

@@ -39,7 +39,7 @@ from automaton import Spec, Tick, compile
 from automaton import expr as ex
 from automaton.model import RealDomain, Value
 
-from ._propcode import PropertyCodegen
+from ._propcode import PropertyCodegen, required_on_invalid_ticks
 from .ltl import Atom, Binary, Formula, Unary, _future_free, _PastMonitor
 from .properties import Property, parse_properties
 
@@ -47,6 +47,7 @@ __all__ = [
     "Monitor",
     "MonitorRun",
     "Violation",
+    "first_violation",
     "monitor_trace",
     "monitorable",
     "monitors",
@@ -248,7 +249,7 @@ class Monitor:
 class _Invariant(Monitor):
     def __init__(self, prop: Property, ctx: _Context) -> None:
         self._expr = prop.parts[""]
-        self._skip_invalid = bool(ex.names(self._expr) & ctx.inputs)
+        self._skip_invalid = not required_on_invalid_ticks(self._expr, ctx.spec)
         self._fn = ctx.truth(self._expr)
         super().__init__(prop, ctx)
 
@@ -371,6 +372,24 @@ def monitors(spec: Spec, names: Iterable[str] | None = None) -> tuple[Monitor, .
         for p in parse_properties(spec)
         if monitorable(p) and (wanted is None or p.name in wanted)
     )
+
+
+def first_violation(spec: Spec, name: str) -> Callable[[Sequence[Any]], int | None]:
+    """A function giving the first tick of a trace where property ``name`` is violated (None
+    when it holds throughout); the supervisor and the monitor are compiled once."""
+    sup = compile(spec)
+    (m,) = monitors(spec, [name])
+
+    def first(samples: Sequence[Any]) -> int | None:
+        m.reset()
+        state = sup.initial()
+        for k, sample in enumerate(samples):
+            state, tick = sup.step(state, sample)
+            if not m.step(tick, sample):
+                return k
+        return None
+
+    return first
 
 
 def step_all(ms: Sequence[Monitor], tick: Tick, sample: Mapping[str, Any] | Any) -> int:

@@ -221,27 +221,17 @@ def _fuzz(spec: Spec, name: str, examples: int, seed: int) -> list[Any] | None:
     from hypothesis import seed as hypothesis_seed
     from hypothesis import strategies as st
 
-    from automaton import UnsupportedSpecError, compile
+    from automaton import UnsupportedSpecError
     from verify.fuzz import task_traces, traces
-    from verify.monitor import monitors
+    from verify.monitor import first_violation
 
-    sup = compile(spec)
-    (monitor,) = monitors(spec, [name])
+    violation = first_violation(spec, name)
     strategy: st.SearchStrategy[list[Any]]
     try:
         strategy = task_traces(spec, max_ticks=120)
     except UnsupportedSpecError:
         strategy = traces(spec, max_ticks=60, invalid=True)
     failing: list[list[Any]] = []
-
-    def violation(trace: list[Any]) -> int | None:
-        monitor.reset()
-        state = sup.initial()
-        for k, sample in enumerate(trace):
-            state, tick = sup.step(state, sample)
-            if not monitor.step(tick, sample):
-                return k
-        return None
 
     @hypothesis_seed(seed)
     @settings(
