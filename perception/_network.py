@@ -88,15 +88,19 @@ class TiFC(nn.Module):
     """Time-Interpolated Fully-Convolutional network (thesis section 3.4).
 
     Three blocks of a stride-2 temporal convolution (kernel ``H``; 32, 64, 96 filters) each
-    followed by :class:`NormPReLU`; no pooling; linear interpolation back to the input length
-    (first and last samples kept); a per-frame linear layer; softmax (applied by the caller, on
-    ``logits / temperature``).
+    followed by :class:`NormPReLU`; no pooling; linear interpolation back to the input length;
+    a per-frame linear layer; softmax (applied by the caller, on ``logits / temperature``).
 
     Forms
     -----
     * ``forward(x)``: offline form over a whole sequence ``(B, D, T) -> (B, C, T)`` logits.
-      Non-causal configs pad symmetrically; causal configs pad on the left so that each block's
-      stride grid ends on the newest frame.
+      Non-causal configs pad ``(H - 1) // 2`` frames on the left of every block (the rest on
+      the right), causal configs pad on the left so that each block's stride grid ends on the
+      newest frame. The interpolation places each encoded sample where it belongs in the
+      input (:meth:`sample_frames`: the centre of its receptive field, or for the causal form
+      its newest frame), so output frame ``t`` is aligned with input frame ``t``. (Stretching
+      the encoded samples over ``[0, T - 1]``, as ``align_corners=True`` does, shifts the
+      output by up to 3.5 frames at the ends of a sequence.)
     * ``step(window)``: causal online form, logits of the newest frame of ``(1, D, n)``; it
       skips the interpolation (the last interpolated frame *is* the last encoded sample).
     * ``forward_every_frame(x)``: causal only; the online output at every frame at once (the
@@ -117,6 +121,7 @@ class TiFC(nn.Module):
         self.acts = nn.ModuleList(NormPReLU() for _ in cfg.filters)
         self.classifier = nn.Linear(cfg.filters[-1], cfg.n_classes)
         self._stream: StreamingSegmenter | None = None
+        self._interp_cache: dict[tuple[int, int], tuple[Tensor, Tensor, Tensor]] = {}
 
     # --- the Segmenter protocol, so a fresh TiFC(config) can stand in for a loaded one ---
     @property
@@ -149,21 +154,65 @@ class TiFC(nn.Module):
     def _encode(self, x: Tensor) -> Tensor:
         h: Tensor = self.norm(x)
         k = self.cfg.kernel
+        left = (k - 1) // 2
         for conv, act in zip(self.convs, self.acts, strict=True):
             n = h.shape[-1]
             if self.cfg.causal:
                 h = F.pad(h, (_causal_pad(n, k), 0))
             else:
+                # the same left padding at every length, so sample j of a block is always
+                # centred on 2j + (k-1)/2 - left of its input, whatever the parity of n
                 out = (n + 1) // 2
-                total = max(0, 2 * (out - 1) + k - n)
-                h = F.pad(h, (total // 2, total - total // 2))
+                h = F.pad(h, (left, 2 * (out - 1) + k - n - left))
             h = act(conv(h))
         return h
+
+    def sample_frames(self, length: int) -> npt.NDArray[np.float64]:
+        """Where the encoded samples of a ``length``-frame input sit, in input frames.
+
+        Non-causal: sample ``j`` is centred on ``c + 2^L j`` with
+        ``c = (2^L - 1) ((H - 1) / 2 - (H - 1) // 2)`` (``L`` blocks), the centre of its
+        receptive field (``c = 3.5`` for an even ``H`` and three blocks: no frame is a centre).
+        Causal: sample ``j`` sits on the newest frame it sees, ``length - 1 - 2^L (m - 1 - j)``.
+        :meth:`forward` interpolates linearly between these positions, so its output at frame
+        ``t`` is aligned with input frame ``t`` (not stretched over the sequence).
+        """
+        blocks, k = len(self.cfg.filters), self.cfg.kernel
+        m = length
+        for _ in range(blocks):
+            m = (m + 1) // 2
+        stride = 2**blocks
+        j: npt.NDArray[np.float64] = np.arange(m, dtype=np.float64)
+        if self.cfg.causal:
+            first = float(length - 1 - stride * (m - 1))
+        else:
+            first = (stride - 1) * ((k - 1) / 2 - (k - 1) // 2)
+        out: npt.NDArray[np.float64] = first + stride * j
+        return out
+
+    def _interpolation(self, length: int, m: int) -> tuple[Tensor, Tensor, Tensor]:
+        """Indices ``i0, i1`` and weight ``w`` of the linear interpolation to every frame."""
+        key = (length, m)
+        cached = self._interp_cache.get(key)
+        if cached is not None:
+            return cached
+        pos = self.sample_frames(length)
+        assert len(pos) == m
+        stride = pos[1] - pos[0] if m > 1 else 1.0
+        u = np.clip((np.arange(length) - pos[0]) / stride, 0.0, m - 1)
+        i0 = np.minimum(np.floor(u).astype(np.int64), max(m - 2, 0))
+        i1 = np.minimum(i0 + 1, m - 1)
+        w = torch.as_tensor(u - i0, dtype=torch.float32)
+        out = (torch.as_tensor(i0), torch.as_tensor(i1), w)
+        if len(self._interp_cache) < 64:
+            self._interp_cache[key] = out
+        return out
 
     def forward(self, x: Tensor) -> Tensor:
         self._check(x)
         h = self._encode(x)
-        z = F.interpolate(h, size=x.shape[-1], mode="linear", align_corners=True)
+        i0, i1, w = self._interpolation(x.shape[-1], h.shape[-1])
+        z = h[:, :, i0] * (1 - w) + h[:, :, i1] * w
         out: Tensor = self.classifier(z.transpose(1, 2)).transpose(1, 2)
         return out
 
@@ -364,6 +413,57 @@ def train_model(
     return losses
 
 
+class _TiFCStream:
+    """The causal TiFC step computed incrementally: one new sample per block per frame.
+
+    The causal grid of every block ends on the newest frame, so the block-``l`` sample of frame
+    ``t`` reads the block-``(l-1)`` samples of frames ``t, t - d, ..., t - d (H - 1)`` with
+    ``d = 2^(l-1)`` (the dilated view of :meth:`TiFC.forward_every_frame`). Each block keeps the
+    last ``d (H - 1) + 1`` samples of its input in a fixed-size ring (zeros before the stream
+    starts, as the replay's zero padding), so a step costs one output per block instead of a
+    replay of the whole window. The weights are read through views of the model's parameters.
+    """
+
+    def __init__(self, model: TiFC) -> None:
+        k = model.cfg.kernel
+        with torch.no_grad():
+            self._mean = model.norm.get_buffer("mean").view(-1)
+            self._std = model.norm.get_buffer("std").view(-1)
+            self._blocks: list[tuple[Tensor, Tensor, Tensor, int, int]] = []
+            for i, (conv, act) in enumerate(zip(model.convs, model.acts, strict=True)):
+                assert isinstance(conv, nn.Conv1d) and isinstance(act, NormPReLU)
+                assert conv.bias is not None
+                d = 2**i
+                self._blocks.append(
+                    (conv.weight.reshape(conv.out_channels, -1), conv.bias, act.slope, d,
+                     d * (k - 1) + 1)
+                )
+            self._cls_w = model.classifier.weight
+            self._cls_b = model.classifier.bias
+        # ring of span S stored twice ((C, 2S)), so the last S samples are one slice
+        self._rings = [torch.zeros(w.shape[1] // k, 2 * span) for w, _, _, _, span in self._blocks]
+        self._pos = [0] * len(self._blocks)
+
+    def reset(self) -> None:
+        for ring in self._rings:
+            ring.zero_()
+        self._pos = [0] * len(self._blocks)
+
+    def step(self, frame: npt.NDArray[np.float32]) -> Tensor:
+        with torch.inference_mode():
+            h = (torch.from_numpy(frame) - self._mean) / self._std
+            for i, (w, b, slope, d, span) in enumerate(self._blocks):
+                ring, p = self._rings[i], (self._pos[i] + 1) % span
+                self._pos[i] = p
+                ring.select(1, p).copy_(h)
+                ring.select(1, p + span).copy_(h)
+                z = torch.addmv(b, w, ring[:, p + 1 : p + 1 + span : d].reshape(-1))
+                z.div_(z.abs().max().add_(_EPS))  # NormPReLU, in place: max |x|, then slope
+                h = F.prelu(z, slope)
+            out: Tensor = torch.addmv(self._cls_b, self._cls_w, h)
+        return out
+
+
 class StreamingSegmenter:
     """The causal online form behind the :class:`perception.Segmenter` protocol.
 
@@ -371,6 +471,10 @@ class StreamingSegmenter:
     :meth:`update` runs the online step on the buffer only, so its cost does not grow with the
     stream. A bad frame (wrong shape, NaN/inf, time not increasing) gives an invalid
     :class:`Estimate` and leaves the buffer untouched; nothing raises mid-stream.
+
+    For a TiFC the step is computed incrementally (one new sample per block, rings of the
+    blocks' recent outputs; equal to :meth:`TiFC.step` on :meth:`window` to float tolerance);
+    an ED-TCN replays the window.
     """
 
     def __init__(self, model: Model, feature_dim: int | None = None) -> None:
@@ -389,6 +493,7 @@ class StreamingSegmenter:
         self._buf = np.zeros((self._n, self.cfg.feature_dim), dtype=np.float32)
         self._count = 0
         self._last_t: float | None = None
+        self._fast = _TiFCStream(model) if isinstance(model, TiFC) else None
 
     @property
     def feature_dim(self) -> int:
@@ -405,6 +510,8 @@ class StreamingSegmenter:
         self._buf[:] = 0.0
         self._count = 0
         self._last_t = None
+        if self._fast is not None:
+            self._fast.reset()
 
     def window(self) -> npt.NDArray[np.float32]:
         """The buffered frames in time order, ``(buffer_length, D)``."""
@@ -418,6 +525,8 @@ class StreamingSegmenter:
         """Push one already-validated ``(D,)`` frame and return the newest frame's raw logits."""
         self._buf[self._count % self._n] = frame
         self._count += 1
+        if self._fast is not None:
+            return self._fast.step(frame).double().numpy()
         win = torch.from_numpy(self.window().T.copy()).unsqueeze(0)
         with torch.inference_mode():
             out = self.model.step(win)[0]

@@ -64,6 +64,64 @@ def test_online_step_equals_replay_of_the_same_window(tifc: TiFC) -> None:
         np.testing.assert_allclose(z, replay, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.parametrize("kernel", [3, 10])
+def test_incremental_step_equals_window_replay_after_wraps_and_reset(kernel: int) -> None:
+    m = build_model(NetworkConfig(feature_dim=D, kernel=kernel), seed=kernel)
+    assert isinstance(m, TiFC)
+    seg = StreamingSegmenter(m)
+    r = m.cfg.receptive_field
+    x = _x(3 * r + 5, seed=kernel)
+    for rnd in range(2):  # the second round after reset() starts from empty rings again
+        for i in range(len(x)):
+            z = seg.step_logits(x[i])
+            window = torch.as_tensor(x[max(0, i - r + 1) : i + 1]).T[None]
+            with torch.inference_mode():
+                replay = m.step(window)[0].double().numpy()
+            np.testing.assert_allclose(z, replay, rtol=1e-4, atol=1e-5, err_msg=f"{rnd}/{i}")
+        seg.reset()
+    # the stream reads the model's weights, so loading new weights changes its output
+    other = build_model(m.cfg, seed=99)
+    m.load_state_dict(other.state_dict())
+    seg.reset()
+    np.testing.assert_allclose(
+        seg.step_logits(x[0]), online_logits(other, x[:1])[0], rtol=1e-4, atol=1e-5
+    )
+
+
+@pytest.mark.parametrize("kernel", [5, 10])
+@pytest.mark.parametrize("n", [200, 203])
+def test_offline_form_is_aligned_with_its_input_frames(kernel: int, n: int) -> None:
+    m = build_model(NetworkConfig(feature_dim=D, kernel=kernel, causal=False), seed=3)
+    assert isinstance(m, TiFC)
+    # each encoded sample sits on the centre of its receptive field, at any length parity
+    x = torch.zeros(1, D, n, requires_grad=True)
+    h = m._encode(x)
+    pos = m.sample_frames(n)
+    assert len(pos) == h.shape[-1]
+    checked = 0
+    for j in range(h.shape[-1]):
+        (g,) = torch.autograd.grad(h[0, :, j].sum(), x, retain_graph=True)
+        support = np.flatnonzero(g[0].abs().sum(0).numpy() > 0)
+        if support[0] > 0 and support[-1] < n - 1:  # not clipped by the sequence ends
+            assert (support[0] + support[-1]) / 2 == pos[j]
+            checked += 1
+    assert checked >= 2
+    assert np.allclose(np.diff(pos), 8.0)
+    xs = _x(n, seed=4)
+    out = offline_logits(m, xs)
+    if kernel % 2:  # odd H: sample j is centred on frame 8 j, and frame 8 j is exactly it
+        with torch.inference_mode():
+            enc = m._encode(torch.as_tensor(xs).T[None])[0]
+            at = m.classifier(enc.T).double().numpy()
+        np.testing.assert_allclose(out[0 : n : 8], at[: len(range(0, n, 8))], atol=1e-5)
+    # shifting the input by the total stride (8 frames) shifts the output by exactly 8 frames
+    # away from the ends (stretching the samples over [0, T - 1] would break this)
+    ext = np.concatenate([_x(8, seed=5), xs])
+    shifted = offline_logits(m, ext)[8:]
+    r = m.cfg.receptive_field
+    np.testing.assert_allclose(shifted[r : n - r], out[r : n - r], rtol=1e-4, atol=1e-5)
+
+
 def test_online_equals_every_frame_form_and_full_history(tifc: TiFC) -> None:
     x = _x(120, seed=2)
     on = online_logits(tifc, x)
