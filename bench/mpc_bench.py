@@ -128,7 +128,8 @@ class DoMPCController:
         d = cfg.dim
         xs = np.asarray(x, dtype=np.float64)
         gs = np.asarray(goals, dtype=np.float64)
-        way = self.planner._waypoints(xs[:, :d], gs[:, :d], list(obstacles))
+        geometry = self.planner._obstacle_arrays(list(obstacles))
+        way = self.planner._waypoints(xs[:, :d], gs[:, :d], geometry)
         self._now = {"goal": way.ravel() / self.scale, "alpha": alpha, "obs": list(obstacles)}
         p0 = (xs[:, :d].ravel() / self.scale)[:, None]
         if not self._started:

@@ -46,7 +46,8 @@ What the controller does each step:
 3. the positions: one sparse QP (two when the goal or alpha jumped) whose collision rows are
    separating planes at the previous plan's closest points, imposed at both ends of every
    interval so the shaft's swept triangle stays clear *between* samples too, and whose speed
-   rows are a polytope inscribed in the ball ‖u‖ ≤ α·u_max;
+   limit is a zonotope inscribed in the ball ‖u‖ ≤ α·u_max (the move is ``G w`` with the box
+   ``|w| ≤ α``, so it costs variable bounds rather than rows);
 4. an independent check of the first move (sub-sampled exact distances), else the fallback.
 
 Geometry goes through python-fcl (:func:`capsule_distance`, Algorithm 1's plane test); the

@@ -11,9 +11,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mpc._segment import segment_closest
-from mpc._speed import speed_polytope
+from mpc._speed import speed_zonotope
 from mpc._types import (
-    Capsule,
     FloatArray,
     MPCConfig,
     MPCInputError,
@@ -21,7 +20,7 @@ from mpc._types import (
     MPCStatus,
     Obstacle,
 )
-from mpc._waypoints import plan_waypoint
+from mpc._waypoints import waypoint_arrays
 
 __all__ = ["MPC"]
 
@@ -77,80 +76,113 @@ def _unit_normals(x1: FloatArray, x2: FloatArray, dist: FloatArray, alt: FloatAr
 class _QPPattern:
     """Fixed sparsity of the linearised QP for one obstacle count (built once, cached).
 
-    Stage-wise (OCP) layout, as HPIPM wants it: variables ``[x0 u0 x1 u1 … x_N]`` with
-    ``x_k`` the tip positions of all arms and ``u_k = [Δp_k, s_k]`` (the move over interval k
-    and its collision slack); rows ``[gap0 con0 gap1 con1 …]`` with the gaps
-    ``x_k + Δp_k − x_{k+1} = 0``. Interval k's collision rows bind ``x_k + Δp_k`` (its end) and,
-    from k = 1 on, ``x_k`` (its start); its speed rows bind ``Δp_k``.
+    Variables, stage by stage: ``[x_k, w_k, s_k, c_k]`` for k < N, then ``x_N``: ``x_k`` the
+    tip positions of all arms, ``w_k`` the zonotope coordinates of interval k's move
+    (``x_{k+1} = x_k + R_k G w_k``, the speed limit being the box ``|w| <= α``), ``s_k`` the
+    interval's collision slack and ``c_k`` one separating-plane offset per arm pair. Rows, by
+    kind, each kind a block with a fixed number of entries per row: the gaps, then interval
+    k's collision rows at its end ``x_{k+1}`` and, when ``swept``, at its start ``x_k``
+    (obstacle rows from k = 1: x_0 is fixed). Collision rows bind positions directly, so none
+    repeats the move variables. The value and bound arrays are allocated once; a solve only
+    writes the entries that change (views ``gen``, ``obs_*``, ``pair_*``).
     """
 
-    def __init__(self, cfg: MPCConfig, n_obs: int, backend: str) -> None:
+    def __init__(self, cfg: MPCConfig, n_obs: int) -> None:
         from mpc._solvers import SparseQP
 
         na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
-        normals, _, _ = speed_polytope(d, cfg.speed_facets)
-        nf = normals.shape[0]
-        nx = na * d
+        m = cfg.speed_generators
         self.pairs = [(a, b) for a in range(na) for b in range(a + 1, na)]
         npair = len(self.pairs)
-        nu = nx + 1 + npair  # [Δp, slack, one plane offset per arm pair]
-        self.nx, self.nu = nx, nu
-        n_rows_b = na * n_obs + 2 * npair
-        n_rows_a = na * n_obs + 2 * npair if cfg.swept else 0
-        self.n_rows_a0 = 2 * npair if cfg.swept else 0  # stage 0 has the pair rows only
+        nx = na * d
+        stride = nx + na * m + 1 + npair
+        self.nx, self.stride, self.s_col = nx, stride, nx + na * m
+        self.n = big_n * stride + nx
+        k = np.arange(big_n)
+        arm = np.arange(na)
+        coord = np.arange(d)
+        ia = np.array([a for a, _ in self.pairs], dtype=np.int64)
+        ib = np.array([b for _, b in self.pairs], dtype=np.int64)
 
-        def xs(k: int, a: int) -> list[int]:
-            return [k * (nx + nu) + a * d + j for j in range(d)]
+        def x(kk: Any, a: Any) -> Any:  # (..., d) columns of arm a's position at stage kk
+            return (np.asarray(kk) * stride + np.asarray(a) * d)[..., None] + coord
 
-        def us(k: int, a: int) -> list[int]:
-            return [k * (nx + nu) + nx + a * d + j for j in range(d)]
+        slack = k * stride + self.s_col  # (N,)
+        pair_c = slack[:, None] + 1 + np.arange(npair)[None]  # (N, P)
 
-        def sl(k: int) -> int:
-            return k * (nx + nu) + nx + nx
+        def obstacle_cols(kk: Any, stage: Any) -> Any:  # rows (k, a, h): n · x[a] + s_k
+            cnt = kk.size
+            return np.concatenate([
+                np.broadcast_to(x(stage[:, None], arm[None])[:, :, None], (cnt, na, n_obs, d)),
+                np.broadcast_to(slack[kk][:, None, None, None], (cnt, na, n_obs, 1)),
+            ], axis=3)
 
-        def cc(k: int, j: int) -> int:
-            return sl(k) + 1 + j
+        def pair_cols(stage: Any) -> Any:  # rows (k, p, side): ±n · x + s_k ∓ c
+            s_c = np.stack([np.broadcast_to(slack[:, None], (big_n, npair)), pair_c], axis=2)
+            return np.stack([np.concatenate([x(stage[:, None], ia[None]), s_c], axis=2),
+                             np.concatenate([x(stage[:, None], ib[None]), s_c], axis=2)], axis=2)
 
-        rows: list[int] = []
-        cols: list[int] = []
-        row = 0
-        ng: list[int] = []
-
-        def put(columns: list[int]) -> None:
-            nonlocal row
-            rows.extend([row] * len(columns))
-            cols.extend(columns)
-            row += 1
-
-        for k in range(big_n):
-            for i in range(nx):  # gap rows
-                put([k * (nx + nu) + i, k * (nx + nu) + nx + i, (k + 1) * (nx + nu) + i])
-            first = row
-            for a in range(na):
-                for _f in range(nf):
-                    put(us(k, a))
-            for a in range(na):
-                for _h in range(n_obs):
-                    put([*xs(k, a), *us(k, a), sl(k)])
-            for j, (a, b) in enumerate(self.pairs):
-                put([*xs(k, a), *us(k, a), sl(k), cc(k, j)])
-                put([*xs(k, b), *us(k, b), sl(k), cc(k, j)])
-            if cfg.swept:
-                if k >= 1:
-                    for a in range(na):
-                        for _h in range(n_obs):
-                            put([*xs(k, a), sl(k)])
-                for j, (a, b) in enumerate(self.pairs):  # stage 0 too: x_0 is fixed by bounds
-                    put([*xs(k, a), sl(k), cc(k, j)])
-                    put([*xs(k, b), sl(k), cc(k, j)])
-            ng.append(row - first)
-        ng.append(0)
-        self.m = row
-        self.n = big_n * (nx + nu) + nx
-        self.nf = nf
-        self.n_rows_b, self.n_rows_a = n_rows_b, n_rows_a
-        structure = {"N": big_n, "nx": [nx] * (big_n + 1), "nu": [nu] * big_n + [0], "ng": ng}
-        self.qp = SparseQP(self.n, self.m, np.asarray(rows), np.asarray(cols), backend, structure)
+        # gaps: x_k[a, j] + (R G)[a, j, :] · w_k[a] − x_{k+1}[a, j] = 0, rows (k, a, j)
+        w = (k[:, None] * stride + nx)[:, :, None] + (arm[:, None] * m + np.arange(m))[None]
+        blocks: dict[str, Any] = {"gap": np.concatenate([
+            x(k[:, None], arm[None])[..., None],
+            np.broadcast_to(w[:, :, None, :], (big_n, na, d, m)),
+            x(k[:, None] + 1, arm[None])[..., None],
+        ], axis=3)}
+        if n_obs:
+            blocks["obs_end"] = obstacle_cols(k, k + 1)
+        if npair:
+            blocks["pair_end"] = pair_cols(k + 1)
+        if cfg.swept:
+            if n_obs and big_n > 1:
+                blocks["obs_start"] = obstacle_cols(k[1:], k[1:])
+            if npair:
+                blocks["pair_start"] = pair_cols(k)
+        rows: list[Any] = []
+        cols: list[Any] = []
+        vals: list[Any] = []
+        start = 0
+        for c in blocks.values():
+            per_row = c.shape[-1]
+            count = c.size // per_row
+            rows.append(np.repeat(np.arange(start, start + count), per_row))
+            cols.append(c.ravel())
+            vals.append((start, count, c.shape))
+            start += count
+        self.m = start
+        self.qp = SparseQP(self.n, self.m, np.concatenate(rows), np.concatenate(cols))
+        self.values = np.zeros(sum(int(np.prod(s)) for _, _, s in vals))
+        self.lba = np.zeros(self.m)
+        self.uba = np.full(self.m, np.inf)
+        self.uba[: big_n * nx] = 0.0  # the gaps are equalities
+        self.views: dict[str, Any] = {}
+        self.bounds: dict[str, Any] = {}
+        offset = 0
+        for name, (row0, count, shape) in zip(blocks, vals, strict=True):
+            size = int(np.prod(shape))
+            self.views[name] = self.values[offset:offset + size].reshape(shape)
+            self.bounds[name] = self.lba[row0:row0 + count].reshape(shape[:-1])
+            offset += size
+        gap = self.views["gap"]
+        gap[..., 0], gap[..., -1] = 1.0, -1.0
+        for name in ("obs_end", "obs_start"):
+            if name in self.views:
+                self.views[name][..., d] = 1.0
+        for name in ("pair_end", "pair_start"):
+            if name in self.views:
+                v = self.views[name]
+                v[:, :, :, d] = 1.0
+                v[:, :, 0, d + 1], v[:, :, 1, d + 1] = -1.0, 1.0
+        # cost ½ Σ_{k≥1} 2|x_k − g|² + ρ Σ s_k, a tiny regularisation of everything else
+        h = np.full((big_n + 1, stride), 1e-6)
+        h[1:, :nx] = 2.0
+        self.h = h.ravel()[: self.n].copy()
+        self.q = np.zeros((big_n + 1, stride))
+        self.q[:big_n, self.s_col] = cfg.slack_weight
+        self.lbx = np.full((big_n + 1, stride), -np.inf)
+        self.ubx = np.full((big_n + 1, stride), np.inf)
+        self.lbx[:big_n, self.s_col] = 0.0
+        self.ubx[0, self.s_col] = 0.0  # the first move is hard
 
 
 class MPC:
@@ -176,11 +208,12 @@ class MPC:
     on the far side: the shaft sweeps the triangle trocar–tip(k)–tip(k+1), so the motion
     between the samples stays clear too. Between two arms the plane's offset is a decision
     variable, so the arms share the clearance where their costs balance. The speed ball is
-    replaced by an inscribed polytope, rotated so that a vertex points along the previous
-    plan's motion. Collision rows after the first move carry a heavily weighted L1 slack (the
-    plan may be relaxed in the future, status ``RELAXED``); the first move's rows are hard and
-    the first move is checked once more on sub-samples with the exact distance. A jump of the
-    goal, of alpha or of the waypoint re-linearises and solves a second QP.
+    replaced by an inscribed zonotope: each move is ``R G w`` with the box ``|w| <= α``, ``R``
+    turning the zonotope's far vertex along the previous plan's motion, so the speed limit
+    costs bounds, not rows. Collision rows after the first move carry a heavily weighted L1
+    slack (the plan may be relaxed in the future, status ``RELAXED``); the first move's rows
+    are hard and the first move is checked once more on sub-samples with the exact distance.
+    A jump of the goal or of alpha re-linearises and solves a second QP.
     """
 
     def __init__(self, config: MPCConfig) -> None:
@@ -192,18 +225,20 @@ class MPC:
         self.config = config
         self._scale = config.u_max * config.dt  # internal length unit: one full-speed step
         self._trocars = np.asarray(config.trocars, dtype=np.float64)
-        self._normals, self._eff, self._vertex = speed_polytope(config.dim, config.speed_facets)
+        self._generators, _, self._vertex = speed_zonotope(config.dim, config.speed_generators)
         self._patterns: dict[int, _QPPattern] = {}
-        self._backend = "piqp"
         pairs = [(a, b) for a in range(config.n_arms) for b in range(a + 1, config.n_arms)]
         self._pair_index = ([a for a, _ in pairs], [b for _, b in pairs])
         self._references: dict[int, Any] = {}
+        steps = np.arange(config.horizon, dtype=np.float64)
+        self._t_mid = (steps + 0.5) * config.dt  # interval midpoints (linearisation, swept)
+        self._t_end = (steps + 1.0) * config.dt
+        self._t_ends = np.stack([steps * config.dt, self._t_end], axis=1)  # (N, 2)
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan, waypoint latches and solver state."""
         self._prev: FloatArray | None = None  # scaled positions (N+1, n_arms, dim)
-        self._prev_goal: FloatArray | None = None
         self._prev_alpha = -1.0
         self._prev_raw_goal: FloatArray | None = None
         self._goal_jumped = True
@@ -291,26 +326,29 @@ class MPC:
             np.max(np.linalg.norm(goal_pos - self._prev_raw_goal, axis=1)) > cfg.jump_tolerance
         )
         self._prev_raw_goal = goal_pos.copy()
-        waypoints = self._waypoints(tips, goal_pos, obs) if cfg.use_waypoints else goal_pos.copy()
+        geometry = self._obstacle_arrays(obs)
+        waypoints = (
+            self._waypoints(tips, goal_pos, geometry) if cfg.use_waypoints else goal_pos.copy()
+        )
         omega, theta_path = self._theta(xs[:, d], gs[:, d], alpha)
         try:
-            plan, iters, slack, msg = self._solve_positions(tips, waypoints, alpha, obs)
+            plan, iters, slack, msg = self._solve_positions(tips, waypoints, alpha, geometry)
             status = MPCStatus.RELAXED if slack > 1e-6 else MPCStatus.SOLVED
             u_lin = (plan[1] - plan[0]) / cfg.dt
             u_lin = self._clip_speed(u_lin, alpha)
             plan[1] = plan[0] + cfg.dt * u_lin
-            unsafe, min_clearance = self._check(plan, obs)
+            unsafe, min_clearance = self._check(plan, geometry)
             if unsafe:
                 raise _Unsafe(unsafe)
         except Exception as exc:  # never raise for a hard situation; fall back
             self._prev = None
             self._patterns.clear()
             self._references.clear()
-            u_lin, status = self._fallback(tips, alpha, obs)
+            u_lin, status = self._fallback(tips, alpha, geometry)
             plan = np.repeat((tips + cfg.dt * u_lin)[None], cfg.horizon + 1, axis=0)
             plan[0] = tips
             iters, msg = 0, f"fallback after: {exc}"
-            _, min_clearance = self._check(plan, obs)
+            _, min_clearance = self._check(plan, geometry)
         predicted = np.concatenate([plan, theta_path[:, :, None]], axis=2)
         if not status.ok:
             predicted[1:, :, d] = predicted[1, :, d]
@@ -329,21 +367,28 @@ class MPC:
         )
 
     # ------------------------------------------------------------------ parts
-    def _waypoints(self, tips: FloatArray, goals: FloatArray, obs: list[Obstacle]) -> FloatArray:
+    def _waypoints(
+        self, tips: FloatArray, goals: FloatArray, geometry: tuple[FloatArray, ...]
+    ) -> FloatArray:
         cfg = self.config
         out = goals.copy()
-        placed: list[Capsule] = [o.capsule for o in obs]
+        oa, ob, _, _, rad = geometry
+        nh = rad.size
+        # the arms planned before arm i are obstacles to it: first come, first served
+        ends_a = np.concatenate([oa, self._trocars])
+        ends_b = np.concatenate([ob, tips])
+        radii = np.concatenate([rad, np.full(cfg.n_arms, cfg.tool_radius)])
         for i in range(cfg.n_arms):
             prev_goal = self._latch_goal[i]
             if prev_goal is None or np.linalg.norm(goals[i] - prev_goal) > cfg.jump_tolerance:
                 self._latched[i] = False
                 self._latch_goal[i] = goals[i].copy()
-            tool = Capsule(tuple(self._trocars[i]), tuple(tips[i]), cfg.tool_radius)
             if np.linalg.norm(goals[i] - tips[i]) <= cfg.waypoint_tolerance:
                 self._latched[i] = True  # at the goal already: nothing to plan around
             if not self._latched[i]:
-                w = plan_waypoint(
-                    tool, goals[i], placed, d_s=cfg.d_s, margin=cfg.waypoint_margin,
+                w = waypoint_arrays(
+                    self._trocars[i], tips[i], cfg.tool_radius, goals[i], ends_a[: nh + i],
+                    ends_b[: nh + i], radii[: nh + i], d_s=cfg.d_s, margin=cfg.waypoint_margin,
                     samples=cfg.escape_samples,
                 )
                 if np.linalg.norm(w - goals[i]) > 1e-12 and (
@@ -352,7 +397,6 @@ class MPC:
                     self._latched[i] = True  # waypoint reached: head for the goal
                 else:
                     out[i] = w
-            placed.append(tool)  # first come, first served
         return out
 
     def _theta(
@@ -371,20 +415,17 @@ class MPC:
         return np.asarray(u * factor[:, None], dtype=np.float64)
 
     def _obstacle_arrays(self, obs: list[Obstacle]) -> tuple[FloatArray, ...]:
-        s = self._scale
+        """Obstacle ends, end velocities (n, dim) and radii (n,), in metres."""
         d = self.config.dim
         if not obs:
             z = np.zeros((0, d))
             return z, z, z, z, np.zeros(0)
-        oa = np.array([o.capsule.a for o in obs]) / s
-        ob = np.array([o.capsule.b for o in obs]) / s
-        va = np.array([o.velocity_a for o in obs]) / s
-        vb = np.array([o.velocity_b for o in obs]) / s
-        r = np.array([o.capsule.radius for o in obs]) / s
-        return oa, ob, va, vb, r
+        ends = np.array([(o.capsule.a, o.capsule.b, o.velocity_a, o.velocity_b) for o in obs])
+        r = np.array([o.capsule.radius for o in obs])
+        return ends[:, 0], ends[:, 1], ends[:, 2], ends[:, 3], r
 
     def _solve_positions(
-        self, tips: FloatArray, goals: FloatArray, alpha: float, obs: list[Obstacle]
+        self, tips: FloatArray, goals: FloatArray, alpha: float, geometry: tuple[FloatArray, ...]
     ) -> tuple[FloatArray, int, float, str]:
         cfg = self.config
         s = self._scale
@@ -396,16 +437,10 @@ class MPC:
         else:
             guess = np.concatenate([self._prev[1:], self._prev[-1:]], axis=0)
             guess[0] = p0
-            # a jump: the supervisor's goal moved, alpha changed, or the tracked waypoint
-            # switched (moved by more than one full-speed step; Algorithm 1's waypoint also
-            # slides a little every step as the motion plane turns, which is no jump)
-            jump = (
-                self._prev_goal is None
-                or self._goal_jumped
-                or float(np.max(np.linalg.norm(g - self._prev_goal, axis=1))) > 1.0
-                or abs(alpha - self._prev_alpha) > 1e-9
-            )
-        arrays = self._obstacle_arrays(obs)
+            # a jump: the supervisor's goal moved or alpha changed. A waypoint switch is not
+            # one: the plan it inherits is still feasible, and the next step re-linearises
+            jump = self._goal_jumped or abs(alpha - self._prev_alpha) > 1e-9
+        arrays = tuple(v / s for v in geometry)
         if cfg.solver == "ipopt":
             plan, iters, ok, msg = self._solve_ipopt(p0, g, alpha, arrays, guess)
             slack = 0.0
@@ -420,7 +455,6 @@ class MPC:
         if not ok:
             raise RuntimeError(f"solver failed: {msg}")
         self._prev = plan
-        self._prev_goal = g
         self._prev_alpha = alpha
         return plan * s, iters, slack * s, msg
 
@@ -433,129 +467,81 @@ class MPC:
         nh = oa.shape[0]
         pat = self._patterns.get(nh)
         if pat is None:
-            pat = self._patterns[nh] = _QPPattern(cfg, nh, self._backend)
-        na, d, big_n, nx, nu = cfg.n_arms, cfg.dim, cfg.horizon, pat.nx, pat.nu
-        s = self._scale
-        tro = self._trocars / s
-        stride = nx + nu
-        # cost: sum_{k>=1} |x_k - g|^2 + rho * s_k (+ tiny regularisation of the moves)
-        h = np.full((big_n + 1, stride), 1e-6)
-        q = np.zeros((big_n + 1, stride))
-        h[1:, :nx] = 2.0
-        q[1:, :nx] = -2.0 * g.ravel()
-        q[:, 2 * nx] = cfg.slack_weight
-        h, q = h.ravel()[: pat.n], q.ravel()[: pat.n]
-        # speed polytope, rotated toward the previous motion: (N, na, F, d)
-        rot = _rotations(self._vertex, lin[1:] - lin[:-1])
-        nrm = np.einsum("kaij,fj->kafi", rot, self._normals)
-        blocks: list[FloatArray] = [
-            np.broadcast_to([1.0, 1.0, -1.0], (big_n, nx, 3)).reshape(big_n, -1),
-            nrm.reshape(big_n, -1),
-        ]
-        lo: list[FloatArray] = [np.zeros((big_n, nx)), np.full((big_n, na * pat.nf), -np.inf)]
-        hi: list[FloatArray] = [
-            np.zeros((big_n, nx)), np.full((big_n, na * pat.nf), self._eff * alpha)
-        ]
-        a_blocks: list[FloatArray] = []
-        a_lo: list[FloatArray] = []
+            pat = self._patterns[nh] = _QPPattern(cfg, nh)
+        na, d, big_n, nx, stride = cfg.n_arms, cfg.dim, cfg.horizon, pat.nx, pat.stride
+        views, bounds = pat.views, pat.bounds
+        tro = self._trocars / self._scale
+        pat.q[1:, :nx] = -2.0 * g.ravel()
+        # gaps: the zonotope of each move, rotated so that its far vertex follows the plan
+        rot = _rotations(self._vertex, lin[1:] - lin[:-1])  # (N, na, d, d)
+        np.matmul(rot, self._generators, out=views["gap"][..., 1:-1])
         if cfg.swept:
             tips_lin = 0.5 * (lin[:-1] + lin[1:])
-            t_lin = (np.arange(big_n) + 0.5) * cfg.dt
+            t_lin = self._t_mid
         else:
             tips_lin = lin[1:]
-            t_lin = (np.arange(big_n) + 1.0) * cfg.dt
-        r_tool = cfg.tool_radius / s
-        d_s = cfg.d_s / s
+            t_lin = self._t_end
+        r_tool = cfg.tool_radius / self._scale
+        d_s = cfg.d_s / self._scale
+        ia, ib = self._pair_index
+        # closest points of every shaft pair at the linearisation (one batched closed form);
+        # arm pairs at interval 0 use the actual shafts: x_0 is certified too
+        oa_t = oa + t_lin[:, None, None] * va
+        ob_t = ob + t_lin[:, None, None] * vb
+        pair_lin = tips_lin.copy()
+        if cfg.swept:
+            pair_lin[0] = lin[0]
+        dist, x1, x2 = self._shafts_closest(tro, tips_lin, oa_t, ob_t, pair_lin)
+        alt = np.concatenate([
+            (tips_lin[:, :, None] - 0.5 * (oa_t + ob_t)[:, None]).reshape(big_n, na * nh, d),
+            pair_lin[:, ia] - pair_lin[:, ib],
+        ], axis=1)
+        normals = _unit_normals(x1, x2, dist, alt)  # (N, na·nh + P, d)
         if nh:
-            oa_t = oa[None] + t_lin[:, None, None] * va[None]
-            ob_t = ob[None] + t_lin[:, None, None] * vb[None]
-            dist, x1, x2 = segment_closest(
-                tro[None, :, None], tips_lin[:, :, None], oa_t[:, None], ob_t[:, None]
-            )
-            alt = tips_lin[:, :, None] - 0.5 * (oa_t + ob_t)[:, None]
-            n = _unit_normals(x1, x2, dist, alt)  # (N, na, nh, d)
-            ends = [(np.arange(big_n) + 1.0) * cfg.dt]
-            if cfg.swept:
-                ends.append(np.arange(big_n) * cfg.dt)
-            pts = np.concatenate(
-                [
-                    np.stack([oa[None] + t[:, None, None] * va[None],
-                              ob[None] + t[:, None, None] * vb[None]], axis=2)
-                    for t in ends
-                ],
-                axis=2,
-            )  # (N, nh, P, d)
-            c = np.max(np.einsum("kahd,khpd->kahp", n, pts), axis=3)
-            bound = (c + (r_tool + rad + d_s)[None, None, :]).reshape(big_n, -1)
-            ones = np.ones((*n.shape[:3], 1))
-            blocks.append(np.concatenate([n, n, ones], axis=3).reshape(big_n, -1))
-            lo.append(bound)
-            a_blocks.append(np.concatenate([n, ones], axis=3).reshape(big_n, -1))
-            a_lo.append(bound)
+            n = normals[:, : na * nh].reshape(big_n, na, nh, d)
+            # the plane through the obstacle's support over the interval (it moves linearly)
+            times = self._t_ends if cfg.swept else self._t_end[:, None]  # (N, T)
+            ends = np.concatenate([oa + times[:, :, None, None] * va,
+                                   ob + times[:, :, None, None] * vb], axis=1)  # (N, 2T, nh, d)
+            c = np.max(np.einsum("kahd,kphd->kahp", n, ends), axis=3)
+            bound = c + (r_tool + rad + d_s)
+            views["obs_end"][..., :d] = n
+            bounds["obs_end"][...] = bound
+            if "obs_start" in views:
+                views["obs_start"][..., :d] = n[1:]
+                bounds["obs_start"][...] = bound[1:]
         if pat.pairs:
-            ia = [a for a, _ in pat.pairs]
-            ib = [b for _, b in pat.pairs]
-            pair_lin = tips_lin.copy()
-            if cfg.swept:
-                pair_lin[0] = lin[0]  # interval 0 at the actual shafts: x_0 is certified too
-            dist, x1, x2 = segment_closest(
-                tro[ia][None], pair_lin[:, ia], tro[ib][None], pair_lin[:, ib]
-            )
-            n = _unit_normals(x1, x2, dist, pair_lin[:, ia] - pair_lin[:, ib])  # (N, P, d)
+            n = normals[:, na * nh:]  # (N, P, d)
             # separating plane n·y = c with a free offset c per interval and pair: tip a on
             # n·y ≥ c + R/2, tip b on n·y ≤ c − R/2 (the offset settles where the two arms'
             # costs balance; the trocar ends are left to the exact check of the first move,
             # a fixed trocar on the plane would freeze the shaft's rotation about it)
             half = 0.5 * (2.0 * r_tool + d_s)
-            one = np.ones((*n.shape[:2], 1))
-            blocks.append(np.concatenate(
-                [n, n, one, -one, -n, -n, one, one], axis=-1
-            ).reshape(big_n, -1))
-            hh = np.full(n.shape[:2], half)
-            lo.append(np.stack([hh, hh], axis=2).reshape(big_n, -1))
-            a_blocks.append(
-                np.concatenate([n, one, -one, -n, one, one], axis=-1).reshape(big_n, -1)
-            )
-            lo_a = np.stack([hh, hh], axis=2)
-            if cfg.swept:  # stage 0: never ask for more than the current shafts already have
-                gap0 = 0.5 * (np.einsum("pd,pd->p", n[0], p0[ia] - p0[ib]))
-                lo_a[0] = np.minimum(hh[0], gap0)[:, None]
-            a_lo.append(lo_a.reshape(big_n, -1))
-        n_b = pat.n_rows_b
-        hi.append(np.full((big_n, n_b), np.inf))
-        stage_vals = np.concatenate(blocks, axis=1)
-        stage_lo = np.concatenate(lo, axis=1)
-        stage_hi = np.concatenate(hi, axis=1)
-        if pat.n_rows_a:
-            av = np.concatenate(a_blocks, axis=1)
-            alo = np.concatenate(a_lo, axis=1)
-            n0 = pat.n_rows_a0  # stage 0 keeps only the trailing pair rows
-            v0 = av[0, av.shape[1] - n0 * (d + 2):] if n0 else av[0, :0]
-            l0 = alo[0, alo.shape[1] - n0:] if n0 else alo[0, :0]
-            vals = np.concatenate(
-                [stage_vals[0], v0, np.concatenate([stage_vals[1:], av[1:]], 1).ravel()]
-            )
-            lba = np.concatenate(
-                [stage_lo[0], l0, np.concatenate([stage_lo[1:], alo[1:]], 1).ravel()]
-            )
-            uba = np.concatenate([
-                stage_hi[0], np.full(l0.shape, np.inf),
-                np.concatenate([stage_hi[1:], np.full(alo[1:].shape, np.inf)], 1).ravel(),
-            ])
-        else:
-            vals, lba, uba = stage_vals.ravel(), stage_lo.ravel(), stage_hi.ravel()
-        lbx = np.full((big_n + 1, stride), -np.inf)
-        ubx = np.full((big_n + 1, stride), np.inf)
+            for name in ("pair_end", "pair_start"):
+                if name in views:
+                    views[name][:, :, 0, :d] = n
+                    views[name][:, :, 1, :d] = -n
+                    bounds[name][...] = half
+            if "pair_start" in views:  # stage 0: never ask more than the shafts already have
+                gap0 = 0.5 * np.einsum("pd,pd->p", n[0], p0[ia] - p0[ib])
+                bounds["pair_start"][0] = np.minimum(half, gap0)[:, None]
+        lbx, ubx = pat.lbx, pat.ubx
         lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
-        lbx[:, 2 * nx] = 0.0
-        ubx[0, 2 * nx] = 0.0  # the first move is hard
-        z, ok, msg = pat.qp.solve(h, q, vals, lba, uba, lbx.ravel()[: pat.n], ubx.ravel()[: pat.n])
+        lbx[:big_n, nx:pat.s_col] = -alpha
+        ubx[:big_n, nx:pat.s_col] = alpha
+        z, ok, msg = pat.qp.solve(
+            pat.h, pat.q.ravel()[: pat.n], pat.values, pat.lba, pat.uba,
+            lbx.ravel()[: pat.n], ubx.ravel()[: pat.n],
+        )
         if not ok or not np.all(np.isfinite(z)):
             return lin, 0.0, False, msg
-        zz = np.concatenate([z, np.zeros(nu)]).reshape(big_n + 1, stride)
-        plan = zz[:, :nx].reshape(big_n + 1, na, d).copy()
+        flat = np.empty((big_n + 1, nx))
+        flat[:big_n] = z[: big_n * stride].reshape(big_n, stride)[:, :nx]
+        flat[big_n] = z[big_n * stride:]
+        plan = flat.reshape(big_n + 1, na, d)
         plan[0] = p0
-        return plan, float(np.max(zz[:big_n, 2 * nx])), True, msg
+        slack = z[pat.s_col: big_n * stride: stride]
+        return plan, float(np.max(slack)), True, msg
 
     def _solve_ipopt(
         self, p0: FloatArray, g: FloatArray, alpha: float, arrays: tuple[FloatArray, ...],
@@ -577,39 +563,52 @@ class MPC:
         plan = np.concatenate([p0[None], z.reshape(cfg.horizon, cfg.n_arms, cfg.dim)], axis=0)
         return plan, iters, ok and bool(np.all(np.isfinite(z))), msg
 
-    def _profile(self, tips: FloatArray, times: FloatArray, obs: list[Obstacle]) -> FloatArray:
+    def _shafts_closest(
+        self, tro: FloatArray, tips: FloatArray, oa_t: FloatArray, ob_t: FloatArray,
+        pair_tips: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Closest points of each shaft to each obstacle and to each later arm, in one call.
+
+        ``tips`` (S, n_arms, dim), obstacle ends ``oa_t``/``ob_t`` (S, n_obs, dim) at the S
+        instants (``pair_tips`` for the arm pairs, default ``tips``); returns
+        ``(distance, x1, x2)`` over ``n_arms·n_obs`` arm–obstacle columns (arm-major)
+        followed by one column per arm pair.
+        """
+        pt = tips if pair_tips is None else pair_tips
+        s_count = tips.shape[0]
+        nh = oa_t.shape[1]
+        ia, ib = self._pair_index
+        # (np.repeat/np.tile over np.broadcast_to: this runs several times a step)
+        p1 = np.concatenate([np.repeat(tro, nh, axis=0), tro[ia]])[None]
+        q1 = np.concatenate([np.repeat(tips, nh, axis=1), pt[:, ia]], axis=1)
+        p2 = np.concatenate(
+            [np.tile(oa_t, (1, len(tro), 1)), np.repeat(tro[ib][None], s_count, axis=0)], axis=1
+        )
+        q2 = np.concatenate([np.tile(ob_t, (1, len(tro), 1)), pt[:, ib]], axis=1)
+        return segment_closest(p1, q1, p2, q2)
+
+    def _profile(
+        self, tips: FloatArray, times: FloatArray, geometry: tuple[FloatArray, ...]
+    ) -> FloatArray:
         """Smallest clearance (arm–obstacle and arm–arm) for tips (S, n_arms, dim) at times (S,)."""
         cfg = self.config
-        tro = self._trocars
-        out = np.full(tips.shape[0], math.inf)
-        if obs:
-            oa = np.array([o.capsule.a for o in obs])
-            ob = np.array([o.capsule.b for o in obs])
-            va = np.array([o.velocity_a for o in obs])
-            vb = np.array([o.velocity_b for o in obs])
-            r = np.array([o.capsule.radius for o in obs])
-            tt = times[:, None, None]
-            dist, _, _ = segment_closest(
-                tro[None, :, None], tips[:, :, None], (oa[None] + tt * va[None])[:, None],
-                (ob[None] + tt * vb[None])[:, None],
-            )
-            out = np.minimum(out, np.min(dist - r - cfg.tool_radius, axis=(1, 2)))
-        if cfg.n_arms > 1:
-            ia, ib = self._pair_index
-            dist, _, _ = segment_closest(tro[ia][None], tips[:, ia], tro[ib][None], tips[:, ib])
-            out = np.minimum(out, np.min(dist, axis=1) - 2.0 * cfg.tool_radius)
-        return out
+        oa, ob, va, vb, r = geometry
+        if not r.size and cfg.n_arms == 1:
+            return np.full(tips.shape[0], math.inf)
+        tt = times[:, None, None]
+        dist, _, _ = self._shafts_closest(self._trocars, tips, oa + tt * va, ob + tt * vb)
+        reach = np.concatenate([np.tile(r + cfg.tool_radius, cfg.n_arms),
+                                np.full(len(self._pair_index[0]), 2.0 * cfg.tool_radius)])
+        return np.asarray(np.min(dist - reach, axis=1), dtype=np.float64)
 
-    def _check(
-        self, plan: FloatArray, obs: list[Obstacle]
-    ) -> tuple[str, float]:
+    def _check(self, plan: FloatArray, geometry: tuple[FloatArray, ...]) -> tuple[str, float]:
         """Safety check of the first move (sub-sampled) and the plan's smallest clearance."""
         cfg = self.config
         fr = _SUBSAMPLES if cfg.swept else np.array([0.0, 1.0])
         sub = (1.0 - fr)[:, None, None] * plan[0][None] + fr[:, None, None] * plan[1][None]
         horizon = np.arange(1, plan.shape[0], dtype=np.float64) * cfg.dt
         prof = self._profile(
-            np.concatenate([sub, plan[1:]]), np.concatenate([fr * cfg.dt, horizon]), obs
+            np.concatenate([sub, plan[1:]]), np.concatenate([fr * cfg.dt, horizon]), geometry
         )
         before, first = float(prof[0]), float(np.min(prof[1:fr.size]))
         min_clearance = float(np.min(prof[fr.size:]))
@@ -620,11 +619,11 @@ class MPC:
         return "", min_clearance
 
     def _fallback(
-        self, tips: FloatArray, alpha: float, obs: list[Obstacle]
+        self, tips: FloatArray, alpha: float, geometry: tuple[FloatArray, ...]
     ) -> tuple[FloatArray, MPCStatus]:
         cfg = self.config
         prof = self._profile(
-            np.repeat(tips[None], _SUBSAMPLES.size, axis=0), _SUBSAMPLES * cfg.dt, obs
+            np.repeat(tips[None], _SUBSAMPLES.size, axis=0), _SUBSAMPLES * cfg.dt, geometry
         )
         if float(np.min(prof)) >= min(cfg.d_s, float(prof[0])) - _CHECK_TOL:
             return np.zeros_like(tips), MPCStatus.FALLBACK_STOP

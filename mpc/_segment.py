@@ -39,7 +39,7 @@ def closest_params(p1: Any, q1: Any, p2: Any, q2: Any, ops: Any = np) -> tuple[A
 class _NumpyOps:
     @staticmethod
     def dot(x: FloatArray, y: FloatArray) -> FloatArray:
-        return np.asarray(np.einsum("...i,...i->...", x, y), dtype=np.float64)
+        return np.asarray(np.vecdot(x, y), dtype=np.float64)
 
     @staticmethod
     def clip(x: FloatArray) -> FloatArray:
@@ -60,4 +60,4 @@ def segment_closest(
     x1 = p1 + s[..., None] * (q1 - p1)
     x2 = p2 + t[..., None] * (q2 - p2)
     diff = x1 - x2
-    return np.sqrt(np.einsum("...i,...i->...", diff, diff)), x1, x2
+    return np.sqrt(np.vecdot(diff, diff)), x1, x2

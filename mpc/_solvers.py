@@ -49,13 +49,11 @@ class SparseQP:
     ``rows``/``cols`` give the structural non-zeros of ``A`` in the order the caller supplies
     their values; they are permuted once into CasADi's column-compressed order. The solver is
     wrapped in a CasADi function called through ``Function.buffer`` so that numpy arrays are
-    passed without per-element conversion. ``structure`` (N, nx, nu, ng) is the stage layout
-    HPIPM needs.
+    passed without per-element conversion. A row whose two bounds are infinite is dropped by
+    casadi's PIQP interface before the solve, so callers switch rows off that way.
     """
 
-    def __init__(
-        self, n: int, m: int, rows: Any, cols: Any, backend: str, structure: dict[str, Any]
-    ) -> None:
+    def __init__(self, n: int, m: int, rows: Any, cols: Any) -> None:
         ca = casadi()
         self.n, self.m = n, m
         order = np.lexsort((rows, cols))
@@ -66,16 +64,14 @@ class SparseQP:
         if a_sp.nnz() != len(r):
             raise ValueError("duplicate entries in the QP constraint pattern")
         h_sp = ca.Sparsity.diag(n)
-        opts: dict[str, Any] = {"error_on_fail": False}
-        if backend == "hpipm":
-            # kept for experiments: through CasADi it needs ``inf`` ≲ 1e4 to converge here and
-            # was 3-4x slower than PIQP on this problem
-            opts.update(structure)
-            opts["inf"] = 1e4
-        else:
-            opts["piqp"] = {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9,
-                            "max_iter": 100, "kkt_solver": "sparse_ldlt_cond"}
-        solver = ca.conic("mpc_qp", backend, {"h": h_sp, "a": a_sp}, opts)
+        # HPIPM was tried too: the BLASFEO inside casadi's wheels is the generic (no AVX)
+        # build, and HPIPM needed 15-30 iterations of about 0.1 ms each on this problem
+        opts: dict[str, Any] = {
+            "error_on_fail": False,
+            "piqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "max_iter": 100,
+                     "kkt_solver": "sparse_ldlt_cond"},
+        }
+        solver = ca.conic("mpc_qp", "piqp", {"h": h_sp, "a": a_sp}, opts)
         self._solver = solver
         names = list(solver.name_in())
         self._slots = [names.index(k) for k in ("h", "g", "a", "lba", "uba", "lbx", "ubx")]

@@ -153,10 +153,15 @@ class MPCConfig:
     solver
         ``"piqp"``: the linearised sparse QP (fast). ``"ipopt"``: the reference NLP with the
         exact distance and the exact norm speed limit.
-    speed_facets
-        Facets of the polytope inscribed in the speed ball (planar: a regular polygon;
-        3D: facet normals on a Fibonacci sphere). The polytope never lets the speed exceed
-        α·u_max and reaches at least ``speed_efficiency``·α·u_max in every direction.
+    speed_generators
+        Generators of the zonotope inscribed in the speed ball, the move being ``G w`` with
+        the box ``|w_i| <= α·u_max·Δt`` (planar: any count >= 2, a regular polygon with twice
+        as many sides; 3D: 3, 4, 6 or 10, the axes of a regular solid). The zonotope never lets
+        the speed exceed α·u_max, reaches α·u_max along the far vertex (which the controller
+        turns along the planned motion) and at least ``speed_efficiency``·α·u_max in every
+        direction. The default 3 (a cube, 0.577 in 3D; a hexagon, 0.866 planar) is the fastest
+        QP; 6 (0.851) follows the exact-norm reference more closely after turns at about
+        0.4 ms more per step.
     use_waypoints
         Plan intermediate goals with Algorithm 1 (thesis § 4.2.3).
     escape_samples
@@ -169,9 +174,8 @@ class MPCConfig:
     slack_weight
         L1 penalty on relaxing collision rows beyond the first step (the first step is hard).
     jump_tolerance
-        A goal move larger than this (m), an alpha change or a waypoint switch (a move of more
-        than one full-speed step) triggers a second QP iteration on the re-linearised
-        constraints.
+        A goal move larger than this (m) or an alpha change triggers a second QP iteration on
+        the re-linearised constraints.
     swept
         Keep the clearance between samples too (one separating plane per interval, imposed on
         both of its end samples). ``False`` constrains the samples only — the baseline that
@@ -186,7 +190,7 @@ class MPCConfig:
     d_s: float = 0.003
     tool_radius: float = 0.0025
     solver: Literal["piqp", "ipopt"] = "piqp"
-    speed_facets: int = 12
+    speed_generators: int = 3
     use_waypoints: bool = True
     escape_samples: int = 16
     waypoint_margin: float = 0.002
@@ -228,17 +232,26 @@ class MPCConfig:
             raise MPCConfigError(
                 f"MPCConfig.solver must be 'piqp' or 'ipopt', got {self.solver!r}"
             )
-        if not isinstance(self.speed_facets, int) or not 6 <= self.speed_facets <= 256:
+        from mpc._speed import SPATIAL_GENERATORS
+
+        gens = self.speed_generators
+        valid = (
+            isinstance(gens, int) and not isinstance(gens, bool)
+            and (gens in SPATIAL_GENERATORS if self.dim == 3 else 2 <= gens <= 12)
+        )
+        if not valid:
+            allowed = ", ".join(map(str, SPATIAL_GENERATORS)) if self.dim == 3 else "2 to 12"
             raise MPCConfigError(
-                f"MPCConfig.speed_facets must be an int in [6, 256], got {self.speed_facets!r}"
+                f"MPCConfig.speed_generators must be {allowed} for a {self.dim}D controller, "
+                f"got {gens!r}"
             )
         if not isinstance(self.escape_samples, int) or self.escape_samples < 4:
             raise MPCConfigError(
                 f"MPCConfig.escape_samples must be an int >= 4, got {self.escape_samples!r}"
             )
-        from mpc._speed import speed_polytope
+        from mpc._speed import speed_zonotope
 
-        _, eff, _ = speed_polytope(self.dim, self.speed_facets)
+        _, eff, _ = speed_zonotope(self.dim, gens)
         object.__setattr__(self, "speed_efficiency", eff)
 
     @property

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -79,31 +80,45 @@ def plan_waypoint(
         raise MPCInputError(f"goal must be a finite point with {dim} coordinates, got {goal!r}")
     if not np.isfinite(d_s) or d_s < 0 or not np.isfinite(margin) or margin < 0:
         raise MPCInputError(f"d_s and margin must be finite and >= 0, got {d_s!r}, {margin!r}")
-    trocar = np.asarray(tool.a)
-    tip = np.asarray(tool.b)
-    e1, e2 = tip - trocar, g - trocar
-    if dim == 3:
-        cross = np.cross(e1, e2)
-        area = float(np.linalg.norm(cross))
-        normal = cross / area if area > 1e-12 else np.zeros(3)
-    else:
-        area = abs(float(e1[0] * e2[1] - e1[1] * e2[0]))
-        normal = np.zeros(2)
-    scale = max(float(np.linalg.norm(e1)), float(np.linalg.norm(e2)), 1e-12)
-    degenerate = area < 1e-9 * scale * scale
-    local: list[FloatArray] = []
-    weights: list[float] = []
     for obs in obstacles:
         if obs.dim != dim:
             raise MPCInputError(f"obstacle {obs!r} must have {dim} coordinates like the tool")
     if not obstacles:
         return g.copy()
-    ends_a = np.array([o.a for o in obstacles])
-    ends_b = np.array([o.b for o in obstacles])
-    radii = np.array([o.radius for o in obstacles])
+    return waypoint_arrays(
+        np.asarray(tool.a), np.asarray(tool.b), tool.radius, g,
+        np.array([o.a for o in obstacles]), np.array([o.b for o in obstacles]),
+        np.array([o.radius for o in obstacles]), d_s=d_s, margin=margin, samples=samples,
+    )
+
+
+def waypoint_arrays(
+    trocar: FloatArray, tip: FloatArray, r_tool: float, g: FloatArray, ends_a: FloatArray,
+    ends_b: FloatArray, radii: FloatArray, *, d_s: float, margin: float, samples: int,
+) -> FloatArray:
+    """:func:`plan_waypoint` on validated arrays (obstacle ends (n, dim), radii (n,))."""
+    dim = trocar.shape[0]
+    if radii.size == 0:
+        return g.copy()
+    e1, e2 = tip - trocar, g - trocar
+    if dim == 3:
+        # (scalar cross product: np.cross costs more than the rest of the set-up here)
+        x1, y1, z1 = e1.tolist()
+        x2, y2, z2 = e2.tolist()
+        cross = np.array([y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2])
+        area = math.sqrt(float(cross @ cross))
+        normal = cross / area if area > 1e-12 else np.zeros(3)
+    else:
+        area = abs(float(e1[0] * e2[1] - e1[1] * e2[0]))
+        normal = np.zeros(2)
+    scale = max(math.sqrt(float(e1 @ e1)), math.sqrt(float(e2 @ e2)), 1e-12)
+    degenerate = area < 1e-9 * scale * scale
+    local: list[FloatArray] = []
+    weights: list[float] = []
     # cheap pre-test: the triangle lies in the ball around its centroid
-    centre = (trocar + tip + g) / 3.0
-    ball = max(float(np.linalg.norm(v - centre)) for v in (trocar, tip, g))
+    corners = np.stack([trocar, tip, g])
+    centre = corners.mean(axis=0)
+    ball = float(np.sqrt(np.max(np.sum((corners - centre) ** 2, axis=1))))
     # one batched closed-form call: centroid–obstacle (pre-test), tool–obstacle (weights of
     # eq. 4.12), and each obstacle end to the tool (line 5)
     n_obs = ends_a.shape[0]
@@ -117,21 +132,20 @@ def plan_waypoint(
     p1[2], q1[2], p2[2], q2[2] = ends_a, ends_a, trocar, tip
     p1[3], q1[3], p2[3], q2[3] = ends_b, ends_b, trocar, tip
     dd, _, _ = segment_closest(p1, q1, p2, q2)
-    near = dd[0] - ball - radii <= tool.radius + d_s
-    d_tool = dd[1] - radii - tool.radius
+    near = dd[0] - ball - radii <= r_tool + d_s
+    d_tool = dd[1] - radii - r_tool
     d_a, d_b = dd[2], dd[3]
-    for i, obs in enumerate(obstacles):
-        if not near[i]:
-            continue
+    for i in np.flatnonzero(near):
         o1, o2 = ends_a[i], ends_b[i]
+        obs = Capsule(tuple(o1.tolist()), tuple(o2.tolist()), float(radii[i]))
         clear_of_plane = (
             triangle_distance(obs, trocar, tip, g) if not degenerate
             else max(capsule_distance(obs, Capsule(tuple(trocar), tuple(g), 0.0)).distance, 0.0)
         )
-        if clear_of_plane > tool.radius + d_s:
+        if clear_of_plane > r_tool + d_s:
             continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
         end = o1 if d_a[i] <= d_b[i] else o2
-        rho = tool.radius + obs.radius + d_s + margin
+        rho = r_tool + float(radii[i]) + d_s + margin
         cand = end + rho * _unit_samples(dim, samples)  # line 5
         if dim == 3 and not degenerate:  # line 9: project on M along the obstacle axis
             axis = o2 - o1
@@ -155,6 +169,6 @@ def plan_waypoint(
     beta = np.asarray(weights)
     w = (beta[:, None] * np.stack(local)).sum(axis=0) / beta.sum()  # eq. 4.12
     d_w, _, _ = segment_closest(w, w, ends_a, ends_b)
-    if np.any(d_w < radii + tool.radius):
+    if np.any(d_w < radii + r_tool):
         return trocar.copy()  # centroid inside an obstacle: retract to the trocar
     return np.asarray(w, dtype=np.float64)

@@ -98,7 +98,15 @@ def test_matches_the_ipopt_reference_closed_loop(moving: Trace) -> None:
     assert ref.clearance_between >= D_S - 1e-6 and ref.speed_ratio <= 1.0 + 1e-6
     assert np.all(ref.goal_error < 1e-4)
     assert np.max(np.abs(ref.states[-1] - moving.states[-1])) < 1e-6  # same outcome
-    assert np.max(np.abs(ref.states - moving.states)) < 0.01  # and similar paths
+    # similar paths: the default cube zonotope lets 58% of the speed through right after a
+    # turn (IPOPT has the exact ball), so the arms lag the reference by up to 12 mm for a few
+    # steps; six generators (85%) halve that
+    assert np.max(np.abs(ref.states - moving.states)) < 0.013
+    sc = thesis_scenario(moving=True)
+    fine = dataclasses.replace(sc.config, speed_generators=6)
+    closer = simulate(MPC(fine), dataclasses.replace(sc, config=fine))
+    assert np.max(np.abs(ref.states[-1] - closer.states[-1])) < 1e-6
+    assert np.max(np.abs(ref.states - closer.states)) < 0.007
 
 
 def test_planar_form() -> None:

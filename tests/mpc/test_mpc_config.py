@@ -43,7 +43,9 @@ def test_missing_extra_is_reported_with_install_hint(monkeypatch: pytest.MonkeyP
         ({"d_s": -0.001}, "d_s"),
         ({"tool_radius": -0.001}, "tool_radius"),
         ({"solver": "qrqp"}, "solver"),
-        ({"speed_facets": 3}, "speed_facets"),
+        ({"speed_generators": 1}, "speed_generators"),
+        ({"speed_generators": True}, "speed_generators"),
+        ({"trocars": ((0.0, 0.0, 0.1),), "speed_generators": 5}, "3, 4, 6, 10 for a 3D"),
         ({"trocars": ()}, "trocars"),
         ({"trocars": ((0.0, 0.1), (0.0, 0.1, 0.0))}, "same dimension"),
         ({"trocars": ((0.0, float("inf")),)}, "finite"),
@@ -60,7 +62,7 @@ def test_bad_config_is_a_clear_error(kwargs: dict[str, object], match: str) -> N
 def test_config_is_frozen_and_derives_shape() -> None:
     cfg = MPCConfig(trocars=((0.06, 0.0, 0.1), (-0.06, 0.0, 0.1)))
     assert (cfg.n_arms, cfg.dim) == (2, 3)
-    assert 0.7 < cfg.speed_efficiency <= 1.0
+    assert cfg.speed_efficiency == pytest.approx(3**-0.5)  # the default cube
     with pytest.raises(AttributeError):
         cfg.dt = 0.2  # type: ignore[misc]
 
