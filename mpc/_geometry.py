@@ -111,7 +111,7 @@ def triangle_distance(
     """Distance from a capsule's surface to the triangle ``pqr`` (0 when they touch).
 
     fcl has no capsule–triangle primitive pair, so the triangle is a one-face mesh (GJK,
-    accurate to about 1e-7 of the scene size).
+    accurate to a few 1e-6 of the scene size).
     """
     fcl = _fcl()
     mesh = fcl.BVHModel()

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mpc._geometry import capsule_distance, triangle_distance
+from mpc._geometry import capsule_distance
 from mpc._segment import segment_closest
 from mpc._types import Capsule, FloatArray, MPCInputError
 
@@ -26,6 +26,49 @@ def _unit_samples(dim: int, n: int) -> FloatArray:
     rho = np.sqrt(1.0 - z * z)
     phi = np.pi * (1.0 + 5.0**0.5) * i
     return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def triangle_gaps(
+    ends_a: FloatArray, ends_b: FloatArray, radii: FloatArray, p: FloatArray, q: FloatArray,
+    r: FloatArray,
+) -> FloatArray:
+    """Surface distances (K,) of K capsules to the triangle ``pqr`` (0 when they touch).
+
+    The exact closed form, batched: zero when an axis pierces the triangle, else the least of
+    the axis–edge distances and of the axis ends' distances to the triangle's face. Planar
+    points are lifted to z = 0. Tested equal to python-fcl's GJK on a one-face mesh
+    (:func:`mpc._geometry.triangle_distance`), which costs a BVH build per call.
+    """
+    def lift(v: FloatArray) -> FloatArray:
+        return v if v.shape[-1] == 3 else np.concatenate([v, np.zeros((*v.shape[:-1], 1))], -1)
+
+    a, b = lift(ends_a), lift(ends_b)
+    corners = lift(np.stack([p, q, r]))
+    edge, _, _ = segment_closest(corners[:, None], corners[[1, 2, 0], None], a[None], b[None])
+    best = edge.min(axis=0)  # (K,) axis–edge distances
+    e0, e1 = corners[1] - corners[0], corners[2] - corners[0]
+    x0, y0, z0 = e0.tolist()
+    x1, y1, z1 = e1.tolist()
+    n = np.array([y0 * z1 - z0 * y1, z0 * x1 - x0 * z1, x0 * y1 - y0 * x1])
+    n /= math.sqrt(float(n @ n))
+    d00, d01, d11 = float(e0 @ e0), float(e0 @ e1), float(e1 @ e1)
+    denom = d00 * d11 - d01 * d01
+
+    def inside(x: FloatArray) -> FloatArray:  # points (..., 3) on the plane: barycentric test
+        v = x - corners[0]
+        d20, d21 = v @ e0, v @ e1
+        beta = (d11 * d20 - d01 * d21) / denom
+        gamma = (d00 * d21 - d01 * d20) / denom
+        return np.asarray((beta >= 0.0) & (gamma >= 0.0) & (beta + gamma <= 1.0))
+
+    ends = np.stack([a, b])  # (2, K, 3)
+    height = (ends - corners[0]) @ n  # (2, K) signed distances to the plane
+    foot = ends - height[..., None] * n
+    best = np.minimum(best, np.where(inside(foot), np.abs(height), np.inf).min(axis=0))
+    crossing = height[0] * height[1] < 0
+    t = height[0] / np.where(crossing, height[0] - height[1], 1.0)
+    pierce = crossing & inside(a + t[:, None] * (b - a))
+    return np.asarray(np.maximum(np.where(pierce, 0.0, best) - radii, 0.0), dtype=np.float64)
 
 
 def plan_waypoint(
@@ -135,13 +178,18 @@ def waypoint_arrays(
     near = dd[0] - ball - radii <= r_tool + d_s
     d_tool = dd[1] - radii - r_tool
     d_a, d_b = dd[2], dd[3]
-    for i in np.flatnonzero(near):
+    candidates = np.flatnonzero(near)
+    if candidates.size and not degenerate:
+        gaps = triangle_gaps(ends_a[candidates], ends_b[candidates], radii[candidates],
+                             trocar, tip, g)
+    for j, i in enumerate(candidates):
         o1, o2 = ends_a[i], ends_b[i]
-        obs = Capsule(tuple(o1.tolist()), tuple(o2.tolist()), float(radii[i]))
-        clear_of_plane = (
-            triangle_distance(obs, trocar, tip, g) if not degenerate
-            else max(capsule_distance(obs, Capsule(tuple(trocar), tuple(g), 0.0)).distance, 0.0)
-        )
+        if degenerate:
+            obs = Capsule(tuple(o1.tolist()), tuple(o2.tolist()), float(radii[i]))
+            line = Capsule(tuple(trocar.tolist()), tuple(g.tolist()), 0.0)
+            clear_of_plane = max(capsule_distance(obs, line).distance, 0.0)
+        else:
+            clear_of_plane = float(gaps[j])
         if clear_of_plane > r_tool + d_s:
             continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
         end = o1 if d_a[i] <= d_b[i] else o2

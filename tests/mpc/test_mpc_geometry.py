@@ -81,3 +81,43 @@ def test_triangle_distance() -> None:
     assert triangle_distance(Capsule((2.0, -1.0), (2.0, 1.0), 0.1), *flat) == pytest.approx(
         0.9, abs=1e-6
     )
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_closed_form_triangle_gaps_are_exact(dim: int) -> None:
+    """Algorithm 1's plane test runs every step in closed form.
+
+    Oracle: a dense sampling of segment and triangle, whose least distance bounds the true one
+    from above by the sampling step. fcl's GJK on a one-face mesh agrees only to about 1e-3
+    (it stops early, from above), so it is checked loosely and on the zero cases.
+    """
+    from mpc._waypoints import triangle_gaps
+
+    rng = np.random.default_rng(dim)
+    u = np.linspace(0.0, 1.0, 81)
+    uu, vv = np.meshgrid(u, u)
+    inside = uu + vv <= 1.0
+    bary_u, bary_v = uu[inside][:, None], vv[inside][:, None]
+    along = np.linspace(0.0, 1.0, 201)[:, None]
+    zeros = near = 0
+    for _ in range(40):
+        p, q, r = rng.uniform(-1.0, 1.0, size=(3, dim))
+        a = rng.uniform(-1.5, 1.5, size=(4, dim))
+        b = a + rng.normal(scale=0.7, size=(4, dim))
+        radii = rng.uniform(0.0, 0.3, size=4)
+        got = triangle_gaps(a, b, radii, p, q, r)
+        tri = p + bary_u * (q - p) + bary_v * (r - p)
+        step = max(np.linalg.norm(q - p), np.linalg.norm(r - p)) / 80 * 2**0.5
+        for i in range(4):
+            seg = a[i] + along * (b[i] - a[i])
+            sampled = np.sqrt(np.min(np.sum((seg[:, None] - tri[None]) ** 2, axis=2)))
+            upper = max(sampled - radii[i], 0.0)
+            assert got[i] <= upper + 1e-9  # never above a witnessed pair
+            assert upper - got[i] <= step + np.linalg.norm(b[i] - a[i]) / 400 + 1e-9
+            gjk = triangle_distance(Capsule(tuple(a[i]), tuple(b[i]), float(radii[i])), p, q, r)
+            assert abs(gjk - got[i]) < 2e-3
+            if gjk == 0.0:
+                assert got[i] == 0.0
+                zeros += 1
+            near += int(0.0 < got[i] < 0.05)
+    assert zeros >= 3 and near >= 1  # piercing and grazing cases were exercised
