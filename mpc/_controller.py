@@ -26,6 +26,8 @@ __all__ = ["MPC"]
 
 _CHECK_TOL = 1e-7  # metres: accepted solver round-off on the safety check of the first move
 _SUBSAMPLES = np.linspace(0.0, 1.0, 9)
+_ROW_BLOCK = 4  # collision rows are switched off in blocks of this many intervals
+_PATTERN_CACHE = 64  # QP sparsity patterns kept (each costs about 1 ms to build)
 
 
 def _rotations(vertex: FloatArray, dirs: FloatArray) -> FloatArray:
@@ -74,7 +76,7 @@ def _unit_normals(x1: FloatArray, x2: FloatArray, dist: FloatArray, alt: FloatAr
 
 
 class _QPPattern:
-    """Fixed sparsity of the linearised QP for one obstacle count (built once, cached).
+    """Fixed sparsity of the linearised QP for one set of needed collision rows (cached).
 
     Variables, stage by stage: ``[x_k, w_k, s_k, c_k]`` for k < N, then ``x_N``: ``x_k`` the
     tip positions of all arms, ``w_k`` the zonotope coordinates of interval k's move
@@ -83,11 +85,19 @@ class _QPPattern:
     kind, each kind a block with a fixed number of entries per row: the gaps, then interval
     k's collision rows at its end ``x_{k+1}`` and, when ``swept``, at its start ``x_k``
     (obstacle rows from k = 1: x_0 is fixed). Collision rows bind positions directly, so none
-    repeats the move variables. The value and bound arrays are allocated once; a solve only
-    writes the entries that change (views ``gen``, ``obs_*``, ``pair_*``).
+    repeats the move variables.
+
+    ``obs_first[a, h]`` and ``pair_first[p]`` are the first intervals whose rows are kept for
+    arm a and obstacle h, and for arm pair p: earlier intervals cannot be reached within the
+    speed limit (see :meth:`MPC._first_rows`). The value and bound arrays are allocated once;
+    a solve only writes the entries that change, gathering them with the ``*_index`` arrays
+    (flat indices into (N, n_arms, n_obs) and (N, n_pairs)).
     """
 
-    def __init__(self, cfg: MPCConfig, n_obs: int) -> None:
+    def __init__(
+        self, cfg: MPCConfig, n_obs: int, obs_first: npt.NDArray[np.int64],
+        pair_first: npt.NDArray[np.int64],
+    ) -> None:
         from mpc._solvers import SparseQP
 
         na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
@@ -107,72 +117,75 @@ class _QPPattern:
         def x(kk: Any, a: Any) -> Any:  # (..., d) columns of arm a's position at stage kk
             return (np.asarray(kk) * stride + np.asarray(a) * d)[..., None] + coord
 
-        slack = k * stride + self.s_col  # (N,)
-        pair_c = slack[:, None] + 1 + np.arange(npair)[None]  # (N, P)
+        def slack(kk: Any) -> Any:
+            return np.asarray(kk) * stride + self.s_col
 
-        def obstacle_cols(kk: Any, stage: Any) -> Any:  # rows (k, a, h): n · x[a] + s_k
-            cnt = kk.size
-            return np.concatenate([
-                np.broadcast_to(x(stage[:, None], arm[None])[:, :, None], (cnt, na, n_obs, d)),
-                np.broadcast_to(slack[kk][:, None, None, None], (cnt, na, n_obs, 1)),
-            ], axis=3)
-
-        def pair_cols(stage: Any) -> Any:  # rows (k, p, side): ±n · x + s_k ∓ c
-            s_c = np.stack([np.broadcast_to(slack[:, None], (big_n, npair)), pair_c], axis=2)
-            return np.stack([np.concatenate([x(stage[:, None], ia[None]), s_c], axis=2),
-                             np.concatenate([x(stage[:, None], ib[None]), s_c], axis=2)], axis=2)
-
+        # kept rows: (interval, arm, obstacle) and (interval, pair), interval-major
+        kk, aa, hh = np.meshgrid(k, arm, np.arange(n_obs), indexing="ij")
+        keep = kk >= obs_first[None]
+        obs_k, obs_a, obs_h = kk[keep], aa[keep], hh[keep]
+        kp, pp = np.meshgrid(k, np.arange(npair), indexing="ij")
+        keep_p = kp >= pair_first[None]
+        pair_k, pair_p = kp[keep_p], pp[keep_p]
+        self.index: dict[str, Any] = {}
+        blocks: dict[str, Any] = {}
         # gaps: x_k[a, j] + (R G)[a, j, :] · w_k[a] − x_{k+1}[a, j] = 0, rows (k, a, j)
         w = (k[:, None] * stride + nx)[:, :, None] + (arm[:, None] * m + np.arange(m))[None]
-        blocks: dict[str, Any] = {"gap": np.concatenate([
+        blocks["gap"] = np.concatenate([
             x(k[:, None], arm[None])[..., None],
             np.broadcast_to(w[:, :, None, :], (big_n, na, d, m)),
             x(k[:, None] + 1, arm[None])[..., None],
-        ], axis=3)}
-        if n_obs:
-            blocks["obs_end"] = obstacle_cols(k, k + 1)
-        if npair:
-            blocks["pair_end"] = pair_cols(k + 1)
-        if cfg.swept:
-            if n_obs and big_n > 1:
-                blocks["obs_start"] = obstacle_cols(k[1:], k[1:])
-            if npair:
-                blocks["pair_start"] = pair_cols(k)
+        ], axis=3)
+        sides = [("end", 1)] + ([("start", 0)] if cfg.swept else [])
+        for side, shift in sides:
+            sel = obs_k >= 1 if side == "start" else np.ones(obs_k.size, dtype=bool)
+            if sel.any():  # n · x[a] + s_k ≥ bound
+                ks = obs_k[sel]
+                blocks["obs_" + side] = np.concatenate(
+                    [x(ks + shift, obs_a[sel]), slack(ks)[:, None]], axis=1
+                )
+                self.index["obs_" + side] = (ks * na + obs_a[sel]) * n_obs + obs_h[sel]
+            if pair_k.size:  # n · x[a] + s_k − c ≥ half and −n · x[b] + s_k + c ≥ half
+                c_col = slack(pair_k) + 1 + pair_p
+                s_c = np.stack([slack(pair_k), c_col], axis=1)
+                blocks["pair_" + side] = np.stack([
+                    np.concatenate([x(pair_k + shift, ia[pair_p]), s_c], axis=1),
+                    np.concatenate([x(pair_k + shift, ib[pair_p]), s_c], axis=1),
+                ], axis=1)
+                self.index["pair_" + side] = pair_k * npair + pair_p
         rows: list[Any] = []
         cols: list[Any] = []
-        vals: list[Any] = []
+        spans: list[tuple[int, int, tuple[int, ...]]] = []
         start = 0
         for c in blocks.values():
             per_row = c.shape[-1]
             count = c.size // per_row
             rows.append(np.repeat(np.arange(start, start + count), per_row))
             cols.append(c.ravel())
-            vals.append((start, count, c.shape))
+            spans.append((start, count, c.shape))
             start += count
         self.m = start
         self.qp = SparseQP(self.n, self.m, np.concatenate(rows), np.concatenate(cols))
-        self.values = np.zeros(sum(int(np.prod(s)) for _, _, s in vals))
+        self.values = np.zeros(sum(int(np.prod(s)) for _, _, s in spans))
         self.lba = np.zeros(self.m)
         self.uba = np.full(self.m, np.inf)
         self.uba[: big_n * nx] = 0.0  # the gaps are equalities
         self.views: dict[str, Any] = {}
         self.bounds: dict[str, Any] = {}
         offset = 0
-        for name, (row0, count, shape) in zip(blocks, vals, strict=True):
+        for name, (row0, count, shape) in zip(blocks, spans, strict=True):
             size = int(np.prod(shape))
             self.views[name] = self.values[offset:offset + size].reshape(shape)
             self.bounds[name] = self.lba[row0:row0 + count].reshape(shape[:-1])
             offset += size
         gap = self.views["gap"]
         gap[..., 0], gap[..., -1] = 1.0, -1.0
-        for name in ("obs_end", "obs_start"):
-            if name in self.views:
-                self.views[name][..., d] = 1.0
-        for name in ("pair_end", "pair_start"):
-            if name in self.views:
-                v = self.views[name]
-                v[:, :, :, d] = 1.0
-                v[:, :, 0, d + 1], v[:, :, 1, d + 1] = -1.0, 1.0
+        for name, v in self.views.items():
+            if name.startswith("obs_"):
+                v[:, d] = 1.0
+            elif name.startswith("pair_"):
+                v[:, :, d] = 1.0
+                v[:, 0, d + 1], v[:, 1, d + 1] = -1.0, 1.0
         # cost ½ Σ_{k≥1} 2|x_k − g|² + ρ Σ s_k, a tiny regularisation of everything else
         h = np.full((big_n + 1, stride), 1e-6)
         h[1:, :nx] = 2.0
@@ -213,7 +226,9 @@ class MPC:
     costs bounds, not rows. Collision rows after the first move carry a heavily weighted L1
     slack (the plan may be relaxed in the future, status ``RELAXED``); the first move's rows
     are hard and the first move is checked once more on sub-samples with the exact distance.
-    A jump of the goal or of alpha re-linearises and solves a second QP.
+    A jump of the goal or of alpha re-linearises and solves a second QP. Collision rows that
+    no plan within the speed limit can reach (a far obstacle, early in the horizon) are left
+    out; the sparsity patterns are cached per set of kept rows.
     """
 
     def __init__(self, config: MPCConfig) -> None:
@@ -226,9 +241,12 @@ class MPC:
         self._scale = config.u_max * config.dt  # internal length unit: one full-speed step
         self._trocars = np.asarray(config.trocars, dtype=np.float64)
         self._generators, _, self._vertex = speed_zonotope(config.dim, config.speed_generators)
-        self._patterns: dict[int, _QPPattern] = {}
+        self._patterns: dict[tuple[int, bytes, bytes], _QPPattern] = {}
         pairs = [(a, b) for a in range(config.n_arms) for b in range(a + 1, config.n_arms)]
-        self._pair_index = ([a for a, _ in pairs], [b for _, b in pairs])
+        self._pair_index = (
+            np.array([a for a, _ in pairs], dtype=np.int64),
+            np.array([b for _, b in pairs], dtype=np.int64),
+        )
         self._references: dict[int, Any] = {}
         steps = np.arange(config.horizon, dtype=np.float64)
         self._t_mid = (steps + 0.5) * config.dt  # interval midpoints (linearisation, swept)
@@ -458,6 +476,40 @@ class MPC:
         self._prev_alpha = alpha
         return plan * s, iters, slack * s, msg
 
+    def _first_rows(
+        self, p0: FloatArray, alpha: float, arrays: tuple[FloatArray, ...]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """First interval whose collision rows can bind, per (arm, obstacle) and arm pair.
+
+        Within the speed limit a tip moves at most α (scaled units) per interval and every
+        point of its shaft at most as far (the trocar is fixed); an obstacle's axis moves at
+        most its faster end's speed times t. So until its first interval whose distance bound
+        ``now − reach − drift`` falls below the needed clearance, a pair cannot come close,
+        whatever the QP plans, and its rows are left out (in blocks of ``_ROW_BLOCK``).
+        """
+        cfg = self.config
+        oa, ob, va, vb, rad = arrays
+        na, nh, big_n = cfg.n_arms, rad.size, cfg.horizon
+        npair = len(self._pair_index[0])
+        if nh == 0 and npair == 0:
+            return np.zeros((na, 0), dtype=np.int64), np.zeros(0, dtype=np.int64)
+        tro = self._trocars / self._scale
+        now, _, _ = self._shafts_closest(tro, p0[None], oa[None], ob[None])
+        reach = alpha * (np.arange(big_n) + 1.0) + 1e-6  # (N,), with room for round-off
+        r_tool = cfg.tool_radius / self._scale
+        d_s = cfg.d_s / self._scale
+        drift = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))  # (nh,)
+        free_obs = (now[0, : na * nh].reshape(1, na, nh) - reach[:, None, None]
+                    - drift * self._t_end[:, None, None] - (r_tool + rad + d_s))
+        free_pair = now[0, na * nh:][None] - 2.0 * reach[:, None] - (2.0 * r_tool + d_s)
+
+        def first(free: FloatArray) -> npt.NDArray[np.int64]:
+            binds = free <= 0.0  # (N, ...): a suffix in k, since reach and drift grow with k
+            k0 = np.where(binds.any(axis=0), binds.argmax(axis=0), big_n)
+            return np.asarray(k0 // _ROW_BLOCK * _ROW_BLOCK, dtype=np.int64)
+
+        return first(free_obs), first(free_pair)
+
     def _solve_qp(
         self, p0: FloatArray, g: FloatArray, alpha: float, arrays: tuple[FloatArray, ...],
         lin: FloatArray,
@@ -465,9 +517,13 @@ class MPC:
         cfg = self.config
         oa, ob, va, vb, rad = arrays
         nh = oa.shape[0]
-        pat = self._patterns.get(nh)
+        obs_first, pair_first = self._first_rows(p0, alpha, arrays)
+        key = (nh, obs_first.tobytes(), pair_first.tobytes())
+        pat = self._patterns.get(key)
         if pat is None:
-            pat = self._patterns[nh] = _QPPattern(cfg, nh)
+            if len(self._patterns) >= _PATTERN_CACHE:
+                self._patterns.pop(next(iter(self._patterns)))  # the oldest
+            pat = self._patterns[key] = _QPPattern(cfg, nh, obs_first, pair_first)
         na, d, big_n, nx, stride = cfg.n_arms, cfg.dim, cfg.horizon, pat.nx, pat.stride
         views, bounds = pat.views, pat.bounds
         tro = self._trocars / self._scale
@@ -504,14 +560,16 @@ class MPC:
             ends = np.concatenate([oa + times[:, :, None, None] * va,
                                    ob + times[:, :, None, None] * vb], axis=1)  # (N, 2T, nh, d)
             c = np.max(np.einsum("kahd,kphd->kahp", n, ends), axis=3)
-            bound = c + (r_tool + rad + d_s)
-            views["obs_end"][..., :d] = n
-            bounds["obs_end"][...] = bound
-            if "obs_start" in views:
-                views["obs_start"][..., :d] = n[1:]
-                bounds["obs_start"][...] = bound[1:]
+            bound = (c + (r_tool + rad + d_s)).ravel()
+            n_rows = n.reshape(-1, d)
+            for name in ("obs_end", "obs_start"):
+                if name in views:
+                    idx = pat.index[name]
+                    views[name][:, :d] = n_rows[idx]
+                    bounds[name][:] = bound[idx]
         if pat.pairs:
             n = normals[:, na * nh:]  # (N, P, d)
+            n_rows = n.reshape(-1, d)
             # separating plane n·y = c with a free offset c per interval and pair: tip a on
             # n·y ≥ c + R/2, tip b on n·y ≤ c − R/2 (the offset settles where the two arms'
             # costs balance; the trocar ends are left to the exact check of the first move,
@@ -519,12 +577,17 @@ class MPC:
             half = 0.5 * (2.0 * r_tool + d_s)
             for name in ("pair_end", "pair_start"):
                 if name in views:
-                    views[name][:, :, 0, :d] = n
-                    views[name][:, :, 1, :d] = -n
-                    bounds[name][...] = half
+                    idx = pat.index[name]
+                    views[name][:, 0, :d] = n_rows[idx]
+                    views[name][:, 1, :d] = -n_rows[idx]
+                    bounds[name][:] = half
             if "pair_start" in views:  # stage 0: never ask more than the shafts already have
-                gap0 = 0.5 * np.einsum("pd,pd->p", n[0], p0[ia] - p0[ib])
-                bounds["pair_start"][0] = np.minimum(half, gap0)[:, None]
+                npair = len(pat.pairs)
+                idx = pat.index["pair_start"]
+                first = idx < npair
+                p = idx[first]
+                gap0 = 0.5 * np.einsum("pd,pd->p", n[0, p], p0[ia[p]] - p0[ib[p]])
+                bounds["pair_start"][first] = np.minimum(half, gap0)[:, None]
         lbx, ubx = pat.lbx, pat.ubx
         lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
         lbx[:big_n, nx:pat.s_col] = -alpha
