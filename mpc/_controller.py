@@ -26,7 +26,8 @@ __all__ = ["MPC"]
 
 _CHECK_TOL = 1e-7  # metres: accepted solver round-off on the safety check of the first move
 _SUBSAMPLES = np.linspace(0.0, 1.0, 9)
-_ROW_BLOCK = 4  # collision rows are switched off in blocks of this many intervals
+_ROW_BLOCK = 10  # collision rows are switched off in blocks of this many intervals (coarse:
+# each new set of kept rows costs a pattern build of about 1 ms)
 _PATTERN_CACHE = 64  # QP sparsity patterns kept (each costs about 1 ms to build)
 
 
