@@ -173,8 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-dompc", action="store_true", help="skip the do-mpc comparison")
     parser.add_argument(
         "--repeat", type=int, default=3,
-        help="closed-loop runs per controller; the one with the lowest median time is reported "
-        "(as timeit does), since other jobs on the machine only ever add time",
+        help="closed-loop runs per controller, interleaved; the one with the lowest median time "
+        "is reported (as timeit does), since other jobs on the machine only ever add time",
     )
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
@@ -190,42 +190,50 @@ def main(argv: list[str] | None = None) -> int:
     wall: dict[str, np.ndarray] = {}
     cpu: dict[str, np.ndarray] = {}
 
+    best: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
     def run(name: str, make: Any, scenario: Scenario) -> None:
-        best = None
-        for _ in range(max(1, args.repeat)):
-            ctrl = make()
-            timed = _Timed(ctrl)
-            tr = simulate(timed, scenario)
-            w, c = np.array(timed.wall), np.array(timed.cpu)
-            if isinstance(ctrl, DoMPCController):  # time make_step alone, not the planner
-                w = np.array(ctrl.make_step_times) * 1e3
-                c = np.array(ctrl.make_step_cpu) * 1e3
-            if name in runs:  # closed loops are deterministic: every repeat is the same run
-                assert np.array_equal(tr.states, runs[name].states), name
-            runs[name] = tr
-            if best is None or np.median(w) < np.median(best[0]):
-                best = (w, c)
-        assert best is not None
-        wall[name], cpu[name] = best
+        ctrl = make()
+        timed = _Timed(ctrl)
+        tr = simulate(timed, scenario)
+        w, c = np.array(timed.wall), np.array(timed.cpu)
+        if isinstance(ctrl, DoMPCController):  # time make_step alone, not the planner
+            w = np.array(ctrl.make_step_times) * 1e3
+            c = np.array(ctrl.make_step_cpu) * 1e3
+        if name in runs:  # closed loops are deterministic: every repeat is the same run
+            assert np.array_equal(tr.states, runs[name].states), name
+        runs[name] = tr
+        if name not in best or np.median(w) < np.median(best[name][0]):
+            best[name] = (w, c)
 
     sc = scene()
     simulate(MPC(sc.config), dataclasses.replace(sc, steps=5))  # warm caches (imports, AMD)
-    run("qp", lambda: MPC(sc.config), sc)
-    run("sampled", lambda: MPC(scene(swept=False).config), scene(swept=False))
+    entries: list[tuple[str, Any, Scenario]] = [
+        ("qp", lambda: MPC(sc.config), sc),
+        ("sampled", lambda: MPC(scene(swept=False).config), scene(swept=False)),
+    ]
     for name, swept in (("qp-graze", True), ("sampled-graze", False)):
         graze = scene(swept=swept)
         graze = dataclasses.replace(
             graze, config=dataclasses.replace(graze.config, use_waypoints=False)
         )
-        run(name, lambda g=graze: MPC(g.config), graze)
-    run("ipopt", lambda: MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
+        entries.append((name, lambda g=graze: MPC(g.config), graze))
+    entries.append(
+        ("ipopt", lambda: MPC(scene(solver="ipopt").config), scene(solver="ipopt"))
+    )
     if not args.no_dompc:
         try:
             import do_mpc  # noqa: F401
         except ImportError:
             print("do-mpc not installed (pip install 'taskvet[bench]'): comparison skipped")
         else:
-            run("do-mpc", lambda: DoMPCController(sc), sc)
+            entries.append(("do-mpc", lambda: DoMPCController(sc), sc))
+    # repeats interleave the controllers, so a change of machine load hits all of them alike
+    for _ in range(max(1, args.repeat)):
+        for name, make, scenario in entries:
+            run(name, make, scenario)
+    for name, (w, c) in best.items():
+        wall[name], cpu[name] = w, c
     d_s = sc.config.d_s
     print(f"times per step in ms, best of {args.repeat} closed-loop runs per controller; wall =")
     print("perf_counter, cpu = process_time (excludes time the OS gave to other jobs); do-mpc")

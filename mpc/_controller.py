@@ -642,13 +642,13 @@ class MPC:
         s_count = tips.shape[0]
         nh = oa_t.shape[1]
         ia, ib = self._pair_index
-        # (np.repeat/np.tile over np.broadcast_to: this runs several times a step)
-        p1 = np.concatenate([np.repeat(tro, nh, axis=0), tro[ia]])[None]
-        q1 = np.concatenate([np.repeat(tips, nh, axis=1), pt[:, ia]], axis=1)
-        p2 = np.concatenate(
-            [np.tile(oa_t, (1, len(tro), 1)), np.repeat(tro[ib][None], s_count, axis=0)], axis=1
-        )
-        q2 = np.concatenate([np.tile(ob_t, (1, len(tro), 1)), pt[:, ib]], axis=1)
+        # (gathers over np.broadcast_to/np.tile: this runs several times a step)
+        arm_of = np.repeat(np.arange(len(tro)), nh)  # column -> arm, obstacle
+        obs_of = np.arange(len(tro) * nh) % max(nh, 1)
+        p1 = np.concatenate([tro[arm_of], tro[ia]])[None]
+        q1 = np.concatenate([tips[:, arm_of], pt[:, ia]], axis=1)
+        p2 = np.concatenate([oa_t[:, obs_of], np.repeat(tro[ib][None], s_count, axis=0)], axis=1)
+        q2 = np.concatenate([ob_t[:, obs_of], pt[:, ib]], axis=1)
         return segment_closest(p1, q1, p2, q2)
 
     def _profile(
