@@ -5,9 +5,11 @@ Run: ``.venv/bin/python bench/perception_bench.py [--out results/perception/benc
 * Streaming step (``StreamingSegmenter.update``, validation included), one thread: p50/p95/max
   wall time and p95 thread-CPU time at buffer lengths from 1 frame up to the receptive field,
   plus steady state with the buffer full. On a shared machine, wall-time tails include
-  preemption by other processes (the load average is recorded); CPU time does not. ED-TCN's
-  window replay is measured in the same run as the baseline, and the ratio is reported
-  (absolute times depend on the machine; ratios less so).
+  preemption by other processes (the load average is recorded); CPU time does not. TiFC's
+  step is incremental (one new sample per block); two baselines are measured in the same run:
+  ED-TCN's window replay, and TiFC's own window replay (``TiFC.step`` on the buffered window,
+  what the incremental step must equal), with the ratios reported (absolute times depend on
+  the machine; ratios less so).
 * Parameters and multiply-accumulates of TiFC vs ED-TCN at the same D, C and H.
 """
 
@@ -103,8 +105,15 @@ def main() -> None:
     result["step_by_buffer_length"] = per_len
     st, se = _stats(_steady(seg_t, frames, args.steady)), _stats(_steady(seg_e, frames,
                                                                          args.steady))
-    result["steady_state"] = {"tifc": st, "edtcn": se,
-                              "p95_ratio_edtcn_over_tifc": se["p95_ms"] / st["p95_ms"]}
+    replay = StreamingSegmenter(tifc)
+    replay._fast = None  # the window-replay baseline of the same network
+    _steady(replay, frames, 200)
+    sr = _stats(_steady(replay, frames, args.steady))
+    result["steady_state"] = {"tifc": st, "edtcn": se, "tifc_window_replay": sr,
+                              "p95_ratio_edtcn_over_tifc": se["p95_ms"] / st["p95_ms"],
+                              "p50_ratio_replay_over_incremental": sr["p50_ms"] / st["p50_ms"],
+                              "cpu_p95_ratio_replay_over_incremental":
+                                  sr["cpu_p95_ms"] / st["cpu_p95_ms"]}
     worst = max(v["tifc"]["p95_ms"] for v in per_len.values())
     result["tifc_worst_p95_ms"] = max(worst, st["p95_ms"])
     worst_cpu = max(v["tifc"]["cpu_p95_ms"] for v in per_len.values())
