@@ -176,6 +176,13 @@ class TiFC(nn.Module):
         Causal: sample ``j`` sits on the newest frame it sees, ``length - 1 - 2^L (m - 1 - j)``.
         :meth:`forward` interpolates linearly between these positions, so its output at frame
         ``t`` is aligned with input frame ``t`` (not stretched over the sequence).
+
+        Examples
+        --------
+        >>> TiFC(NetworkConfig(feature_dim=2, kernel=10, causal=False)).sample_frames(20)
+        array([ 3.5, 11.5, 19.5])
+        >>> TiFC(NetworkConfig(feature_dim=2, kernel=10)).sample_frames(20)
+        array([ 3., 11., 19.])
         """
         blocks, k = len(self.cfg.filters), self.cfg.kernel
         m = length
