@@ -19,29 +19,28 @@ settings.load_profile(os.environ.get("TASKVET_HYPOTHESIS_PROFILE", "taskvet"))
 ROOT = Path(__file__).resolve().parent
 
 
-def _import_every_module() -> None:
-    """Import all of taskvet's modules before any test runs.
+def _without_local_constants() -> None:
+    """Keep Hypothesis from drawing literals found in taskvet's own source.
 
-    Hypothesis draws, some of the time, literals found in the source of the local modules
-    loaded so far. Loading them all up front makes that pool the same whatever tests are
-    selected and in whatever order, so derandomised examples are the same in a full run and
-    in a run of one file.
+    Hypothesis draws, some of the time, literals from the source of the local modules loaded
+    so far. Derandomised examples then change whenever a literal is added anywhere in the
+    package (a tolerance in ``mpc`` changed the traces a ``verify`` test drew) and with the
+    set of tests selected. With that pool empty, a test's examples depend only on the test and
+    its strategies. This reaches into a private module; if Hypothesis moves it, fail loudly
+    here rather than run with examples that drift.
     """
-    import contextlib
-    import importlib
-    import pkgutil
+    from hypothesis.internal.conjecture import providers
 
-    for package in ("automaton", "verify", "mpc", "perception"):
-        module = importlib.import_module(package)
-        for info in pkgutil.walk_packages(module.__path__, prefix=f"{package}."):
-            if info.name.endswith(".__main__"):
-                continue  # running it would start the command line
-            # An extra that is not installed: its own tests say so.
-            with contextlib.suppress(ImportError):
-                importlib.import_module(info.name)
+    if not (hasattr(providers, "_get_local_constants") and hasattr(providers, "Constants")):
+        raise RuntimeError(
+            "conftest.py: hypothesis.internal.conjecture.providers changed; update "
+            "_without_local_constants for this Hypothesis version"
+        )
+    empty = providers.Constants()
+    providers._get_local_constants = lambda: empty
 
 
-_import_every_module()
+_without_local_constants()
 
 
 @pytest.fixture(autouse=True)
