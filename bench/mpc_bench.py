@@ -12,7 +12,10 @@ Controllers, each run closed loop on the same scene, pinned to one core:
 * ``qp-graze``/``sampled-graze`` — both without waypoints, so that the arms slide along the
   obstacles and the clearance rows are active (where the between-sample dip shows);
 * ``do-mpc``  — do-mpc 5 ``MPC.make_step`` on the same problem (positions, exact norm speed
-  limit, exact closed-form capsule distances at every stage, same waypoints, IPOPT), if installed.
+  limit, exact closed-form capsule distances at every stage and halfway through every interval,
+  same waypoints, IPOPT), if installed;
+* ``do-mpc-samples`` — the same without the midpoint rows (clearance at the samples only: an
+  easier problem than the QP's, shown so that both ratios are on record).
 
 Run: ``.venv/bin/python bench/mpc_bench.py [--steps N]``.
 """
@@ -35,9 +38,14 @@ from mpc._segment import closest_params
 
 
 class DoMPCController:
-    """do-mpc on the positions part of eq. 4.10, fed the waypoints of an ``MPC``'s planner."""
+    """do-mpc on the positions part of eq. 4.10, fed the waypoints of an ``MPC``'s planner.
 
-    def __init__(self, scenario: Scenario) -> None:
+    With ``midpoints`` the clearance is also required halfway through every interval, as the
+    IPOPT reference does: the same problem as the QP's, which keeps clearance between samples.
+    Without, only the samples are constrained (an easier problem, kept for comparison).
+    """
+
+    def __init__(self, scenario: Scenario, midpoints: bool = True) -> None:
         import do_mpc
 
         from mpc._solvers import casadi, casadi_ops
@@ -56,6 +64,7 @@ class DoMPCController:
         goal = model.set_variable("_tvp", "goal", shape=(na * d, 1))
         alpha = model.set_variable("_tvp", "alpha")
         obs = model.set_variable("_tvp", "obs", shape=(self.n_obs * 2 * d, 1))
+        obs_mid = model.set_variable("_tvp", "obs_mid", shape=(self.n_obs * 2 * d, 1))
         model.set_rhs("p", p + u)  # scaled units: one full-speed step is 1
         model.setup()
         mpc = do_mpc.controller.MPC(model)
@@ -79,24 +88,29 @@ class DoMPCController:
             s, t = closest_params(p1, q1, p2, q2, ops)
             return ca.sumsqr(p1 + s * (q1 - p1) - p2 - t * (q2 - p2))
 
-        # constraints on the successor state x_{k+1} = x_k + u_k at every stage
-        nxt = p + u
+        # constraints on the successor state x_{k+1} = x_k + u_k at every stage (and on the
+        # interval's midpoint x_k + u_k / 2, obstacles at (k + 1/2)·dt)
+        points = [("", p + u, obs)] + ([("mid", p + 0.5 * u, obs_mid)] if midpoints else [])
         for a in range(na):
             ua = u[a * d:(a + 1) * d]
             mpc.set_nl_cons(f"speed{a}", ca.sumsqr(ua) - alpha**2, ub=0.0)
-            tip = nxt[a * d:(a + 1) * d]
-            for h in range(self.n_obs):
-                oa = obs[(2 * h) * d:(2 * h + 1) * d]
-                ob = obs[(2 * h + 1) * d:(2 * h + 2) * d]
-                rr = r_tool + radii[h] + d_s
-                mpc.set_nl_cons(f"obs{a}_{h}", rr**2 - sqdist(ca.DM(tro[a]), tip, oa, ob), ub=0.0)
-            for b in range(a + 1, na):
-                tip_b = nxt[b * d:(b + 1) * d]
-                mpc.set_nl_cons(
-                    f"arm{a}_{b}",
-                    (2 * r_tool + d_s) ** 2 - sqdist(ca.DM(tro[a]), tip, ca.DM(tro[b]), tip_b),
-                    ub=0.0,
-                )
+            for tag, nxt, ends in points:
+                tip = nxt[a * d:(a + 1) * d]
+                for h in range(self.n_obs):
+                    oa = ends[(2 * h) * d:(2 * h + 1) * d]
+                    ob = ends[(2 * h + 1) * d:(2 * h + 2) * d]
+                    rr = r_tool + radii[h] + d_s
+                    mpc.set_nl_cons(
+                        f"obs{tag}{a}_{h}", rr**2 - sqdist(ca.DM(tro[a]), tip, oa, ob), ub=0.0
+                    )
+                for b in range(a + 1, na):
+                    tip_b = nxt[b * d:(b + 1) * d]
+                    mpc.set_nl_cons(
+                        f"arm{tag}{a}_{b}",
+                        (2 * r_tool + d_s) ** 2
+                        - sqdist(ca.DM(tro[a]), tip, ca.DM(tro[b]), tip_b),
+                        ub=0.0,
+                    )
         self._tvp = mpc.get_tvp_template()
         self._now: dict[str, Any] = {
             "goal": np.zeros(na * d), "alpha": 1.0, "obs": list(scenario.obstacles)
@@ -104,14 +118,15 @@ class DoMPCController:
 
         def tvp_fun(t_now: float) -> Any:
             for k in range(cfg.horizon + 1):
-                tk = (k + 1) * cfg.dt  # the constrained state is x_{k+1}
                 self._tvp["_tvp", k, "goal"] = self._now["goal"]
                 self._tvp["_tvp", k, "alpha"] = self._now["alpha"]
-                ends = []
-                for o in self._now["obs"]:
-                    ends.append(np.add(o.capsule.a, np.multiply(o.velocity_a, tk)))
-                    ends.append(np.add(o.capsule.b, np.multiply(o.velocity_b, tk)))
-                self._tvp["_tvp", k, "obs"] = np.concatenate(ends) / self.scale
+                # the constrained states are x_{k+1} and the interval's midpoint
+                for name, tk in (("obs", (k + 1) * cfg.dt), ("obs_mid", (k + 0.5) * cfg.dt)):
+                    ends = []
+                    for o in self._now["obs"]:
+                        ends.append(np.add(o.capsule.a, np.multiply(o.velocity_a, tk)))
+                        ends.append(np.add(o.capsule.b, np.multiply(o.velocity_b, tk)))
+                    self._tvp["_tvp", k, name] = np.concatenate(ends) / self.scale
             return self._tvp
 
         mpc.set_tvp_fun(tvp_fun)
@@ -228,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
             print("do-mpc not installed (pip install 'taskvet[bench]'): comparison skipped")
         else:
             entries.append(("do-mpc", lambda: DoMPCController(sc), sc))
+            entries.append(("do-mpc-samples", lambda: DoMPCController(sc, midpoints=False), sc))
     # repeats interleave the controllers, so a change of machine load hits all of them alike
     for _ in range(max(1, args.repeat)):
         for name, make, scenario in entries:
@@ -256,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{np.percentile(tab['qp'], 95):.3f} ms (bar 4); speed-up vs IPOPT "
                 f"{np.median(tab['ipopt']) / med:.1f}x")
         if "do-mpc" in tab:
-            line += f", vs do-mpc make_step {np.median(tab['do-mpc']) / med:.1f}x (bar 10)"
+            line += (f", vs do-mpc make_step {np.median(tab['do-mpc']) / med:.1f}x (bar 10; "
+                     f"{np.median(tab['do-mpc-samples']) / med:.1f}x vs its samples-only form)")
         print(line)
     viol = sum(v < d_s - 1e-9 for v in (qp.clearance_sampled, qp.clearance_between))
     dip = max(0.0, d_s - runs["sampled-graze"].clearance_between) * 1e3
