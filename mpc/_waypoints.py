@@ -30,22 +30,24 @@ def _unit_samples(dim: int, n: int) -> FloatArray:
 
 def triangle_gaps(
     ends_a: FloatArray, ends_b: FloatArray, radii: FloatArray, p: FloatArray, q: FloatArray,
-    r: FloatArray,
+    r: FloatArray, edges: FloatArray | None = None,
 ) -> FloatArray:
     """Surface distances (K,) of K capsules to the triangle ``pqr`` (0 when they touch).
 
     The exact closed form, batched: zero when an axis pierces the triangle, else the least of
     the axis–edge distances and of the axis ends' distances to the triangle's face. Planar
-    points are lifted to z = 0. Tested equal to python-fcl's GJK on a one-face mesh
-    (:func:`mpc._geometry.triangle_distance`), which costs a BVH build per call.
+    points are lifted to z = 0. ``edges`` (3, K), the axis distances to the edges pq, qr and
+    rp, may be given when already computed. Tested against dense sampling and python-fcl's GJK
+    on a one-face mesh (:func:`mpc._geometry.triangle_distance`, a BVH build per call).
     """
     def lift(v: FloatArray) -> FloatArray:
         return v if v.shape[-1] == 3 else np.concatenate([v, np.zeros((*v.shape[:-1], 1))], -1)
 
     a, b = lift(ends_a), lift(ends_b)
     corners = lift(np.stack([p, q, r]))
-    edge, _, _ = segment_closest(corners[:, None], corners[[1, 2, 0], None], a[None], b[None])
-    best = edge.min(axis=0)  # (K,) axis–edge distances
+    if edges is None:
+        edges, _, _ = segment_closest(corners[:, None], corners[[1, 2, 0], None], a[None], b[None])
+    best = edges.min(axis=0)  # (K,) axis–edge distances
     e0, e1 = corners[1] - corners[0], corners[2] - corners[0]
     x0, y0, z0 = e0.tolist()
     x1, y1, z1 = e1.tolist()
@@ -163,9 +165,9 @@ def waypoint_arrays(
     centre = corners.mean(axis=0)
     ball = float(np.sqrt(np.max(np.sum((corners - centre) ** 2, axis=1))))
     # one batched closed-form call: centroid–obstacle (pre-test), tool–obstacle (weights of
-    # eq. 4.12), and each obstacle end to the tool (line 5)
+    # eq. 4.12), each obstacle end to the tool (line 5), the triangle's edges to each axis
     n_obs = ends_a.shape[0]
-    shape = (4, n_obs, dim)
+    shape = (7, n_obs, dim)
     p1 = np.broadcast_to(centre, shape).copy()
     q1 = p1.copy()
     p2 = np.empty(shape)
@@ -174,6 +176,8 @@ def waypoint_arrays(
     p1[1], q1[1], p2[1], q2[1] = trocar, tip, ends_a, ends_b
     p1[2], q1[2], p2[2], q2[2] = ends_a, ends_a, trocar, tip
     p1[3], q1[3], p2[3], q2[3] = ends_b, ends_b, trocar, tip
+    p1[4:], q1[4:] = corners[:, None], corners[[1, 2, 0], None]
+    p2[4:], q2[4:] = ends_a, ends_b
     dd, _, _ = segment_closest(p1, q1, p2, q2)
     near = dd[0] - ball - radii <= r_tool + d_s
     d_tool = dd[1] - radii - r_tool
@@ -181,7 +185,7 @@ def waypoint_arrays(
     candidates = np.flatnonzero(near)
     if candidates.size and not degenerate:
         gaps = triangle_gaps(ends_a[candidates], ends_b[candidates], radii[candidates],
-                             trocar, tip, g)
+                             trocar, tip, g, edges=dd[4:, candidates])
     for j, i in enumerate(candidates):
         o1, o2 = ends_a[i], ends_b[i]
         if degenerate:
