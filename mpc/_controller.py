@@ -32,35 +32,39 @@ _PATTERN_CACHE = 64  # QP sparsity patterns kept (each costs about 1 ms to build
 
 
 def _rotations(vertex: FloatArray, dirs: FloatArray) -> FloatArray:
-    """Rotation matrices (..., d, d) taking the unit ``vertex`` to the directions ``dirs``."""
+    """Rotations (..., d, d) taking the unit ``vertex`` to the directions ``dirs``.
+
+    The least rotation (about ``vertex × u``); a (nearly) zero direction gets the identity.
+    Written elementwise, without cross products: it runs for every interval of every QP.
+    """
     d = vertex.shape[0]
-    norm = np.linalg.norm(dirs, axis=-1)
-    out = np.broadcast_to(np.eye(d), (*dirs.shape[:-1], d, d)).copy()
-    ok = norm > 1e-6
-    if not np.any(ok):
+    norm = np.sqrt(np.sum(dirs * dirs, axis=-1))
+    small = norm < 1e-6
+    u = np.where(small[..., None], vertex, dirs / np.where(small, 1.0, norm)[..., None])
+    out = np.empty((*dirs.shape, d))
+    if d == 2:  # cos and sin of the angle from vertex to u
+        c = u[..., 0] * vertex[0] + u[..., 1] * vertex[1]
+        s = vertex[0] * u[..., 1] - vertex[1] * u[..., 0]
+        out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
         return out
-    u = dirs[ok] / norm[ok][:, None]
-    if d == 2:
-        ang = np.arctan2(u[:, 1], u[:, 0]) - math.atan2(vertex[1], vertex[0])
-        c, s = np.cos(ang), np.sin(ang)
-        out[ok] = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-        return out
-    w = np.cross(vertex[None, :], u)
-    c = u @ vertex
-    s2 = np.sum(w * w, axis=-1)
-    wx = np.zeros((u.shape[0], 3, 3))
-    wx[:, 0, 1], wx[:, 0, 2], wx[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    wx[:, 1, 0], wx[:, 2, 0], wx[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    fac = np.where(s2 > 1e-12, (1.0 - c) / np.maximum(s2, 1e-12), 0.0)
-    rot = np.eye(3)[None] + wx + (wx @ wx) * fac[:, None, None]
-    opposite = (s2 <= 1e-12) & (c < 0)
+    v0, v1, v2 = (float(x) for x in vertex)
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    w0, w1, w2 = v1 * uz - v2 * uy, v2 * ux - v0 * uz, v0 * uy - v1 * ux  # vertex × u
+    c = v0 * ux + v1 * uy + v2 * uz
+    opposite = c < -1.0 + 1e-12
+    f = 1.0 / np.where(opposite, 1.0, 1.0 + c)  # R = c I + [w]x + w wᵀ / (1 + c)
+    out[..., 0, 0] = c + f * w0 * w0
+    out[..., 1, 1] = c + f * w1 * w1
+    out[..., 2, 2] = c + f * w2 * w2
+    out[..., 0, 1], out[..., 1, 0] = f * w0 * w1 - w2, f * w0 * w1 + w2
+    out[..., 0, 2], out[..., 2, 0] = f * w0 * w2 + w1, f * w0 * w2 - w1
+    out[..., 1, 2], out[..., 2, 1] = f * w1 * w2 - w0, f * w1 * w2 + w0
     if np.any(opposite):  # half turn about an axis perpendicular to the vertex
         perp = np.cross(vertex, [1.0, 0.0, 0.0])
         if np.linalg.norm(perp) < 1e-6:
             perp = np.cross(vertex, [0.0, 1.0, 0.0])
         perp /= np.linalg.norm(perp)
-        rot[opposite] = 2.0 * np.outer(perp, perp) - np.eye(3)
-    out[ok] = rot
+        out[opposite] = 2.0 * np.outer(perp, perp) - np.eye(3)
     return out
 
 
@@ -478,9 +482,12 @@ class MPC:
         return plan * s, iters, slack * s, msg
 
     def _first_rows(
-        self, p0: FloatArray, alpha: float, arrays: tuple[FloatArray, ...]
+        self, now: FloatArray, alpha: float, arrays: tuple[FloatArray, ...]
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
         """First interval whose collision rows can bind, per (arm, obstacle) and arm pair.
+
+        ``now`` holds the current shafts' axis distances, in :meth:`_shafts_closest`'s column
+        order (scaled units).
 
         Within the speed limit a tip moves at most α (scaled units) per interval and every
         point of its shaft at most as far (the trocar is fixed); an obstacle's axis moves at
@@ -489,20 +496,15 @@ class MPC:
         whatever the QP plans, and its rows are left out (in blocks of ``_ROW_BLOCK``).
         """
         cfg = self.config
-        oa, ob, va, vb, rad = arrays
+        _, _, va, vb, rad = arrays
         na, nh, big_n = cfg.n_arms, rad.size, cfg.horizon
-        npair = len(self._pair_index[0])
-        if nh == 0 and npair == 0:
-            return np.zeros((na, 0), dtype=np.int64), np.zeros(0, dtype=np.int64)
-        tro = self._trocars / self._scale
-        now, _, _ = self._shafts_closest(tro, p0[None], oa[None], ob[None])
         reach = alpha * (np.arange(big_n) + 1.0) + 1e-6  # (N,), with room for round-off
         r_tool = cfg.tool_radius / self._scale
         d_s = cfg.d_s / self._scale
         drift = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))  # (nh,)
-        free_obs = (now[0, : na * nh].reshape(1, na, nh) - reach[:, None, None]
+        free_obs = (now[: na * nh].reshape(1, na, nh) - reach[:, None, None]
                     - drift * self._t_end[:, None, None] - (r_tool + rad + d_s))
-        free_pair = now[0, na * nh:][None] - 2.0 * reach[:, None] - (2.0 * r_tool + d_s)
+        free_pair = now[na * nh:][None] - 2.0 * reach[:, None] - (2.0 * r_tool + d_s)
 
         def first(free: FloatArray) -> npt.NDArray[np.int64]:
             binds = free <= 0.0  # (N, ...): a suffix in k, since reach and drift grow with k
@@ -518,20 +520,8 @@ class MPC:
         cfg = self.config
         oa, ob, va, vb, rad = arrays
         nh = oa.shape[0]
-        obs_first, pair_first = self._first_rows(p0, alpha, arrays)
-        key = (nh, obs_first.tobytes(), pair_first.tobytes())
-        pat = self._patterns.get(key)
-        if pat is None:
-            if len(self._patterns) >= _PATTERN_CACHE:
-                self._patterns.pop(next(iter(self._patterns)))  # the oldest
-            pat = self._patterns[key] = _QPPattern(cfg, nh, obs_first, pair_first)
-        na, d, big_n, nx, stride = cfg.n_arms, cfg.dim, cfg.horizon, pat.nx, pat.stride
-        views, bounds = pat.views, pat.bounds
+        na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
         tro = self._trocars / self._scale
-        pat.q[1:, :nx] = -2.0 * g.ravel()
-        # gaps: the zonotope of each move, rotated so that its far vertex follows the plan
-        rot = _rotations(self._vertex, lin[1:] - lin[:-1])  # (N, na, d, d)
-        np.matmul(rot, self._generators, out=views["gap"][..., 1:-1])
         if cfg.swept:
             tips_lin = 0.5 * (lin[:-1] + lin[1:])
             t_lin = self._t_mid
@@ -543,12 +533,30 @@ class MPC:
         ia, ib = self._pair_index
         # closest points of every shaft pair at the linearisation (one batched closed form);
         # arm pairs at interval 0 use the actual shafts: x_0 is certified too
+        # (and, as a last row, at the current shafts for the reachability bound)
         oa_t = oa + t_lin[:, None, None] * va
         ob_t = ob + t_lin[:, None, None] * vb
         pair_lin = tips_lin.copy()
         if cfg.swept:
             pair_lin[0] = lin[0]
-        dist, x1, x2 = self._shafts_closest(tro, tips_lin, oa_t, ob_t, pair_lin)
+        dist, x1, x2 = self._shafts_closest(
+            tro, np.concatenate([tips_lin, p0[None]]), np.concatenate([oa_t, oa[None]]),
+            np.concatenate([ob_t, ob[None]]), np.concatenate([pair_lin, p0[None]]),
+        )
+        obs_first, pair_first = self._first_rows(dist[big_n], alpha, arrays)
+        dist, x1, x2 = dist[:big_n], x1[:big_n], x2[:big_n]
+        key = (nh, obs_first.tobytes(), pair_first.tobytes())
+        pat = self._patterns.get(key)
+        if pat is None:
+            if len(self._patterns) >= _PATTERN_CACHE:
+                self._patterns.pop(next(iter(self._patterns)))  # the oldest
+            pat = self._patterns[key] = _QPPattern(cfg, nh, obs_first, pair_first)
+        nx, stride = pat.nx, pat.stride
+        views, bounds = pat.views, pat.bounds
+        pat.q[1:, :nx] = -2.0 * g.ravel()
+        # gaps: the zonotope of each move, rotated so that its far vertex follows the plan
+        rot = _rotations(self._vertex, lin[1:] - lin[:-1])  # (N, na, d, d)
+        np.matmul(rot, self._generators, out=views["gap"][..., 1:-1])
         alt = np.concatenate([
             (tips_lin[:, :, None] - 0.5 * (oa_t + ob_t)[:, None]).reshape(big_n, na * nh, d),
             pair_lin[:, ia] - pair_lin[:, ib],

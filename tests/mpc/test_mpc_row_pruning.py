@@ -9,6 +9,16 @@ pytest.importorskip("casadi")
 
 from mpc import MPC, MPCConfig
 from mpc._segment import segment_closest
+from mpc._types import FloatArray
+
+
+def _first_rows(
+    ctrl: MPC, tips: FloatArray, alpha: float, arrays: tuple[FloatArray, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """The controller's bound from the current shafts (all in its scaled units)."""
+    tro = np.asarray(ctrl.config.trocars) / (ctrl.config.u_max * ctrl.config.dt)
+    now, _, _ = ctrl._shafts_closest(tro, tips[None], arrays[0][None], arrays[1][None])
+    return ctrl._first_rows(now[0], alpha, arrays)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -27,7 +37,7 @@ def test_left_out_rows_stay_clear_for_every_plan_within_the_speed_limit(seed: in
         va, vb = rng.normal(scale=0.003, size=(2, nh, 3))
         rad = rng.uniform(0.002, 0.006, size=nh)
         arrays = (oa / s, ob / s, va / s, vb / s, rad / s)
-        obs_first, pair_first = ctrl._first_rows(tips / s, alpha, arrays)
+        obs_first, pair_first = _first_rows(ctrl, tips / s, alpha, arrays)
         # random plans at the speed limit; the swept motion of every interval, sub-sampled
         frac = np.linspace(0.0, 1.0, 5)
         k = np.arange(cfg.horizon)
@@ -76,7 +86,7 @@ def test_nothing_is_left_out_when_everything_is_close() -> None:
     tips = np.array([[0.005, 0.0, 0.0], [-0.005, 0.0, 0.0]])
     oa, ob = np.array([[0.0, 0.01, -0.05]]), np.array([[0.0, 0.01, 0.01]])
     zero = np.zeros((1, 3))
-    obs_first, pair_first = ctrl._first_rows(
-        tips / s, 1.0, (oa / s, ob / s, zero, zero, np.array([0.004]) / s)
+    obs_first, pair_first = _first_rows(
+        ctrl, tips / s, 1.0, (oa / s, ob / s, zero, zero, np.array([0.004]) / s)
     )
     assert obs_first.tolist() == [[0], [0]] and pair_first.tolist() == [0]
