@@ -161,7 +161,7 @@ class MPCConfig:
         turns along the planned motion) and at least ``speed_efficiency``·α·u_max in every
         direction. The default 3 (a cube, 0.577 in 3D; a hexagon, 0.866 planar) is the fastest
         QP; 6 (0.851) follows the exact-norm reference more closely after turns at about
-        0.4 ms more per step.
+        0.5 ms more per step.
     use_waypoints
         Plan intermediate goals with Algorithm 1 (thesis § 4.2.3).
     escape_samples

@@ -99,7 +99,7 @@ def test_matches_the_ipopt_reference_closed_loop(moving: Trace) -> None:
     assert np.all(ref.goal_error < 1e-4)
     assert np.max(np.abs(ref.states[-1] - moving.states[-1])) < 1e-6  # same outcome
     # similar paths: the default cube zonotope lets 58% of the speed through right after a
-    # turn (IPOPT has the exact ball), so the arms lag the reference by up to 14 mm for a few
+    # turn (IPOPT has the exact ball), so the arms lag the reference by up to 12 mm for a few
     # steps; six generators (85%) halve that
     assert np.max(np.abs(ref.states - moving.states)) < 0.015
     sc = thesis_scenario(moving=True)
