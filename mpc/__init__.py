@@ -50,8 +50,9 @@ What the controller does each step:
    ``|w| ≤ α``, so it costs variable bounds rather than rows);
 4. an independent check of the first move (sub-sampled exact distances), else the fallback.
 
-Geometry goes through python-fcl (:func:`capsule_distance`, Algorithm 1's plane test); the
-per-step linearisation uses a batched exact closed form that the tests check against fcl.
+Capsule distances go through python-fcl (:func:`capsule_distance`). The per-step work (the
+linearisation, Algorithm 1's plane test, the check of the first move) uses batched exact closed
+forms, which the tests check against fcl and against dense sampling.
 The optimiser goes through CasADi (PIQP for the fast QP, IPOPT for the exact reference,
 ``MPCConfig(solver="ipopt")``). Both come with the extra ``pip install 'taskvet[mpc]'``;
 ``import mpc`` itself needs neither and names the extra when one is missing.
