@@ -68,6 +68,13 @@ def _rotations(vertex: FloatArray, dirs: FloatArray) -> FloatArray:
     return out
 
 
+def _arm_pairs(n_arms: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The arm pairs (a, b), a < b, as two index arrays: the order of every pair column."""
+    pairs = [(a, b) for a in range(n_arms) for b in range(a + 1, n_arms)]
+    return (np.array([a for a, _ in pairs], dtype=np.int64),
+            np.array([b for _, b in pairs], dtype=np.int64))
+
+
 def _unit_normals(x1: FloatArray, x2: FloatArray, dist: FloatArray, alt: FloatArray) -> FloatArray:
     """Unit vectors x2→x1, or ``alt`` (normalised) where the points coincide."""
     n = x1 - x2
@@ -107,8 +114,9 @@ class _QPPattern:
 
         na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
         m = cfg.speed_generators
-        self.pairs = [(a, b) for a in range(na) for b in range(a + 1, na)]
-        npair = len(self.pairs)
+        ia, ib = _arm_pairs(na)
+        npair = len(ia)
+        self.has_pairs = npair > 0
         nx = na * d
         stride = nx + na * m + 1 + npair
         self.nx, self.stride, self.s_col = nx, stride, nx + na * m
@@ -116,8 +124,6 @@ class _QPPattern:
         k = np.arange(big_n)
         arm = np.arange(na)
         coord = np.arange(d)
-        ia = np.array([a for a, _ in self.pairs], dtype=np.int64)
-        ib = np.array([b for _, b in self.pairs], dtype=np.int64)
 
         def x(kk: Any, a: Any) -> Any:  # (..., d) columns of arm a's position at stage kk
             return (np.asarray(kk) * stride + np.asarray(a) * d)[..., None] + coord
@@ -185,12 +191,15 @@ class _QPPattern:
             offset += size
         gap = self.views["gap"]
         gap[..., 0], gap[..., -1] = 1.0, -1.0
+        # each tip half the arm–arm clearance from the plane (scaled units, as every row)
+        self.half = 0.5 * (2.0 * cfg.tool_radius + cfg.d_s) / (cfg.u_max * cfg.dt)
         for name, v in self.views.items():
             if name.startswith("obs_"):
                 v[:, d] = 1.0
             elif name.startswith("pair_"):
                 v[:, :, d] = 1.0
                 v[:, 0, d + 1], v[:, 1, d + 1] = -1.0, 1.0
+                self.bounds[name][:] = self.half
         # cost ½ Σ_{k≥1} 2|x_k − g|² + ρ Σ s_k, a tiny regularisation of everything else
         h = np.full((big_n + 1, stride), 1e-6)
         h[1:, :nx] = 2.0
@@ -247,11 +256,7 @@ class MPC:
         self._trocars = np.asarray(config.trocars, dtype=np.float64)
         self._generators, _, self._vertex = speed_zonotope(config.dim, config.speed_generators)
         self._patterns: dict[tuple[int, bytes, bytes], _QPPattern] = {}
-        pairs = [(a, b) for a in range(config.n_arms) for b in range(a + 1, config.n_arms)]
-        self._pair_index = (
-            np.array([a for a, _ in pairs], dtype=np.int64),
-            np.array([b for _, b in pairs], dtype=np.int64),
-        )
+        self._pair_index = _arm_pairs(config.n_arms)
         self._references: dict[int, Any] = {}
         steps = np.arange(config.horizon, dtype=np.float64)
         self._t_mid = (steps + 0.5) * config.dt  # interval midpoints (linearisation, swept)
@@ -499,12 +504,11 @@ class MPC:
         _, _, va, vb, rad = arrays
         na, nh, big_n = cfg.n_arms, rad.size, cfg.horizon
         reach = alpha * (np.arange(big_n) + 1.0) + 1e-6  # (N,), with room for round-off
-        r_tool = cfg.tool_radius / self._scale
-        d_s = cfg.d_s / self._scale
         drift = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))  # (nh,)
+        need = self._surfaces(rad, self._scale) + cfg.d_s / self._scale
         free_obs = (now[: na * nh].reshape(1, na, nh) - reach[:, None, None]
-                    - drift * self._t_end[:, None, None] - (r_tool + rad + d_s))
-        free_pair = now[na * nh:][None] - 2.0 * reach[:, None] - (2.0 * r_tool + d_s)
+                    - drift * self._t_end[:, None, None] - need[: na * nh].reshape(na, nh))
+        free_pair = now[na * nh:][None] - 2.0 * reach[:, None] - need[na * nh:]
 
         def first(free: FloatArray) -> npt.NDArray[np.int64]:
             binds = free <= 0.0  # (N, ...): a suffix in k, since reach and drift grow with k
@@ -528,7 +532,6 @@ class MPC:
         else:
             tips_lin = lin[1:]
             t_lin = self._t_end
-        r_tool = cfg.tool_radius / self._scale
         d_s = cfg.d_s / self._scale
         ia, ib = self._pair_index
         # closest points of every shaft pair at the linearisation (one batched closed form);
@@ -569,34 +572,33 @@ class MPC:
             ends = np.concatenate([oa + times[:, :, None, None] * va,
                                    ob + times[:, :, None, None] * vb], axis=1)  # (N, 2T, nh, d)
             c = np.max(np.einsum("kahd,kphd->kahp", n, ends), axis=3)
-            bound = (c + (r_tool + rad + d_s)).ravel()
+            need = self._surfaces(rad, self._scale)[: na * nh].reshape(na, nh) + d_s
+            bound = (c + need).ravel()
             n_rows = n.reshape(-1, d)
             for name in ("obs_end", "obs_start"):
                 if name in views:
                     idx = pat.index[name]
                     views[name][:, :d] = n_rows[idx]
                     bounds[name][:] = bound[idx]
-        if pat.pairs:
+        if pat.has_pairs:
             n = normals[:, na * nh:]  # (N, P, d)
             n_rows = n.reshape(-1, d)
             # separating plane n·y = c with a free offset c per interval and pair: tip a on
             # n·y ≥ c + R/2, tip b on n·y ≤ c − R/2 (the offset settles where the two arms'
             # costs balance; the trocar ends are left to the exact check of the first move,
             # a fixed trocar on the plane would freeze the shaft's rotation about it)
-            half = 0.5 * (2.0 * r_tool + d_s)
             for name in ("pair_end", "pair_start"):
                 if name in views:
                     idx = pat.index[name]
                     views[name][:, 0, :d] = n_rows[idx]
                     views[name][:, 1, :d] = -n_rows[idx]
-                    bounds[name][:] = half
             if "pair_start" in views:  # stage 0: never ask more than the shafts already have
-                npair = len(pat.pairs)
+                npair = len(ia)
                 idx = pat.index["pair_start"]
                 first = idx < npair
                 p = idx[first]
                 gap0 = 0.5 * np.einsum("pd,pd->p", n[0, p], p0[ia[p]] - p0[ib[p]])
-                bounds["pair_start"][first] = np.minimum(half, gap0)[:, None]
+                bounds["pair_start"][first] = np.minimum(pat.half, gap0)[:, None]
         lbx, ubx = pat.lbx, pat.ubx
         lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
         lbx[:big_n, nx:pat.s_col] = -alpha
@@ -669,9 +671,17 @@ class MPC:
             return np.full(tips.shape[0], math.inf)
         tt = times[:, None, None]
         dist, _, _ = self._shafts_closest(self._trocars, tips, oa + tt * va, ob + tt * vb)
-        reach = np.concatenate([np.tile(r + cfg.tool_radius, cfg.n_arms),
-                                np.full(len(self._pair_index[0]), 2.0 * cfg.tool_radius)])
-        return np.asarray(np.min(dist - reach, axis=1), dtype=np.float64)
+        return np.asarray(np.min(dist - self._surfaces(r), axis=1), dtype=np.float64)
+
+    def _surfaces(self, radii: FloatArray, unit: float = 1.0) -> FloatArray:
+        """Axis distance at which each :meth:`_shafts_closest` column touches.
+
+        Arm–obstacle columns: the tool's and the obstacle's radii; arm–arm: two tool radii.
+        ``radii`` (the obstacles') and the result are in metres / ``unit``.
+        """
+        r_tool = self.config.tool_radius / unit
+        return np.concatenate([np.tile(radii + r_tool, self.config.n_arms),
+                               np.full(len(self._pair_index[0]), 2.0 * r_tool)])
 
     def _check(self, plan: FloatArray, geometry: tuple[FloatArray, ...]) -> tuple[str, float]:
         """Safety check of the first move (sub-sampled) and the plan's smallest clearance."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from mpc._types import Capsule, FloatArray, MissingExtraError, MPCInputError
 
-__all__ = ["CapsuleDistance", "capsule_distance", "triangle_distance"]
+__all__ = ["CapsuleDistance", "capsule_distance"]
 
 _FCL: ModuleType | None = None
 
@@ -102,21 +102,3 @@ def capsule_distance(a: Capsule, b: Capsule) -> CapsuleDistance:
         raise MPCInputError(f"capsules must have the same dimension, got {a.dim} and {b.dim}")
     d, p1, p2 = _distance(_capsule_object(a), _capsule_object(b))
     return CapsuleDistance(d, p1[: a.dim], p2[: a.dim])
-
-
-def triangle_distance(
-    capsule: Capsule, p: Sequence[float] | FloatArray, q: Sequence[float] | FloatArray,
-    r: Sequence[float] | FloatArray,
-) -> float:
-    """Distance from a capsule's surface to the triangle ``pqr`` (0 when they touch).
-
-    fcl has no capsule–triangle primitive pair, so the triangle is a one-face mesh (GJK,
-    accurate to a few 1e-6 of the scene size).
-    """
-    fcl = _fcl()
-    mesh = fcl.BVHModel()
-    mesh.beginModel(3, 1)
-    mesh.addSubModel(np.stack([_as3(p), _as3(q), _as3(r)]), np.array([[0, 1, 2]]))
-    mesh.endModel()
-    d, _, _ = _distance(_capsule_object(capsule), fcl.CollisionObject(mesh, fcl.Transform()))
-    return max(d, 0.0)

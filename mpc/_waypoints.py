@@ -38,7 +38,7 @@ def triangle_gaps(
     the axis–edge distances and of the axis ends' distances to the triangle's face. Planar
     points are lifted to z = 0. ``edges`` (3, K), the axis distances to the edges pq, qr and
     rp, may be given when already computed. Tested against dense sampling and python-fcl's GJK
-    on a one-face mesh (:func:`mpc._geometry.triangle_distance`, a BVH build per call).
+    on a one-face mesh (``tests/mpc/test_mpc_geometry.py``; a BVH build per call).
     """
     def lift(v: FloatArray) -> FloatArray:
         return v if v.shape[-1] == 3 else np.concatenate([v, np.zeros((*v.shape[:-1], 1))], -1)

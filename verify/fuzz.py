@@ -46,7 +46,7 @@ from hypothesis import strategies as st
 from automaton import BadLine, Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
 from automaton import expr as ex
 from automaton._evaluate import Codegen
-from automaton._regions import _atoms, partition
+from automaton._regions import _atoms, _first_int, partition
 from automaton.model import BoolDomain, EnumDomain, Hold, Input, RealDomain
 
 __all__ = [
@@ -818,16 +818,10 @@ def _first_count(
                 counts[k] = n
                 return bool(_fn({}, counts, 0))
 
-            if holds(0) or not holds(_BIG_COUNT):
+            first = _first_int(holds, 0, _BIG_COUNT)
+            if not first:  # holds from 0 on, or never
                 continue
-            lo, hi = 0, _BIG_COUNT
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if holds(mid):
-                    hi = mid
-                else:
-                    lo = mid
-            best = hi if best is None else min(best, hi)
+            best = first if best is None else min(best, first)
     del spec
     return best
 

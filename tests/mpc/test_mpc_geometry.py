@@ -8,8 +8,24 @@ import pytest
 pytest.importorskip("fcl")
 
 from mpc import Capsule, MPCInputError, capsule_distance
-from mpc._geometry import triangle_distance
+from mpc._geometry import _as3, _capsule_object, _distance
 from mpc._segment import segment_closest
+
+
+def triangle_distance(capsule: Capsule, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
+    """fcl's distance from a capsule to the triangle ``pqr``: the oracle for the closed form.
+
+    fcl has no capsule–triangle primitive pair, so the triangle is a one-face mesh (GJK; it
+    stops early, from above, by up to about 1e-3 of the scene size).
+    """
+    import fcl
+
+    mesh = fcl.BVHModel()
+    mesh.beginModel(3, 1)
+    mesh.addSubModel(np.stack([_as3(p), _as3(q), _as3(r)]), np.array([[0, 1, 2]]))
+    mesh.endModel()
+    d, _, _ = _distance(_capsule_object(capsule), fcl.CollisionObject(mesh, fcl.Transform()))
+    return max(d, 0.0)
 
 
 def _brute(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> float:
