@@ -34,12 +34,12 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from automaton import compile, load, loads  # noqa: E402
-from verify import _tracegen as tg  # noqa: E402
-from verify._product import Product  # noqa: E402
-from verify.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
-from verify.falsify import falsify, random_search  # noqa: E402
-from verify.monitor import monitors, step_all  # noqa: E402
-from verify.mutants import mutation_run  # noqa: E402
+from verify.check.mutation import mutation_run  # noqa: E402
+from verify.fuzz import tracegen as tg  # noqa: E402
+from verify.fuzz.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
+from verify.fuzz.falsify import falsify, random_search  # noqa: E402
+from verify.fuzz.monitor import monitors, step_all  # noqa: E402
+from verify.fuzz.product import Product  # noqa: E402
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
@@ -166,7 +166,7 @@ def mutation_gap(budget: int) -> None:
 
 
 def _all_mutants(spec: object) -> list:  # type: ignore[type-arg]
-    from verify.mutants import mutants
+    from verify.check.mutation import mutants
 
     return list(mutants(spec))  # type: ignore[arg-type]
 

@@ -63,7 +63,7 @@ def scripted_task(cycles: int = 6) -> list[dict[str, Any]]:
 def main() -> None:
     from automaton import load, read_trace
     from automaton.trace import dump_samples
-    from verify.replay import ReplayConfig, replay
+    from verify.proxy.replay import ReplayConfig, replay
 
     spec = load(SPEC)
     script = scripted_task()

@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 from automaton import Spec, loads
-from verify.check import Report, check
-from verify.promela import SpinVerdict, spin_verdicts
+from verify.check.checker import Report, check
+from verify.spin.promela import SpinVerdict, spin_verdicts
 
 
 def chain_spec(n: int, m: int) -> str:

@@ -1,4 +1,19 @@
-"""taskvet's verification side: the ``taskvet`` command, and (as they land) exact checking,
-fuzzing, the 2D proxy and reports. It may import every other taskvet package; nothing imports
-it but the command line.
+"""taskvet's verification side, laid out as the method it follows.
+
+===============  ==========================================================  ===============
+package          owns                                                        may import
+===============  ==========================================================  ===============
+``logic``        properties, LTL with past operators, property code          automaton
+``check``        the exact abstraction, built-in checks, lassos, mutants     logic
+``spin``         the Promela export and running SPIN on it                   logic, check
+``fuzz``         trace strategies and generation, campaigns, monitors,       logic, check
+                 falsification
+``proxy``        the 2D pymunk scene, the closed loop with the MPC, pictures  mpc, perception
+``report``       the safety report (HTML, JSON, JUnit, SARIF, PDF)           all above
+``cli``          the ``taskvet`` command, one module a command               all above
+===============  ==========================================================  ===============
+
+Data flow one way: YAML → model (``automaton``) → supervisor → abstraction → verdicts →
+fuzz / replay → report. ``verify.pytest_plugin`` is the pytest entry point. Nothing outside
+``verify`` imports it.
 """

@@ -38,8 +38,8 @@ import pytest
 
 if TYPE_CHECKING:
     from automaton import Spec
-    from verify.check import Report
-    from verify.properties import Property
+    from verify.check.checker import Report
+    from verify.logic.properties import Property
 
 __all__ = ["PropertyFailed", "PropertyItem", "SpecFile"]
 
@@ -113,7 +113,7 @@ class SpecFile(pytest.File):
         abstraction cannot handle the spec (then the items fuzz only)."""
         if self._report is None and self._unsupported is None:
             from automaton import UnsupportedSpecError
-            from verify.check import check
+            from verify.check.checker import check
 
             try:
                 self._report = check(self.load())
@@ -123,7 +123,7 @@ class SpecFile(pytest.File):
 
     def collect(self) -> Iterator[PropertyItem]:
         from automaton import TaskvetError
-        from verify.properties import parse_properties
+        from verify.logic.properties import parse_properties
 
         try:
             spec = self.load()
@@ -176,7 +176,7 @@ class PropertyItem(pytest.Item):
         examples = int(self.config.getoption("taskvet_examples"))
         if examples <= 0:
             return
-        from verify.monitor import monitorable
+        from verify.fuzz.monitor import monitorable
 
         if not monitorable(self.prop):
             if report is None:
@@ -222,8 +222,8 @@ def _fuzz(spec: Spec, name: str, examples: int, seed: int) -> list[Any] | None:
     from hypothesis import strategies as st
 
     from automaton import UnsupportedSpecError
-    from verify.fuzz import task_traces, traces
-    from verify.monitor import first_violation
+    from verify.fuzz.monitor import first_violation
+    from verify.fuzz.strategies import task_traces, traces
 
     violation = first_violation(spec, name)
     strategy: st.SearchStrategy[list[Any]]

@@ -10,8 +10,8 @@ from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 from automaton import Spec, UnsupportedSpecError, compile, load, loads
-from tests.automaton.specgen import batches, samples_of, specs
 from tests.paths import SPEC
+from tests.specgen import batches, samples_of, specs
 
 
 def step_states(spec: Spec, arrays: dict[str, Any]) -> np.ndarray:

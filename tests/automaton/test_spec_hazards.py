@@ -49,7 +49,7 @@ def test_bundled_spec_has_typed_hazards_and_requirements() -> None:
 
 
 def test_every_property_of_the_bundled_spec_traces_to_a_requirement() -> None:
-    from verify.properties import parse_properties
+    from verify.logic.properties import parse_properties
 
     spec = load(SPEC)
     props = parse_properties(spec)
@@ -127,7 +127,7 @@ def test_requirement_may_name_a_hazard_with_its_own_problem_without_a_second_err
 
 
 def test_property_naming_an_unknown_requirement_is_located() -> None:
-    from verify.properties import parse_properties
+    from verify.logic.properties import parse_properties
 
     text = BASE.replace("    requirement: SR6\n", "    requirement: SR66\n")
     assert text != BASE

@@ -10,10 +10,9 @@ import pytest
 # imported twice in one process, so what the plugin imports is imported here, once.
 import verify.check
 import verify.fuzz
-import verify.monitor
 
 pytest_plugins = ["pytester"]
-_KEEP = (verify.check, verify.fuzz, verify.monitor)
+_KEEP = (verify.check, verify.fuzz)
 
 LAMP = """\
 taskvet: 1

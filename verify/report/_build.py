@@ -187,7 +187,7 @@ def build_report(
     dict
         Data valid against ``report.schema.json``.
     """
-    from verify.properties import parse_assumptions, parse_properties
+    from verify.logic.properties import parse_assumptions, parse_properties
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -236,7 +236,7 @@ class Collector:
     # ------------------------------------------------------------------ check and mutants
 
     def check(self) -> tuple[Any, dict[str, Any]]:
-        from verify.check import check
+        from verify.check.checker import check
 
         self.progress("check", 0, 1)
         report = check(self.spec)
@@ -266,7 +266,7 @@ class Collector:
     def mutants(self, report: Any, enabled: bool) -> dict[str, Any]:
         if not enabled:
             return _not_run("mutation analysis was turned off by the caller")
-        from verify import mutants as mut
+        from verify.check import mutation as mut
 
         total = sum(1 for _ in mut.mutants(self.spec))
         self.progress("mutants", 0, total)
@@ -292,7 +292,7 @@ class Collector:
     # -------------------------------------------------------------------------- fuzzing
 
     def fuzz(self) -> dict[str, Any]:
-        campaign, why = _optional("verify.campaign", "the fuzzing of issue 6")
+        campaign, why = _optional("verify.fuzz.campaign", "the fuzzing of issue 6")
         if campaign is None:
             return _not_run(str(why))
         if self.fuzz_budget <= 0:
@@ -330,10 +330,12 @@ class Collector:
 
     def replays(self, jobs: Sequence[tuple[str, str, list[Any]]]) -> dict[str, Any]:
         """Replay each ``(name, source, samples)`` in the 2D proxy; GIF and timeline per run."""
-        module, why = _optional("verify.replay", "the proxy replay of issue 7")
+        module, why = _optional("verify.proxy.replay", "the proxy replay of issue 7")
         if module is None:
             return _not_run(str(why))
-        pictures, why_pictures = _optional("verify.pictures", "the replay pictures of issue 7")
+        pictures, why_pictures = _optional(
+            "verify.proxy.pictures", "the replay pictures of issue 7"
+        )
         runs = []
         for k, (name, source, samples) in enumerate(jobs):
             self.progress("replay", k, len(jobs))
@@ -375,7 +377,7 @@ class Collector:
     # --------------------------------------------------------------------------- monitors
 
     def monitor(self, name: str, samples: list[Any]) -> dict[str, Any]:
-        module, why = _optional("verify.monitor", "runtime monitors")
+        module, why = _optional("verify.fuzz.monitor", "runtime monitors")
         if module is None:
             return _not_run(str(why))
         run = module.monitor_trace(self.spec, samples)

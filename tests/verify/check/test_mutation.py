@@ -1,0 +1,100 @@
+"""Mutation adequacy of the bundled property suite, and the mutation operators themselves."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from automaton import compile, load, loads
+from tests.paths import ROOT, SPEC
+from verify.check.mutation import mutants, mutation_run
+
+TINY = """\
+taskvet: 1
+name: tiny
+period: 0.5
+parameters: {T: 0.5, W: 1.0}
+inputs:
+  x: {type: real, min: 0, max: 1}
+  go: {type: bool, default: false}
+timers:
+  wait: {while: x < T}
+outputs:
+  speed: {type: real, min: 0, max: 1}
+states:
+  Idle: {initial: true, outputs: {speed: 0}}
+  Move: {final: true, outputs: {speed: x}}
+  Stop: {outputs: {speed: 0}}
+on_invalid: Stop
+transitions:
+  - {name: start, from: Idle, to: Move, when: go and x >= T}
+  - {name: stall, from: Move, to: Stop, when: wait > W, reset: [wait]}
+  - {name: resume, from: Stop, to: Move, when: go, reset: [wait]}
+properties:
+  - {name: moves_only_when_sure, invariant: "state == Move and prev(state) == Idle -> x >= T"}
+  - {name: stops_when_stalled, invariant: "wait > W -> state != Move"}
+"""
+
+
+def test_operators_on_a_tiny_spec() -> None:
+    spec = loads(TINY, "tiny.yaml")
+    names = [m.name for m in mutants(spec)]
+    assert names[:3] == ["drop_start", "drop_stall", "drop_resume"]
+    assert "retarget_start_Stop" in names and "boundary_start_0" in names
+    assert "nudge_T_up" in names and "nudge_W_down" in names and "keep_wait_on_stall" in names
+    assert "keep_wait_on_resume" in names
+    assert not any(n.startswith("swap") for n in names)  # no two transitions share a source
+    boundary = next(m for m in mutants(spec) if m.name == "boundary_start_0")
+    assert boundary.spec.transitions[0].when_text == "go and x > T"
+    # Each mutant is a valid spec that compiles, and differs from the original.
+    for m in mutants(spec):
+        compile(m.spec)
+        assert m.spec.transitions != spec.transitions
+
+
+def test_tiny_suite_kills_and_misses_what_it_should() -> None:
+    run = mutation_run(loads(TINY, "tiny.yaml"))
+    assert "boundary_start_0" not in run.killed  # x > T instead of x >= T: still "sure"
+    assert "nudge_T_down" in run.killed  # moves when unsure
+    assert "drop_stall" in run.killed and "nudge_W_up" in run.killed  # stalls late or never
+    assert run.killed_by["drop_resume"] == ("traps",)  # Stop would never reach Move again
+    assert "keep_wait_on_resume" in run.killed
+    assert 0 < run.score < 1
+    assert run.total == len(run.killed) + len(run.survivors) + len(run.equivalent)
+
+
+def test_bundled_suite_is_adequate() -> None:
+    run = mutation_run(load(SPEC))
+    assert not run.survivors, [m.name for m in run.survivors]
+    # Equivalent: swaps of transitions that can never be enabled together.
+    assert run.equivalent and all(name.startswith("swap_") for name in run.equivalent)
+    assert run.score == 1.0
+    assert run.total == len(run.killed) + len(run.equivalent)
+
+
+def test_cli_mutants_json(tmp_path: Path) -> None:
+    tiny = tmp_path / "tiny.yaml"
+    tiny.write_text(TINY)
+    exe = Path(sys.executable).with_name("taskvet")
+    res = subprocess.run(
+        [str(exe), "check", str(tiny), "--mutants", "--json", "-"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert set(data["mutants"]) >= {"total", "killed", "score", "survivors"}
+    m = data["mutants"]
+    assert m["total"] == m["killed"] + len(m["survivors"]) + len(m["equivalent"])
+    human = subprocess.run(
+        [str(exe), "check", str(tiny), "--mutants"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert "mutants: " in human.stdout and "boundary_start_0" in human.stdout

@@ -1,0 +1,220 @@
+"""SPIN cross-checks ``taskvet check`` on the Promela export: same verdicts, no longer traces.
+
+Every test runs the real tool chain (``spin -a``, ``gcc``, ``pan``, ``spin -t``) through
+:func:`verify.promela.spin_verdicts`: depth-first for the verdict, breadth-first for the
+shortest trail, whose length in ticks is counted in SPIN's own replay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from automaton import Spec, UnsupportedSpecError, load, loads
+from tests.paths import SPEC
+from tests.specgen import specs
+from verify.check.checker import Result, check
+from verify.cli import entry
+from verify.logic.properties import Property, parse_assumptions, parse_properties
+from verify.spin.promela import SpinVerdict, block_names, exported, spin_verdicts, to_promela
+
+CFLAGS = ("-O0",)  # the models are small: compile fast
+
+
+def test_spin_is_installed() -> None:
+    assert shutil.which("spin") and shutil.which("gcc")
+
+
+def _results(spec: Spec) -> dict[str, Result]:
+    return {r.name: r for r in check(spec).results}
+
+
+def assert_agree(
+    spec: Spec, verdicts: tuple[SpinVerdict, ...], props: list[Property] | None = None
+) -> int:
+    """Same status for every property; taskvet's trace no longer than SPIN's BFS trail.
+
+    Returns the number of traces compared.
+    """
+    results = _results(spec)
+    compared = 0
+    expected = exported(parse_properties(spec), parse_assumptions(spec)) if props is None else props
+    assert [v.name for v in verdicts] == [p.name for p in expected]
+    for v in verdicts:
+        r = results[v.name]
+        assert v.status == r.status, (v, r.status, r.message)
+        has_trace = (v.kind == "reachable") == (v.status == "holds") and v.status != "vacuous"
+        has_trace &= v.kind not in ("leads_to", "ltl")  # lassos: SPIN's are not comparable
+        if has_trace:
+            assert r.counterexample is not None and v.ticks is not None
+            assert len(r.counterexample.steps) <= v.ticks, (v, len(r.counterexample.steps))
+            compared += 1
+        else:
+            assert v.ticks is None
+    return compared
+
+
+def test_bundled_spec_same_verdicts(tmp_path: Path) -> None:
+    spec = load(SPEC)
+    verdicts = spin_verdicts(spec, tmp_path, cflags=CFLAGS)
+    assert all(v.status == "holds" for v in verdicts)
+    assert assert_agree(spec, verdicts) == 1  # the witness of end_reachable
+    reach = next(v for v in verdicts if v.name == "end_reachable")
+    assert reach.ticks == 3  # invalid -> ERR, ack -> UI, A08 -> End
+
+
+MUTANTS = [
+    # alpha == T_l no longer stops: the boundary tick is the counterexample
+    (
+        "- name: low_confidence\n    from: any\n    to: ERR\n    when: alpha <= T_l",
+        "- name: low_confidence\n    from: any\n    to: ERR\n    when: alpha < T_l",
+    ),
+    # UI one tick early
+    ("when: band > M_tol", "when: band >= M_tol"),
+    # grasp without at_goal
+    ("action == A05 and at_goal}", "action == A05}"),
+    # End straight from GTT
+    ("{name: end, from: R, to: End", "{name: end, from: [R, GTT], to: End"),
+]
+
+
+@pytest.mark.parametrize("mutant", range(len(MUTANTS)))
+def test_broken_bundled_spec_same_counterexamples(tmp_path: Path, mutant: int) -> None:
+    old, new = MUTANTS[mutant]
+    text = SPEC.read_text()
+    assert old in text
+    spec = loads(text.replace(old, new), "mutant.yaml")
+    results = _results(spec)
+    # The properties the mutant breaks, and the witness: SPIN runs those.
+    props = [
+        p
+        for p in exported(parse_properties(spec), parse_assumptions(spec))
+        if results[p.name].status != "holds" or p.kind == "reachable"
+    ]
+    assert len(props) >= 2
+    verdicts = spin_verdicts(spec, tmp_path, props, cflags=CFLAGS)
+    assert assert_agree(spec, verdicts, props) == len(props)
+
+
+ATOMS = [
+    "x <= p",
+    "x > q",
+    "x == p",
+    "x >= 0.5",
+    "y > p",
+    "e == u",
+    "e in [v, w]",
+    "flag",
+    "state == S0",
+    "state == S1",
+    "state != S2",
+    "mode == m1",
+    "out > 0.5",
+    "out == 0",
+    "out <= q",
+    "prev(state) == S1",
+    "prev(mode) == m0",
+    "state == prev(state)",
+    "mode != prev(mode)",
+]
+TIMER_ATOMS = ["{t} > r", "{t} >= 0.3", "{t} == 0", "prev({t}) < 0.5"]
+LTL_SHAPES = [
+    "G ({a})",
+    "G (({a}) -> F ({b}))",
+    "F G ({a})",
+    "G F ({a})",
+    "({a}) U ({b})",
+    "({a}) R ({b})",
+    "({a}) W ({b})",
+    "F (({a}) and G ({b}))",
+]
+
+
+@st.composite
+def formulas(draw: st.DrawFn, spec: Spec, depth: int = 2) -> str:
+    atoms = [a for a in ATOMS if "S2" not in a or "S2" in spec.states]
+    for t in spec.timers:
+        atoms += [a.format(t=t) for a in TIMER_ATOMS]
+    if depth == 0 or draw(st.booleans()):
+        return draw(st.sampled_from(atoms))
+    op = draw(st.sampled_from(["and", "or", "->", "not"]))
+    if op == "not":
+        return f"not ({draw(formulas(spec, depth - 1))})"
+    return f"({draw(formulas(spec, depth - 1))}) {op} ({draw(formulas(spec, depth - 1))})"
+
+
+@st.composite
+def specs_with_properties(draw: st.DrawFn) -> Spec:
+    spec = draw(specs(abstractable=True))
+    props: list[dict[str, Any]] = []
+    for k in range(draw(st.integers(2, 5))):
+        kinds = ["invariant", "reachable", "response", "precedence", "leads_to", "ltl"]
+        kind = draw(st.sampled_from(kinds))
+        body: Any
+        if kind in ("invariant", "reachable"):
+            body = draw(formulas(spec))
+        elif kind == "leads_to":
+            body = {"if": draw(formulas(spec, 1)), "then": draw(formulas(spec, 1))}
+        elif kind == "ltl":
+            shape = draw(st.sampled_from(LTL_SHAPES))
+            body = shape.format(a=draw(formulas(spec, 1)), b=draw(formulas(spec, 1)))
+        elif kind == "response":
+            body = {
+                "if": draw(formulas(spec, 1)),
+                "then": draw(formulas(spec, 1)),
+                "within": f"{draw(st.integers(0, 3))} ticks",
+            }
+        else:
+            body = {"before": draw(formulas(spec, 1)), "then": draw(formulas(spec, 1))}
+        props.append({"name": f"p{k}-{kind}", kind: body})
+    return dataclasses.replace(spec, properties=tuple(props))
+
+
+@settings(
+    max_examples=10,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(spec=specs_with_properties())
+def test_generated_specs_same_verdicts(
+    tmp_path_factory: pytest.TempPathFactory, spec: Spec
+) -> None:
+    try:
+        expected = check(spec)
+    except UnsupportedSpecError:
+        with pytest.raises(UnsupportedSpecError):
+            to_promela(spec)
+        return
+    assert expected is not None
+    verdicts = spin_verdicts(spec, tmp_path_factory.mktemp("spin"), cflags=CFLAGS)
+    assert_agree(spec, verdicts)
+    # The readable variant (ltl formulas over the tick's variables) agrees as well.
+    exposed = spin_verdicts(spec, tmp_path_factory.mktemp("spin"), cflags=CFLAGS, expose=True)
+    assert exposed == verdicts
+
+
+def test_block_names_per_property() -> None:
+    spec = load(SPEC)
+    props = exported(parse_properties(spec), parse_assumptions(spec))
+    names = block_names(props, parse_assumptions(spec))
+    text = to_promela(spec)
+    for p in props:
+        assert len(names[p.name]) == (2 if p.kind in ("response", "precedence") else 1)
+        for block in names[p.name]:
+            assert f"ltl {block} {{" in text
+
+
+def test_export_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "pp.pml"
+    assert entry(["export", "promela", str(SPEC), "-o", str(out), "--set", "T_h=0.7"]) == 0
+    assert "ltl end_reachable {" in out.read_text()
+    assert entry(["export", "promela", str(SPEC)]) == 0
+    assert capsys.readouterr().out == to_promela(load(SPEC))
+    assert entry(["export", "promela", str(tmp_path / "missing.yaml")]) == 2

@@ -1,0 +1,550 @@
+"""``taskvet check``: built-in checks and the spec's properties, proved on the abstraction.
+
+    >>> from automaton import load
+    >>> report = check(load("specs/pick_and_place.yaml"))
+    >>> all(r.status == "holds" for r in report.results)
+    True
+
+Every verdict is exact for the executable (see :mod:`verify.abstraction`). A property that fails
+comes with the shortest counterexample (breadth-first), as a trace that ``taskvet run`` replays
+to the same states. A property whose trigger can never happen is *vacuous*, not proved.
+
+On a tick whose sample was invalid the inputs are unknown: every comparison that reads an input
+is false there (the logic around it applies as usual), and an invariant that reads an input is
+not required to hold on that tick.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from automaton import Spec, Supervisor, compile
+from automaton import expr as ex
+from automaton.model import RealDomain
+from verify.check.abstraction import INVALID, Abstraction, Edge, build
+from verify.check.lasso import lasso
+from verify.logic.ltl import Atom, Binary, Unary, atoms, future_free, state_formula
+from verify.logic.past import PastMonitor
+from verify.logic.propcode import PropertyCodegen, required_on_invalid_ticks
+from verify.logic.properties import Assumption, Property, parse_assumptions, parse_properties
+
+__all__ = ["Counterexample", "Report", "Result", "check"]
+
+Status = Literal["holds", "fails", "vacuous"]
+
+
+@dataclass(frozen=True, slots=True)
+class Counterexample:
+    """A run that shows a verdict: samples to replay, and what the supervisor did on each."""
+
+    samples: tuple[dict[str, Any], ...]
+    steps: tuple[dict[str, Any], ...]
+    loop_start: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"steps": list(self.steps), "loop_start": self.loop_start}
+
+
+@dataclass(frozen=True, slots=True)
+class Result:
+    name: str
+    kind: str
+    status: Status
+    message: str = ""
+    counterexample: Counterexample | None = None
+    assumptions: tuple[str, ...] = ()
+    line: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "status": self.status,
+            "message": self.message,
+            "assumptions": list(self.assumptions),
+            "counterexample": None
+            if self.counterexample is None
+            else self.counterexample.to_json(),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class Report:
+    spec: Spec
+    results: tuple[Result, ...]
+    configurations: int
+    edges: int
+    seconds: float = field(compare=False)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.status == "holds" for r in self.results)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "spec": self.spec.file,
+            "sha256": self.spec.sha256,
+            "model": {"configurations": self.configurations, "edges": self.edges},
+            "seconds": round(self.seconds, 6),
+            "results": [r.to_json() for r in self.results],
+        }
+
+
+Path = list[tuple[int, Edge]]
+
+
+def _counterexample(a: Abstraction, path: Path, loop_start: int | None = None) -> Counterexample:
+    """Concrete samples along ``path``, replayed through ``step`` for the states and timers."""
+    period = a.sup.spec.period
+    samples = tuple(a.sample(edge.cls, float(period * (k + 1))) for k, (_, edge) in enumerate(path))
+    ticks = a.sup.run(samples)
+    steps = tuple(
+        {
+            "tick": tick.tick,
+            "inputs": {k: v for k, v in sample.items() if k != "t"},
+            "state": tick.state,
+            "outputs": tick.outputs,
+            "timers": tick.timers,
+        }
+        for sample, tick in zip(samples, ticks, strict=True)
+    )
+    return Counterexample(samples, steps, loop_start)
+
+
+class _Evaluator:
+    """Property parts as functions of an edge of the abstraction."""
+
+    def __init__(self, a: Abstraction) -> None:
+        self.a = a
+        self.gen = PropertyCodegen(a.sup.spec)
+        self.inputs = set(a.sup.spec.inputs)
+        self._args: list[list[tuple[Any, ...]]] | None = None
+        self._columns: dict[str, list[list[bool]]] = {}
+
+    def edge_arguments(self, i: int, e: Edge) -> tuple[Any, ...]:
+        """The property functions' arguments for the tick of edge ``e`` out of configuration
+        ``i`` (an invalid tick has no inputs)."""
+        a = self.a
+        pre, post = a.configs[i], a.configs[e.target]
+        invalid = e.cls == INVALID
+        inputs = {} if invalid else a.representatives[e.cls]
+        return (
+            inputs,
+            post.state,
+            e.outputs,
+            post.counts,
+            pre.state,
+            pre.memory,
+            pre.counts,
+            invalid,
+        )
+
+    def arguments(self) -> list[list[tuple[Any, ...]]]:
+        """:meth:`edge_arguments` of every edge, per configuration (made once)."""
+        if self._args is None:
+            self._args = [
+                [self.edge_arguments(i, e) for e in edges] for i, edges in enumerate(self.a.edges)
+            ]
+        return self._args
+
+    def values(self, node: ex.Expr) -> list[list[bool]]:
+        """``node`` on every edge, per configuration; memoised by its text."""
+        key = ex.unparse(node)
+        got = self._columns.get(key)
+        if got is None:
+            fn = self.gen.property_function(node)
+            got = self._columns[key] = [[fn(*x) for x in row] for row in self.arguments()]
+        return got
+
+    def atom_values(self, atom: Atom, i: int) -> list[bool]:
+        """An LTL atom on every edge of configuration ``i`` (formulas and assumptions share
+        atoms, and their values)."""
+        assert atom.expr is not None
+        return self.values(atom.expr)[i]
+
+    def part(self, node: ex.Expr) -> Callable[[int, Edge], bool]:
+        fn = self.gen.property_function(node)
+        arguments = self.edge_arguments
+
+        def value(i: int, edge: Edge) -> bool:
+            return fn(*arguments(i, edge))
+
+        return value
+
+
+def _edges(a: Abstraction) -> list[tuple[int, Edge]]:
+    """Every edge, configurations in breadth-first order (so the first hit is the shallowest)."""
+    return [(i, e) for i, edges in enumerate(a.edges) for e in edges]
+
+
+def _invariant(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+    expr = p.parts[""]
+    values = ev.values(expr)
+    skip_invalid = not required_on_invalid_ticks(expr, a.sup.spec)
+    for i, edges in enumerate(a.edges):  # configurations in breadth-first order
+        row = values[i]
+        if all(row):
+            continue
+        for k, edge in enumerate(edges):
+            if row[k] or (edge.cls == INVALID and skip_invalid):
+                continue
+            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+            return Result(
+                p.name, p.kind, "fails", f"violated at tick {len(cex.steps) - 1}", cex, line=p.line
+            )
+    return Result(p.name, p.kind, "holds", line=p.line)
+
+
+def _reachable(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+    f = ev.part(p.parts[""])
+    for i, edge in _edges(a):
+        if f(i, edge):
+            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+            return Result(
+                p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line
+            )
+    return Result(p.name, p.kind, "fails", "no run reaches it", line=p.line)
+
+
+def _product(
+    a: Abstraction,
+    start: Any,
+    step: Callable[[Any, int, Edge], tuple[Any, bool]],
+) -> Path | None:
+    """Breadth-first over (configuration, monitor); the shortest path to a violation."""
+    seen: dict[tuple[int, Any], tuple[tuple[int, Any], int, Edge] | None] = {(0, start): None}
+    queue = deque([(0, start)])
+    while queue:
+        node = queue.popleft()
+        i, m = node
+        for edge in a.edges[i]:
+            m2, bad = step(m, i, edge)
+            if bad:
+                path = [(i, edge)]
+                back = seen[node]
+                while back is not None:
+                    prev_node, _pi, prev_edge = back
+                    path.append((prev_node[0], prev_edge))
+                    back = seen[prev_node]
+                return path[::-1]
+            nxt = (edge.target, m2)
+            if nxt not in seen:
+                seen[nxt] = (node, i, edge)
+                queue.append(nxt)
+    return None
+
+
+def _triggered(a: Abstraction, f: Callable[[int, Edge], bool]) -> bool:
+    return any(f(i, e) for i, e in _edges(a))
+
+
+def _response(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+    trigger, goal = ev.part(p.parts["if"]), ev.part(p.parts["then"])
+    within = p.within if p.within is not None else 0
+    if not _triggered(a, trigger):
+        return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", line=p.line)
+
+    def step(m: int | None, i: int, edge: Edge) -> tuple[int | None, bool]:
+        if goal(i, edge):
+            return None, False
+        m2 = (0 if trigger(i, edge) else None) if m is None else m + 1
+        return m2, m2 is not None and m2 >= within
+
+    path = _product(a, None, step)
+    if path is None:
+        return Result(p.name, p.kind, "holds", line=p.line)
+    cex = _counterexample(a, path)
+    return Result(
+        p.name,
+        p.kind,
+        "fails",
+        f"'then' did not hold within {within} ticks of 'if'",
+        cex,
+        line=p.line,
+    )
+
+
+def _precedence(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+    before, then = ev.part(p.parts["before"]), ev.part(p.parts["then"])
+    if not _triggered(a, then):
+        return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
+
+    def step(seen: bool, i: int, edge: Edge) -> tuple[bool, bool]:
+        if then(i, edge) and not seen:
+            return seen, True
+        return seen or before(i, edge), False
+
+    path = _product(a, False, step)
+    if path is None:
+        return Result(p.name, p.kind, "holds", line=p.line)
+    cex = _counterexample(a, path)
+    return Result(p.name, p.kind, "fails", "'then' held before 'before' ever did", cex, line=p.line)
+
+
+# ---------------------------------------------------------------------------- built-in checks
+
+
+def _unreachable_states(a: Abstraction) -> Result:
+    reached = {c.state for c in a.configs}
+    missing = [n for k, n in enumerate(a.sup.state_names) if k not in reached]
+    if missing:
+        return Result(
+            "unreachable_states", "builtin", "fails", f"no run reaches {', '.join(missing)}"
+        )
+    return Result("unreachable_states", "builtin", "holds")
+
+
+def _dead_transitions(a: Abstraction) -> Result:
+    spec = a.sup.spec
+    fired = {e.transition for edges in a.edges for e in edges}
+    dead = [tr for tr in spec.transitions if tr.index not in fired]
+    if not dead:
+        return Result("dead_transitions", "builtin", "holds")
+    from automaton._evaluate import Codegen
+
+    gen = Codegen(spec)
+    reached = {c.state for c in a.configs}
+    notes = []
+    region_counts = [
+        list(c)
+        for c in itertools.product(
+            *[[t.representative(r) for r in range(t.size)] for t in a.timers]
+        )
+    ]
+    for tr in dead:
+        guard = gen.callable(gen.expr(tr.when))
+        satisfiable = any(
+            guard(rep, counts, a.sup.state_names.index(src))
+            for src in tr.sources
+            for rep in a.representatives
+            for counts in region_counts
+        )
+        if not satisfiable:
+            why = "its guard can never hold"
+        elif not any(spec.state_names.index(s) in reached for s in tr.sources):
+            why = "none of its source states is reachable"
+        else:
+            why = "earlier transitions always fire first (shadowed)"
+        notes.append(f"{tr.name} ({tr.path}): {why}")
+    return Result("dead_transitions", "builtin", "fails", "; ".join(notes))
+
+
+def _traps(a: Abstraction) -> Result:
+    spec = a.sup.spec
+    finals = {spec.state_names.index(s) for s in spec.final_states}
+    if not finals:
+        return Result("traps", "builtin", "holds", "no final state declared")
+    back: list[list[int]] = [[] for _ in a.configs]
+    for i, edges in enumerate(a.edges):
+        for e in edges:
+            back[e.target].append(i)
+    good = {i for i, c in enumerate(a.configs) if c.state in finals}
+    queue = deque(good)
+    while queue:
+        j = queue.popleft()
+        for i in back[j]:
+            if i not in good:
+                good.add(i)
+                queue.append(i)
+    traps = [i for i in range(len(a.configs)) if i not in good]
+    if not traps:
+        return Result("traps", "builtin", "holds")
+    first = traps[0]
+    states = sorted({spec.state_names[a.configs[i].state] for i in traps})
+    cex = _counterexample(a, a.path_to(first))
+    entry = cex.steps[-1]["inputs"] if cex.steps else {}
+    return Result(
+        "traps",
+        "builtin",
+        "fails",
+        f"no final state is reachable from {', '.join(states)}; entered with {entry}",
+        cex,
+    )
+
+
+def _output_ranges(a: Abstraction) -> Result:
+    spec = a.sup.spec
+    bounds = [
+        (k, name, o.domain)
+        for k, (name, o) in enumerate(spec.outputs.items())
+        if isinstance(o.domain, RealDomain)
+    ]
+    for i, edge in _edges(a):
+        for k, name, d in bounds:
+            v = edge.outputs[k]
+            if isinstance(v, float) and not d.min <= v <= d.max:
+                cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+                return Result(
+                    "output_ranges",
+                    "builtin",
+                    "fails",
+                    f"output {name} = {v!r} is outside [{d.min}, {d.max}]",
+                    cex,
+                )
+    return Result("output_ranges", "builtin", "holds")
+
+
+def _response_pair(f: Any) -> tuple[Any, Any] | None:
+    """``(p, q)`` when ``f`` is ``G (p -> F q)`` with state formulas p and q."""
+    if not (isinstance(f, Unary) and f.op == "G" and isinstance(f.arg, Binary)):
+        return None
+    body = f.arg
+    if body.op != "->" or not state_formula(body.left):
+        return None
+    right = body.right
+    if isinstance(right, Unary) and right.op == "F" and state_formula(right.arg):
+        return body.left, right.arg
+    return None
+
+
+def _holds_on_every_prefix(a: Abstraction, p: Property, ev: _Evaluator) -> bool:
+    """For ``G p`` with ``p`` over atoms and past operators: no reachable tick falsifies it.
+
+    False when some tick does, or when the formula is not of that form.
+    """
+    f = p.formula
+    if p.kind != "ltl" or not (isinstance(f, Unary) and f.op == "G" and future_free(f.arg)):
+        return False
+    body = f.arg
+    past = PastMonitor([body])
+    columns = {id(x): ev.values(x.expr) for x in atoms(body) if x.expr is not None}
+    start = (0, past.initial())
+    seen = {start}
+    stack = [start]
+    while stack:
+        i, memory = stack.pop()
+        for k, edge in enumerate(a.edges[i]):
+
+            def look(atom: Atom, i: int = i, k: int = k) -> bool:
+                got = columns.get(id(atom))
+                return atom.text == "true" if got is None else got[i][k]
+
+            if not past.value(body, look, memory):
+                return False
+            nxt = (edge.target, past.update(look, memory) if past.stored else memory)
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return True
+
+
+def _temporal(
+    a: Abstraction, p: Property, ev: _Evaluator, assumptions: tuple[Assumption, ...]
+) -> Result:
+    """leads_to and ltl: no run satisfies the assumptions and violates the formula."""
+    names = tuple(x.name for x in assumptions)
+    if p.kind == "leads_to" and not _triggered(a, ev.part(p.parts["if"])):
+        return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", None, names, p.line)
+    if _holds_on_every_prefix(a, p, ev):
+        # A safety formula that no finite run violates holds on every run, whatever the
+        # assumptions (they only remove runs); only a violation needs the fair-lasso search.
+        return Result(p.name, p.kind, "holds", "", None, names, p.line)
+    negated: Any = Unary("not", p.formula)
+    target = negated
+    justice, persistence = [], []
+    responses: list[tuple[Any, Any]] = []
+    rest: list[Any] = []
+    for x in assumptions:
+        f = x.formula
+        inner = f.arg.arg if isinstance(f, Unary) and isinstance(f.arg, Unary) else None
+        if inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("G", "F"):
+            justice.append(inner)  # G F p: a fairness condition on the loop
+        elif inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("F", "G"):
+            persistence.append(inner)  # F G p: the loop stays where p holds
+        else:
+            target = Binary("and", f, target)
+            pair = _response_pair(f)
+            if pair is None:
+                rest.append(f)
+            else:
+                responses.append(pair)
+    if responses:
+        # First with each G (p -> F q) as a loop condition: more runs than the assumption
+        # allows, so no lasso proves the property; a lasso is confirmed by the exact search.
+        loose = negated
+        for f in rest:
+            loose = Binary("and", f, loose)
+        if lasso(a, loose, ev.atom_values, justice, persistence, responses) is None:
+            return Result(p.name, p.kind, "holds", "", None, names, p.line)
+    found = lasso(a, target, ev.atom_values, justice, persistence)
+    if found is None:
+        return Result(p.name, p.kind, "holds", "", None, names, p.line)
+    path, loop_start = found
+    cex = _counterexample(a, path, loop_start)
+    return Result(
+        p.name,
+        p.kind,
+        "fails",
+        f"a run that loops from tick {loop_start} violates it",
+        cex,
+        names,
+        p.line,
+    )
+
+
+def _parameter_constraints(spec: Spec) -> Result:
+    """The spec's ``constraints`` on its parameters (after ``--set``) hold."""
+    from automaton._evaluate import Codegen
+
+    gen = Codegen(spec)
+    broken = []
+    for expr, text in spec.constraints:
+        frag = gen.expr(expr)
+        if not (frag.is_const and frag.const):
+            values = ", ".join(
+                f"{n} = {float(p.value)}" for n, p in spec.parameters.items() if n in ex.names(expr)
+            )
+            broken.append(f"{text} ({values})")
+    if broken:
+        return Result("parameter_constraints", "builtin", "fails", "violated: " + "; ".join(broken))
+    return Result("parameter_constraints", "builtin", "holds")
+
+
+_CHECKERS = {
+    "invariant": _invariant,
+    "reachable": _reachable,
+    "response": _response,
+    "precedence": _precedence,
+}
+
+
+def abstraction_of(spec: Spec, sup: Supervisor | None = None) -> Abstraction:
+    """The abstraction ``check`` uses: guards, outputs, properties and assumptions."""
+    return build(sup or compile(spec), [*parse_properties(spec), *parse_assumptions(spec)])
+
+
+def results(spec: Spec, a: Abstraction) -> Iterator[Result]:
+    """Every result on ``a`` (see :func:`abstraction_of`), lazily, cheapest first: built-ins,
+    then safety properties, then temporal ones."""
+    properties = parse_properties(spec)
+    assumptions = parse_assumptions(spec)
+    ev = _Evaluator(a)
+    yield _parameter_constraints(spec)
+    yield _unreachable_states(a)
+    yield _dead_transitions(a)
+    yield _traps(a)
+    yield _output_ranges(a)
+    temporal = [p for p in properties if p.kind in ("ltl", "leads_to")]
+    for p in properties:
+        if p not in temporal:
+            yield _CHECKERS[p.kind](a, p, ev)
+    for p in temporal:
+        yield _temporal(a, p, ev, assumptions)
+
+
+def check(spec: Spec, sup: Supervisor | None = None) -> Report:
+    """Run every built-in check and every property of ``spec``; results in spec order."""
+    t0 = time.perf_counter()
+    a = abstraction_of(spec, sup)
+    order = {p.name: k for k, p in enumerate(parse_properties(spec))}
+    collected = list(results(spec, a))
+    builtins = [r for r in collected if r.kind == "builtin"]
+    props = sorted((r for r in collected if r.kind != "builtin"), key=lambda r: order[r.name])
+    return Report(
+        spec, tuple(builtins + props), len(a.configs), a.n_edges, time.perf_counter() - t0
+    )

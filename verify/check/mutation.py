@@ -1,0 +1,250 @@
+"""Mutation adequacy: how much of the automaton's logic does the property suite pin down?
+
+Each *mutant* is the spec with one small fault in its logic: a transition dropped, retargeted or
+swapped with its neighbour, a comparison's boundary moved (``<=`` into ``<`` and back), a
+parameter nudged in the guards (a tenth of its value, or one tick for a timer threshold), or a
+timer reset dropped. The properties stay as written. A mutant is *killed* when some property or
+built-in check that holds on the spec does not hold on it; a mutant that survives is either
+equivalent to the spec or a hole in the suite.
+
+    >>> from automaton import load
+    >>> kinds = {m.name.split("_")[0] for m in mutants(load("specs/pick_and_place.yaml"))}
+    >>> sorted(kinds)
+    ['boundary', 'drop', 'keep', 'nudge', 'retarget', 'swap']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+from automaton import Spec, UnsupportedSpecError
+from automaton import expr as ex
+from automaton.model import Transition
+from verify.check.abstraction import Abstraction
+from verify.check.checker import Report, abstraction_of, check, results
+
+__all__ = ["Mutant", "MutationRun", "mutants", "mutation_run"]
+
+_FLIP = {"<=": "<", "<": "<=", ">=": ">", ">": ">=", "==": "!=", "!=": "=="}
+
+
+@dataclass(frozen=True, slots=True)
+class Mutant:
+    name: str
+    description: str
+    spec: Spec
+
+
+@dataclass(frozen=True, slots=True)
+class MutationRun:
+    """``score`` is killed over non-equivalent mutants; an *equivalent* mutant has the very same
+    abstraction as the spec (e.g. two transitions swapped that are never enabled together)."""
+
+    total: int
+    killed: tuple[str, ...]
+    survivors: tuple[Mutant, ...]
+    killed_by: dict[str, tuple[str, ...]]  # the first result that broke, cheapest first
+    equivalent: tuple[str, ...] = ()
+
+    @property
+    def score(self) -> float:
+        judged = self.total - len(self.equivalent)
+        return len(self.killed) / judged if judged else 1.0
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "total": self.total,
+            "killed": len(self.killed),
+            "equivalent": list(self.equivalent),
+            "score": round(self.score, 4),
+            "survivors": [{"name": m.name, "description": m.description} for m in self.survivors],
+            "killed_by": {k: list(v) for k, v in self.killed_by.items()},
+        }
+
+
+def _with_transitions(spec: Spec, transitions: list[Transition]) -> Spec:
+    renumbered = tuple(dataclasses.replace(t, index=k) for k, t in enumerate(transitions))
+    return dataclasses.replace(spec, transitions=renumbered)
+
+
+def _compare_sites(node: ex.Expr) -> int:
+    match node:
+        case ex.Compare(operands=ops, ops=cmps):
+            return len(cmps) + sum(_compare_sites(o) for o in ops)
+        case ex.Not(operand=a) | ex.Neg(operand=a):
+            return _compare_sites(a)
+        case ex.BoolOp(operands=ops):
+            return sum(_compare_sites(o) for o in ops)
+        case ex.Implies(left=a, right=b) | ex.BinOp(left=a, right=b):
+            return _compare_sites(a) + _compare_sites(b)
+    return 0
+
+
+def _flip_site(node: ex.Expr, site: int) -> tuple[ex.Expr, int, str | None]:
+    """``node`` with its ``site``-th comparison operator flipped; (new, sites left, change)."""
+    match node:
+        case ex.Compare(operands=ops, ops=cmps):
+            new_ops = list(ops)
+            changed: str | None = None
+            for k, o in enumerate(ops):
+                new_ops[k], site, c = _flip_site(o, site)
+                changed = changed or c
+            new_cmps = list(cmps)
+            for k, op in enumerate(cmps):
+                if site == 0 and changed is None:
+                    new_cmps[k] = _FLIP[op]
+                    changed = f"{op} -> {_FLIP[op]}"
+                site -= 1
+            return ex.Compare(tuple(new_ops), tuple(new_cmps), node.offset), site, changed
+        case ex.Not(operand=a):
+            a2, site, c = _flip_site(a, site)
+            return ex.Not(a2, node.offset), site, c
+        case ex.BoolOp(op=op, operands=ops):
+            out = []
+            changed = None
+            for o in ops:
+                o2, site, c = _flip_site(o, site)
+                out.append(o2)
+                changed = changed or c
+            return ex.BoolOp(op, tuple(out), node.offset), site, changed
+        case ex.Implies(left=a, right=b):
+            a2, site, c1 = _flip_site(a, site)
+            b2, site, c2 = _flip_site(b, site)
+            return ex.Implies(a2, b2, node.offset), site, c1 or c2
+    return node, site, None
+
+
+def _replace_name(node: ex.Expr, name: str, value: Fraction) -> ex.Expr:
+    return ex.replace(
+        node, lambda n: ex.Num(value, n.offset) if isinstance(n, ex.Name) and n.id == name else None
+    )
+
+
+def mutants(spec: Spec) -> Iterator[Mutant]:
+    """Every first-order mutant of the spec's logic, in a fixed order."""
+    trs = list(spec.transitions)
+    states = spec.state_names
+    for k, tr in enumerate(trs):
+        yield Mutant(
+            f"drop_{tr.name}",
+            f"drop transition {tr.name}",
+            _with_transitions(spec, trs[:k] + trs[k + 1 :]),
+        )
+    for k, tr in enumerate(trs):
+        for target in states:
+            if target != tr.target:
+                changed = dataclasses.replace(tr, target=target)
+                yield Mutant(
+                    f"retarget_{tr.name}_{target}",
+                    f"transition {tr.name} goes to {target} instead of {tr.target}",
+                    _with_transitions(spec, [*trs[:k], changed, *trs[k + 1 :]]),
+                )
+    for k in range(len(trs) - 1):
+        a, b = trs[k], trs[k + 1]
+        if set(a.sources) & set(b.sources):  # order matters only where both can fire
+            yield Mutant(
+                f"swap_{a.name}_{b.name}",
+                f"try {b.name} before {a.name}",
+                _with_transitions(spec, [*trs[:k], b, a, *trs[k + 2 :]]),
+            )
+    for k, tr in enumerate(trs):
+        for site in range(_compare_sites(tr.when)):
+            when, _, change = _flip_site(tr.when, site)
+            if change is None:
+                continue
+            text = ex.unparse(when)
+            changed = dataclasses.replace(tr, when=when, when_text=text)
+            yield Mutant(
+                f"boundary_{tr.name}_{site}",
+                f"transition {tr.name}: {change} (when: {text})",
+                _with_transitions(spec, [*trs[:k], changed, *trs[k + 1 :]]),
+            )
+    timer_names = set(spec.timers)
+    for p in spec.parameters.values():
+        used = [tr for tr in trs if p.name in ex.names(tr.when)]
+        if not used:
+            continue
+        with_timer = any(ex.names(tr.when) & timer_names for tr in used)
+        step = spec.period if with_timer else abs(p.value) / 10 or Fraction(1, 10)
+        for sign, word in ((1, "up"), (-1, "down")):
+            value = p.value + sign * step
+            changed_trs = [
+                dataclasses.replace(tr, when=_replace_name(tr.when, p.name, value))
+                if p.name in ex.names(tr.when)
+                else tr
+                for tr in trs
+            ]
+            yield Mutant(
+                f"nudge_{p.name}_{word}",
+                f"guards read {p.name} as {float(value)} instead of {float(p.value)}",
+                _with_transitions(spec, changed_trs),
+            )
+    for k, tr in enumerate(trs):
+        for timer in tr.reset:
+            changed = dataclasses.replace(tr, reset=tuple(r for r in tr.reset if r != timer))
+            yield Mutant(
+                f"keep_{timer}_on_{tr.name}",
+                f"transition {tr.name} no longer resets {timer}",
+                _with_transitions(spec, [*trs[:k], changed, *trs[k + 1 :]]),
+            )
+
+
+def _verdicts(report: Report) -> dict[str, str]:
+    return {r.name: r.status for r in report.results}
+
+
+def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
+    """Check every mutant; killed when a result that holds on ``spec`` does not hold on it."""
+    base = _verdicts(baseline or check(spec))
+    reference = _behaviour(abstraction_of(spec))
+    equivalent: list[str] = []
+    killed: list[str] = []
+    killed_by: dict[str, tuple[str, ...]] = {}
+    survivors: list[Mutant] = []
+    total = 0
+    for m in mutants(spec):
+        total += 1
+        try:
+            a = abstraction_of(m.spec)
+            if _behaviour(a) == reference:  # the same graph: no property can tell them apart
+                equivalent.append(m.name)
+                continue
+            # Cheapest results first; the first one that breaks kills the mutant.
+            broken = next(
+                (
+                    r.name
+                    for r in results(m.spec, a)
+                    if base.get(r.name) == "holds" and r.status != "holds"
+                ),
+                None,
+            )
+        except UnsupportedSpecError:
+            survivors.append(m)
+            continue
+        if broken is not None:
+            killed.append(m.name)
+            killed_by[m.name] = (broken,)
+        else:
+            survivors.append(m)
+    return MutationRun(total, tuple(killed), tuple(survivors), killed_by, tuple(equivalent))
+
+
+def _behaviour(a: Abstraction) -> tuple[Any, ...]:
+    """The abstraction as data independent of transition order: configurations and edges."""
+    names = [t.name for t in a.sup.spec.transitions]
+    return (
+        tuple(a.configs),
+        tuple(tuple(p.cuts) for p in a.inputs),
+        tuple(tuple(t.cuts) for t in a.timers),
+        tuple(
+            tuple(
+                (e.cls, e.target, names[e.transition] if e.transition >= 0 else None, e.outputs)
+                for e in edges
+            )
+            for edges in a.edges
+        ),
+    )

@@ -1,0 +1,117 @@
+"""``taskvet report SPEC --out DIR``: the safety report (see :mod:`verify.report`)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import click
+
+from verify.cli.options import load_spec, set_option
+
+PHASES = ("check", "mutants", "fuzz", "replay", "perception", "write")
+
+
+@contextmanager
+def _progress(enabled: bool) -> Iterator[Any]:
+    """A rich progress display on stderr, one bar per phase; yields ``cb(phase, done, total)``."""
+    if not enabled:
+        yield lambda phase, done, total: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    tasks: dict[str, Any] = {}
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=False,
+    ) as bar:
+
+        def cb(phase: str, done: float, total: float) -> None:
+            if phase not in tasks:
+                tasks[phase] = bar.add_task(phase, total=max(total, 1))
+            bar.update(tasks[phase], completed=done, total=max(total, 1))
+
+        yield cb
+
+
+@click.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option(
+    "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+    help="Folder for report.json, index.html, junit.xml, results.sarif (and report.pdf).",
+)
+@click.option(
+    "--fuzz-budget", type=click.IntRange(min=0), default=None, metavar="N",
+    help="Traces of the fuzz campaign (default: 20000; 0: no campaign).",
+)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of fuzzing, replays and the perception benchmark.")
+@click.option(
+    "--perception", "perception_model", type=click.Path(dir_okay=False), default=None,
+    metavar="MODEL", help="A perception model (models/tifc.pt) for the perception section.",
+)
+@click.option("--pdf", is_flag=True, help="Also write report.pdf (needs taskvet[report-pdf]).")
+@click.option("--progress/--no-progress", default=True, help="Show the progress display.")
+@set_option
+def report(
+    spec: str,
+    out_dir: str,
+    fuzz_budget: int | None,
+    seed: int,
+    perception_model: str | None,
+    pdf: bool,
+    progress: bool,
+    sets: tuple[str, ...],
+) -> None:
+    """Write SPEC's safety report into --out DIR.
+
+    Runs the proofs with mutation adequacy, a fuzz campaign, runtime monitors and the proxy
+    replay of the nominal run and of every counterexample (and, with --perception, the
+    perception figures); writes DIR/report.json (the source of truth), DIR/index.html,
+    DIR/junit.xml and DIR/results.sarif. Exit 0 when nothing is found, 1 when a property or
+    built-in check fails, is vacuous, or a fuzz trace violates one; 2 on spec or usage errors.
+    """
+    from verify.report import DEFAULT_FUZZ_BUDGET, build_report, write_report
+
+    model = load_spec(spec, sets)
+    if perception_model is not None and not Path(perception_model).exists():
+        raise click.BadParameter(f"no such file: {perception_model}", param_hint="--perception")
+    if pdf:
+        from verify.report._pdf import require_weasyprint
+
+        require_weasyprint()
+    budget = DEFAULT_FUZZ_BUDGET if fuzz_budget is None else fuzz_budget
+    command = ["taskvet", "report", spec, "--out", out_dir, "--fuzz-budget", str(budget),
+               "--seed", str(seed)]
+    if perception_model is not None:
+        command += ["--perception", perception_model]
+    if pdf:
+        command.append("--pdf")
+    for item in sets:
+        command += ["--set", item]
+    with _progress(progress) as cb:
+        data = build_report(
+            model, out_dir, command=command, seed=seed, fuzz_budget=budget,
+            perception=perception_model, sets=sets, progress=cb,
+        )
+        cb("write", 0, 1)
+        paths = write_report(data, out_dir, pdf=pdf)
+        cb("write", 1, 1)
+    for p in paths:
+        click.echo(f"wrote {p}")
+    s = data["summary"]
+    click.echo(
+        f"{s['verdict']}: {s['properties']['holds']} hold, {s['properties']['fails']} fail, "
+        f"{s['properties']['vacuous']} vacuous, {s['builtin_failing']} built-in checks fail, "
+        f"{s['anomalies']} open anomalies"
+    )
+    if s["verdict"] != "pass":
+        raise click.exceptions.Exit(1)
