@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 __all__ = [
+    "MissingExtraError",
     "Problem",
     "SpecError",
     "TaskvetError",
@@ -56,6 +57,18 @@ class TraceError(TaskvetError, ValueError):
     A malformed *line* is not an error: it becomes an invalid sample, which the supervisor turns
     into its ``on_invalid`` state.
     """
+
+
+class MissingExtraError(TaskvetError, ImportError):
+    """An optional part of taskvet was asked for, but its extra is not installed.
+
+    The message names what was asked for and the ``pip install 'taskvet[EXTRA]'`` that adds it.
+    """
+
+    def __init__(self, what: str, extra: str) -> None:
+        self.what = what
+        self.extra = extra
+        super().__init__(f"{what}; install the extra with: pip install 'taskvet[{extra}]'")
 
 
 class UnsupportedSpecError(TaskvetError, ValueError):

@@ -27,9 +27,7 @@ def _fcl() -> ModuleType:
         try:
             import fcl
         except ImportError as exc:  # pragma: no cover - exercised only without the extra
-            raise MissingExtraError(
-                "mpc geometry needs python-fcl; install the extra: pip install 'taskvet[mpc]'"
-            ) from exc
+            raise MissingExtraError("mpc geometry needs python-fcl", "mpc") from exc
         _FCL = fcl
     return _FCL
 

@@ -25,9 +25,7 @@ def casadi() -> ModuleType:
         try:
             import casadi as ca
         except ImportError as exc:  # pragma: no cover - exercised only without the extra
-            raise MissingExtraError(
-                "mpc needs casadi; install the extra: pip install 'taskvet[mpc]'"
-            ) from exc
+            raise MissingExtraError("mpc needs casadi", "mpc") from exc
         _CASADI = ca
     return _CASADI
 

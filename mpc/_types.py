@@ -11,7 +11,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from automaton.errors import TaskvetError
+from automaton.errors import MissingExtraError, TaskvetError
 
 __all__ = [
     "Capsule",
@@ -37,10 +37,6 @@ class MPCInputError(TaskvetError, ValueError):
 
     NaN or infinite values, wrong shapes, alpha outside [0, 1], negative radii.
     """
-
-
-class MissingExtraError(TaskvetError, ImportError):
-    """casadi or python-fcl is missing; install the extra: ``pip install 'taskvet[mpc]'``."""
 
 
 def _point(value: object, what: str, dims: tuple[int, ...] = (2, 3)) -> Point:

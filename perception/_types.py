@@ -10,7 +10,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from automaton.errors import TaskvetError
+from automaton.errors import MissingExtraError, TaskvetError
 
 __all__ = [
     "ACTIONS",
@@ -48,24 +48,18 @@ class FeatureDimensionError(PerceptionError):
     """A segmenter was built or loaded for a feature dimension that does not fit."""
 
 
-class MissingExtraError(TaskvetError, ImportError):
-    """The network was asked for but torch is not installed."""
-
-    def __init__(self) -> None:
-        super().__init__(
-            "the TiFC network needs torch, which is not installed; "
-            "install the extra with: pip install 'taskvet[perception]'"
-        )
+def _missing_torch() -> MissingExtraError:
+    return MissingExtraError("the TiFC network needs torch, which is not installed", "perception")
 
 
 def require_torch() -> None:
     """Raise :class:`MissingExtraError` unless torch can be imported (without importing it)."""
     if "torch" in sys.modules:
         if sys.modules["torch"] is None:  # blocked on purpose (tests, minimal installs)
-            raise MissingExtraError()
+            raise _missing_torch()
         return
     if importlib.util.find_spec("torch") is None:
-        raise MissingExtraError()
+        raise _missing_torch()
 
 
 @dataclass(frozen=True, slots=True)

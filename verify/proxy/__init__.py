@@ -7,11 +7,10 @@ lazily, so importing this package stays light.
 
 from verify.proxy.pictures import PictureError, write_animation, write_timeline
 from verify.proxy.replay import Outcome, Replay, ReplayConfig, ReplayError, features, replay
-from verify.proxy.scene import Layout, MissingProxyExtraError, PickAndPlace, Scene, segment_distance
+from verify.proxy.scene import Layout, PickAndPlace, Scene, segment_distance
 
 __all__ = [
     "Layout",
-    "MissingProxyExtraError",
     "Outcome",
     "PickAndPlace",
     "PictureError",

@@ -36,11 +36,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from automaton.errors import TaskvetError
+from automaton.errors import MissingExtraError
 
 __all__ = [
     "Layout",
-    "MissingProxyExtraError",
     "PickAndPlace",
     "Scene",
     "segment_distance",
@@ -50,17 +49,11 @@ FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float]
 
 
-class MissingProxyExtraError(TaskvetError, ImportError):
-    """pymunk, pillow or matplotlib is missing: ``pip install 'taskvet[proxy]'``."""
-
-
 def _pymunk() -> Any:
     try:
         import pymunk
     except ImportError:  # pragma: no cover - depends on the environment
-        raise MissingProxyExtraError(
-            "the 2D proxy needs pymunk; install the extra: pip install 'taskvet[proxy]'"
-        ) from None
+        raise MissingExtraError("the 2D proxy needs pymunk", "proxy") from None
     return pymunk
 
 
