@@ -17,15 +17,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._regions import InputPartition, partition
+from ._regions import InputPartition, partition, region_of
+from ._rule import TransitionRule
 from ._tables import RuleTables, strides
 from .errors import TaskvetError, UnsupportedSpecError
 from .model import BoolDomain, EnumDomain, RealDomain
 
 if TYPE_CHECKING:
     import numpy.typing as npt
-
-    from .supervisor import Supervisor
 
 _TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
 _LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
@@ -38,8 +37,8 @@ class BatchInputError(TaskvetError, ValueError):
 
 
 class BatchRunner:
-    def __init__(self, sup: Supervisor) -> None:
-        spec = sup.spec
+    def __init__(self, rule: TransitionRule) -> None:
+        spec = rule.spec
         exprs = [t.when for t in spec.transitions] + [t.while_ for t in spec.timers.values()]
         self.inputs, self.timers = partition(spec, exprs)
         self.spec = spec
@@ -49,7 +48,7 @@ class BatchRunner:
         self.strides = strides(sizes)
         timer_sizes = [t.saturation + 1 for t in self.timers]
         per_state = int(np.prod(timer_sizes, dtype=np.int64)) if timer_sizes else 1
-        n_states = len(sup.state_names)
+        n_states = len(rule.state_names)
         n_cfg = n_states * per_state
         width = n_classes + 1
         if n_cfg * width > _MAX_TABLE:
@@ -60,9 +59,9 @@ class BatchRunner:
             )
         self.width = width
         self.per_state = per_state
-        valid_table = _next_table(RuleTables(sup, self.inputs, self.timers), n_states)
+        valid_table = _next_table(RuleTables(rule, self.inputs, self.timers), n_states)
         self.state_of = (np.arange(n_cfg) // per_state).astype(np.int16)
-        self.initial = sup.initial().state * per_state
+        self.initial = rule.initial_state * per_state
         # Extended classes fold validity into the class index: a real gets a class below its
         # minimum (and NaN) and one above its maximum, an enum one for a bad index, and the
         # `valid` mask one more class at the end.
@@ -204,8 +203,6 @@ class BatchRunner:
 
 
 def _default_region(part: InputPartition, default: Any) -> int:
-    from ._regions import region_of
-
     return region_of(part, default)
 
 
@@ -216,5 +213,5 @@ def _next_table(rules: RuleTables, n_states: int) -> np.ndarray:
     targets, counts, _ = rules.advance(cfg // per_state, rules.decode_counts(cfg % per_state))
     table = np.empty((cfg.size, rules.n_classes + 1), dtype=np.int64)
     table[:, : rules.n_classes] = targets * per_state + rules.encode_counts(counts)
-    table[:, rules.n_classes] = rules.sup._index[rules.sup.spec.on_invalid] * per_state
+    table[:, rules.n_classes] = rules.rule.invalid_state * per_state
     return table.reshape(-1)

@@ -33,7 +33,8 @@ from .model import BoolDomain, EnumDomain, RealDomain, Spec
 Fn = Callable[[Mapping[str, Any], Sequence[int], int], Any]
 Kind = Literal["bool", "exact", "float", "enum", "state", "sym"]
 
-_FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
+MIRRORED = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
+"""The comparison with its operands swapped: ``a < b`` is ``b > a``."""
 
 
 class Fragment(NamedTuple):
@@ -213,7 +214,7 @@ class Codegen:
         if a.kind in ("exact", "float") and (a.kind == "float" or b.kind == "float"):
             a, b = self.as_float(a), self.as_float(b)
         elif a.kind == "exact" and b.kind == "exact":
-            fast = self._timer_compare(op, a, b) or self._timer_compare(_FLIP[op], b, a)
+            fast = self._timer_compare(op, a, b) or self._timer_compare(MIRRORED[op], b, a)
             if fast is not None:
                 return fast
         if a.is_const and b.is_const:

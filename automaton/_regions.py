@@ -28,7 +28,14 @@ from ._evaluate import Codegen, Fragment
 from .errors import UnsupportedSpecError
 from .model import BoolDomain, EnumDomain, RealDomain, Spec
 
-__all__ = ["InputPartition", "TimerPartition", "partition"]
+__all__ = [
+    "InputPartition",
+    "TimerPartition",
+    "comparisons",
+    "first_int",
+    "partition",
+    "region_of",
+]
 
 _MAX = 1.7976931348623157e308
 _MAX_COUNT = 1 << 48
@@ -82,7 +89,7 @@ def partition(
     }
     timer_cuts: dict[str, set[int]] = {n: set() for n in spec.timers}
     for e in exprs:
-        for a, op, b in _atoms(e):
+        for a, op, b in comparisons(e):
             _add_cuts(spec, scope, a, op, b, real_cuts, timer_cuts)
     inputs = []
     for name, inp in spec.inputs.items():
@@ -98,7 +105,9 @@ def partition(
     return tuple(inputs), timers
 
 
-def _atoms(node: ex.Expr) -> Iterable[tuple[ex.Expr, str, ex.Expr]]:
+def comparisons(node: ex.Expr) -> Iterable[tuple[ex.Expr, str, ex.Expr]]:
+    """Every comparison ``(left, op, right)`` in a boolean expression; ``x in [a, b]`` gives
+    ``(x, "==", a)`` and ``(x, "==", b)``."""
     match node:
         case ex.Compare(operands=ops, ops=cmps):
             for k, op in enumerate(cmps):
@@ -107,13 +116,13 @@ def _atoms(node: ex.Expr) -> Iterable[tuple[ex.Expr, str, ex.Expr]]:
             for opt in options:
                 yield item, "==", opt
         case ex.Not(operand=a):
-            yield from _atoms(a)
+            yield from comparisons(a)
         case ex.BoolOp(operands=ops):
             for a in ops:
-                yield from _atoms(a)
+                yield from comparisons(a)
         case ex.Implies(left=a, right=b):
-            yield from _atoms(a)
-            yield from _atoms(b)
+            yield from comparisons(a)
+            yield from comparisons(b)
         case _:
             pass
 
@@ -231,7 +240,7 @@ def _add_cuts(
             return direction * r
 
         for threshold in (0, 1):
-            cut_n = _first_int(lambda n, th=threshold: key_timer(n) >= th, 0, _MAX_COUNT)
+            cut_n = first_int(lambda n, th=threshold: key_timer(n) >= th, 0, _MAX_COUNT)
             if cut_n is not None and cut_n > 0:
                 timer_cuts[var].add(cut_n)
 
@@ -267,7 +276,8 @@ def _first_double(pred: Any, lo: float, hi: float) -> float | None:
     return _from_ordinal(b)
 
 
-def _first_int(pred: Any, lo: int, hi: int) -> int | None:
+def first_int(pred: Any, lo: int, hi: int) -> int | None:
+    """The least ``n`` in ``[lo, hi]`` where the monotone ``pred`` holds (None if it never does)."""
     if pred(lo):
         return lo
     if not pred(hi):

@@ -1,21 +1,19 @@
 """The transition rule over finitely many classes: what the batch runner and the abstraction share.
 
-:class:`RuleTables` evaluates the supervisor's generated rule (``Supervisor._count`` and
-``Supervisor._select``) once per (state, timer region, input class), on each class's
-representative, and then advances whole arrays of configurations at once. A configuration here
-is a state and the timers' counts, saturated where no comparison tells them apart.
+:class:`RuleTables` evaluates the supervisor's generated rule (:class:`TransitionRule`) once
+per (state, timer region, input class), on each class's representative, and then advances
+whole arrays of configurations at once. A configuration here is a state and the timers'
+counts, saturated where no comparison tells them apart.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ._regions import InputPartition, TimerPartition
-
-if TYPE_CHECKING:
-    from .supervisor import Supervisor
+from ._rule import TransitionRule
 
 
 def strides(sizes: list[int]) -> list[int]:
@@ -37,17 +35,19 @@ def representatives(inputs: tuple[InputPartition, ...]) -> list[dict[str, Any]]:
 
 
 class RuleTables:
+    """The rule's targets, resets and transitions per (state, timer region, input class)."""
+
     def __init__(
         self,
-        sup: Supervisor,
+        rule: TransitionRule,
         inputs: tuple[InputPartition, ...],
         timers: tuple[TimerPartition, ...],
     ) -> None:
-        self.sup = sup
+        self.rule = rule
         self.inputs = inputs
         self.timers = timers
         self.reps = representatives(inputs)
-        n_states, n_classes, n_timers = len(sup.state_names), len(self.reps), len(timers)
+        n_states, n_classes, n_timers = len(rule.state_names), len(self.reps), len(timers)
         self.n_classes = n_classes
         self.sat = np.array([t.saturation for t in timers], dtype=np.int64)
         self.count_strides = np.array(strides([t.saturation + 1 for t in timers]), dtype=np.int64)
@@ -55,7 +55,7 @@ class RuleTables:
         sizes = [t.size for t in timers]
         self.region_strides = strides(sizes)
         n_regions = int(np.prod(sizes, dtype=np.int64)) if timers else 1
-        names = {tr.name: k for k, tr in enumerate(sup.spec.transitions)}
+        names = {name: k for k, name in enumerate(rule.transition_names)}
 
         self.held = np.zeros((n_states, n_classes, n_timers), dtype=bool)
         self.target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
@@ -72,9 +72,9 @@ class RuleTables:
         for s in range(n_states):
             for c, rep in enumerate(self.reps):
                 if n_timers:
-                    self.held[s, c, :] = sup._count(s, rep, zero)
+                    self.held[s, c, :] = rule.holding(s, rep, zero)
                 for r, counts in enumerate(region_counts):
-                    target, resets, name = sup._select(s, rep, counts)
+                    target, resets, name = rule.select(s, rep, counts)
                     self.target[s, r, c] = target
                     if name is not None:
                         self.transition[s, r, c] = names[name]

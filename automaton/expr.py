@@ -29,10 +29,12 @@ from __future__ import annotations
 
 import difflib
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Literal, NamedTuple, TypeAlias
+
+from .errors import TaskvetError
 
 __all__ = [
     "BinOp",
@@ -48,16 +50,19 @@ __all__ = [
     "Neg",
     "Not",
     "Num",
+    "Parser",
+    "children",
     "names",
     "parse",
     "unparse",
+    "walk",
 ]
 
 KEYWORDS = frozenset({"and", "or", "not", "in", "true", "false"})
 COMPARISONS = ("<=", ">=", "==", "!=", "<", ">")
 
 
-class ExprError(Exception):
+class ExprError(TaskvetError, ValueError):
     """An expression could not be parsed or typed; ``offset`` is the 0-based column in the text."""
 
     def __init__(self, message: str, offset: int) -> None:
@@ -193,7 +198,10 @@ def _tokenize(text: str) -> list[_Token]:
     return tokens
 
 
-class _Parser:
+class Parser:
+    """Recursive descent over the tokens of one expression; subclassed to add levels
+    (the LTL parser puts temporal operators above comparisons)."""
+
     def __init__(self, text: str) -> None:
         self.text = text
         self.tokens = _tokenize(text)
@@ -336,7 +344,40 @@ def parse(text: str) -> Expr:
     ...
     automaton.expr.ExprError: expected a value, found the end of the expression
     """
-    return _Parser(text).parse()
+    return Parser(text).parse()
+
+
+def children(node: Expr) -> tuple[Expr, ...]:
+    """The direct sub-expressions of ``node``, left to right (none for names and literals).
+
+    >>> [unparse(c) for c in children(parse("a < b and not c"))]
+    ['a < b', 'not c']
+    """
+    match node:
+        case Not(operand=a) | Neg(operand=a):
+            return (a,)
+        case BoolOp(operands=ops) | Compare(operands=ops):
+            return tuple(ops)
+        case In(item=item, options=options):
+            return (item, *options)
+        case BinOp(left=a, right=b) | Implies(left=a, right=b):
+            return (a, b)
+        case Call(args=args):
+            return tuple(args)
+    return ()
+
+
+def walk(node: Expr) -> Iterator[Expr]:
+    """``node`` and every sub-expression, parents before children, left to right.
+
+    >>> [type(n).__name__ for n in walk(parse("-x < 1"))]
+    ['Compare', 'Neg', 'Name', 'Num']
+    """
+    stack = [node]
+    while stack:
+        current = stack.pop()
+        yield current
+        stack.extend(reversed(children(current)))
 
 
 def names(expr: Expr) -> set[str]:
@@ -345,27 +386,7 @@ def names(expr: Expr) -> set[str]:
     >>> sorted(names(parse("state == GTR and alpha >= T_h")))
     ['GTR', 'T_h', 'alpha', 'state']
     """
-    found: set[str] = set()
-    stack: list[Expr] = [expr]
-    while stack:
-        node = stack.pop()
-        match node:
-            case Name(id=ident):
-                found.add(ident)
-            case Not(operand=a) | Neg(operand=a):
-                stack.append(a)
-            case BoolOp(operands=ops) | Compare(operands=ops):
-                stack.extend(ops)
-            case In(item=item, options=options):
-                stack.append(item)
-                stack.extend(options)
-            case BinOp(left=a, right=b) | Implies(left=a, right=b):
-                stack.extend((a, b))
-            case Call(args=args):
-                stack.extend(args)
-            case _:
-                pass
-    return found
+    return {node.id for node in walk(expr) if isinstance(node, Name)}
 
 
 def replace(node: Expr, fn: Callable[[Expr], Expr | None]) -> Expr:

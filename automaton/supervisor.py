@@ -29,10 +29,11 @@ One tick of the supervisor, for one sample:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ._evaluate import Codegen, Fragment
+from ._rule import TransitionRule
 from .model import BoolDomain, EnumDomain, Hold, Input, RealDomain, Spec, Value
 
 if TYPE_CHECKING:
@@ -202,11 +203,10 @@ class Supervisor:
         generated = _generate(spec, self)
         self._advance: Callable[..., tuple[SupervisorState, Tick]] = generated["_advance"]
         self._invalid: Callable[..., tuple[SupervisorState, Tick]] = generated["_invalid"]
-        self._select_fn: Callable[..., tuple[int, tuple[int, ...], str | None]] = generated[
-            "_select"
-        ]
-        self._count_fn: Callable[..., tuple[bool, ...]] = generated["_count"]
-        self._outputs_fn: Callable[..., tuple[Value, ...]] = generated["_outputs"]
+        self.rule = TransitionRule(
+            spec, generated["_count"], generated["_select"], generated["_outputs"]
+        )
+        """The transition rule alone, for analyses that evaluate it on chosen inputs."""
         self.step: Callable[[SupervisorState, Any], tuple[SupervisorState, Tick]] = generated[
             "step"
         ]
@@ -311,33 +311,9 @@ class Supervisor:
         if self._batch is None:
             from ._batch import BatchRunner
 
-            self._batch = BatchRunner(self)
+            self._batch = BatchRunner(self.rule)
         result: np.ndarray = self._batch.run(inputs, valid)
         return result
-
-    # ------------------------------------------------------------------ the transition rule
-    # as the batch tables and the abstraction use it: generated from the same code as step.
-
-    def _select(
-        self, state: int, inputs: Mapping[str, Any], counts: Sequence[int]
-    ) -> tuple[int, tuple[int, ...], str | None]:
-        """Step 3 on counts already updated: target, timers reset, transition name."""
-        return self._select_fn(state, inputs, counts)
-
-    def _count(self, state: int, inputs: Mapping[str, Any], prev: Sequence[int]) -> list[bool]:
-        """Step 2: which timers' ``while`` holds."""
-        return list(self._count_fn(state, inputs, prev))
-
-    def _outputs(
-        self,
-        state: int,
-        inputs: Mapping[str, Any],
-        counts: Sequence[int],
-        previous: Sequence[Value],
-    ) -> tuple[Value, ...]:
-        """Step 4: the outputs of ``state``, ``hold`` taking them from ``previous``."""
-        return self._outputs_fn(state, inputs, counts, previous)
-
 
 _GENERATED_BUILTINS = {
     "float": float,
@@ -364,12 +340,235 @@ def _dispatch(lo: int, hi: int, body: Callable[[int], list[str]], var: str) -> l
     return lines
 
 
-def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
-    """Python source for step and its parts, compiled once per spec.
+class _Source:
+    """The Python source of ``step`` and its parts for one spec, one method per function.
 
-    The transition rule is written out once (``select_lines``) and used both by ``step`` and
-    by ``_select``, which the batch tables and the abstraction call.
+    The transition rule is written out once (:meth:`select_lines`) and used both by ``step``
+    and by ``_select``, which the batch tables and the abstraction call (through
+    :class:`TransitionRule`).
     """
+
+    def __init__(self, spec: Spec, gen: Codegen) -> None:
+        self.spec = spec
+        self.gen = gen
+        self.inputs = list(spec.inputs.values())
+        self.args = ", ".join(f"i_{i.name}" for i in self.inputs)
+        self.timers = list(spec.timers)
+        self.whiles = [gen.expr(t.while_) for t in spec.timers.values()]
+        self.index = {name: k for k, name in enumerate(spec.states)}
+        self.n_states = len(spec.states)
+        self.leaving = self._leaving()
+        self.counts_tuple = "(" + "".join(f"c_{t}, " for t in self.timers) + ")"
+        self.outs_tuple = "(" + "".join(f"o_{k}, " for k in range(len(spec.outputs))) + ")"
+        self.unpack = f"{''.join(f'c_{t}, ' for t in self.timers)}= "
+        self.loads = [f"i_{i.name} = i[{i.name!r}]" for i in self.inputs]
+
+    def _leaving(self) -> list[list[tuple[Fragment, int, tuple[int, ...], str]]]:
+        """Per state, the transitions that may fire: guard, target, timers reset, name."""
+        leaving: list[list[tuple[Fragment, int, tuple[int, ...], str]]] = [
+            [] for _ in self.spec.states
+        ]
+        for tr in self.spec.transitions:
+            guard = self.gen.expr(tr.when)
+            if guard.is_const and not guard.const:
+                continue  # can never fire
+            resets = tuple(self.timers.index(n) for n in tr.reset)
+            for source_state in tr.sources:
+                leaving[self.index[source_state]].append(
+                    (guard, self.index[tr.target], resets, tr.name)
+                )
+        return leaving
+
+    # ------------------------------------------------------------------ rule fragments
+
+    def select_lines(self, state: int, emit_resets: bool) -> list[str]:
+        """Step 3 in ``state``: ``s2`` and ``tr``, and the resets (done, or listed in ``rs``)."""
+        lines: list[str] = []
+        for k, (guard, target, resets, name) in enumerate(self.leaving[state]):
+            head = "if" if k == 0 else "elif"
+            always = guard.is_const and guard.const
+            if not always:
+                lines.append(f"{head} {guard.code}:")
+            else:
+                lines.append("else:" if k > 0 else "if True:")
+            lines.append(f"    s2 = {target}; tr = {name!r}")
+            if emit_resets:
+                lines += [f"    c_{self.timers[r]} = 0" for r in resets]
+            else:
+                lines.append(f"    rs = {resets!r}")
+            if always:
+                break
+        else:
+            stay = [f"s2 = {state}; tr = None"] + ([] if emit_resets else ["rs = ()"])
+            if lines:
+                lines.append("else:")
+                lines += ["    " + line for line in stay]
+            else:
+                lines += stay
+        return lines
+
+    def output_lines(self, state: int) -> list[str]:
+        """Step 4 in ``state``: ``o_0, o_1, ...`` (``hold`` reads the previous ``o``)."""
+        spec, gen = self.spec, self.gen
+        lines = []
+        values = spec.states[spec.state_names[state]].outputs
+        for k, name in enumerate(spec.outputs):
+            value = values[name]
+            real = isinstance(spec.outputs[name].domain, RealDomain)
+            if isinstance(value, Hold):
+                code = f"o[{k}]"
+            elif isinstance(value, str | float | bool):
+                code = gen.const(value, "bool" if isinstance(value, bool) else "sym").code
+            else:
+                frag = gen.expr(value)
+                if real and frag.kind != "float":
+                    frag = Fragment(f"float({frag.code})", "float")
+                code = frag.code
+            lines.append(f"o_{k} = {code}")
+        return lines or ["pass"]
+
+    # ------------------------------------------------------------------ the functions
+
+    def advance_body(self) -> list[str]:
+        """One valid sample, from the state tuple to the new state and its Tick."""
+        unpack_counts = [self.unpack + "state[2]"] if self.timers else []
+        body = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
+        inner = [
+            f"c_{t} = c_{t} + 1 if {w.code} else 0"
+            for t, w in zip(self.timers, self.whiles, strict=True)
+        ]
+        inner += _dispatch(0, self.n_states, lambda k: self.select_lines(k, True), "s")
+        inner.append("s = s2")
+        inner += _dispatch(0, self.n_states, self.output_lines, "s")
+        body += ["    " + line for line in inner]
+        body += [
+            "except ArithmeticError as exc:",
+            "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
+            "n = state[0]",
+            f"outs = {self.outs_tuple}",
+            f"counts = {self.counts_tuple}",
+            "return (_new(_State, (n + 1, s, counts, outs, t)),",
+            "        _new(_Tick, (n, t, _NAMES[s], outs, counts, None, tr)))",
+        ]
+        return body
+
+    def advance(self, body: list[str]) -> list[str]:
+        head = f"def _advance(state, t, {self.args}):" if self.args else "def _advance(state, t):"
+        return [head, *_indent(body)]
+
+    def invalid(self) -> list[str]:
+        """The on_invalid state, timers reset, outputs constant or held."""
+        bad = self.index[self.spec.on_invalid]
+        body = ["o = state[3]", f"s = {bad}", *self.output_lines(bad)]
+        body += [f"c_{t} = 0" for t in self.timers]
+        body += [
+            "n = state[0]",
+            f"outs = {self.outs_tuple}",
+            f"counts = {self.counts_tuple}",
+            "return (_new(_State, (n + 1, s, counts, outs, state[4] if t is None else t)),",
+            "        _new(_Tick, (n, t, _NAMES[s], outs, counts, reason, None)))",
+        ]
+        return ["def _invalid(state, t, reason):", *_indent(body)]
+
+    def rule(self) -> list[str]:
+        """``_select``, ``_count`` and ``_outputs``: the rule over a dict of inputs, for tables."""
+        unpack = [self.unpack + "c"] if self.timers else []
+        select = [*self.loads, *unpack]
+        select += _dispatch(0, self.n_states, lambda k: self.select_lines(k, False), "s")
+        select.append("return s2, rs, tr")
+        count = [*self.loads, "return (" + "".join(f"bool({w.code}), " for w in self.whiles) + ")"]
+        outputs = [*self.loads, *unpack, *_dispatch(0, self.n_states, self.output_lines, "s")]
+        outputs.append(f"return {self.outs_tuple}")
+        return [
+            "def _select(s, i, c):",
+            *_indent(select),
+            "def _count(s, i, c):",
+            *_indent(count),
+            "def _outputs(s, i, c, o):",
+            *_indent(outputs),
+        ]
+
+    def valid_sample(self) -> str:
+        """The condition under which the fast path takes a sample as it is."""
+        checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
+        for inp in self.inputs:
+            var = f"i_{inp.name}"
+            d = inp.domain
+            if isinstance(d, RealDomain):
+                lo, hi = max(d.min, -_MAX_FLOAT), min(d.max, _MAX_FLOAT)
+                checks += [f"type({var}) is float", f"{lo!r} <= {var} <= {hi!r}"]
+            elif isinstance(d, EnumDomain):
+                # An unhashable value raises TypeError here, which sends the sample to _slow.
+                checks.append(f"{var} in {self.gen.bind(frozenset(d.values))}")
+            else:
+                checks.append(f"({var} is True or {var} is False)")
+        return " and ".join(checks)
+
+    def with_defaults(self) -> list[str]:
+        """Reads of a sample that omits fields with defaults, counting the fields it needs."""
+        lines = ["get = sample.get", "t = sample['t']", f"required = {1 + len(self.inputs)}"]
+        for inp in self.inputs:
+            var = f"i_{inp.name}"
+            if inp.default is None:
+                lines.append(f"{var} = sample[{inp.name!r}]")
+            else:
+                lines += [
+                    f"{var} = get({inp.name!r}, _M)",
+                    f"if {var} is _M:",
+                    f"    {var} = {self.gen.bind(inp.default)}",
+                    "    required -= 1",
+                ]
+        return lines
+
+    def step(self, advance_body: list[str]) -> list[str]:
+        """A fast path for a dict that has every field and whose fields all check out (then no
+        unknown field can hide among them), a second one for omitted fields with defaults, and
+        ``_slow`` for anything else."""
+        condition = self.valid_sample()
+        everything = ["t = sample['t']", *(f"i_{i.name} = sample[{i.name!r}]" for i in self.inputs)]
+        body = [
+            "if type(sample) is dict:",
+            f"    if len(sample) == {1 + len(self.inputs)}:",
+            "        try:",
+            *("            " + line for line in everything),
+            f"            valid = {condition}",
+            "        except (KeyError, TypeError):",
+            "            valid = False",
+            "        if valid:",
+            *("            " + line for line in advance_body),  # inlined: one call less
+        ]
+        if any(i.default is not None for i in self.inputs):
+            body += [
+                "    try:",
+                *("        " + line for line in self.with_defaults()),
+                f"        valid = len(sample) == required and {condition}",
+                "    except (KeyError, TypeError):",
+                "        valid = False",
+                "    if valid:",
+                f"        return _advance(state, t, {self.args})"
+                if self.args
+                else "        return _advance(state, t)",
+            ]
+        body.append("return _slow(state, sample)")
+        return ["def step(state, sample):", *_indent(body)]
+
+    def text(self) -> str:
+        advance_body = self.advance_body()
+        lines = [
+            *self.advance(advance_body),
+            *self.invalid(),
+            *self.rule(),
+            *self.step(advance_body),
+        ]
+        return "\n".join(lines) + "\n"
+
+
+def _indent(lines: list[str]) -> list[str]:
+    return ["    " + line for line in lines]
+
+
+def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
+    """``step`` and its parts, compiled once per spec (see :class:`_Source`)."""
     gen = Codegen(spec)
     ns = gen.namespace
     ns.update(_GENERATED_BUILTINS)
@@ -391,175 +590,7 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
         _NAMES=spec.state_names,
         _slow=sup._slow_step,
     )
-    inputs = list(spec.inputs.values())
-    args = ", ".join(f"i_{i.name}" for i in inputs)
-    timers = list(spec.timers)
-    whiles = [gen.expr(t.while_) for t in spec.timers.values()]
-    index = {name: k for k, name in enumerate(spec.states)}
-
-    leaving: list[list[tuple[Fragment, int, tuple[int, ...], str]]] = [[] for _ in spec.states]
-    for tr in spec.transitions:
-        guard = gen.expr(tr.when)
-        if guard.is_const and not guard.const:
-            continue  # can never fire
-        resets = tuple(timers.index(n) for n in tr.reset)
-        for source_state in tr.sources:
-            leaving[index[source_state]].append((guard, index[tr.target], resets, tr.name))
-
-    def select_lines(state: int, emit_resets: bool) -> list[str]:
-        lines: list[str] = []
-        for k, (guard, target, resets, name) in enumerate(leaving[state]):
-            head = "if" if k == 0 else "elif"
-            always = guard.is_const and guard.const
-            if not always:
-                lines.append(f"{head} {guard.code}:")
-            else:
-                lines.append("else:" if k > 0 else "if True:")
-            lines.append(f"    s2 = {target}; tr = {name!r}")
-            if emit_resets:
-                lines += [f"    c_{timers[r]} = 0" for r in resets]
-            else:
-                lines.append(f"    rs = {resets!r}")
-            if always:
-                break
-        else:
-            stay = [f"s2 = {state}; tr = None"] + ([] if emit_resets else ["rs = ()"])
-            if lines:
-                lines.append("else:")
-                lines += ["    " + line for line in stay]
-            else:
-                lines += stay
-        return lines
-
-    def output_lines(state: int) -> list[str]:
-        lines = []
-        values = spec.states[spec.state_names[state]].outputs
-        for k, name in enumerate(spec.outputs):
-            value = values[name]
-            real = isinstance(spec.outputs[name].domain, RealDomain)
-            if isinstance(value, Hold):
-                code = f"o[{k}]"
-            elif isinstance(value, str | float | bool):
-                code = gen.const(value, "bool" if isinstance(value, bool) else "sym").code
-            else:
-                frag = gen.expr(value)
-                if real and frag.kind != "float":
-                    frag = Fragment(f"float({frag.code})", "float")
-                code = frag.code
-            lines.append(f"o_{k} = {code}")
-        return lines or ["pass"]
-
-    n_states = len(spec.states)
-    counts_tuple = "(" + "".join(f"c_{t}, " for t in timers) + ")"
-    outs_tuple = "(" + "".join(f"o_{k}, " for k in range(len(spec.outputs))) + ")"
-    unpack_counts = [f"{''.join(f'c_{t}, ' for t in timers)}= state[2]"] if timers else []
-    src: list[str] = []
-
-    # _advance: one valid sample, from the state tuple to the new state and its Tick.
-    advance = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
-    inner = [f"c_{t} = c_{t} + 1 if {w.code} else 0" for t, w in zip(timers, whiles, strict=True)]
-    inner += _dispatch(0, n_states, lambda k: select_lines(k, True), "s")
-    inner.append("s = s2")
-    inner += _dispatch(0, n_states, output_lines, "s")
-    advance += ["    " + line for line in inner]
-    advance += [
-        "except ArithmeticError as exc:",
-        "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
-        "n = state[0]",
-        f"outs = {outs_tuple}",
-        f"counts = {counts_tuple}",
-        "return (_new(_State, (n + 1, s, counts, outs, t)),",
-        "        _new(_Tick, (n, t, _NAMES[s], outs, counts, None, tr)))",
-    ]
-    src.append(f"def _advance(state, t, {args}):" if args else "def _advance(state, t):")
-    src += ["    " + line for line in advance]
-
-    # _invalid: the on_invalid state, timers reset, outputs constant or held.
-    bad = index[spec.on_invalid]
-    src.append("def _invalid(state, t, reason):")
-    body = ["o = state[3]", f"s = {bad}", *output_lines(bad)]
-    body += [f"c_{t} = 0" for t in timers]
-    body += [
-        "n = state[0]",
-        f"outs = {outs_tuple}",
-        f"counts = {counts_tuple}",
-        "return (_new(_State, (n + 1, s, counts, outs, state[4] if t is None else t)),",
-        "        _new(_Tick, (n, t, _NAMES[s], outs, counts, reason, None)))",
-    ]
-    src += ["    " + line for line in body]
-
-    # _select and _count: the same rule over a dict of inputs, for tables.
-    loads = [f"i_{i.name} = i[{i.name!r}]" for i in inputs]
-    src.append("def _select(s, i, c):")
-    body = [*loads, *([f"{''.join(f'c_{t}, ' for t in timers)}= c"] if timers else [])]
-    body += _dispatch(0, n_states, lambda k: select_lines(k, False), "s")
-    body.append("return s2, rs, tr")
-    src += ["    " + line for line in body]
-    src.append("def _count(s, i, c):")
-    src += ["    " + line for line in loads]
-    src.append("    return (" + "".join(f"bool({w.code}), " for w in whiles) + ")")
-    src.append("def _outputs(s, i, c, o):")
-    body = [*loads, *([f"{''.join(f'c_{t}, ' for t in timers)}= c"] if timers else [])]
-    body += _dispatch(0, n_states, output_lines, "s")
-    body.append(f"return {outs_tuple}")
-    src += ["    " + line for line in body]
-
-    # step: a fast path for a dict that has every field and whose fields all check out (then
-    # no unknown field can hide among them), a second one for omitted fields with defaults,
-    # and _slow for anything else.
-    checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
-    for inp in inputs:
-        var = f"i_{inp.name}"
-        d = inp.domain
-        if isinstance(d, RealDomain):
-            lo, hi = max(d.min, -_MAX_FLOAT), min(d.max, _MAX_FLOAT)
-            checks += [f"type({var}) is float", f"{lo!r} <= {var} <= {hi!r}"]
-        elif isinstance(d, EnumDomain):
-            # An unhashable value raises TypeError here, which sends the sample to _slow.
-            checks.append(f"{var} in {gen.bind(frozenset(d.values))}")
-        else:
-            checks.append(f"({var} is True or {var} is False)")
-    everything = ["t = sample['t']", *(f"i_{i.name} = sample[{i.name!r}]" for i in inputs)]
-    with_defaults = ["get = sample.get", "t = sample['t']", f"required = {1 + len(inputs)}"]
-    for inp in inputs:
-        var = f"i_{inp.name}"
-        if inp.default is None:
-            with_defaults.append(f"{var} = sample[{inp.name!r}]")
-        else:
-            with_defaults += [
-                f"{var} = get({inp.name!r}, _M)",
-                f"if {var} is _M:",
-                f"    {var} = {gen.bind(inp.default)}",
-                "    required -= 1",
-            ]
-    condition = " and ".join(checks)
-    src.append("def step(state, sample):")
-    body = [
-        "if type(sample) is dict:",
-        f"    if len(sample) == {1 + len(inputs)}:",
-        "        try:",
-        *("            " + line for line in everything),
-        f"            valid = {condition}",
-        "        except (KeyError, TypeError):",
-        "            valid = False",
-        "        if valid:",
-        *("            " + line for line in advance),  # inlined: one call less per sample
-    ]
-    if any(i.default is not None for i in inputs):
-        body += [
-            "    try:",
-            *("        " + line for line in with_defaults),
-            f"        valid = len(sample) == required and {condition}",
-            "    except (KeyError, TypeError):",
-            "        valid = False",
-            "    if valid:",
-            f"        return _advance(state, t, {args})"
-            if args
-            else "        return _advance(state, t)",
-        ]
-    body.append("return _slow(state, sample)")
-    src += ["    " + line for line in body]
-    source = "\n".join(src) + "\n"
+    source = _Source(spec, gen).text()
     scope: dict[str, Any] = gen.function(source)
     scope["__source__"] = source
     return scope

@@ -10,16 +10,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mpc._arrays import FloatArray
 from mpc._segment import segment_closest
 from mpc._speed import speed_zonotope
-from mpc._types import (
-    FloatArray,
-    MPCConfig,
-    MPCInputError,
-    MPCResult,
-    MPCStatus,
-    Obstacle,
-)
+from mpc._types import MPCConfig, MPCInputError, MPCResult, MPCStatus, Obstacle
 from mpc._waypoints import waypoint_arrays
 
 __all__ = ["MPC"]

@@ -14,7 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mpc._types import Capsule, FloatArray, MissingExtraError, MPCInputError
+from mpc._arrays import FloatArray
+from mpc._types import Capsule, MissingExtraError, MPCInputError
 
 __all__ = ["CapsuleDistance", "capsule_distance"]
 

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpc._arrays import FloatArray
 from mpc._segment import segment_closest
-from mpc._types import Capsule, FloatArray, MPCConfig, MPCResult, Obstacle
+from mpc._types import Capsule, MPCConfig, MPCResult, Obstacle
 
 __all__ = ["Scenario", "Trace", "simulate", "thesis_scenario"]
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from mpc._types import FloatArray
+from mpc._arrays import FloatArray
 
 _EPS = 1e-12
 

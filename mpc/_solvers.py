@@ -12,8 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from mpc._arrays import FloatArray
 from mpc._segment import closest_params
-from mpc._types import FloatArray, MissingExtraError
+from mpc._types import MissingExtraError
 
 _CASADI: ModuleType | None = None
 

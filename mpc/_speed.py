@@ -15,7 +15,7 @@ import itertools
 
 import numpy as np
 
-from mpc._types import FloatArray
+from mpc._arrays import FloatArray
 
 SPATIAL_GENERATORS = (3, 4, 6, 10)
 """Generator counts with a regular solid's axes in 3D (any count >= 2 is planar-valid)."""

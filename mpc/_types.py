@@ -9,9 +9,10 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from automaton.errors import MissingExtraError, TaskvetError
+from mpc._arrays import FloatArray, Point
+from mpc._speed import SPATIAL_GENERATORS, speed_zonotope
 
 __all__ = [
     "Capsule",
@@ -24,8 +25,6 @@ __all__ = [
     "Obstacle",
 ]
 
-FloatArray = npt.NDArray[np.float64]
-Point = tuple[float, ...]
 
 
 class MPCConfigError(TaskvetError, ValueError):
@@ -228,8 +227,6 @@ class MPCConfig:
             raise MPCConfigError(
                 f"MPCConfig.solver must be 'piqp' or 'ipopt', got {self.solver!r}"
             )
-        from mpc._speed import SPATIAL_GENERATORS
-
         gens = self.speed_generators
         valid = (
             isinstance(gens, int) and not isinstance(gens, bool)
@@ -245,8 +242,6 @@ class MPCConfig:
             raise MPCConfigError(
                 f"MPCConfig.escape_samples must be an int >= 4, got {self.escape_samples!r}"
             )
-        from mpc._speed import speed_zonotope
-
         _, eff, _ = speed_zonotope(self.dim, gens)
         object.__setattr__(self, "speed_efficiency", eff)
 

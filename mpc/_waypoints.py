@@ -8,9 +8,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mpc._arrays import FloatArray
 from mpc._geometry import capsule_distance
 from mpc._segment import segment_closest
-from mpc._types import Capsule, FloatArray, MPCInputError
+from mpc._types import Capsule, MPCInputError
 
 __all__ = ["plan_waypoint"]
 

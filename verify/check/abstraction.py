@@ -4,7 +4,7 @@ A *configuration* is what the supervisor remembers between ticks, made finite wi
 anything a guard or a property can tell apart: the state, the timers' counts saturated just
 above the largest duration they are compared with, and the values of the outputs that some
 state holds (or that a property reads through ``prev``). Inputs fall into *classes*: the product
-of each input's regions (:mod:`automaton._regions` — real inputs split into open intervals and
+of each input's regions (:mod:`automaton.analysis` — real inputs split into open intervals and
 points at every constant a guard, an output or a property compares them with), plus one class
 for an invalid sample.
 
@@ -23,20 +23,26 @@ there, so a configuration has one edge per distinct behaviour.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from fractions import Fraction
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from automaton import Supervisor, UnsupportedSpecError
 from automaton import expr as ex
-from automaton._evaluate import Codegen, Fn
-from automaton._regions import InputPartition, TimerPartition, _atoms, partition
-from automaton._tables import RuleTables
+from automaton.analysis import (
+    Codegen,
+    Fn,
+    InputPartition,
+    RuleTables,
+    TimerPartition,
+    comparisons,
+    partition,
+)
 from automaton.model import BoolDomain, Hold, RealDomain, Value
-from verify.logic.propcode import prev_names, specialize, substitute_outputs
+from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
+from verify.logic.properties import property_expressions
 
 __all__ = ["INVALID", "Abstraction", "Config", "Edge", "build"]
 
@@ -99,40 +105,12 @@ class Abstraction:
         return steps[::-1]
 
 
-def property_expressions(p: Any) -> list[ex.Expr]:
-    """The expressions a property (or an assumption) evaluates on ticks."""
-    from verify.logic.ltl import expressions
-
-    out: list[ex.Expr] = list(getattr(p, "parts", {}).values())
-    if getattr(p, "formula", None) is not None:
-        out += expressions(p.formula)
-    return out
-
-
-def _property_exprs(properties: Iterable[Any]) -> list[ex.Expr]:
-    return [e for p in properties for e in property_expressions(p)]
-
-
-def output_expr(value: Any) -> ex.Expr | None:
-    """What a state gives an output, as an expression (None for ``hold``)."""
-    if isinstance(value, Hold):
-        return None
-    if isinstance(value, bool):
-        return ex.Literal_(value)
-    if isinstance(value, float):
-        return ex.Num(Fraction(value))
-    if isinstance(value, str):
-        return ex.Name(value)
-    expr: ex.Expr = value
-    return expr
-
-
 def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
     """The reachable configurations and their edges, for ``sup`` and the atoms of ``properties``."""
     spec = sup.spec
     exprs: list[ex.Expr] = [t.when for t in spec.transitions]
     exprs += [t.while_ for t in spec.timers.values()]
-    prop_exprs = _property_exprs(properties)
+    prop_exprs = [e for p in properties for e in property_expressions(p)]
     substituted: list[ex.Expr] = []
     for state in spec.states.values():
         values = {}
@@ -153,7 +131,7 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
                     "needs outputs that depend on the state and the tick's inputs only"
                 )
     inputs, timers = partition(spec, exprs)
-    rules = RuleTables(sup, inputs, timers)
+    rules = RuleTables(sup.rule, inputs, timers)
     reps = rules.reps
     n_classes = len(reps)
     n_states = len(sup.state_names)
@@ -181,7 +159,7 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
     # Outputs per (state, class); held entries are filled from the configuration.
     marker: Any = object()
     out_table = [
-        [sup._outputs(s, rep, (0,) * len(timers), (marker,) * n_out) for rep in reps]
+        [sup.rule.outputs(s, rep, (0,) * len(timers), (marker,) * n_out) for rep in reps]
         for s in range(n_states)
     ]
 
@@ -204,7 +182,7 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
                     atom_index[key] = len(atom_fns)
                     atom_fns.append(gen.callable(gen.expr(ex.Name(flag))))
                 mine.add(atom_index[key])
-            for left, op, right in _atoms(special):
+            for left, op, right in comparisons(special):
                 variables = (ex.names(left) | ex.names(right)) & nonconstant
                 if not variables or not variables <= set(spec.inputs):
                     continue
@@ -265,7 +243,7 @@ def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
         for c in [*classes, INVALID]:
             if c == INVALID:
                 target, after, tr = bad, (0,) * len(timers), -1
-                raw = sup._outputs(
+                raw = sup.rule.outputs(
                     bad, reps[0], after, tuple(marker if v is None else v for v in cfg.memory)
                 )
             else:

@@ -25,12 +25,14 @@ from typing import Any, Literal
 
 from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
+from automaton.analysis import Codegen
 from automaton.model import RealDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
+from verify.check.evaluator import Evaluator
 from verify.check.lasso import lasso
 from verify.logic.ltl import Atom, Binary, Unary, atoms, future_free, state_formula
 from verify.logic.past import PastMonitor
-from verify.logic.propcode import PropertyCodegen, required_on_invalid_ticks
+from verify.logic.propcode import required_on_invalid_ticks
 from verify.logic.properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = ["Counterexample", "Report", "Result", "check"]
@@ -95,10 +97,12 @@ class Report:
         }
 
 
-Path = list[tuple[int, Edge]]
+EdgePath = list[tuple[int, Edge]]
 
 
-def _counterexample(a: Abstraction, path: Path, loop_start: int | None = None) -> Counterexample:
+def _counterexample(
+    a: Abstraction, path: EdgePath, loop_start: int | None = None
+) -> Counterexample:
     """Concrete samples along ``path``, replayed through ``step`` for the states and timers."""
     period = a.sup.spec.period
     samples = tuple(a.sample(edge.cls, float(period * (k + 1))) for k, (_, edge) in enumerate(path))
@@ -116,73 +120,12 @@ def _counterexample(a: Abstraction, path: Path, loop_start: int | None = None) -
     return Counterexample(samples, steps, loop_start)
 
 
-class _Evaluator:
-    """Property parts as functions of an edge of the abstraction."""
-
-    def __init__(self, a: Abstraction) -> None:
-        self.a = a
-        self.gen = PropertyCodegen(a.sup.spec)
-        self.inputs = set(a.sup.spec.inputs)
-        self._args: list[list[tuple[Any, ...]]] | None = None
-        self._columns: dict[str, list[list[bool]]] = {}
-
-    def edge_arguments(self, i: int, e: Edge) -> tuple[Any, ...]:
-        """The property functions' arguments for the tick of edge ``e`` out of configuration
-        ``i`` (an invalid tick has no inputs)."""
-        a = self.a
-        pre, post = a.configs[i], a.configs[e.target]
-        invalid = e.cls == INVALID
-        inputs = {} if invalid else a.representatives[e.cls]
-        return (
-            inputs,
-            post.state,
-            e.outputs,
-            post.counts,
-            pre.state,
-            pre.memory,
-            pre.counts,
-            invalid,
-        )
-
-    def arguments(self) -> list[list[tuple[Any, ...]]]:
-        """:meth:`edge_arguments` of every edge, per configuration (made once)."""
-        if self._args is None:
-            self._args = [
-                [self.edge_arguments(i, e) for e in edges] for i, edges in enumerate(self.a.edges)
-            ]
-        return self._args
-
-    def values(self, node: ex.Expr) -> list[list[bool]]:
-        """``node`` on every edge, per configuration; memoised by its text."""
-        key = ex.unparse(node)
-        got = self._columns.get(key)
-        if got is None:
-            fn = self.gen.property_function(node)
-            got = self._columns[key] = [[fn(*x) for x in row] for row in self.arguments()]
-        return got
-
-    def atom_values(self, atom: Atom, i: int) -> list[bool]:
-        """An LTL atom on every edge of configuration ``i`` (formulas and assumptions share
-        atoms, and their values)."""
-        assert atom.expr is not None
-        return self.values(atom.expr)[i]
-
-    def part(self, node: ex.Expr) -> Callable[[int, Edge], bool]:
-        fn = self.gen.property_function(node)
-        arguments = self.edge_arguments
-
-        def value(i: int, edge: Edge) -> bool:
-            return fn(*arguments(i, edge))
-
-        return value
-
-
 def _edges(a: Abstraction) -> list[tuple[int, Edge]]:
     """Every edge, configurations in breadth-first order (so the first hit is the shallowest)."""
     return [(i, e) for i, edges in enumerate(a.edges) for e in edges]
 
 
-def _invariant(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     expr = p.parts[""]
     values = ev.values(expr)
     skip_invalid = not required_on_invalid_ticks(expr, a.sup.spec)
@@ -200,7 +143,7 @@ def _invariant(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
     return Result(p.name, p.kind, "holds", line=p.line)
 
 
-def _reachable(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     f = ev.part(p.parts[""])
     for i, edge in _edges(a):
         if f(i, edge):
@@ -215,7 +158,7 @@ def _product(
     a: Abstraction,
     start: Any,
     step: Callable[[Any, int, Edge], tuple[Any, bool]],
-) -> Path | None:
+) -> EdgePath | None:
     """Breadth-first over (configuration, monitor); the shortest path to a violation."""
     seen: dict[tuple[int, Any], tuple[tuple[int, Any], int, Edge] | None] = {(0, start): None}
     queue = deque([(0, start)])
@@ -243,7 +186,7 @@ def _triggered(a: Abstraction, f: Callable[[int, Edge], bool]) -> bool:
     return any(f(i, e) for i, e in _edges(a))
 
 
-def _response(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     trigger, goal = ev.part(p.parts["if"]), ev.part(p.parts["then"])
     within = p.within if p.within is not None else 0
     if not _triggered(a, trigger):
@@ -269,7 +212,7 @@ def _response(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
     )
 
 
-def _precedence(a: Abstraction, p: Property, ev: _Evaluator) -> Result:
+def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     before, then = ev.part(p.parts["before"]), ev.part(p.parts["then"])
     if not _triggered(a, then):
         return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
@@ -305,7 +248,6 @@ def _dead_transitions(a: Abstraction) -> Result:
     dead = [tr for tr in spec.transitions if tr.index not in fired]
     if not dead:
         return Result("dead_transitions", "builtin", "holds")
-    from automaton._evaluate import Codegen
 
     gen = Codegen(spec)
     reached = {c.state for c in a.configs}
@@ -402,7 +344,7 @@ def _response_pair(f: Any) -> tuple[Any, Any] | None:
     return None
 
 
-def _holds_on_every_prefix(a: Abstraction, p: Property, ev: _Evaluator) -> bool:
+def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
     """For ``G p`` with ``p`` over atoms and past operators: no reachable tick falsifies it.
 
     False when some tick does, or when the formula is not of that form.
@@ -434,7 +376,7 @@ def _holds_on_every_prefix(a: Abstraction, p: Property, ev: _Evaluator) -> bool:
 
 
 def _temporal(
-    a: Abstraction, p: Property, ev: _Evaluator, assumptions: tuple[Assumption, ...]
+    a: Abstraction, p: Property, ev: Evaluator, assumptions: tuple[Assumption, ...]
 ) -> Result:
     """leads_to and ltl: no run satisfies the assumptions and violates the formula."""
     names = tuple(x.name for x in assumptions)
@@ -489,7 +431,6 @@ def _temporal(
 
 def _parameter_constraints(spec: Spec) -> Result:
     """The spec's ``constraints`` on its parameters (after ``--set``) hold."""
-    from automaton._evaluate import Codegen
 
     gen = Codegen(spec)
     broken = []
@@ -523,7 +464,7 @@ def results(spec: Spec, a: Abstraction) -> Iterator[Result]:
     then safety properties, then temporal ones."""
     properties = parse_properties(spec)
     assumptions = parse_assumptions(spec)
-    ev = _Evaluator(a)
+    ev = Evaluator(a)
     yield _parameter_constraints(spec)
     yield _unreachable_states(a)
     yield _dead_transitions(a)

@@ -85,9 +85,9 @@ def report(
     if perception_model is not None and not Path(perception_model).exists():
         raise click.BadParameter(f"no such file: {perception_model}", param_hint="--perception")
     if pdf:
-        from verify.report._pdf import require_weasyprint
+        from verify.report import require_pdf
 
-        require_weasyprint()
+        require_pdf()
     budget = DEFAULT_FUZZ_BUDGET if fuzz_budget is None else fuzz_budget
     command = ["taskvet", "report", spec, "--out", out_dir, "--fuzz-budget", str(budget),
                "--seed", str(seed)]

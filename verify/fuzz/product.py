@@ -18,10 +18,10 @@ import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton._tables import strides
+from automaton.analysis import strides
 from automaton.model import BoolDomain, EnumDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
-from verify.check.checker import _Evaluator
+from verify.check.evaluator import Evaluator
 from verify.fuzz.monitor import Monitor, monitors
 from verify.logic.properties import parse_properties
 
@@ -55,7 +55,7 @@ class Product:
 
     def _build(self) -> None:
         a, ms = self.a, self.monitors
-        ev = _Evaluator(a)
+        ev = Evaluator(a)
         parts: dict[int, Callable[[int, Edge], bool]] = {}
         keep: list[ex.Expr] = []
 

@@ -45,9 +45,15 @@ from hypothesis import strategies as st
 
 from automaton import BadLine, Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton._evaluate import Codegen
-from automaton._regions import _atoms, _first_int, partition
+from automaton.analysis import MIRRORED, Codegen, comparisons, first_int, partition, per_spec
 from automaton.model import BoolDomain, EnumDomain, Hold, Input, RealDomain
+from verify.logic.properties import (
+    Assumption,
+    Property,
+    parse_assumptions,
+    parse_properties,
+    property_expressions,
+)
 
 __all__ = [
     "ANNOTATION",
@@ -122,10 +128,7 @@ def _guard_exprs(spec: Spec) -> list[ex.Expr]:
 
 def _property_exprs(spec: Spec) -> list[ex.Expr]:
     try:
-        from verify.check.abstraction import property_expressions
-        from verify.logic.properties import parse_assumptions, parse_properties
-
-        props = [*parse_properties(spec), *parse_assumptions(spec)]
+        props: list[Property | Assumption] = [*parse_properties(spec), *parse_assumptions(spec)]
     except TaskvetError:
         return []
     return [e for p in props for e in property_expressions(p)]
@@ -139,7 +142,7 @@ def _boundaries(spec: Spec) -> tuple[dict[str, tuple[float, ...]], dict[str, tup
     }
     counts: dict[str, set[int]] = {n: set() for n in spec.timers}
     for e in [*_guard_exprs(spec), *_property_exprs(spec)]:
-        for a, op, b in _atoms(e):
+        for a, op, b in comparisons(e):
             try:
                 parts, timers = partition(spec, [ex.Compare((a, b), (op,))])
             except (UnsupportedSpecError, ex.ExprError, ArithmeticError, KeyError, TypeError):
@@ -180,24 +183,8 @@ class _Context:
     corruption: st.SearchStrategy[_Corruption]
 
 
-_CACHE: dict[tuple[str, int], tuple[Spec, Any]] = {}
-
-
-def _cached(kind: str, spec: Spec, make: Callable[[Spec], Any]) -> Any:
-    """Per-spec values, keyed by identity (a Spec holds mappings and is not hashable)."""
-    key = (kind, id(spec))
-    hit = _CACHE.get(key)
-    if hit is not None and hit[0] is spec:
-        return hit[1]
-    if len(_CACHE) >= 64:
-        del _CACHE[next(iter(_CACHE))]
-    value = make(spec)
-    _CACHE[key] = (spec, value)  # the spec is kept alive, so its id is not reused
-    return value
-
-
 def _context(spec: Spec) -> _Context:
-    ctx: _Context = _cached("context", spec, _make_context)
+    ctx: _Context = per_spec("fuzz context", spec, _make_context)
     return ctx
 
 
@@ -562,9 +549,6 @@ class TaskShape:
     answers: Mapping[str, tuple[str, ...]]
 
 
-_FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
-
-
 def _const(gen: Codegen, node: ex.Expr) -> Fraction | float | None:
     try:
         frag = gen.operand(node)
@@ -582,7 +566,7 @@ def _var_atoms(
     """``var OP c`` atoms of ``exprs`` (flipped when written ``c OP var``)."""
     out = []
     for e in exprs:
-        for a, op, b in _atoms(e):
+        for a, op, b in comparisons(e):
             if isinstance(a, ex.Name) and a.id == var:
                 c = _const(gen, b)
                 if c is not None:
@@ -590,14 +574,14 @@ def _var_atoms(
             elif isinstance(b, ex.Name) and b.id == var:
                 c = _const(gen, a)
                 if c is not None:
-                    out.append((_FLIP[op], float(c)))
+                    out.append((MIRRORED[op], float(c)))
     return out
 
 
 def _equal_values(exprs: Sequence[ex.Expr], var: str, values: Sequence[str]) -> list[str]:
     found: list[str] = []
     for e in exprs:
-        for a, op, b in _atoms(e):
+        for a, op, b in comparisons(e):
             if op != "==":
                 continue
             for x, y in ((a, b), (b, a)):
@@ -645,7 +629,7 @@ def task_shape(spec: Spec) -> TaskShape:
 
 
 def _task_shape(spec: Spec) -> TaskShape:
-    shape: TaskShape = _cached("shape", spec, _make_task_shape)
+    shape: TaskShape = per_spec("fuzz task shape", spec, _make_task_shape)
     return shape
 
 
@@ -802,11 +786,11 @@ def _first_count(
     k = names.index(timer)
     best: int | None = None
     for g in guards:
-        for a, op, b in _atoms(g):
+        for a, op, b in comparisons(g):
             if isinstance(a, ex.Name) and a.id == timer:
                 other, op2 = b, op
             elif isinstance(b, ex.Name) and b.id == timer:
-                other, op2 = a, _FLIP[op]
+                other, op2 = a, MIRRORED[op]
             else:
                 continue
             if op2 not in (">", ">=") or _const(gen, other) is None:
@@ -818,7 +802,7 @@ def _first_count(
                 counts[k] = n
                 return bool(_fn({}, counts, 0))
 
-            first = _first_int(holds, 0, _BIG_COUNT)
+            first = first_int(holds, 0, _BIG_COUNT)
             if not first:  # holds from 0 on, or never
                 continue
             best = first if best is None else min(best, first)

@@ -35,7 +35,8 @@ from typing import Any
 
 from automaton import Spec
 from automaton import expr as ex
-from automaton.expr import ExprError, _Parser
+from automaton.analysis import scope_of
+from automaton.expr import ExprError, Parser
 
 __all__ = [
     "FALSE",
@@ -48,6 +49,7 @@ __all__ = [
     "Unary",
     "atoms",
     "buchi",
+    "check_prev",
     "expressions",
     "future_free",
     "nnf",
@@ -88,7 +90,7 @@ TRUE = Atom("true", ex.Literal_(True))
 FALSE = Atom("false", ex.Literal_(False))
 
 
-class _LTLParser(_Parser):
+class _LTLParser(Parser):
     """The expression parser, with temporal levels above comparisons."""
 
     def formula(self) -> Formula:
@@ -183,17 +185,29 @@ class _LTLParser(_Parser):
         return Atom(text, node)
 
 
+def check_prev(node: ex.Expr, spec: Spec) -> None:
+    """``prev`` takes a state, output or timer name (inputs: not yet);
+    :class:`~automaton.expr.ExprError` otherwise."""
+    for n in ex.walk(node):
+        if isinstance(n, ex.Call) and n.func == "prev":
+            (arg,) = n.args
+            if not isinstance(arg, ex.Name) or not (
+                arg.id == "state" or arg.id in spec.outputs or arg.id in spec.timers
+            ):
+                raise ex.ExprError(
+                    "prev() takes the name of the state, an output or a timer", n.offset
+                )
+
+
 def parse_ltl(text: str, spec: Spec) -> Formula:
     """Parse and type-check ``text``; :class:`~automaton.expr.ExprError` on a problem."""
-    from verify.logic.properties import _check_prev, _scope
-
     f = _LTLParser(text).formula()
-    scope = _scope(spec)
+    scope = scope_of(spec, outputs=True)
     for atom in atoms(f):
         if atom.expr is not None:
             try:
                 ex.check(atom.expr, scope, functions=frozenset({"prev"}))
-                _check_prev(atom.expr, spec)
+                check_prev(atom.expr, spec)
             except ExprError as exc:
                 start = text.find(atom.text)
                 raise ExprError(exc.message, max(start, 0) + exc.offset) from None

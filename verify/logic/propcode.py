@@ -11,12 +11,13 @@ usual, so ``alpha <= T_l -> state == ERR`` holds there.
 from __future__ import annotations
 
 from collections.abc import Callable
+from fractions import Fraction
 from typing import Any
 
 from automaton import Spec
 from automaton import expr as ex
-from automaton._evaluate import Codegen, Fragment, Kind, uses
-from automaton.model import BoolDomain, EnumDomain, RealDomain
+from automaton.analysis import Codegen, Fragment, Kind, uses
+from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain
 
 PropertyFn = Callable[..., bool]
 
@@ -207,3 +208,17 @@ def specialize(node: ex.Expr, previous_state: str, states: frozenset[str]) -> ex
         return n
 
     return walk(node)
+
+
+def output_expr(value: Any) -> ex.Expr | None:
+    """What a state gives an output, as an expression (None for ``hold``)."""
+    if isinstance(value, Hold):
+        return None
+    if isinstance(value, bool):
+        return ex.Literal_(value)
+    if isinstance(value, float):
+        return ex.Num(Fraction(value))
+    if isinstance(value, str):
+        return ex.Name(value)
+    expr: ex.Expr = value
+    return expr

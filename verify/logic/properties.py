@@ -33,18 +33,25 @@ mappings with ``name`` and ``ltl``) that ``leads_to`` and ``ltl`` verdicts are c
 from __future__ import annotations
 
 import re
-from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any, Literal
 
 from automaton import Spec, SpecError
 from automaton import expr as ex
-from automaton._loader import make_scope
+from automaton.analysis import per_spec, scope_of
 from automaton.errors import Problem
+from verify.logic.ltl import Atom, Binary, Unary, check_prev, expressions, parse_ltl
 
-__all__ = ["KINDS", "Assumption", "Property", "parse_assumptions", "parse_properties"]
+__all__ = [
+    "KINDS",
+    "Assumption",
+    "Property",
+    "parse_assumptions",
+    "parse_properties",
+    "property_expressions",
+]
 
 Kind = Literal["invariant", "reachable", "response", "leads_to", "precedence", "ltl"]
 KINDS: tuple[str, ...] = ("invariant", "reachable", "response", "leads_to", "precedence", "ltl")
@@ -84,40 +91,13 @@ class Assumption:
     formula: Any
 
 
-def _scope(spec: Spec) -> dict[str, ex.VarInfo]:
-    return make_scope(spec.state_names, spec.parameters, spec.inputs, spec.timers, spec.outputs)
+def property_expressions(p: Property | Assumption) -> list[ex.Expr]:
+    """The expressions a property (or an assumption) evaluates on ticks."""
+    out: list[ex.Expr] = list(getattr(p, "parts", {}).values())
+    if getattr(p, "formula", None) is not None:
+        out += expressions(p.formula)
+    return out
 
-
-def _check_prev(node: ex.Expr, spec: Spec) -> None:
-    """``prev`` takes a state, output or timer name (inputs: not yet)."""
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ex.Call) and n.func == "prev":
-            (arg,) = n.args
-            if not isinstance(arg, ex.Name) or not (
-                arg.id == "state" or arg.id in spec.outputs or arg.id in spec.timers
-            ):
-                raise ex.ExprError(
-                    "prev() takes the name of the state, an output or a timer", n.offset
-                )
-        for child in _children(n):
-            stack.append(child)
-
-
-def _children(n: ex.Expr) -> list[ex.Expr]:
-    match n:
-        case ex.Not(operand=a) | ex.Neg(operand=a):
-            return [a]
-        case ex.BoolOp(operands=ops) | ex.Compare(operands=ops):
-            return list(ops)
-        case ex.In(item=item, options=options):
-            return [item, *options]
-        case ex.BinOp(left=a, right=b) | ex.Implies(left=a, right=b):
-            return [a, b]
-        case ex.Call(args=args):
-            return list(args)
-    return []
 
 
 def _within(value: Any, spec: Spec) -> tuple[int | None, str | None]:
@@ -137,34 +117,16 @@ def _within(value: Any, spec: Spec) -> tuple[int | None, str | None]:
     return int(ticks), None
 
 
-_PARSED: OrderedDict[tuple[str, int], tuple[Spec, Any]] = OrderedDict()
-
-
-def _memo(kind: str, spec: Spec, parse: Callable[[Spec], Any]) -> Any:
-    """``parse(spec)``, remembered for the last few specs (by identity: a Spec never changes,
-    and the entry holds it, so its id cannot be reused while remembered)."""
-    key = (kind, id(spec))
-    got = _PARSED.get(key)
-    if got is not None and got[0] is spec:
-        _PARSED.move_to_end(key)
-        return got[1]
-    value = parse(spec)
-    _PARSED[key] = (spec, value)
-    while len(_PARSED) > 32:
-        _PARSED.popitem(last=False)
-    return value
-
-
 def parse_properties(spec: Spec) -> tuple[Property, ...]:
     """The spec's properties, typed; :class:`~automaton.SpecError` lists every problem."""
-    result: tuple[Property, ...] = _memo("properties", spec, _parse_properties)
+    result: tuple[Property, ...] = per_spec("properties", spec, _parse_properties)
     return result
 
 
 def _parse_properties(spec: Spec) -> tuple[Property, ...]:
     problems: list[Problem] = []
     out: list[Property] = []
-    scope = _scope(spec)
+    scope = scope_of(spec, outputs=True)
     seen: dict[str, int] = {}
     requirements = set(spec.requirements)
     for index, raw in enumerate(spec.properties):
@@ -272,7 +234,7 @@ def _parse_properties(spec: Spec) -> tuple[Property, ...]:
             try:
                 tree = ex.parse(text)
                 ex.check(tree, scope, functions=frozenset({"prev"}))
-                _check_prev(tree, spec)
+                check_prev(tree, spec)
             except ex.ExprError as exc:
                 err(where, f"{exc.message} (in {text!r})", exc.offset)
                 ok = False
@@ -287,8 +249,6 @@ def _parse_properties(spec: Spec) -> tuple[Property, ...]:
         desc = raw.get("description")
         formula = None
         if kind == "leads_to":
-            from verify.logic.ltl import Atom, Binary, Unary
-
             formula = Unary(
                 "G",
                 Binary(
@@ -317,8 +277,6 @@ def _parse_properties(spec: Spec) -> tuple[Property, ...]:
 
 
 def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:
-    from verify.logic.ltl import parse_ltl
-
     if not isinstance(body, str):
         err(where, f"an LTL formula must be a string, got {body!r}")
         return None
@@ -331,7 +289,7 @@ def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:
 
 def parse_assumptions(spec: Spec) -> tuple[Assumption, ...]:
     """``assumptions:``: LTL strings, or mappings with ``name``, ``ltl`` and ``description``."""
-    result: tuple[Assumption, ...] = _memo("assumptions", spec, _parse_assumptions)
+    result: tuple[Assumption, ...] = per_spec("assumptions", spec, _parse_assumptions)
     return result
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "ReportError",
     "build_report",
     "load_schema",
+    "require_pdf",
     "validate",
     "write_report",
 ]
@@ -50,6 +51,13 @@ SCHEMA_PATH = Path(__file__).with_name("report.schema.json")
 
 class ReportError(TaskvetError):
     """A report cannot be written (e.g. the PDF extra is missing); the message says why."""
+
+
+def require_pdf() -> None:
+    """Raise an error that says what to install unless the PDF extra and its libraries load."""
+    from ._pdf import require_weasyprint
+
+    require_weasyprint()
 
 
 def load_schema() -> dict[str, Any]:

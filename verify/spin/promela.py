@@ -1,7 +1,7 @@
 """Promela export of a supervisor, and the SPIN run that cross-checks ``taskvet check``.
 
 The export is a model with the supervisor's tick semantics, written so that SPIN needs only
-small integers and bits. Real inputs become *region indices*: :func:`automaton._regions.partition`
+small integers and bits. Real inputs become *region indices*: :func:`automaton.analysis.partition`
 splits every input domain and every timer's counts so that each comparison in a guard, a
 ``while``, an output read by a property or a property is constant on a region. Each such
 comparison (an *atom*) is evaluated in Python with the spec's own number semantics, once per
@@ -71,11 +71,10 @@ from typing import Any, Literal
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton._regions import InputPartition, _atoms, partition
+from automaton.analysis import InputPartition, comparisons, partition
 from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain, Value
-from verify.check.abstraction import output_expr
 from verify.logic.ltl import Atom, Formula, Unary, expressions
-from verify.logic.propcode import PropertyCodegen
+from verify.logic.propcode import PropertyCodegen, output_expr
 from verify.logic.properties import Assumption, Property, parse_assumptions, parse_properties
 
 __all__ = [
@@ -488,7 +487,7 @@ class _Model:
         for part in self._property_exprs():
             for st in spec.states.values():
                 sub = self._substitute_state(part, st.name)
-                for a, op, b in _atoms(sub):
+                for a, op, b in comparisons(sub):
                     atom = ex.Compare((a, b), (op,))
                     if not (ex.names(atom) & (self.real_inputs | set(spec.timers))):
                         continue
@@ -709,7 +708,7 @@ class _Model:
                     mem[self.out_names.index(s.name)] = value
                 else:
                     pmem[self.out_names.index(s.name)] = value
-            raw = self.sup._outputs(state, inputs, [0] * n_timers, self.initial_outputs)
+            raw = self.sup.rule.outputs(state, inputs, [0] * n_timers, self.initial_outputs)
             outputs = tuple(mem.get(k, raw[k]) for k in range(len(raw)))
             table.append(
                 bool(fn(inputs, state, outputs, counts, pstate, tuple(pmem), tuple(pcounts)))

@@ -14,7 +14,7 @@ from automaton import compile, expr, load
 from tests.paths import SPEC
 from tests.specgen import specs
 from verify.check.abstraction import Abstraction, build
-from verify.check.checker import _Evaluator
+from verify.check.evaluator import Evaluator
 from verify.check.lasso import lasso
 from verify.logic.ltl import FALSE, TRUE, Atom, Binary, Formula, Unary, parse_ltl
 
@@ -139,12 +139,12 @@ def _atoms_of(f: Formula) -> list[Atom]:
     return _atoms_of(f.left) + _atoms_of(f.right)
 
 
-def word_of(a: Abstraction, ev: _Evaluator, f: Formula, path: list[Any]) -> list[dict[Atom, bool]]:
+def word_of(a: Abstraction, ev: Evaluator, f: Formula, path: list[Any]) -> list[dict[Atom, bool]]:
     fns = {x: ev.part(x.expr) for x in _atoms_of(f)}  # type: ignore[arg-type]
     return [{x: fn(i, e) for x, fn in fns.items()} for i, e in path]
 
 
-def atom_values(ev: _Evaluator) -> Any:
+def atom_values(ev: Evaluator) -> Any:
     """An atom_value function for lasso(), memoising each atom's part."""
     cache: dict[Atom, Any] = {}
 
@@ -210,7 +210,7 @@ def formulas(depth: int = 3) -> st.SearchStrategy[str]:
 def test_lassos_agree_with_the_evaluator(spec: Any, text: str, seed: int) -> None:
     formula = parse_ltl(text.replace("state == S1", f"state == {spec.state_names[-1]}"), spec)
     a = build(compile(spec), [type("P", (), {"formula": formula})()])
-    ev = _Evaluator(a)
+    ev = Evaluator(a)
     atom_value = atom_values(ev)
 
     found = lasso(a, formula, atom_value)
@@ -299,7 +299,7 @@ def test_fairness_conditions_agree_with_the_tableau(
     for f in persistence:
         whole = Binary("and", whole, Unary("F", Unary("G", f)))
     a = build(compile(spec), [type("P", (), {"formula": whole})()])
-    ev = _Evaluator(a)
+    ev = Evaluator(a)
     atom_value = atom_values(ev)
 
     fair = lasso(a, formula, atom_value, justice, persistence)
@@ -348,7 +348,7 @@ def test_response_pairs_over_approximate_the_assumption(
     assumption = Unary("G", Binary("->", left, Unary("F", right)))
     whole: Formula = Binary("and", formula, assumption)
     a = build(compile(spec), [type("P", (), {"formula": whole})()])
-    ev = _Evaluator(a)
+    ev = Evaluator(a)
     atom_value = atom_values(ev)
     loose = lasso(a, formula, atom_value, responses=[(left, right)])
     exact = lasso(a, whole, atom_value)

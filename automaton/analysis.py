@@ -1,0 +1,89 @@
+"""What analyses of a spec may use of the automaton package: its public contract with
+``verify`` (the checker, the fuzzer, the exporters) and any other tool built on taskvet.
+
+- **Expressions to code**: :class:`Codegen` compiles an expression of the spec language into a
+  Python function (the one place where an expression's meaning is decided); :class:`Fragment`
+  is a compiled sub-expression, :data:`Kind` its type, :func:`uses` whether generated code reads
+  a variable, :data:`MIRRORED` a comparison with its operands swapped.
+- **Finite partitions**: :func:`partition` splits every real input into the regions that the
+  given expressions cannot tell apart, and every timer's count into regions (with a saturation
+  count); :func:`comparisons` lists the comparisons of an expression, :func:`region_of` the
+  region of a value, :func:`first_int` the first count where a monotone condition holds.
+- **The rule over classes**: :class:`TransitionRule` (``Supervisor.rule``) applies steps 2–4 of
+  a tick on chosen inputs and counts; :class:`RuleTables` tabulates it over partitions;
+  :func:`strides` and :func:`representatives` index the classes in mixed radix.
+- **Scopes**: :func:`scope_of` and :func:`make_scope` give the names an expression may use.
+- **Caching**: :func:`per_spec` remembers a derived value per spec object.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
+from ._loader import make_scope, scope_of
+from ._regions import (
+    InputPartition,
+    TimerPartition,
+    comparisons,
+    first_int,
+    partition,
+    region_of,
+)
+from ._rule import TransitionRule
+from ._tables import RuleTables, representatives, strides
+from .model import Spec
+
+__all__ = [
+    "MIRRORED",
+    "Codegen",
+    "Fn",
+    "Fragment",
+    "InputPartition",
+    "Kind",
+    "RuleTables",
+    "TimerPartition",
+    "TransitionRule",
+    "comparisons",
+    "first_int",
+    "make_scope",
+    "partition",
+    "per_spec",
+    "region_of",
+    "representatives",
+    "scope_of",
+    "strides",
+    "uses",
+]
+
+T = TypeVar("T")
+
+_REMEMBERED: OrderedDict[tuple[str, int], tuple[Spec, Any]] = OrderedDict()
+_CAPACITY = 64
+
+
+def per_spec(kind: str, spec: Spec, make: Callable[[Spec], T]) -> T:
+    """``make(spec)``, remembered under ``kind`` for the last few specs.
+
+    Specs are keyed by identity: a Spec never changes after loading, and the entry holds the
+    spec, so its id cannot be reused while the entry is remembered.
+
+    >>> from automaton import load
+    >>> spec, made = load("specs/pick_and_place.yaml"), []
+    >>> count = lambda s: made.append(s) or len(s.states)
+    >>> per_spec("state count", spec, count), per_spec("state count", spec, count), len(made)
+    (8, 8, 1)
+    """
+    key = (kind, id(spec))
+    got = _REMEMBERED.get(key)
+    if got is not None and got[0] is spec:
+        _REMEMBERED.move_to_end(key)
+        value: T = got[1]
+        return value
+    made = make(spec)
+    _REMEMBERED[key] = (spec, made)
+    while len(_REMEMBERED) > _CAPACITY:
+        _REMEMBERED.popitem(last=False)
+    return made
