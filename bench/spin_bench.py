@@ -11,7 +11,7 @@ reachability questions, one of whose witnesses is ``n + m`` ticks deep). For eac
 prints, from the same run, wall times of:
 
 * taskvet: ``loads`` + ``check`` (every built-in check and every property);
-* SPIN DFS: the whole cross-check :func:`verify.promela.spin_verdicts` with depth-first trails -
+* SPIN DFS: the whole cross-check :func:`verify.spin.spin_verdicts` with depth-first trails -
   the Promela export, ``spin -a``, two ``gcc -O2`` builds of ``pan`` (in parallel) and one
   ``pan`` run per ``ltl`` block (and ``spin -t`` for each error);
 * SPIN DFS+BFS: the same, plus a breadth-first run per error for the shortest trail (what the
@@ -29,7 +29,7 @@ from pathlib import Path
 
 from automaton import Spec, loads
 from verify.check.checker import Report, check
-from verify.spin.promela import SpinVerdict, spin_verdicts
+from verify.spin import SpinVerdict, spin_verdicts
 
 
 def chain_spec(n: int, m: int) -> str:

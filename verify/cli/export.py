@@ -32,7 +32,7 @@ def promela(spec: str, output: str | None, sets: tuple[str, ...]) -> None:
     """
     from pathlib import Path
 
-    from verify.spin.promela import to_promela
+    from verify.spin import to_promela
 
     text = to_promela(load_spec(spec, sets))
     if output is None:

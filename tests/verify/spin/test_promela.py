@@ -1,7 +1,7 @@
 """SPIN cross-checks ``taskvet check`` on the Promela export: same verdicts, no longer traces.
 
 Every test runs the real tool chain (``spin -a``, ``gcc``, ``pan``, ``spin -t``) through
-:func:`verify.promela.spin_verdicts`: depth-first for the verdict, breadth-first for the
+:func:`verify.spin.spin_verdicts`: depth-first for the verdict, breadth-first for the
 shortest trail, whose length in ticks is counted in SPIN's own replay.
 """
 
@@ -22,7 +22,7 @@ from tests.specgen import specs
 from verify.check.checker import Result, check
 from verify.cli import entry
 from verify.logic.properties import Property, parse_assumptions, parse_properties
-from verify.spin.promela import SpinVerdict, block_names, exported, spin_verdicts, to_promela
+from verify.spin import SpinVerdict, block_names, exported, spin_verdicts, to_promela
 
 CFLAGS = ("-O0",)  # the models are small: compile fast
 

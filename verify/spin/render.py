@@ -1,0 +1,425 @@
+"""Writing the Promela model: declarations, one monitor and claim per property, the tick as
+one ``d_step``, and the ``ltl`` blocks; one method per section of the file."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from automaton import Spec, UnsupportedSpecError
+from automaton import expr as ex
+from automaton.analysis import InputPartition
+from automaton.model import Hold
+from verify.logic.ltl import Atom
+from verify.logic.properties import Property, parse_properties
+from verify.spin.model import PromelaModel, block_names, output_node
+from verify.spin.syntax import (
+    FALSE,
+    conj,
+    disj,
+    index_in,
+    int_type,
+    mentions,
+    negate,
+    show,
+    spin_formula,
+)
+
+__all__ = ["TICK_MARK", "PromelaWriter", "to_promela"]
+
+TICK_MARK = "@tick"
+"""What the model prints once per tick (``spin -t`` replays count them)."""
+
+PrevVar = tuple[str, str, str]  # (Promela variable, the variable it copies, its type)
+
+
+class PromelaWriter:
+    """The text of one :class:`PromelaModel`.
+
+    The declarations, the tick's property monitors and the ``ltl`` claims are collected while
+    the properties are written; the tick's body then decides which prev values and choices
+    it must keep (what no claim reads is reset, so ticks that differ only there merge).
+    """
+
+    def __init__(self, model: PromelaModel) -> None:
+        self.m = model
+        self.spec: Spec = model.spec
+        self.names = block_names(model.properties, model.assumptions)
+        self.n_states = len(model.state_names)
+        self.initial = model.state_names.index(self.spec.initial_state)
+        self.declarations: list[str] = []
+        self.monitors: list[str] = []
+        self.claims: list[str] = []
+        self.atom_bit: dict[str, str] = {}
+
+    def text(self) -> str:
+        lines = self.header()
+        self.variables()
+        self.atoms()
+        for prop in self.m.properties:
+            self.property_section(prop)
+        claims, monitors = "\n".join(self.claims), "\n".join(self.monitors)
+        used_prev = self.used_prev(claims, monitors)
+        self.prev_declarations(used_prev)
+        lines += self.declarations
+        lines += self.process(self.tick(used_prev, claims))
+        lines += self.trailer()
+        return "\n".join(lines) + "\n"
+
+    # ------------------------------------------------------------------ declarations
+
+    def header(self) -> list[str]:
+        spec = self.spec
+        return [
+            f"/* taskvet Promela export of {spec.name} ({Path(spec.file).name}) */",
+            f"/* sha256 {spec.sha256} */",
+            "/* One loop iteration is one tick; properties are read where ticked == 1. */",
+            "",
+            "/* states: " + ", ".join(f"{k} {n}" for k, n in enumerate(self.m.state_names)),
+            "*/",
+        ]
+
+    def variables(self) -> None:
+        m, out = self.m, self.declarations
+        out.append(
+            f"{int_type(self.n_states - 1)} st = {self.initial};  /* the state after the tick */"
+        )
+        for p in m.inputs:
+            out.append(f"/* input {p.name}: {_describe_regions(p)} */")
+        for p in m.inputs:
+            out.append(
+                f"{int_type(p.size - 1)} r_{p.name} = 0;  /* the tick's region of {p.name} */"
+            )
+        for p in m.inputs:
+            if p.size > 1:
+                out.append(f"{int_type(p.size - 1)} n_{p.name} = 0;  /* the next tick's choice */")
+        out.append("bit inv = 0;  /* the tick's sample was invalid */")
+        out.append("bit n_inv = 0;")
+        out.append("bit ticked = 0;  /* at least one tick has run */")
+        out.append("bit taken = 0;  /* scratch: a transition was taken this tick */")
+        for t in m.timers:
+            cuts = ", ".join(map(str, t.cuts)) or "none"
+            out.append(
+                f"{int_type(t.saturation)} c_{t.name} = 0;  "
+                f"/* ticks, saturated at {t.saturation} (cuts {cuts}) */"
+            )
+        for k in m.memory:
+            name = m.out_names[k]
+            values = ", ".join(f"{j} {show(v)}" for j, v in enumerate(m.mem_values[k]))
+            init = m.mem_index(k, m.initial_outputs[k])
+            out.append(
+                f"{int_type(len(m.mem_values[k]) - 1)} o_{name} = {init};  "
+                f"/* output {name}: {values} */"
+            )
+
+    def atoms(self) -> None:
+        for k, (text, e) in enumerate(self.m.atoms.items()):
+            self.atom_bit[text] = f"a{k}"
+            self.declarations.append(f"bit a{k} = 0;  /* LTL atom {text} on the tick */")
+            self.monitors.append(f"if :: ({self.m.part(e)}) -> a{k} = 1 :: else -> a{k} = 0 fi;")
+
+    # ------------------------------------------------------------------ properties
+
+    def property_section(self, prop: Property) -> None:
+        block = self.names[prop.name]
+        if prop.kind == "invariant":
+            self.invariant(prop, block)
+        elif prop.kind == "reachable":
+            self.reachable(prop, block)
+        elif prop.kind == "response":
+            self.response(prop, block)
+        elif prop.kind == "precedence":
+            self.precedence(prop, block)
+        elif prop.kind in ("leads_to", "ltl"):
+            self.temporal(prop, block)
+        else:
+            raise UnsupportedSpecError(f"property {prop.name}: {prop.kind} has no Promela form")
+
+    def invariant(self, prop: Property, block: tuple[str, ...]) -> None:
+        base = block[0]
+        pred = self.m.formula(prop.parts[""])
+        reads = bool(ex.names(prop.parts[""]) & self.m.inputs_set)
+        if self.m.expose:
+            guard = "(ticked && !inv)" if reads else "ticked"
+            self.claims.append(f"ltl {base} {{ [] ({guard} -> {pred}) }}")
+            return
+        ok = disj(["inv", pred]) if reads else pred
+        self.declarations.append(
+            f"bit ok_{base} = 1;  /* invariant {prop.name} held on the tick */"
+        )
+        self.monitors.append(f"if :: ({ok}) -> ok_{base} = 1 :: else -> ok_{base} = 0 fi;")
+        self.claims.append(f"ltl {base} {{ [] ok_{base} }}")
+
+    def reachable(self, prop: Property, block: tuple[str, ...]) -> None:
+        base = block[0]
+        part = self.m.part(prop.parts[""])
+        if self.m.expose:
+            self.claims.append(f"ltl {base} {{ [] !(ticked && {part}) }}")
+            return
+        self.declarations.append(
+            f"bit at_{base} = 0;  /* reachable {prop.name} holds on the tick */"
+        )
+        self.monitors.append(f"if :: ({part}) -> at_{base} = 1 :: else -> at_{base} = 0 fi;")
+        self.claims.append(f"ltl {base} {{ [] !at_{base} }}")
+
+    def response(self, prop: Property, block: tuple[str, ...]) -> None:
+        base = block[0]
+        a, b = self.m.part(prop.parts["if"]), self.m.part(prop.parts["then"])
+        within = prop.within or 0
+        self.declarations.append(f"bit bad_{base} = 0;  /* response {prop.name} violated */")
+        self.declarations.append(f"bit trig_{base} = 0;  /* its 'if' has held */")
+        if within == 0:
+            self.monitors.append(f"if :: ({conj([a, negate(b)])}) -> bad_{base} = 1 :: else fi;")
+        else:
+            none = within + 1
+            self.declarations.append(
+                f"{int_type(none)} m_{base} = {none};  "
+                f"/* ticks since the oldest open 'if' ({none}: none open) */"
+            )
+            self.monitors += [
+                "if",
+                f":: bad_{base} -> skip",
+                ":: else ->",
+                "  if",
+                f"  :: ({b}) -> m_{base} = {none}",
+                "  :: else ->",
+                "    if",
+                f"    :: m_{base} == {none} -> if :: ({a}) -> m_{base} = 0 :: else fi",
+                f"    :: else -> m_{base} = m_{base} + 1",
+                "    fi;",
+                f"    if :: m_{base} == {within} -> bad_{base} = 1 :: else fi",
+                "  fi",
+                "fi;",
+            ]
+        self.monitors.append(f"if :: ({a}) -> trig_{base} = 1 :: else fi;")
+        self.claims.append(f"ltl {block[0]} {{ [] !bad_{base} }}")
+        self.claims.append(f"ltl {block[1]} {{ [] !trig_{base} }}")
+
+    def precedence(self, prop: Property, block: tuple[str, ...]) -> None:
+        base = block[0]
+        before, then = self.m.part(prop.parts["before"]), self.m.part(prop.parts["then"])
+        self.declarations.append(f"bit bad_{base} = 0;  /* precedence {prop.name} violated */")
+        self.declarations.append(f"bit seen_{base} = 0;  /* its 'before' has held */")
+        self.declarations.append(f"bit trig_{base} = 0;  /* its 'then' has held */")
+        self.monitors += [
+            "if",
+            f":: ({conj([then, f'!seen_{base}'])}) -> bad_{base} = 1",
+            f":: else -> if :: ({before}) -> seen_{base} = 1 :: else fi",
+            "fi;",
+            f"if :: ({then}) -> trig_{base} = 1 :: else fi;",
+        ]
+        self.claims.append(f"ltl {block[0]} {{ [] !bad_{base} }}")
+        self.claims.append(f"ltl {block[1]} {{ [] !trig_{base} }}")
+
+    def temporal(self, prop: Property, block: tuple[str, ...]) -> None:
+        base = block[0]
+        claim = spin_formula(prop.formula, self.bit)
+        given = [spin_formula(x.formula, self.bit) for x in self.m.assumptions]
+        if given:
+            claim = f"({' && '.join(f'({g})' for g in given)}) -> ({claim})"
+        # From the first tick on: before it, every bit is 0 and means nothing.
+        self.claims.append(f"ltl {base} {{ !ticked U (ticked && ({claim})) }}")
+        if prop.kind == "leads_to":
+            trigger = self.m.part(prop.parts["if"])
+            self.declarations.append(f"bit trig_{base} = 0;  /* its 'if' has held */")
+            self.monitors.append(f"if :: ({trigger}) -> trig_{base} = 1 :: else fi;")
+            self.claims.append(f"ltl {block[1]} {{ [] !trig_{base} }}")
+
+    def bit(self, atom: Atom) -> str:
+        assert atom.expr is not None
+        return self.atom_bit[ex.unparse(atom.expr)]
+
+    # ------------------------------------------------------------------ prev values
+
+    def used_prev(self, claims: str, monitors: str) -> list[PrevVar]:
+        m = self.m
+        prev_vars: list[PrevVar] = [("ps", "st", int_type(self.n_states - 1))]
+        prev_vars += [(f"pc_{t.name}", f"c_{t.name}", int_type(t.saturation)) for t in m.timers]
+        prev_vars += [
+            (
+                f"po_{m.out_names[k]}",
+                f"o_{m.out_names[k]}",
+                int_type(len(m.mem_values[k]) - 1),
+            )
+            for k in m.memory
+        ]
+        return [
+            (v, src, typ)
+            for v, src, typ in prev_vars
+            if mentions(claims, v) or mentions(monitors, v)
+        ]
+
+    def prev_declarations(self, used_prev: list[PrevVar]) -> None:
+        m = self.m
+        init_of = {"st": self.initial}
+        init_of |= {
+            f"o_{m.out_names[k]}": m.mem_index(k, m.initial_outputs[k]) for k in m.memory
+        }
+        for v, src, typ in used_prev:
+            self.declarations.append(f"{typ} {v} = {init_of.get(src, 0)};  /* prev({src}) */")
+
+    # ------------------------------------------------------------------ the tick
+
+    def tick(self, used_prev: list[PrevVar], claims: str) -> list[str]:
+        """The ``d_step`` of one tick: inputs taken, the rule, memory, monitors, forgetting."""
+        m = self.m
+        body: list[str] = [f"r_{p.name} = n_{p.name};" for p in m.inputs if p.size > 1]
+        body.append("inv = n_inv;")
+        body += [f"{v} = {src};" for v, src, _ in used_prev]
+        body.append("if")
+        on_invalid = m.state_names.index(self.spec.on_invalid)
+        resets = " ".join(f"c_{t.name} = 0;" for t in m.timers)
+        body.append(f":: inv -> st = {on_invalid}; {resets}".rstrip())
+        body.append(":: else ->")
+        body += ["  " + line for line in self.rule()]
+        body.append("fi;")
+        for k in m.memory:
+            body += self.memory_update(k)
+        body += self.monitors
+        body += self.forget(used_prev, claims)
+        body.append("ticked = 1;")
+        body.append(f'printf("{TICK_MARK}\\n")')
+        return body
+
+    def rule(self) -> list[str]:
+        """Timers count, then the first enabled transition is taken."""
+        m, spec = self.m, self.spec
+        inner: list[str] = []
+        for t in m.timers:
+            w = m.rule(spec.timers[t.name].while_)
+            sat = t.saturation
+            if sat == 0:
+                inner.append(f"c_{t.name} = 0;")
+            else:
+                inner.append(
+                    f"if :: ({w}) -> c_{t.name} = (c_{t.name} < {sat} -> c_{t.name} + 1 : {sat})"
+                    f" :: else -> c_{t.name} = 0 fi;"
+                )
+        for tr in spec.transitions:
+            src = index_in("st", [m.state_names.index(s) for s in tr.sources], self.n_states)
+            cond = conj(["!taken", src, m.rule(tr.when)])
+            if cond == FALSE:
+                inner.append(f"/* {tr.name}: never enabled */")
+                continue
+            target = m.state_names.index(tr.target)
+            action = [f"st = {target}", "taken = 1", *(f"c_{r} = 0" for r in tr.reset)]
+            inner.append(f"/* {tr.name} */")
+            inner.append(f"if :: ({cond}) -> {'; '.join(action)} :: else fi;")
+        inner.append("taken = 0")
+        return inner
+
+    def memory_update(self, k: int) -> list[str]:
+        """The remembered output ``k`` after the tick, by the state entered."""
+        m = self.m
+        name = m.out_names[k]
+        by_value: dict[str, list[int]] = {}
+        computed: list[tuple[int, Any]] = []
+        for s, st in enumerate(self.spec.states.values()):
+            v = st.outputs[name]
+            if isinstance(v, Hold):
+                continue
+            if isinstance(v, str | float | bool):
+                by_value.setdefault(str(m.mem_index(k, v)), []).append(s)
+            else:
+                computed.append((s, v))
+        options = [
+            f":: {index_in('st', states, self.n_states)} -> o_{name} = {idx}"
+            for idx, states in by_value.items()
+        ]
+        for s, v in computed:
+            for j, value in enumerate(m.mem_values[k]):
+                cond = m.leaf(ex.Compare((v, output_node(value)), ("==",)))
+                if cond != FALSE:
+                    options.append(f":: (st == {s} && {cond}) -> o_{name} = {j}")
+        return ["if " + " ".join(options) + " :: else fi;"] if options else []
+
+    def forget(self, used_prev: list[PrevVar], claims: str) -> list[str]:
+        """Reset what no ``ltl`` block reads, so that ticks differing only there merge."""
+        out: list[str] = []
+        for p in self.m.inputs:
+            if p.size > 1:
+                out.append(f"n_{p.name} = 0;")
+                if not mentions(claims, f"r_{p.name}"):
+                    out.append(f"r_{p.name} = 0;")
+        out.append("n_inv = 0;")
+        if not mentions(claims, "inv"):
+            out.append("inv = 0;")
+        out += [f"{v} = 0;" for v, _, _ in used_prev if not mentions(claims, v)]
+        return out
+
+    # ------------------------------------------------------------------ the process
+
+    def process(self, body: list[str]) -> list[str]:
+        lines = ["", "active proctype supervisor() {", "  do", "  :: atomic {"]
+        choices = [p for p in self.m.inputs if p.size > 1]
+        for idx, p in enumerate(choices):
+            opts = " ".join(f":: n_{p.name} = {k}" for k in range(p.size))
+            if idx == len(choices) - 1:
+                opts += " :: n_inv = 1"
+            lines.append(f"       if {opts} fi;")
+        if not choices:
+            lines.append("       if :: n_inv = 0 :: n_inv = 1 fi;")
+        lines.append("       d_step {")
+        lines += ["         " + line for line in body]
+        lines += ["       }", "     }", "  od", "}", ""]
+        return lines
+
+    def trailer(self) -> list[str]:
+        lines = [f"/* {p.name} ({p.kind}): {_comment(p)} */" for p in self.m.properties]
+        lines += [
+            f"/* {p.name} ({p.kind}): not exported (past operators or X have no SPIN "
+            "form; assumptions are not exported) */"
+            for p in self.m.skipped
+        ]
+        return lines + self.claims
+
+
+def _describe_regions(p: InputPartition) -> str:
+    if not p.cuts:
+        return ", ".join(f"{k} {show(v)}" for k, v in enumerate(p.representatives))
+    parts = []
+    for k, rep in enumerate(p.representatives):
+        lo = "min" if k == 0 else repr(p.cuts[k - 1])
+        hi = "max" if k == len(p.cuts) else repr(p.cuts[k])
+        parts.append(f"{k} [{lo}, {hi}) e.g. {rep!r}")
+    return "; ".join(parts)
+
+
+def _comment(p: Property) -> str:
+    text = "; ".join(f"{k}: {v}" if k else v for k, v in p.texts.items())
+    if p.kind == "response":
+        text += f"; within {p.within} ticks"
+    return text.replace("*/", "* /")
+
+
+def to_promela(
+    spec: Spec, properties: Sequence[Property] | None = None, *, expose: bool = False
+) -> str:
+    """The Promela model of ``spec``'s supervisor, with one ``ltl`` block per property.
+
+    Parameters
+    ----------
+    spec
+        A loaded spec.
+    properties
+        The properties to export; by default the spec's own (:func:`parse_properties`).
+        Kinds outside :data:`EXPORTED_KINDS` are listed in a comment, not exported.
+    expose
+        Write invariants and reachability properties as ``ltl`` formulas over the tick's
+        variables (inputs' regions, ``inv``, prev values), which then stay in SPIN's state;
+        by default each is a bit the tick computes, and its block reads the bit (fewer states).
+
+    Returns
+    -------
+    str
+        Promela source for SPIN 6 (see the module docstring for its layout).
+
+    Raises
+    ------
+    UnsupportedSpecError
+        When a comparison cannot be partitioned exactly, a remembered real output is computed
+        from inputs, or an output reads a timer (the cases ``taskvet check`` refuses too).
+    """
+    props = parse_properties(spec) if properties is None else tuple(properties)
+    return PromelaWriter(PromelaModel(spec, props, expose)).text()
