@@ -23,8 +23,9 @@ there, so a configuration has one edge per distinct behaviour.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -107,162 +108,207 @@ class Abstraction:
 
 def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
     """The reachable configurations and their edges, for ``sup`` and the atoms of ``properties``."""
-    spec = sup.spec
-    exprs: list[ex.Expr] = [t.when for t in spec.transitions]
-    exprs += [t.while_ for t in spec.timers.values()]
-    prop_exprs = [e for p in properties for e in property_expressions(p)]
-    substituted: list[ex.Expr] = []
-    for state in spec.states.values():
-        values = {}
-        for name, value in state.outputs.items():
-            e = output_expr(value)
-            if e is not None:
-                values[name] = e
-        substituted += [substitute_outputs(e, values) for e in prop_exprs]
-    # Atoms of properties that still name an output (held values) compare it with constants.
-    exprs += [e for e in substituted if not (ex.names(e) & set(spec.outputs))]
-    for state in spec.states.values():
-        for name, value in state.outputs.items():
-            if not isinstance(value, Hold | str | float | bool) and ex.names(value) & set(
-                spec.timers
+    return _Builder(sup, properties).explore()
+
+
+_HELD: Any = object()
+"""Marks an output that the state holds; filled from the configuration's memory."""
+
+
+class _Builder:
+    """Partitions, tables and class groups of one supervisor, then the breadth-first search."""
+
+    def __init__(self, sup: Supervisor, properties: Sequence[Any]) -> None:
+        self.sup = sup
+        self.spec = spec = sup.spec
+        self.prop_exprs = [e for p in properties for e in property_expressions(p)]
+        self.substituted = self._substituted()
+        exprs: list[ex.Expr] = [t.when for t in spec.transitions]
+        exprs += [t.while_ for t in spec.timers.values()]
+        # Atoms of properties that still name an output (held values) compare it with constants.
+        exprs += [e for e in self.substituted if not (ex.names(e) & set(spec.outputs))]
+        self._refuse_outputs_reading_timers()
+        self.inputs, self.timers = partition(spec, exprs)
+        self.rules = RuleTables(sup.rule, self.inputs, self.timers)
+        self.reps = self.rules.reps
+        self.n_states = len(sup.state_names)
+        self.n_out = len(sup.output_names)
+        self.held = self._held()
+        self.out_table = [
+            [
+                sup.rule.outputs(s, rep, (0,) * len(self.timers), (_HELD,) * self.n_out)
+                for rep in self.reps
+            ]
+            for s in range(self.n_states)
+        ]
+
+    def _substituted(self) -> list[ex.Expr]:
+        """Every property expression with each state's constant outputs put in."""
+        out: list[ex.Expr] = []
+        for state in self.spec.states.values():
+            values = {}
+            for name, value in state.outputs.items():
+                e = output_expr(value)
+                if e is not None:
+                    values[name] = e
+            out += [substitute_outputs(e, values) for e in self.prop_exprs]
+        return out
+
+    def _refuse_outputs_reading_timers(self) -> None:
+        spec = self.spec
+        for state in spec.states.values():
+            for name, value in state.outputs.items():
+                if not isinstance(value, Hold | str | float | bool) and ex.names(value) & set(
+                    spec.timers
+                ):
+                    raise UnsupportedSpecError(
+                        f"output {name} of state {state.name} reads a timer; the abstraction "
+                        "needs outputs that depend on the state and the tick's inputs only"
+                    )
+
+    def _held(self) -> set[int]:
+        """The outputs a configuration remembers: held by a state, or read with prev."""
+        spec, names = self.spec, self.sup.output_names
+        held = {
+            k
+            for k, name in enumerate(names)
+            if any(isinstance(st.outputs[name], Hold) for st in spec.states.values())
+        }
+        for e in self.prop_exprs:
+            held |= {k for k, name in enumerate(names) if name in prev_names(e)}
+        for k in held:
+            name = names[k]
+            domain = spec.outputs[name].domain
+            if isinstance(domain, RealDomain) and any(
+                not isinstance(st.outputs[name], Hold | float) for st in spec.states.values()
             ):
                 raise UnsupportedSpecError(
-                    f"output {name} of state {state.name} reads a timer; the abstraction "
-                    "needs outputs that depend on the state and the tick's inputs only"
+                    f"output {name} is a real computed from inputs and is held (or read with "
+                    "prev); the abstraction cannot remember it exactly"
                 )
-    inputs, timers = partition(spec, exprs)
-    rules = RuleTables(sup.rule, inputs, timers)
-    reps = rules.reps
-    n_classes = len(reps)
-    n_states = len(sup.state_names)
-    n_out = len(sup.output_names)
+        return held
 
-    # Which outputs the configuration remembers.
-    held = {
-        k
-        for k, name in enumerate(sup.output_names)
-        if any(isinstance(st.outputs[name], Hold) for st in spec.states.values())
-    }
-    for e in prop_exprs:
-        held |= {k for k, name in enumerate(sup.output_names) if name in prev_names(e)}
-    for k in held:
-        name = sup.output_names[k]
-        domain = spec.outputs[name].domain
-        if isinstance(domain, RealDomain) and any(
-            not isinstance(st.outputs[name], Hold | float) for st in spec.states.values()
-        ):
-            raise UnsupportedSpecError(
-                f"output {name} is a real computed from inputs and is held (or read with "
-                "prev); the abstraction cannot remember it exactly"
-            )
+    def _input_atoms(self) -> tuple[list[tuple[bool, ...]], list[list[int]]]:
+        """Atoms of properties over inputs alone, evaluated per class (part of a class's
+        behaviour in a state), and per state the atoms that still matter once prev(state) is
+        known."""
+        spec = self.spec
+        gen = Codegen(spec)
+        nonconstant = {"state", *spec.inputs, *spec.timers, *spec.outputs}
+        state_set = frozenset(spec.state_names)
+        atom_index: dict[str, int] = {}
+        atom_fns: list[Fn] = []
+        per_state: list[list[int]] = []
+        bool_inputs = {n for n, i in spec.inputs.items() if isinstance(i.domain, BoolDomain)}
 
-    # Outputs per (state, class); held entries are filled from the configuration.
-    marker: Any = object()
-    out_table = [
-        [sup.rule.outputs(s, rep, (0,) * len(timers), (marker,) * n_out) for rep in reps]
-        for s in range(n_states)
-    ]
+        def add(key: str, make: Callable[[], Fn]) -> int:
+            if key not in atom_index:
+                atom_index[key] = len(atom_fns)
+                atom_fns.append(make())
+            return atom_index[key]
 
-    # Atoms of properties over inputs alone, evaluated per class: part of a class's behaviour
-    # in a state. Each state keeps only the atoms that still matter once prev(state) is known.
-    gen = Codegen(spec)
-    nonconstant = {"state", *spec.inputs, *spec.timers, *spec.outputs}
-    state_set = frozenset(spec.state_names)
-    atom_index: dict[str, int] = {}
-    atom_fns: list[Fn] = []
-    per_state_atoms: list[list[int]] = []
-    bool_inputs = {n for n, i in spec.inputs.items() if isinstance(i.domain, BoolDomain)}
-    for name in spec.state_names:
-        mine: set[int] = set()
-        for e in substituted:
-            special = specialize(e, name, state_set)
-            for flag in sorted(ex.names(special) & bool_inputs):  # a bool input is an atom
-                key = flag
-                if key not in atom_index:
-                    atom_index[key] = len(atom_fns)
-                    atom_fns.append(gen.callable(gen.expr(ex.Name(flag))))
-                mine.add(atom_index[key])
-            for left, op, right in comparisons(special):
-                variables = (ex.names(left) | ex.names(right)) & nonconstant
-                if not variables or not variables <= set(spec.inputs):
-                    continue
-                key = f"{ex.unparse(left)} {op} {ex.unparse(right)}"
-                if key not in atom_index:
-                    atom_index[key] = len(atom_fns)
-                    atom_fns.append(
-                        gen.callable(gen.compare(op, gen.operand(left), gen.operand(right)))
-                    )
-                mine.add(atom_index[key])
-        per_state_atoms.append(sorted(mine))
-    atom_values = [tuple(bool(f(rep, (), 0)) for f in atom_fns) for rep in reps]
+        for name in spec.state_names:
+            mine: set[int] = set()
+            for e in self.substituted:
+                special = specialize(e, name, state_set)
+                for flag in sorted(ex.names(special) & bool_inputs):  # a bool input is an atom
+                    mine.add(add(flag, partial(_name_function, gen, flag)))
+                for left, op, right in comparisons(special):
+                    variables = (ex.names(left) | ex.names(right)) & nonconstant
+                    if not variables or not variables <= set(spec.inputs):
+                        continue
+                    key = f"{ex.unparse(left)} {op} {ex.unparse(right)}"
+                    mine.add(add(key, partial(_compare_function, gen, op, left, right)))
+            per_state.append(sorted(mine))
+        values = [tuple(bool(f(rep, (), 0)) for f in atom_fns) for rep in self.reps]
+        return values, per_state
 
-    # Classes grouped per state by everything that can tell them apart there.
-    groups: list[list[int]] = []
-    members: list[list[int]] = []  # per state: the representative of each class
-    for s in range(n_states):
-        seen: dict[Any, int] = {}
-        rep_of: list[int] = []
-        relevant = per_state_atoms[s]
-        for c in range(n_classes):
-            target_row = tuple(rules.target[s, :, c].tolist())
-            signature = (
-                tuple(rules.held[s, c].tolist()),
-                target_row,
-                tuple(map(tuple, rules.reset[s, :, c].tolist())),
-                tuple(rules.transition[s, :, c].tolist()),
-                tuple(tuple(out_table[t][c]) for t in sorted(set(target_row))),
-                tuple(atom_values[c][k] for k in relevant),
-            )
-            rep_of.append(seen.setdefault(signature, c))
-        groups.append(sorted(seen.values()))
-        members.append(rep_of)
+    def _class_groups(self) -> tuple[list[list[int]], list[list[int]]]:
+        """Per state, the classes that stand for the others (grouped by everything that can
+        tell them apart there), and each class's representative."""
+        rules, out_table = self.rules, self.out_table
+        atom_values, per_state_atoms = self._input_atoms()
+        groups: list[list[int]] = []
+        members: list[list[int]] = []
+        for s in range(self.n_states):
+            seen: dict[Any, int] = {}
+            rep_of: list[int] = []
+            relevant = per_state_atoms[s]
+            for c in range(len(self.reps)):
+                target_row = tuple(rules.target[s, :, c].tolist())
+                signature = (
+                    tuple(rules.held[s, c].tolist()),
+                    target_row,
+                    tuple(map(tuple, rules.reset[s, :, c].tolist())),
+                    tuple(rules.transition[s, :, c].tolist()),
+                    tuple(tuple(out_table[t][c]) for t in sorted(set(target_row))),
+                    tuple(atom_values[c][k] for k in relevant),
+                )
+                rep_of.append(seen.setdefault(signature, c))
+            groups.append(sorted(seen.values()))
+            members.append(rep_of)
+        return groups, members
 
-    bad = sup.state_names.index(spec.on_invalid)
-    initial = sup.initial()
-    start = Config(
-        initial.state,
-        tuple(initial.counts),
-        tuple(v if k in held else None for k, v in enumerate(initial.outputs)),
-    )
-    index: dict[Config, int] = {start: 0}
-    a = Abstraction(sup, inputs, timers, reps, [start], [], [(-1, -1)])
-    for s in range(n_states):
-        position = {c: k for k, c in enumerate(groups[s])}
-        a.edge_of_class.append(
-            np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
+    def explore(self) -> Abstraction:
+        sup, held = self.sup, self.held
+        groups, members = self._class_groups()
+        initial = sup.initial()
+        start = Config(
+            initial.state,
+            tuple(initial.counts),
+            tuple(v if k in held else None for k, v in enumerate(initial.outputs)),
         )
-    queue = deque([0])
-    while queue:
-        i = queue.popleft()
+        self.index: dict[Config, int] = {start: 0}
+        a = Abstraction(sup, self.inputs, self.timers, self.reps, [start], [], [(-1, -1)])
+        for s in range(self.n_states):
+            position = {c: k for k, c in enumerate(groups[s])}
+            a.edge_of_class.append(
+                np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
+            )
+        queue = deque([0])
+        while queue:
+            i = queue.popleft()
+            a.edges.append(self._edges(a, i, groups[a.configs[i].state], queue))
+        return a
+
+    def _edges(self, a: Abstraction, i: int, classes: list[int], queue: deque[int]) -> list[Edge]:
+        """The edges out of configuration ``i``, one per class group and one invalid; new
+        configurations are appended to ``a`` and ``queue``."""
         cfg = a.configs[i]
-        classes = groups[cfg.state]
-        states = np.array([cfg.state])
-        before = np.array([cfg.counts], dtype=np.int64).reshape(1, len(timers))
-        targets, new_counts, transitions = rules.advance(states, before)
+        n_timers = len(self.timers)
+        bad = self.sup.state_names.index(self.spec.on_invalid)
+        before = np.array([cfg.counts], dtype=np.int64).reshape(1, n_timers)
+        targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before)
         edges: list[Edge] = []
         for c in [*classes, INVALID]:
             if c == INVALID:
-                target, after, tr = bad, (0,) * len(timers), -1
-                raw = sup.rule.outputs(
-                    bad, reps[0], after, tuple(marker if v is None else v for v in cfg.memory)
-                )
+                target, after, tr = bad, (0,) * n_timers, -1
+                memory_in = tuple(_HELD if v is None else v for v in cfg.memory)
+                raw = self.sup.rule.outputs(bad, self.reps[0], after, memory_in)
             else:
                 target = int(targets[0, c])
                 after = tuple(int(x) for x in new_counts[0, c])
                 tr = int(transitions[0, c])
-                raw = out_table[target][c]
+                raw = self.out_table[target][c]
             outputs: tuple[Value, ...] = tuple(
-                cfg.memory[k] if raw[k] is marker else raw[k]  # type: ignore[misc]
-                for k in range(n_out)
+                cfg.memory[k] if raw[k] is _HELD else raw[k]  # type: ignore[misc]
+                for k in range(self.n_out)
             )
-            memory = tuple(v if k in held else None for k, v in enumerate(outputs))
+            memory = tuple(v if k in self.held else None for k, v in enumerate(outputs))
             nxt = Config(target, after, memory)
-            j = index.get(nxt)
+            j = self.index.get(nxt)
             if j is None:
-                j = index[nxt] = len(a.configs)
+                j = self.index[nxt] = len(a.configs)
                 a.configs.append(nxt)
                 a.parent.append((i, len(edges)))
                 queue.append(j)
             edges.append(Edge(c, j, tr, outputs))
-        a.edges.append(edges)
-    return a
+        return edges
+
+
+def _name_function(gen: Codegen, name: str) -> Fn:
+    return gen.callable(gen.expr(ex.Name(name)))
+
+
+def _compare_function(gen: Codegen, op: str, left: ex.Expr, right: ex.Expr) -> Fn:
+    return gen.callable(gen.compare(op, gen.operand(left), gen.operand(right)))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from verify.check.abstraction import Abstraction, Edge
 from verify.logic.ltl import (
@@ -25,7 +25,8 @@ from verify.logic.past import PastMonitor
 __all__ = ["Lasso", "lasso"]
 
 Lasso = tuple[list[tuple[int, Edge]], int]  # the path of edges and where its loop starts
-Step = tuple[Any, int, Edge, int]  # (next product node, configuration, edge, literal bits)
+ProductNode = tuple[int, tuple[bool, ...], int]  # (configuration, monitor memory, automaton node)
+ProductEdge = tuple[Any, int, Edge, int]  # (next product node, configuration, edge, literal bits)
 
 
 def lasso(
@@ -50,17 +51,70 @@ def lasso(
     formula, restrict the runs as fairness constraints on the loop rather than through the
     automaton, which keeps the product small.
     """
-    automaton = buchi(nnf(formula))
-    monitor = PastMonitor([formula])
-    fair = [*justice, *persistence, *(f for pair in responses for f in pair)]
-    occurrences = [x for f in (formula, *fair) for x in atoms_of(f) if x != TRUE and x != FALSE]
-    distinct = {x: k for k, x in enumerate(dict.fromkeys(occurrences))}
-    atoms = list(distinct)
-    index = {id(x): distinct[x] for x in occurrences}  # every occurrence, by identity
-    pasts: list[Formula] = []
-    # Each node's literals as indices into [atom values..., past-literal values...].
-    checks: list[tuple[int, int, bool]] = []  # (required bits, forbidden bits, impossible)
-    for lits in automaton.literals:
+    search = _LassoSearch(
+        a,
+        formula,
+        atom_values,
+        fairness=_Fairness(tuple(justice), tuple(persistence), tuple(responses)),
+    )
+    return search.shortest()
+
+
+class _Fairness(NamedTuple):
+    justice: tuple[Formula, ...]
+    persistence: tuple[Formula, ...]
+    responses: tuple[tuple[Formula, Formula], ...]
+
+
+class _LassoSearch:
+    """The product of the abstraction, the past monitor and the Büchi automaton, explored
+    breadth-first, then searched for the shortest accepting lasso.
+
+    Every edge of the product carries one integer of *literal bits*: the formula's atoms, its
+    past literals, then the fairness conditions (justice, persistence, each response pair's
+    ``p`` and ``q``), in that order.
+    """
+
+    def __init__(
+        self,
+        a: Abstraction,
+        formula: Formula,
+        atom_values: Callable[[Atom, int], Sequence[bool]],
+        fairness: _Fairness,
+    ) -> None:
+        self.a = a
+        self.atom_values = atom_values
+        self.fair = fairness
+        self.automaton = buchi(nnf(formula))
+        self.monitor = PastMonitor([formula])
+        conditions = [
+            *fairness.justice,
+            *fairness.persistence,
+            *(f for pair in fairness.responses for f in pair),
+        ]
+        occurrences = [
+            x for f in (formula, *conditions) for x in atoms_of(f) if x != TRUE and x != FALSE
+        ]
+        distinct = {x: k for k, x in enumerate(dict.fromkeys(occurrences))}
+        self.atoms = list(distinct)
+        self.index = {id(x): distinct[x] for x in occurrences}  # every occurrence, by identity
+        self.pasts: list[Formula] = []
+        self.checks = [self._literal_check(lits) for lits in self.automaton.literals]
+        first_fair = len(self.atoms) + len(self.pasts)
+        n_justice = len(fairness.justice)
+        self.justice_bits = [1 << (first_fair + k) for k in range(n_justice)]
+        self.persist_bit = 1 << (first_fair + n_justice)
+        self.pair_bits = [
+            (1 << (first_fair + n_justice + 1 + 2 * k), 1 << (first_fair + n_justice + 2 + 2 * k))
+            for k in range(len(fairness.responses))
+        ]
+        self.values: dict[int, list[tuple[bool, ...]]] = {}  # atom values per config, per edge
+        self.vectors: dict[tuple[int, tuple[bool, ...]], list[tuple[Edge, int, Any]]] = {}
+        self.parent: dict[ProductNode, tuple[ProductNode | None, int, Edge]] = {}
+        self.graph: dict[ProductNode, list[ProductEdge]] = {}
+
+    def _literal_check(self, lits: Iterable[Any]) -> tuple[int, int, bool]:
+        """A node's literals as (required bits, forbidden bits, impossible)."""
         pos: list[int] = []
         neg: list[int] = []
         impossible = False
@@ -71,145 +125,164 @@ def lasso(
                 impossible |= (base == TRUE) == negative
                 continue
             if isinstance(base, Past):
-                if base.formula not in pasts:
-                    pasts.append(base.formula)
-                k = len(atoms) + pasts.index(base.formula)
+                if base.formula not in self.pasts:
+                    self.pasts.append(base.formula)
+                k = len(self.atoms) + self.pasts.index(base.formula)
             else:
-                k = index[id(base)]
+                k = self.index[id(base)]
             (neg if negative else pos).append(k)
-        checks.append((sum(1 << k for k in pos), sum(1 << k for k in neg), impossible))
-    values: dict[int, list[tuple[bool, ...]]] = {}  # atom values per configuration, per edge
-    vectors: dict[tuple[int, tuple[bool, ...]], list[tuple[Edge, int, Any]]] = {}
+        return sum(1 << k for k in pos), sum(1 << k for k in neg), impossible
 
-    def atom_lookup(vals: tuple[bool, ...]) -> Callable[[Atom], bool]:
+    # ------------------------------------------------------------------ the product
+
+    def atom_lookup(self, vals: tuple[bool, ...]) -> Callable[[Atom], bool]:
+        index = self.index
         return lambda x: (
             x is TRUE or x == TRUE or (x is not FALSE and x != FALSE and vals[index[id(x)]])
         )
 
-    def edge_vectors(cfg: int, memory: tuple[bool, ...]) -> list[tuple[Edge, int, Any]]:
-        """The edges of ``cfg`` that differ for the formula: edge, literal values, next memory.
+    def edge_vectors(self, cfg: int, memory: tuple[bool, ...]) -> list[tuple[Edge, int, Any]]:
+        """The edges of ``cfg`` that differ for the formula: edge, literal bits, next memory.
 
         Edges to the same configuration with the same literal values are interchangeable for
         the product; the first (smallest class) stands for them.
         """
         key = (cfg, memory)
-        got = vectors.get(key)
-        if got is None:
-            if cfg not in values:
-                columns = [atom_values(x, cfg) for x in atoms]
-                values[cfg] = (
-                    list(zip(*columns, strict=True)) if columns else [()] * len(a.edges[cfg])
-                )
-            seen: dict[Any, tuple[Edge, int, Any]] = {}
-            for edge, vals in zip(a.edges[cfg], values[cfg], strict=True):
-                look = atom_lookup(vals)
-                past_vals = tuple(monitor.value(f, look, memory) for f in pasts)
-                nxt = monitor.update(look, memory) if monitor.stored else memory
-                fair_vals = (
-                    *(state_value(f, look) for f in justice),
-                    all(state_value(f, look) for f in persistence),
-                    *(state_value(f, look) for pair in responses for f in pair),
-                )
-                bits = sum(1 << k for k, v in enumerate(vals + past_vals + fair_vals) if v)
-                seen.setdefault((edge.target, bits, nxt), (edge, bits, nxt))
-            got = vectors[key] = list(seen.values())
+        got = self.vectors.get(key)
+        if got is not None:
+            return got
+        if cfg not in self.values:
+            columns = [self.atom_values(x, cfg) for x in self.atoms]
+            self.values[cfg] = (
+                list(zip(*columns, strict=True)) if columns else [()] * len(self.a.edges[cfg])
+            )
+        seen: dict[Any, tuple[Edge, int, Any]] = {}
+        for edge, vals in zip(self.a.edges[cfg], self.values[cfg], strict=True):
+            bits, nxt = self._bits(vals, memory)
+            seen.setdefault((edge.target, bits, nxt), (edge, bits, nxt))
+        got = self.vectors[key] = list(seen.values())
         return got
 
-    # Product states: (configuration after the tick, monitor memory, automaton node).
-    Node = tuple[int, tuple[bool, ...], int]
-    parent: dict[Node, tuple[Node | None, int, Edge]] = {}
-    graph: dict[Node, list[Step]] = {}
-    queue: deque[Node] = deque()
-    first_fair = len(atoms) + len(pasts)
-    justice_bits = [1 << (first_fair + k) for k in range(len(justice))]
-    persist_bit = 1 << (first_fair + len(justice))
-    pair_bits = [
-        (1 << (first_fair + len(justice) + 1 + 2 * k), 1 << (first_fair + len(justice) + 2 + 2 * k))
-        for k in range(len(responses))
-    ]
+    def _bits(self, vals: tuple[bool, ...], memory: tuple[bool, ...]) -> tuple[int, Any]:
+        monitor, fair = self.monitor, self.fair
+        look = self.atom_lookup(vals)
+        past_vals = tuple(monitor.value(f, look, memory) for f in self.pasts)
+        nxt = monitor.update(look, memory) if monitor.stored else memory
+        fair_vals = (
+            *(state_value(f, look) for f in fair.justice),
+            all(state_value(f, look) for f in fair.persistence),
+            *(state_value(f, look) for pair in fair.responses for f in pair),
+        )
+        bits = sum(1 << k for k, v in enumerate(vals + past_vals + fair_vals) if v)
+        return bits, nxt
 
-    def successors(cfg: int, memory: tuple[bool, ...], nodes: Iterable[int]) -> list[Step]:
+    def successors(
+        self, cfg: int, memory: tuple[bool, ...], nodes: Iterable[int]
+    ) -> list[ProductEdge]:
         out = []
-        tests = [(q, *checks[q][:2]) for q in nodes if not checks[q][2]]
-        for edge, bits, new_memory in edge_vectors(cfg, memory):
+        tests = [(q, *self.checks[q][:2]) for q in nodes if not self.checks[q][2]]
+        for edge, bits, new_memory in self.edge_vectors(cfg, memory):
             target = edge.target
             for q, need, forbid in tests:
                 if bits & need == need and not bits & forbid:
                     out.append(((target, new_memory, q), cfg, edge, bits))
         return out
 
-    for node, cfg, edge, _bits in successors(0, monitor.initial(), automaton.initial):
-        if node not in parent:
-            parent[node] = (None, cfg, edge)
-            queue.append(node)
-    while queue:
-        node = queue.popleft()
-        cfg, memory, q = node
-        graph[node] = successors(cfg, memory, automaton.successors[q])
-        for nxt, i, edge, _bits in graph[node]:
-            if nxt not in parent:
-                parent[nxt] = (node, i, edge)
-                queue.append(nxt)
+    def explore(self) -> None:
+        """Every reachable product node, breadth-first, with its parent and its successors."""
+        parent, graph = self.parent, self.graph
+        queue: deque[ProductNode] = deque()
+        initial = self.successors(0, self.monitor.initial(), self.automaton.initial)
+        for node, cfg, edge, _bits in initial:
+            if node not in parent:
+                parent[node] = (None, cfg, edge)
+                queue.append(node)
+        while queue:
+            node = queue.popleft()
+            cfg, memory, q = node
+            graph[node] = self.successors(cfg, memory, self.automaton.successors[q])
+            for nxt, i, edge, _bits in graph[node]:
+                if nxt not in parent:
+                    parent[nxt] = (node, i, edge)
+                    queue.append(nxt)
 
-    # The loop may use only ticks where every persistence condition holds.
-    loop_graph = (
-        graph
-        if not persistence
-        else {
-            node: [step for step in steps if step[3] & persist_bit] for node, steps in graph.items()
-        }
-    )
-    # Accepting strongly connected components: reachable, non-trivial, meeting every
-    # acceptance set, and with a tick of each justice condition inside.
-    order = {node: k for k, node in enumerate(parent)}  # breadth-first discovery order
-    best: Lasso | None = None
-    work = deque((members, loop_graph) for members in _components(loop_graph))
-    while work:
-        members, sub = work.popleft()
-        start = min(members, key=order.__getitem__)
-        inside = [step for n in members for step in sub[n] if step[0] in members]
-        if not inside:
-            continue
-        if not all(any(n[2] in acc for n in members) for acc in automaton.accepting):
-            continue
-        if not all(any(step[3] & bit for step in inside) for bit in justice_bits):
-            continue
-        # A response pair whose p occurs in the loop but q never: the loop may not use p.
-        banned = 0
-        for p_bit, q_bit in pair_bits:
-            if any(st[3] & p_bit for st in inside) and not any(st[3] & q_bit for st in inside):
-                banned |= p_bit
-        if banned:
-            smaller = {
-                n: [st for st in sub[n] if st[0] in members and not st[3] & banned] for n in members
+    # ------------------------------------------------------------------ accepting loops
+
+    def shortest(self) -> Lasso | None:
+        """The shortest lasso over the accepting strongly connected components: reachable,
+        non-trivial, meeting every acceptance set, with a tick of each justice condition
+        inside, and no response pair left open in the loop."""
+        self.explore()
+        # The loop may use only ticks where every persistence condition holds.
+        loop_graph = (
+            self.graph
+            if not self.fair.persistence
+            else {
+                node: [e for e in edges if e[3] & self.persist_bit]
+                for node, edges in self.graph.items()
             }
-            work.extend((part, smaller) for part in _components(smaller))
-            continue
-        prefix = _prefix(parent, start)
-        if best is not None and len(prefix) >= len(best[0]):
-            continue
-        goals = [_node_goal(acc) for acc in automaton.accepting]
-        goals += [_edge_goal(bit) for bit in justice_bits]
+        )
+        order = {node: k for k, node in enumerate(self.parent)}  # breadth-first discovery
+        best: Lasso | None = None
+        work = deque((members, loop_graph) for members in _components(loop_graph))
+        while work:
+            members, sub = work.popleft()
+            inside = [e for n in members for e in sub[n] if e[0] in members]
+            if not inside or not self._accepting(members, inside):
+                continue
+            banned = self._open_pairs(inside)
+            if banned:
+                smaller = {
+                    n: [e for e in sub[n] if e[0] in members and not e[3] & banned]
+                    for n in members
+                }
+                work.extend((part, smaller) for part in _components(smaller))
+                continue
+            start = min(members, key=order.__getitem__)
+            prefix = _prefix(self.parent, start)
+            if best is not None and len(prefix) >= len(best[0]):
+                continue
+            loop = _cycle(sub, members, start, self._goals(inside))
+            if best is None or len(prefix) + len(loop) < len(best[0]):
+                best = (prefix + loop, len(prefix))
+        return best
+
+    def _accepting(self, members: set[Any], inside: list[ProductEdge]) -> bool:
+        if not all(any(n[2] in acc for n in members) for acc in self.automaton.accepting):
+            return False
+        return all(any(e[3] & bit for e in inside) for bit in self.justice_bits)
+
+    def _open_pairs(self, inside: list[ProductEdge]) -> int:
+        """The bits of each response pair whose p occurs in the loop but q never: the loop
+        may not use p."""
+        banned = 0
+        for p_bit, q_bit in self.pair_bits:
+            if any(e[3] & p_bit for e in inside) and not any(e[3] & q_bit for e in inside):
+                banned |= p_bit
+        return banned
+
+    def _goals(self, inside: list[ProductEdge]) -> list[Callable[[ProductEdge], bool]]:
+        goals = [_node_goal(acc) for acc in self.automaton.accepting]
+        goals += [_edge_goal(bit) for bit in self.justice_bits]
         goals += [
-            _edge_goal(q_bit) for p_bit, q_bit in pair_bits if any(st[3] & p_bit for st in inside)
+            _edge_goal(q_bit)
+            for p_bit, q_bit in self.pair_bits
+            if any(e[3] & p_bit for e in inside)
         ]
-        loop = _cycle(sub, members, start, goals)
-        if best is None or len(prefix) + len(loop) < len(best[0]):
-            best = (prefix + loop, len(prefix))
-    return best
+        return goals
 
 
-def _node_goal(acc: frozenset[int]) -> Callable[[Step], bool]:
+def _node_goal(acc: frozenset[int]) -> Callable[[ProductEdge], bool]:
     """A step into an automaton node of the acceptance set ``acc``."""
     return lambda step: step[0][2] in acc
 
 
-def _edge_goal(bit: int) -> Callable[[Step], bool]:
+def _edge_goal(bit: int) -> Callable[[ProductEdge], bool]:
     """A step whose tick meets the justice condition at ``bit``."""
     return lambda step: bool(step[3] & bit)
 
 
-def _components(graph: dict[Any, list[Step]]) -> list[set[Any]]:
+def _components(graph: dict[Any, list[ProductEdge]]) -> list[set[Any]]:
     """Strongly connected components (Tarjan's algorithm, iterative)."""
     index: dict[Any, int] = {}
     low: dict[Any, int] = {}
@@ -269,10 +342,10 @@ def _prefix(parent: dict[Any, tuple[Any, int, Edge]], node: Any) -> list[tuple[i
 
 
 def _path(
-    graph: dict[Any, list[Step]],
+    graph: dict[Any, list[ProductEdge]],
     members: set[Any],
     source: Any,
-    goal: Callable[[Step], bool],
+    goal: Callable[[ProductEdge], bool],
 ) -> tuple[list[tuple[int, Edge]], Any]:
     """The shortest non-empty path within ``members`` from ``source`` whose last step meets
     ``goal``; the path and the node it ends in."""
@@ -301,10 +374,10 @@ def _path(
 
 
 def _cycle(
-    graph: dict[Any, list[Step]],
+    graph: dict[Any, list[ProductEdge]],
     members: set[Any],
     start: Any,
-    goals: list[Callable[[Step], bool]],
+    goals: list[Callable[[ProductEdge], bool]],
 ) -> list[tuple[int, Edge]]:
     """A cycle from ``start`` within ``members`` meeting each goal on the way, back to start."""
     loop: list[tuple[int, Edge]] = []

@@ -36,7 +36,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from automaton import Spec, SpecError
 from automaton import expr as ex
@@ -79,7 +79,7 @@ class Property:
     requirement: str | None = None
     description: str = ""
     line: int = field(default=0, compare=False)
-    formula: Any = None  # the LTL formula (verify.ltl) for ltl and leads_to
+    formula: Any = None  # the LTL formula (verify.logic.ltl) for ltl and leads_to
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +97,6 @@ def property_expressions(p: Property | Assumption) -> list[ex.Expr]:
     if getattr(p, "formula", None) is not None:
         out += expressions(p.formula)
     return out
-
 
 
 def _within(value: Any, spec: Spec) -> tuple[int | None, str | None]:
@@ -124,129 +123,153 @@ def parse_properties(spec: Spec) -> tuple[Property, ...]:
 
 
 def _parse_properties(spec: Spec) -> tuple[Property, ...]:
-    problems: list[Problem] = []
-    out: list[Property] = []
-    scope = scope_of(spec, outputs=True)
-    seen: dict[str, int] = {}
-    requirements = set(spec.requirements)
-    for index, raw in enumerate(spec.properties):
+    reader = _PropertyReader(spec)
+    out = [p for index, raw in enumerate(spec.properties) if (p := reader.read(index, raw))]
+    if reader.problems:
+        raise SpecError(reader.problems)
+    return tuple(out)
+
+
+class _Header(NamedTuple):
+    """What every kind of property has."""
+
+    name: str
+    path: str
+    requirement: str | None
+    description: str
+    line: int
+
+    def property(
+        self,
+        *,
+        kind: str,
+        parts: dict[str, ex.Expr],
+        texts: dict[str, str],
+        formula: Any,
+        within: int | None = None,
+    ) -> Property:
+        return Property(
+            name=self.name,
+            kind=kind,  # type: ignore[arg-type]
+            parts=parts,
+            texts=texts,
+            path=self.path,
+            within=within,
+            requirement=self.requirement,
+            description=self.description,
+            line=self.line,
+            formula=formula,
+        )
+
+
+class _PropertyReader:
+    """Reads ``properties:`` one entry at a time, collecting every problem with its place."""
+
+    def __init__(self, spec: Spec) -> None:
+        self.spec = spec
+        self.problems: list[Problem] = []
+        self.scope = scope_of(spec, outputs=True)
+        self.seen: dict[str, int] = {}
+        self.requirements = set(spec.requirements)
+
+    def err(self, where: str, message: str, offset: int = 0) -> None:
+        self.problems.append(self.spec.source.problem(where, message, offset))
+
+    def read(self, index: int, raw: Any) -> Property | None:
         path = f"$.properties[{index}]"
-
-        def err(where: str, message: str, offset: int = 0) -> None:
-            problems.append(spec.source.problem(where, message, offset))
-
         if not isinstance(raw, dict):
-            err(path, f"a property must be a mapping with a name and a kind, got {raw!r}")
-            continue
+            self.err(path, f"a property must be a mapping with a name and a kind, got {raw!r}")
+            return None
+        name = self._name(index, path, raw)
+        if name is None:
+            return None
+        kind = self._kind(path, name, raw)
+        if kind is None:
+            return None
+        requirement = self._requirement(path, name, raw)
+        node = self.spec.source.node(path)
+        desc = raw.get("description")
+        common = _Header(
+            name=name,
+            path=path,
+            requirement=requirement,
+            description=desc if isinstance(desc, str) else "",
+            line=node.line if node is not None else 0,
+        )
+        if kind == "ltl":
+            formula = _formula(self.spec, raw[kind], f"{path}.ltl", self.err)
+            if formula is None:
+                return None
+            text = {"": str(raw[kind])}
+            return common.property(kind="ltl", parts={}, texts=text, formula=formula)
+        return self._parts_property(path, name, kind, raw[kind], common)
+
+    def _name(self, index: int, path: str, raw: dict[str, Any]) -> str | None:
         name = raw.get("name")
         if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", name):
-            err(
+            self.err(
                 f"{path}.name" if "name" in raw else path,
                 "a property needs a name (letters, digits, _ and -), e.g. 'name: end_reachable'",
             )
-            continue
-        if name in seen:
-            err(f"{path}.name", f"duplicate property name {name!r} (also property {seen[name]})")
-            continue
-        seen[name] = index
+            return None
+        if name in self.seen:
+            also = self.seen[name]
+            self.err(f"{path}.name", f"duplicate property name {name!r} (also property {also})")
+            return None
+        self.seen[name] = index
+        return name
+
+    def _kind(self, path: str, name: str, raw: dict[str, Any]) -> str | None:
         kinds = [k for k in KINDS if k in raw]
         unknown = [k for k in raw if k not in (*KINDS, "name", "requirement", "description")]
         for key in unknown:
-            err(
+            self.err(
                 f"{path}.{key}",
                 f"unknown key {key!r} in property {name} (kinds: {', '.join(KINDS)})",
             )
         if len(kinds) != 1:
-            err(
+            self.err(
                 path,
                 f"property {name} needs exactly one kind of {', '.join(KINDS)}, "
                 f"got {', '.join(kinds) or 'none'}",
             )
-            continue
-        kind = kinds[0]
+            return None
+        return kinds[0]
+
+    def _requirement(self, path: str, name: str, raw: dict[str, Any]) -> str | None:
         requirement = raw.get("requirement")
         if requirement is not None and (
-            not isinstance(requirement, str) or requirement not in requirements
+            not isinstance(requirement, str) or requirement not in self.requirements
         ):
-            known = ", ".join(sorted(requirements)) or "none"
-            err(
+            known = ", ".join(sorted(self.requirements)) or "none"
+            self.err(
                 f"{path}.requirement",
                 f"property {name} names unknown requirement {requirement!r} (requirements: "
                 f"{known})",
             )
-        body = raw[kind]
-        if kind == "ltl":
-            formula = _formula(spec, body, f"{path}.ltl", err)
-            if formula is not None:
-                node = spec.source.node(path)
-                desc = raw.get("description")
-                out.append(
-                    Property(
-                        name=name,
-                        kind="ltl",
-                        parts={},
-                        texts={"": str(body)},
-                        path=path,
-                        requirement=requirement if isinstance(requirement, str) else None,
-                        description=desc if isinstance(desc, str) else "",
-                        line=node.line if node is not None else 0,
-                        formula=formula,
-                    )
-                )
-            continue
+        return requirement if isinstance(requirement, str) else None
+
+    def _parts_property(
+        self, path: str, name: str, kind: str, body: Any, common: _Header
+    ) -> Property | None:
+        keys = _PARTS[kind]
+        read = self._items(path, name, kind, body)
+        if read is None:
+            return None
+        items, within = read
         parts: dict[str, ex.Expr] = {}
         texts: dict[str, str] = {}
-        within: int | None = None
-        keys = _PARTS[kind]
-        if keys == ("",):
-            items = [("", body, f"{path}.{kind}")]
-        elif not isinstance(body, dict):
-            err(f"{path}.{kind}", f"{kind} needs a mapping with {', '.join(keys)}")
-            continue
-        else:
-            allowed = (*keys, "within") if kind == "response" else keys
-            for key in body:
-                if key not in allowed:
-                    err(
-                        f"{path}.{kind}.{key}",
-                        f"unknown key {key!r} in {kind} (expected {', '.join(allowed)})",
-                    )
-            items = []
-            for key in keys:
-                if key not in body:
-                    err(f"{path}.{kind}", f"{kind} of {name} needs '{key}'")
-                else:
-                    items.append((key, body[key], f"{path}.{kind}.{key}"))
-            if kind == "response":
-                if "within" not in body:
-                    err(f"{path}.{kind}", "response needs 'within: N ticks' or 'within: X s'")
-                else:
-                    within, problem = _within(body["within"], spec)
-                    if problem:
-                        err(f"{path}.{kind}.within", problem)
         ok = True
         for key, value, where in items:
-            text = "true" if value is True else "false" if value is False else str(value)
-            if value is None or isinstance(value, dict | list):
-                err(where, f"{kind} needs an expression, got {value!r}")
+            parsed = self._expression(kind, value, where)
+            if parsed is None:
                 ok = False
                 continue
-            try:
-                tree = ex.parse(text)
-                ex.check(tree, scope, functions=frozenset({"prev"}))
-                check_prev(tree, spec)
-            except ex.ExprError as exc:
-                err(where, f"{exc.message} (in {text!r})", exc.offset)
-                ok = False
-                continue
-            parts[key] = tree
-            texts[key] = text
+            parts[key], texts[key] = parsed
         if not ok or len(parts) != len(keys):
-            continue
+            return None
         if kind == "response" and within is None:
-            continue
-        node = spec.source.node(path)
-        desc = raw.get("description")
+            return None
         formula = None
         if kind == "leads_to":
             formula = Unary(
@@ -257,23 +280,56 @@ def _parse_properties(spec: Spec) -> tuple[Property, ...]:
                     Unary("F", Atom(texts["then"], parts["then"])),
                 ),
             )
-        out.append(
-            Property(
-                name=name,
-                kind=kind,  # type: ignore[arg-type]
-                parts=parts,
-                texts=texts,
-                path=path,
-                within=within,
-                requirement=requirement if isinstance(requirement, str) else None,
-                description=desc if isinstance(desc, str) else "",
-                line=node.line if node is not None else 0,
-                formula=formula,
-            )
+        return common.property(
+            kind=kind, parts=parts, texts=texts, within=within, formula=formula
         )
-    if problems:
-        raise SpecError(problems)
-    return tuple(out)
+
+    def _items(
+        self, path: str, name: str, kind: str, body: Any
+    ) -> tuple[list[tuple[str, Any, str]], int | None] | None:
+        """The (part, value, where) of each part of the property, and its ``within``."""
+        keys = _PARTS[kind]
+        if keys == ("",):
+            return [("", body, f"{path}.{kind}")], None
+        if not isinstance(body, dict):
+            self.err(f"{path}.{kind}", f"{kind} needs a mapping with {', '.join(keys)}")
+            return None
+        allowed = (*keys, "within") if kind == "response" else keys
+        for key in body:
+            if key not in allowed:
+                self.err(
+                    f"{path}.{kind}.{key}",
+                    f"unknown key {key!r} in {kind} (expected {', '.join(allowed)})",
+                )
+        items = []
+        for key in keys:
+            if key not in body:
+                self.err(f"{path}.{kind}", f"{kind} of {name} needs '{key}'")
+            else:
+                items.append((key, body[key], f"{path}.{kind}.{key}"))
+        within: int | None = None
+        if kind == "response":
+            if "within" not in body:
+                self.err(f"{path}.{kind}", "response needs 'within: N ticks' or 'within: X s'")
+            else:
+                within, problem = _within(body["within"], self.spec)
+                if problem:
+                    self.err(f"{path}.{kind}.within", problem)
+        return items, within
+
+    def _expression(self, kind: str, value: Any, where: str) -> tuple[ex.Expr, str] | None:
+        text = "true" if value is True else "false" if value is False else str(value)
+        if value is None or isinstance(value, dict | list):
+            self.err(where, f"{kind} needs an expression, got {value!r}")
+            return None
+        try:
+            tree = ex.parse(text)
+            ex.check(tree, self.scope, functions=frozenset({"prev"}))
+            check_prev(tree, self.spec)
+        except ex.ExprError as exc:
+            self.err(where, f"{exc.message} (in {text!r})", exc.offset)
+            return None
+        return tree, text
 
 
 def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:
