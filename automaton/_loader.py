@@ -55,6 +55,7 @@ TOP_KEYS = (
     "constraints",
     "properties",
     "assumptions",
+    "risks",
     "hazards",
     "requirements",
 )
@@ -280,6 +281,7 @@ class _Builder:
         constraints = self.constraints(top.get("constraints"), parameters)
         properties = self.listing(top.get("properties"), "properties")
         assumptions = self.listing(top.get("assumptions"), "assumptions")
+        risks = self.listing(top.get("risks"), "risks")
         hazards = self.hazards(top.get("hazards"))
         requirements = self.requirements(top.get("requirements"), top.get("hazards"), hazards)
         self.unused_overrides(parameters)
@@ -300,6 +302,7 @@ class _Builder:
             constraints=tuple(constraints),
             properties=tuple(n.plain_value() for n in properties),
             assumptions=tuple(n.plain_value() for n in assumptions),
+            risks=tuple(n.plain_value() for n in risks),
             hazards=MappingProxyType(hazards),
             requirements=MappingProxyType(requirements),
             file=self.source.file,

@@ -204,6 +204,7 @@ class Spec:
     constraints: tuple[tuple[Expr, str], ...] = ()  # (expression, text) over parameters
     properties: tuple[Any, ...] = ()
     assumptions: tuple[Any, ...] = ()
+    risks: tuple[Any, ...] = ()  # probabilistic properties, read by verify.risk
     hazards: Mapping[str, Hazard] = field(default_factory=dict)
     requirements: Mapping[str, Requirement] = field(default_factory=dict)
     file: str = "<string>"

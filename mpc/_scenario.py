@@ -51,7 +51,7 @@ def thesis_scenario(
     *, moving: bool = True, horizon: int = 20, steps: int = 160, same_goal: bool = False,
     solver: str = "piqp", swept: bool = True, dim: int = 3,
 ) -> Scenario:
-    """The benchmark scene of issue 4 (after Fig. 4.7/4.8).
+    """The benchmark scene of the MPC benchmark (after Fig. 4.7/4.8).
 
     Two arms (tool radius 2.5 mm) enter through trocars 10 cm above the workspace and must
     each cross a 4 mm obstacle capsule lying across its straight path; with ``moving`` the

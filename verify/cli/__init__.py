@@ -263,3 +263,7 @@ main.add_command(monitor)
 from verify.cli.report import report  # noqa: E402
 
 main.add_command(report)
+
+from verify.cli.risk import risk  # noqa: E402
+
+main.add_command(risk)

@@ -1,0 +1,203 @@
+"""taskvet risk: exact probabilities on the product chain, against closed forms, simulation,
+Storm, and the errors that bad input gets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from automaton import SpecError, loads
+from verify.risk import ErrorModel, ErrorModelError, TaskModel, load_error_model, risk_analysis
+from verify.risk.analysis import most_likely_path, path_samples
+
+TWO_STATE = """\
+taskvet: 1
+name: two_state
+period: 0.1
+parameters: {T_h: 0.5}
+inputs:
+  action: {type: enum, values: [A01, A02]}
+  alpha: {type: real, min: 0, max: 1}
+outputs:
+  speed: {type: real, min: 0, max: 1}
+states:
+  Wait: {initial: true, outputs: {speed: 0}}
+  Go: {final: true, outputs: {speed: alpha}}
+on_invalid: Wait
+transitions:
+  - {name: go, from: Wait, to: Go, when: action == A02 and alpha >= T_h}
+risks:
+  - name: misread_go
+    probability: F misread
+    bound: "<= 0.5"
+  - name: misread_go_soon
+    probability: F misread
+    within: 3 ticks
+    bound: "<= 0.5"
+  - name: waits_then_goes
+    probability: state == Wait U state == Go
+    bound: ">= 0.5"
+  - name: ticks_before_go
+    expected: ticks
+    until: state == Go
+    bound: "<= 100"
+"""
+
+
+def two_state_model(q: float, e: float) -> ErrorModel:
+    """Truth A01 for a geometric time (leaving with q per tick), then A02 for ever; on A01
+    the network reads A02 confidently with probability e, on A02 always."""
+    # alpha classes: below 0.5, 0.5 itself, above; pairs: (A01, class), then (A02, class)
+    on_a01 = np.array([0.0, 0.0, 1 - e, 0.0, 0.0, e])
+    on_a02 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    initial = np.stack([on_a01, on_a02])
+    transition = np.stack([np.tile(on_a01, (6, 1)), np.tile(on_a02, (6, 1))])
+    task = TaskModel(
+        phases=(1, 1),
+        leave=(q, 1.0),
+        next_action=((0.0, 1.0), (0.0, 1.0)),
+        arrival={},
+        ack=0.0,
+        answer=0.0,
+    )
+    return ErrorModel(
+        actions=("A01", "A02"),
+        alpha_cuts=(0.5, 0.5000000000000001),
+        initial=initial,
+        transition=transition,
+        counts=np.zeros((2, 6, 6)),
+        prior=1.0,
+        task=task,
+    )
+
+
+@pytest.mark.parametrize(("q", "e"), [(0.1, 0.02), (0.3, 0.2), (0.05, 0.5)])
+def test_two_state_chain_against_its_closed_form(q: float, e: float) -> None:
+    spec = loads(TWO_STATE, "two.yaml")
+    result = {r.name: r for r in risk_analysis(spec, two_state_model(q, e)).risks}
+    stay = (1 - q) * (1 - e)  # no go on a tick, given the truth is still A01 before it
+    assert result["misread_go"].value == pytest.approx(e * (1 - q) / (1 - stay), rel=1e-12)
+    soon = sum((1 - q) ** k * (1 - e) ** (k - 1) * e for k in range(1, 4))
+    assert result["misread_go_soon"].value == pytest.approx(soon, rel=1e-12)
+    assert result["waits_then_goes"].value == pytest.approx(1.0, rel=1e-12)
+    assert result["ticks_before_go"].value == pytest.approx(stay / (1 - stay), rel=1e-12)
+
+
+def test_simulation_agrees_with_the_exact_value() -> None:
+    spec = loads(TWO_STATE, "two.yaml")
+    result = risk_analysis(spec, two_state_model(0.1, 0.05), smc_runs=20000, seed=7)
+    for r in result.risks:
+        assert r.smc is not None
+        lo, hi = r.smc.interval
+        assert lo <= r.value <= hi, (r.name, r.value, r.smc)
+
+
+def test_the_most_likely_misread_run_replays() -> None:
+    from automaton import compile
+
+    spec = loads(TWO_STATE, "two.yaml")
+    result = risk_analysis(spec, two_state_model(0.1, 0.4))
+    risk = next(r.risk for r in result.risks if r.name == "misread_go")
+    assert risk is not None
+    index = {t: k for k, t in enumerate(result.product.atoms)}
+    path = most_likely_path(result.product, risk, index)
+    assert path is not None
+    samples = path_samples(result.product, path, 0.1)
+    ticks = compile(spec).run(samples)
+    assert ticks[-1].state == "Go" and samples[-1]["_truth"] == "A01"
+    assert samples[-1]["action"] == "A02" and samples[-1]["alpha"] >= 0.5
+
+
+def test_storm_agrees(tmp_path: Path) -> None:
+    stormpy = pytest.importorskip("stormpy", reason="stormpy is a test dependency")
+    from verify.risk import export_prism
+
+    spec = loads(TWO_STATE, "two.yaml")
+    result = risk_analysis(spec, two_state_model(0.2, 0.1))
+    model_path, props_path = export_prism(result.product, result.risks, tmp_path / "two")
+    program = stormpy.parse_prism_program(str(model_path))
+    lines = props_path.read_text().splitlines()  # one property a line, as PRISM writes them
+    props = stormpy.parse_properties(";".join(lines), program)
+    model = stormpy.build_model(program, props)
+    env = stormpy.Environment()  # a direct sparse LU solve, not value iteration (1e-6)
+    env.solver().set_linear_equation_solver_type(stormpy.environments.EquationSolverType.EIGEN)
+    for prop, r in zip(props, result.risks, strict=True):
+        checked = stormpy.model_checking(model, prop, environment=env)
+        storm = checked.get_value(model.initial_states[0])
+        assert storm == pytest.approx(r.value, rel=1e-9), r.name
+
+
+@pytest.mark.parametrize(
+    ("risk", "message"),
+    [
+        ("{name: r, probability: F misreed, bound: '<= 1'}", "misreed"),
+        ("{name: r, probability: X misread, bound: '<= 1'}", "write the formula as"),
+        ("{name: r, probability: F misread, bound: 'small'}", "a bound such as"),
+        ("{name: r, expected: hours, until: true, bound: '<= 1'}", "expected takes one of"),
+        ("{name: r, probability: F misread, within: 0.15 s, bound: '<= 1'}", "whole number"),
+    ],
+)
+def test_bad_risks_are_spec_errors_at_their_place(risk: str, message: str) -> None:
+    from verify.risk import parse_risks
+
+    text = TWO_STATE.split("risks:")[0] + f"risks:\n  - {risk}\n"
+    with pytest.raises(SpecError) as info:
+        parse_risks(loads(text, "bad.yaml"), ("A01", "A02"))
+    assert message in str(info.value)
+    assert "bad.yaml:" in str(info.value)
+
+
+def test_a_malformed_error_model_names_the_field(tmp_path: Path) -> None:
+    path = tmp_path / "em.json"
+    model = two_state_model(0.1, 0.1)
+    model.save(path)
+    assert load_error_model(path).alpha_cuts == (0.5, 0.5000000000000001)
+    data = json.loads(path.read_text())
+    data["task"]["ack"] = 2
+    path.write_text(json.dumps(data))
+    with pytest.raises(ErrorModelError, match=r"\$\.task\.ack"):
+        load_error_model(path)
+    data["task"]["ack"] = 0.1
+    data["transition"][0][0][1] = 0.5
+    path.write_text(json.dumps(data))
+    with pytest.raises(ErrorModelError, match=r"\$\.transition\[0\]\[0\] sums to"):
+        load_error_model(path)
+    path.write_text("{not json")
+    with pytest.raises(ErrorModelError, match="not a JSON error model"):
+        load_error_model(path)
+
+
+def test_the_command_line(tmp_path: Path) -> None:
+    from verify.cli import entry
+
+    spec = tmp_path / "two.yaml"
+    spec.write_text(TWO_STATE)
+    model = tmp_path / "em.json"
+    two_state_model(0.1, 0.02).save(model)
+    out = tmp_path / "risk.json"
+    base = tmp_path / "pp"
+    code = entry(["risk", str(spec), "--error-model", str(model), "--json", str(out),
+                  "--export-prism", str(base)])
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert set(data) >= {"spec", "sha256", "error_model", "model", "seconds", "risks"}
+    assert set(data["error_model"]) == {"path", "sha256"}
+    assert {r["name"] for r in data["risks"]} == {
+        "misread_go", "misread_go_soon", "waits_then_goes", "ticks_before_go"
+    }
+    for r in data["risks"]:
+        assert set(r) >= {"name", "kind", "value", "bound", "holds", "smc"}
+    assert base.with_suffix(".prism").exists() and base.with_suffix(".props").exists()
+    # a tighter bound is exceeded: exit 1 and the most likely run to the event, replayable
+    tight = 'bound: "<= 1e-6"\n  - name: misread_go_soon'
+    spec.write_text(TWO_STATE.replace('bound: "<= 0.5"\n  - name: misread_go_soon', tight))
+    traces = tmp_path / "traces"
+    code = entry(["risk", str(spec), "--error-model", str(model), "--trace-dir", str(traces)])
+    assert code == 1
+    assert entry(["run", str(spec), str(traces / "misread_go.jsonl")]) == 0
+    # bad input: exit 2
+    (tmp_path / "bad.json").write_text("{}")
+    assert entry(["risk", str(spec), "--error-model", str(tmp_path / "bad.json")]) == 2
