@@ -62,6 +62,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from mpc._segment import segment_distance
 from mpc._types import (
     Capsule,
     MissingExtraError,
@@ -91,6 +92,7 @@ __all__ = [
     "Obstacle",
     "capsule_distance",
     "plan_waypoint",
+    "segment_distance",
 ]
 
 _LAZY = {

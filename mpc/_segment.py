@@ -61,3 +61,18 @@ def segment_closest(
     x2 = p2 + t[..., None] * (q2 - p2)
     diff = x1 - x2
     return np.sqrt(np.vecdot(diff, diff)), x1, x2
+
+
+def segment_distance(p1: Any, q1: Any, p2: Any, q2: Any) -> FloatArray:
+    """Distance between segments ``p1–q1`` and ``p2–q2``; end points ``(..., dim)`` (2D or 3D)
+    broadcast against each other, the result has their broadcast leading shape.
+
+    >>> float(segment_distance((0, 0), (1, 0), (0.5, 1), (0.5, 2)))
+    1.0
+    >>> float(segment_distance((0, 0), (1, 1), (0, 1), (1, 0)))  # crossing
+    0.0
+    >>> float(segment_distance((0, 0), (1, 0), (2, 1), (2, 1)))  # a point
+    1.4142135623730951
+    """
+    a1, b1, a2, b2 = (np.asarray(x, dtype=np.float64) for x in (p1, q1, p2, q2))
+    return segment_closest(a1, b1, a2, b2)[0]

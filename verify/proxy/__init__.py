@@ -5,9 +5,10 @@ It imports ``automaton``, ``mpc`` and ``perception``; pymunk is imported in ``sc
 lazily, so importing this package stays light.
 """
 
+from mpc import segment_distance
 from verify.proxy.pictures import PictureError, write_animation, write_timeline
 from verify.proxy.replay import Outcome, Replay, ReplayConfig, ReplayError, features, replay
-from verify.proxy.scene import Layout, PickAndPlace, Scene, segment_distance
+from verify.proxy.scene import Layout, PickAndPlace, Scene
 
 __all__ = [
     "Layout",

@@ -1,4 +1,4 @@
-"""Closed-loop replay of a trace in the 2D proxy (issue 7): supervisor → MPC → pymunk.
+"""Closed-loop replay of a trace in the 2D proxy: supervisor → MPC → pymunk.
 
 A trace gives, per tick of the spec's period, what the surgeon does and what perception reads
 (``action``, ``alpha``, ``user``). :func:`replay` runs the compiled supervisor on those inputs
@@ -37,54 +37,33 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
-from automaton import BadLine, Spec, TaskvetError, compile
+from automaton import BadLine, Spec, compile
 from automaton.model import EnumDomain
-from verify.proxy.scene import Layout, PickAndPlace, segment_distance
+from verify.proxy.plant import Plant, ReplayConfig, ReplayError, features, steps_per
+from verify.proxy.scene import PickAndPlace
 
 if TYPE_CHECKING:
     from perception import Estimate, Segmenter
 
-__all__ = ["Outcome", "Replay", "ReplayConfig", "ReplayError", "Step", "features", "replay"]
+__all__ = [
+    "LiveSource",
+    "Outcome",
+    "Replay",
+    "ReplayConfig",
+    "ReplayError",
+    "Step",
+    "SurgeonCommand",
+    "features",
+    "replay",
+    "run_live",
+    "surgeon_command",
+]
 
 _AS, _MS = PickAndPlace.AS, PickAndPlace.MS
-
-
-class ReplayError(TaskvetError, ValueError):
-    """The spec or the trace cannot be replayed in the proxy (the message says why)."""
-
-
-@dataclass(frozen=True, slots=True)
-class ReplayConfig:
-    """Rates, controller settings and tolerances of a replay.
-
-    Attributes
-    ----------
-    physics_hz, mpc_hz
-        Rates of pymunk and of the MPC (the supervisor runs at the spec's period).
-    horizon, u_max, d_s
-        The MPC's horizon (steps), speed limit (m/s) and safety distance (m).
-    max_wait
-        Seconds a sample claiming ``at_goal`` is held while the arm is still moving.
-    settle
-        Seconds the last inputs are kept after the trace, until the arm is at rest.
-    clearance_tolerance, speed_tolerance
-        Accepted round-off: metres below ``d_s``; relative excess over ``α·u_max``.
-    """
-
-    physics_hz: int = 100
-    mpc_hz: int = 10
-    horizon: int = 20
-    u_max: float = 0.03
-    d_s: float = 0.003
-    max_wait: float = 30.0
-    settle: float = 30.0
-    clearance_tolerance: float = 1e-6
-    speed_tolerance: float = 1e-6
-    layout: Layout = field(default_factory=Layout)
 
 
 class Step(NamedTuple):
@@ -320,19 +299,333 @@ def _check_spec(spec: Spec) -> None:
             )
 
 
-def _steps_per(rate_period: float, base_hz: int, what: str) -> int:
-    n = rate_period * base_hz
-    k = round(n)
-    if k < 1 or abs(n - k) > 1e-9:
+class LiveSource(Protocol):
+    """Where a live run's samples come from (a scripted surgeon, :mod:`verify.proxy.episodes`).
+
+    Called once per tick, before perception reads the scene: it may act on the world (the
+    surgeon's gripper, the ring tracker) and returns the tick's sample, with a ``_surgeon``
+    annotation saying exactly what it did (see :func:`surgeon_command`), or None when the run
+    is over.
+    """
+
+    def sample(self, world: PickAndPlace, state: str, t: float) -> dict[str, Any] | None:
+        """The sample of the tick at time ``t``; the supervisor is in ``state``."""
+
+
+@dataclass(frozen=True, slots=True)
+class SurgeonCommand:
+    """A recorded surgeon's exact command for one tick (a trace's ``_surgeon`` field):
+    the tip velocity over the tick, the jaw opening, a gripper command (or None), and
+    whether the ring tracker sees the ring. Applied before perception reads the scene."""
+
+    velocity: tuple[float, float]
+    jaw: float
+    grip: str | None
+    ring_visible: bool
+
+    def to_json(self) -> dict[str, Any]:
+        """The trace field's value (floats exact, as JSON keeps them)."""
+        return {"v": list(self.velocity), "jaw": self.jaw, "grip": self.grip,
+                "ring_visible": self.ring_visible}
+
+    def apply(self, world: PickAndPlace) -> None:
+        """Do the tick's gripper command and tracker state (the velocity is the MPC step's)."""
+        if self.grip is not None:
+            world.grip(_MS, self.grip == "closed")
+        world.set_jaw(_MS, self.jaw)
+        world.set_ring_visible(self.ring_visible)
+
+
+def surgeon_command(sample: Mapping[str, Any], line: int) -> SurgeonCommand:
+    """The ``_surgeon`` field of a trace sample, checked (a clear error names the line)."""
+    value = sample["_surgeon"]
+
+    def num(x: object) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+    ok = (
+        isinstance(value, dict) and set(value) == {"v", "jaw", "grip", "ring_visible"}
+        and isinstance(value["v"], list) and len(value["v"]) == 2 and all(map(num, value["v"]))
+        and num(value["jaw"]) and 0.0 <= value["jaw"] <= 1.0
+        and value["grip"] in (None, "open", "closed") and isinstance(value["ring_visible"], bool)
+    )
+    if not ok:
         raise ReplayError(
-            f"{what} ({rate_period} s) must be a whole number of physics steps of "
-            f"1/{base_hz} s; change the period or ReplayConfig.physics_hz"
+            f"trace line {line}: field '_surgeon': expected {{\"v\": [vx, vy] (m/s), \"jaw\": "
+            f"0..1, \"grip\": \"open\", \"closed\" or null, \"ring_visible\": true or false}}, "
+            f"got {json.dumps(value)}"
         )
-    return k
+    return SurgeonCommand(velocity=(float(value["v"][0]), float(value["v"][1])),
+                          jaw=float(value["jaw"]), grip=value["grip"],
+                          ring_visible=value["ring_visible"])
 
 
-def _pt(p: Sequence[float] | np.ndarray[Any, Any]) -> tuple[float, float]:
-    return (float(p[0]), float(p[1]))
+@dataclass(slots=True)
+class _Tally:
+    """What a replay counts as it goes (the mutable side of :class:`Outcome`)."""
+
+    visited: list[str]
+    realisable: bool = True
+    diverged_at: int | None = None
+    divergence: str = ""
+    held_ticks: int = 0
+    mismatches: int = 0
+    wait: float = 0.0
+    settle: float = 0.0
+    at_rest: float = 0.0
+    task_time: float | None = None
+    ticks: int = 0
+
+
+@dataclass(slots=True)
+class _Inputs:
+    """The supervisor's last valid inputs and the surgeon's drive, as the records show them."""
+
+    action: str = "A01"
+    alpha: float = 0.0
+    user: str = "none"
+    surgeon_action: str = "A01"
+    ms_goal: tuple[float, float] | None = None
+    command: SurgeonCommand | None = None
+    line: int = 0
+    last_sample: dict[str, Any] | None = None
+    last_line: int = 0
+
+
+class _Loop:
+    """One closed-loop run: supervisor at the spec's period, MPC and physics in between.
+
+    Samples come from a trace (``samples``; the trace's own supervisor run is the reference
+    for realisability) or from a :class:`LiveSource` (no reference; the run ends when the
+    source says so).
+    """
+
+    def __init__(self, spec: Spec, samples: Sequence[Mapping[str, Any] | BadLine], *,
+                 seed: int, config: ReplayConfig, segmenter: Segmenter | None,
+                 live: LiveSource | None = None) -> None:
+        _check_spec(spec)
+        if not samples and live is None:
+            raise ReplayError("the trace has no samples; give at least one JSON object line")
+        cfg = config
+        self.period = period = float(spec.period)
+        self.per_tick = per_tick = steps_per(period, cfg.physics_hz, "the spec's period")
+        per_mpc = steps_per(1.0 / cfg.mpc_hz, cfg.physics_hz, "the MPC's period")
+        if per_tick % per_mpc:
+            if per_tick > per_mpc:
+                raise ReplayError(
+                    f"the spec's period ({period} s) must be a multiple of the MPC's "
+                    f"({per_mpc / cfg.physics_hz} s), or shorter"
+                )
+            per_mpc = per_tick  # a faster supervisor: the MPC runs at its rate
+            cfg = replace(cfg, mpc_hz=round(cfg.physics_hz / per_tick))
+        self.spec, self.cfg, self.seed, self.segmenter, self.live = spec, cfg, seed, segmenter, live
+        self.samples: list[Mapping[str, Any] | BadLine] = list(samples)
+        self.has_at_goal = "at_goal" in spec.inputs
+        self.defaults = {n for n, i in spec.inputs.items() if i.default is not None}
+        self.scripted = [
+            _ms_annotation(s, n) if isinstance(s, Mapping) and "_ms" in s else None
+            for n, s in enumerate(self.samples, start=1)
+        ]
+        self.commands = [
+            surgeon_command(s, n) if isinstance(s, Mapping) and "_surgeon" in s else None
+            for n, s in enumerate(self.samples, start=1)
+        ]
+        self.sup = sup = compile(spec)
+        self.expected = None if live is not None else sup.run(self.samples)
+        self.final = {n for n, s in spec.states.items() if s.final}
+        self.world = PickAndPlace(cfg.layout)
+        self.plant = Plant(self.world, cfg, per_mpc)
+        self.surgeon = _Surgeon(self.world, seed, self.plant.dt)
+        self.timings = {"supervisor": 0.0, "recording": 0.0}
+        self.state = sup.initial()
+        self.tick_state = sup.state_names[self.state.state]
+        self.outputs = _initial_outputs(spec, sup)
+        self.records: list[Step] = []
+        self.tally = _Tally(visited=[self.tick_state])
+        self.inputs = _Inputs()
+        self.next = 0  # next sample
+        self.at_goal = False
+        self.held = False
+        self.max_steps = int(
+            (len(self.samples) * period + cfg.settle + cfg.max_wait * 4) * cfg.physics_hz
+        ) + 1
+
+    # ------------------------------------------------------------------ the run
+    def run(self) -> Replay:
+        """Run to the end of the samples (and the settling), then summarise."""
+        k = 0
+        per_mpc = self.plant.per_mpc
+        while self.live is not None or k < self.max_steps:
+            if k % self.per_tick == 0:
+                c0 = time.perf_counter()
+                going = self._tick()
+                self.timings["supervisor"] += time.perf_counter() - c0
+                if not going:
+                    break
+            if k % per_mpc == 0:
+                self._control(k)
+                k += per_mpc
+        return self._result()
+
+    def _tick(self) -> bool:
+        """One supervisor tick; False when the run is over."""
+        tally, world = self.tally, self.world
+        t_now = (tally.ticks + 1) * self.period
+        self.at_goal = world.at_goal(str(self.outputs["goal"]))
+        if self.live is not None and self.next == len(self.samples):
+            sample = self.live.sample(world, self.tick_state, t_now)
+            if sample is None:
+                return False
+            self.samples.append(sample)
+            self.scripted.append(None)
+            self.commands.append(surgeon_command(sample, len(self.samples)))
+        elif self.next < len(self.samples) and self.inputs.line != self.next + 1:
+            command = self.commands[self.next]
+            if command is not None:
+                command.apply(world)  # once per sample, not again while it is held
+        estimate = None
+        if self.segmenter is not None:
+            estimate = self.segmenter.update(features(world), t_now)
+        if self.next < len(self.samples):
+            new_state, tick = self._sample_tick(t_now, estimate)
+        else:
+            recorded = self.commands[-1] is not None
+            last = self.inputs.last_sample
+            if recorded or last is None or tally.settle >= self.cfg.settle - 1e-9 or (
+                tally.at_rest >= 1.0 - 1e-9 and self.surgeon.idle
+            ):
+                return False
+            kept = {
+                key: v for key, v in last.items() if key not in self.defaults or key == "at_goal"
+            }
+            kept["t"] = t_now
+            if self.has_at_goal:
+                kept["at_goal"] = self.at_goal
+            feed = _perceived(kept, estimate)
+            self.held = True
+            tally.settle += self.period
+            new_state, tick = self.sup.step(self.state, feed)
+            self._took(new_state, tick, feed, self.inputs.last_line, t_now)
+        return True
+
+    def _sample_tick(self, t_now: float, estimate: Estimate | None) -> tuple[Any, Any]:
+        """A tick on the next sample: feed it, check it against the trace, hold or advance."""
+        i, tally = self.next, self.tally
+        raw, line = self.samples[i], i + 1
+        exp = None if self.expected is None else self.expected[i]
+        claim: object = None
+        if isinstance(raw, BadLine) or (exp is not None and exp.invalid is not None):
+            reason = exp.invalid if exp is not None else None
+            feed: Mapping[str, Any] | BadLine = BadLine(
+                str(reason or getattr(raw, "reason", "invalid"))
+            )
+        else:
+            sample = dict(raw)
+            self.inputs.surgeon_action = str(sample.get("action", self.inputs.surgeon_action))
+            claim = sample.get("at_goal") if self.has_at_goal else None
+            sample["t"] = t_now
+            if self.has_at_goal:
+                sample["at_goal"] = self.at_goal
+            self.inputs.last_sample, self.inputs.last_line = sample, line
+            feed = _perceived(sample, estimate)
+        self.inputs.line = line
+        self.inputs.command = self.commands[i]
+        new_state, tick = self.sup.step(self.state, feed)
+        material = False
+        if isinstance(claim, bool) and claim != self.at_goal and isinstance(feed, dict):
+            # does the trace's value change what the supervisor does?
+            alt_state, alt_tick = self.sup.step(self.state, {**feed, "at_goal": claim})
+            material = alt_state != new_state or alt_tick.transition != tick.transition
+            tally.mismatches += 0 if material else 1
+            if tally.realisable and material:
+                self._diverged(i, line, (
+                    f"the trace has at_goal={'true' if claim else 'false'}, the proxy gives "
+                    f"{'true' if self.at_goal else 'false'} (the tool is "
+                    f"{1000 * self.world.goal_distance(str(self.outputs['goal'])):.1f} mm "
+                    f"from its goal '{self.outputs['goal']}'), so the supervisor would enter "
+                    f"{alt_tick.state}, not {tick.state}"
+                ))
+        if tally.realisable and exp is not None and tick.state != exp.state:
+            self._diverged(i, line, (
+                f"in the loop the supervisor enters {tick.state}, on the trace alone "
+                f"{exp.state} (the proxy's at_goal is {'true' if self.at_goal else 'false'})"
+            ))
+        self.held = (material and claim is True and float(self.outputs["speed"]) > 0.0
+                     and tally.wait < self.cfg.max_wait)
+        if self.held:
+            tally.wait += self.period
+            tally.held_ticks += 1
+        else:
+            tally.wait = 0.0
+            self.next += 1
+        self._took(new_state, tick, feed, line, t_now)
+        return new_state, tick
+
+    def _diverged(self, i: int, line: int, why: str) -> None:
+        self.tally.realisable, self.tally.diverged_at = False, i
+        self.tally.divergence = f"tick {i} (trace line {line}): {why}"
+
+    def _took(self, new_state: Any, tick: Any, feed: Mapping[str, Any] | BadLine, line: int,
+              t_now: float) -> None:
+        """Enter the tick's state: outputs, visits, the inputs the records show, the gripper."""
+        tally, inputs = self.tally, self.inputs
+        self.state = new_state
+        tally.ticks += 1
+        self.tick_state = tick.state
+        self.outputs = tick.outputs
+        if self.tick_state not in tally.visited:
+            tally.visited.append(self.tick_state)
+        if isinstance(feed, dict) and tick.invalid is None:
+            inputs.ms_goal = self.scripted[line - 1] or inputs.ms_goal
+            inputs.action = str(feed.get("action", inputs.action))
+            inputs.alpha = float(feed.get("alpha", inputs.alpha))
+            inputs.user = str(feed.get("user", "none"))
+        self.world.grip(_AS, self.outputs["gripper"] == "closed")
+        if (tally.task_time is None and self.tick_state in self.final
+                and self.world.at_goal(str(self.outputs["goal"]))):
+            tally.task_time = t_now - self.period
+
+    def _control(self, k: int) -> None:
+        """One MPC step and the physics under it; one record."""
+        inputs, plant = self.inputs, self.plant
+        goal, speed = str(self.outputs["goal"]), float(self.outputs["speed"])
+        if inputs.command is not None:
+            v_ms = np.asarray(inputs.command.velocity, dtype=np.float64)
+        else:
+            v_ms = self.surgeon.velocity(inputs.surgeon_action, inputs.ms_goal)
+        c = plant.step(goal, speed, v_ms)
+        c0 = time.perf_counter()
+        tally = self.tally
+        tally.at_rest = tally.at_rest + plant.dt if math.hypot(*c.v_actual) < 1e-5 else 0.0
+        self.records.append(Step(
+            t=round(k * plant.dt_phys, 9), tick=tally.ticks - 1, line=inputs.line,
+            state=self.tick_state, action=inputs.action, alpha=inputs.alpha, user=inputs.user,
+            at_goal=self.at_goal, surgeon_action=inputs.surgeon_action,
+            held=self.held, goal=goal, gripper=str(self.outputs["gripper"]), speed=speed,
+            limit=speed * self.cfg.u_max, v_cmd=c.v_cmd, v_actual=c.v_actual,
+            tip=c.tip, surgeon_tip=c.surgeon_tip, waypoint=c.waypoint,
+            goal_pos=c.goal_pos, ring=c.ring, holder=c.holder,
+            clearance=c.clearance, clearance_between=c.clearance_between, mpc_status=c.status,
+        ))
+        self.timings["recording"] += time.perf_counter() - c0
+
+    def _result(self) -> Replay:
+        tally, plant = self.tally, self.plant
+        end_time = len(self.records) * plant.dt
+        invalid = tuple(
+            (n, str(e.invalid))
+            for n, e in enumerate(self.expected or (), start=1) if e.invalid is not None
+        )
+        outcome = _outcome(
+            self.records, self.cfg, world=self.world, tally=tally,
+            task_time=end_time if tally.task_time is None else tally.task_time,
+            collision=plant.collision, fallbacks=plant.fallbacks, invalid=len(invalid),
+        )
+        return Replay(
+            spec=self.spec, outcome=outcome, records=tuple(self.records), config=self.cfg,
+            seed=self.seed, samples=len(self.samples), ticks=tally.ticks,
+            timings={**self.timings, **plant.timings}, invalid=invalid,
+        )
 
 
 def replay(
@@ -351,6 +644,8 @@ def replay(
         optional), outputs ``goal`` (none, ring, target, home), ``gripper``, ``speed``.
     samples
         One per tick; invalid samples are replayed as invalid ticks, as ``taskvet run`` does.
+        A sample's ``_surgeon`` field (a recorded run's, :class:`SurgeonCommand`) drives the
+        surgeon's tool exactly; a trace of such samples ends with its last sample.
     seed
         Seeds the surgeon's motion (style, path bow, tremor); same seed, same replay.
     config
@@ -367,256 +662,18 @@ def replay(
     ReplayError
         The spec lacks what the proxy needs, the trace is empty, or the rates do not divide.
     """
-    from mpc import MPC, Capsule, MPCConfig, Obstacle
-
     cfg = ReplayConfig() if config is None else config
-    _check_spec(spec)
-    if not samples:
-        raise ReplayError("the trace has no samples; give at least one JSON object line")
-    period = float(spec.period)
-    per_tick = _steps_per(period, cfg.physics_hz, "the spec's period")
-    per_mpc = _steps_per(1.0 / cfg.mpc_hz, cfg.physics_hz, "the MPC's period")
-    if per_tick % per_mpc:
-        if per_tick > per_mpc:
-            raise ReplayError(
-                f"the spec's period ({period} s) must be a multiple of the MPC's "
-                f"({per_mpc / cfg.physics_hz} s), or shorter"
-            )
-        per_mpc = per_tick  # a faster supervisor: the MPC runs at its rate
-        cfg = replace(cfg, mpc_hz=round(cfg.physics_hz / per_tick))
-    dt_phys = 1.0 / cfg.physics_hz
-    dt_mpc = per_mpc * dt_phys
-    has_at_goal = "at_goal" in spec.inputs
-    defaults = {n for n, i in spec.inputs.items() if i.default is not None}
-
-    scripted = [
-        _ms_annotation(s, n) if isinstance(s, Mapping) and "_ms" in s else None
-        for n, s in enumerate(samples, start=1)
-    ]
-    sup = compile(spec)
-    expected = sup.run(samples)
-    final = {n for n, s in spec.states.items() if s.final}
-    world = PickAndPlace(cfg.layout)
-    lay = world.layout
-    surgeon = _Surgeon(world, seed, dt_mpc)
-    ctrl = MPC(MPCConfig(
-        trocars=(lay.assist_trocar,), dt=dt_mpc, horizon=cfg.horizon, u_max=cfg.u_max,
-        d_s=cfg.d_s, tool_radius=lay.tool_radius,
-    ))
-    timings = {"supervisor": 0.0, "mpc": 0.0, "physics": 0.0, "recording": 0.0}
-    clock = time.perf_counter
-
-    state = sup.initial()
-    tick_state = sup.state_names[state.state]
-    outputs = _initial_outputs(spec, sup)
-    records: list[Step] = []
-    visited: list[str] = [tick_state]
-    realisable, diverged_at, divergence = True, None, ""
-    i = 0  # next sample
-    wait = 0.0
-    settle = 0.0
-    at_rest = 0.0
-    held_ticks = 0
-    mismatches = 0
-    theta = 0.0
-    last_sample: Mapping[str, Any] | None = None
-    last_line = 0
-    action, alpha, user = "A01", 0.0, "none"
-    surgeon_action = "A01"
-    ms_goal: tuple[float, float] | None = None
-    task_time: float | None = None
-    fallbacks = 0
-    collision = False
-    v_cmd = np.zeros(2)
-    waypoint = world.scene.tip(_AS)
-    status = "stopped"
-    n_ticks = 0
-    k = 0
-    max_steps = int((len(samples) * period + cfg.settle + cfg.max_wait * 4) * cfg.physics_hz) + 1
-    at_goal = False
-    held = False
-    tip_hist = np.empty((per_mpc + 1, 2, 2))
-    while k < max_steps:
-        if k % per_tick == 0:
-            c0 = clock()
-            t_now = (n_ticks + 1) * period
-            at_goal = world.at_goal(str(outputs["goal"]))
-            held = False
-            estimate = None
-            if segmenter is not None:
-                estimate = segmenter.update(features(world), t_now)
-            if i < len(samples):
-                raw, line, exp = samples[i], i + 1, expected[i]
-                claim: object = None
-                if isinstance(raw, BadLine) or exp.invalid is not None:
-                    feed: Mapping[str, Any] | BadLine = BadLine(
-                        str(exp.invalid or getattr(raw, "reason", "invalid"))
-                    )
-                else:
-                    sample = dict(raw)
-                    surgeon_action = str(sample.get("action", surgeon_action))
-                    claim = sample.get("at_goal") if has_at_goal else None
-                    sample["t"] = t_now
-                    if has_at_goal:
-                        sample["at_goal"] = at_goal
-                    feed = sample
-                    last_sample, last_line = sample, line
-                    feed = _perceived(sample, estimate)
-                new_state, tick = sup.step(state, feed)
-                material = False
-                if isinstance(claim, bool) and claim != at_goal and isinstance(feed, dict):
-                    # does the trace's value change what the supervisor does?
-                    alt_state, alt_tick = sup.step(state, {**feed, "at_goal": claim})
-                    material = alt_state != new_state or alt_tick.transition != tick.transition
-                    mismatches += 0 if material else 1
-                if realisable and material:
-                    realisable, diverged_at = False, i
-                    divergence = (
-                        f"tick {i} (trace line {line}): the trace has at_goal="
-                        f"{'true' if claim else 'false'}, the proxy gives "
-                        f"{'true' if at_goal else 'false'} (the tool is "
-                        f"{1000 * world.goal_distance(str(outputs['goal'])):.1f} mm from its "
-                        f"goal '{outputs['goal']}'), so the supervisor would enter "
-                        f"{alt_tick.state}, not {tick.state}"
-                    )
-                elif realisable and tick.state != exp.state:
-                    realisable, diverged_at = False, i
-                    divergence = (
-                        f"tick {i} (trace line {line}): in the loop the supervisor enters "
-                        f"{tick.state}, on the trace alone {exp.state} (the proxy's at_goal is "
-                        f"{'true' if at_goal else 'false'})"
-                    )
-                held = (material and claim is True and float(outputs["speed"]) > 0.0
-                        and wait < cfg.max_wait)
-                if held:
-                    wait += period
-                    held_ticks += 1
-                else:
-                    wait = 0.0
-                    i += 1
-            else:
-                if last_sample is None or settle >= cfg.settle - 1e-9 or (
-                    at_rest >= 1.0 - 1e-9 and surgeon.idle
-                ):
-                    break
-                feed = {
-                    key: v for key, v in last_sample.items()
-                    if key not in defaults or key == "at_goal"
-                }
-                feed["t"] = t_now
-                if has_at_goal:
-                    feed["at_goal"] = at_goal
-                feed = _perceived(feed, estimate)
-                line = last_line
-                held = True
-                settle += period
-                new_state, tick = sup.step(state, feed)
-            state = new_state
-            n_ticks += 1
-            tick_state = tick.state
-            outputs = tick.outputs
-            if tick_state != visited[-1] and tick_state not in visited:
-                visited.append(tick_state)
-            if isinstance(feed, dict) and tick.invalid is None:
-                ms_goal = scripted[line - 1] or ms_goal
-                action = str(feed.get("action", action))
-                alpha = float(feed.get("alpha", alpha))
-                user = str(feed.get("user", "none"))
-            world.grip(_AS, outputs["gripper"] == "closed")
-            if task_time is None and tick_state in final and world.at_goal(str(outputs["goal"])):
-                task_time = t_now - period
-            timings["supervisor"] += clock() - c0
-        if k % per_mpc == 0:
-            c0 = clock()
-            goal = str(outputs["goal"])
-            speed = float(outputs["speed"])
-            tip = world.scene.tip(_AS)
-            gp = world.goal_position(goal)
-            goal_pos = tip if gp is None else gp
-            v_ms = surgeon.velocity(surgeon_action, ms_goal)
-            world.scene.set_velocity(_MS, v_ms)
-            if speed <= 0.0:
-                v_cmd = np.zeros(2)
-                waypoint = goal_pos
-                status = "stopped"
-            else:
-                ms_tip = world.scene.tip(_MS)
-                obstacle = Obstacle(
-                    Capsule(lay.surgeon_trocar, _pt(ms_tip), lay.surgeon_radius),
-                    velocity_a=(0.0, 0.0), velocity_b=_pt(v_ms),
-                )
-                res = ctrl.step([tip[0], tip[1], theta], [goal_pos[0], goal_pos[1], 0.0],
-                                alpha=min(1.0, speed), obstacles=[obstacle])
-                v_cmd = np.array(res.u[0, :2])
-                theta += dt_mpc * float(res.u[0, 2])
-                waypoint = np.array(res.waypoints[0])
-                status = res.status.value
-                fallbacks += 0 if res.status.ok else 1
-            world.scene.set_velocity(_AS, v_cmd)
-            timings["mpc"] += clock() - c0
-            c0 = clock()
-            start_as, start_ms = tip, world.scene.tip(_MS)
-            ring_now, holder_now = _pt(world.ring), world.holder or ""
-            clear_now = world.clearance()
-            tip_hist[0, 0], tip_hist[0, 1] = start_as, start_ms
-            tip_xy = world.scene.tip_xy
-            for j in range(per_mpc):
-                world.step(dt_phys)
-                tip_hist[j + 1, 0] = tip_xy(_AS)
-                tip_hist[j + 1, 1] = tip_xy(_MS)
-            k += per_mpc
-            collision = collision or world.scene.overlapping(_AS, _MS)
-            timings["physics"] += clock() - c0
-            c0 = clock()
-            between = _between(tip_hist, lay)
-            v_act = (tip_hist[-1, 0] - tip_hist[0, 0]) / dt_mpc
-            at_rest = at_rest + dt_mpc if float(np.hypot(*v_act)) < 1e-5 else 0.0
-            records.append(Step(
-                t=round((k - per_mpc) * dt_phys, 9), tick=n_ticks - 1, line=line,
-                state=tick_state, action=action, alpha=alpha, user=user, at_goal=at_goal,
-                surgeon_action=surgeon_action,
-                held=held, goal=goal, gripper=str(outputs["gripper"]), speed=speed,
-                limit=speed * cfg.u_max, v_cmd=_pt(v_cmd), v_actual=_pt(v_act),
-                tip=_pt(start_as), surgeon_tip=_pt(start_ms), waypoint=_pt(waypoint),
-                goal_pos=_pt(goal_pos), ring=ring_now, holder=holder_now,
-                clearance=clear_now, clearance_between=between, mpc_status=status,
-            ))
-            timings["recording"] += clock() - c0
-    end_time = len(records) * dt_mpc
-    return Replay(
-        spec=spec,
-        outcome=_outcome(
-            records, cfg, realisable, diverged_at, divergence, world,
-            end_time if task_time is None else task_time, tuple(visited), collision,
-            fallbacks, held_ticks, sum(1 for e in expected if e.invalid is not None),
-            mismatches,
-        ),
-        records=tuple(records),
-        config=cfg,
-        seed=seed,
-        samples=len(samples),
-        ticks=n_ticks,
-        timings=timings,
-        invalid=tuple(
-            (n, str(e.invalid)) for n, e in enumerate(expected, start=1) if e.invalid is not None
-        ),
-    )
+    return _Loop(spec, samples, seed=seed, config=cfg, segmenter=segmenter).run()
 
 
-def features(world: PickAndPlace) -> list[float]:
-    """The proxy's kinematics as one perception frame, laid out like the perception
-    benchmark's (:data:`perception.synthetic.FEATURES`: ``ms_x, ms_y, ms_grip, as_x, as_y,
-    as_grip, ring_x, ring_y, ring_visible``; positions in its unit square, grip 1 open, 0
-    closed)."""
-    lay = world.layout
-    ms = lay.to_unit(world.scene.tip_xy(_MS))
-    ts = lay.to_unit(world.scene.tip_xy(_AS))
-    ring = lay.to_unit(world.ring)
-    return [
-        float(ms[0]), float(ms[1]), 0.0 if world.gripper_closed[_MS] else 1.0,
-        float(ts[0]), float(ts[1]), 0.0 if world.gripper_closed[_AS] else 1.0,
-        float(ring[0]), float(ring[1]), 1.0,
-    ]
+def run_live(spec: Spec, source: LiveSource, *, seed: int = 0, config: ReplayConfig | None = None,
+             segmenter: Segmenter | None = None) -> tuple[Replay, list[Mapping[str, Any]]]:
+    """Run the closed loop on samples that ``source`` makes as it goes; returns the replay
+    and the samples (a trace that :func:`replay` reproduces, with the same ``segmenter``)."""
+    cfg = ReplayConfig() if config is None else config
+    loop = _Loop(spec, (), seed=seed, config=cfg, segmenter=segmenter, live=source)
+    result = loop.run()
+    return result, [s for s in loop.samples if isinstance(s, Mapping)]
 
 
 def _perceived(sample: dict[str, Any], estimate: Estimate | None) -> dict[str, Any] | BadLine:
@@ -652,24 +709,9 @@ def _initial_outputs(spec: Spec, sup: Any) -> dict[str, Any]:
     return values
 
 
-def _between(tips: np.ndarray[Any, Any], lay: Layout) -> float:
-    """Smallest clearance over a control step: at every physics step (pymunk's positions) and
-    at 3 points between consecutive ones (both tips move linearly within a step)."""
-    fr = np.linspace(0.0, 1.0, 5)[:-1]
-    a = tips[:-1, None, :, :] * (1.0 - fr)[None, :, None, None] + \
-        tips[1:, None, :, :] * fr[None, :, None, None]
-    a = np.concatenate([a.reshape(-1, 2, 2), tips[-1:]], axis=0)
-
-    d = segment_distance(
-        np.asarray(lay.assist_trocar)[None], a[:, 0], np.asarray(lay.surgeon_trocar)[None], a[:, 1]
-    )
-    return float(np.min(d)) - lay.tool_radius - lay.surgeon_radius
-
-
 def _outcome(
-    records: list[Step], cfg: ReplayConfig, realisable: bool, diverged_at: int | None,
-    divergence: str, world: PickAndPlace, task_time: float, visited: tuple[str, ...],
-    collision: bool, fallbacks: int, held_ticks: int, invalid: int, mismatches: int,
+    records: list[Step], cfg: ReplayConfig, *, world: PickAndPlace, tally: _Tally,
+    task_time: float, collision: bool, fallbacks: int, invalid: int,
 ) -> Outcome:
     sampled = min((r.clearance for r in records), default=math.inf)
     between = min(min((r.clearance_between for r in records), default=math.inf), sampled)
@@ -689,9 +731,9 @@ def _outcome(
         sampled >= cfg.d_s - tol and between >= cfg.d_s - tol and speed_ok and not collision
     )
     return Outcome(
-        realisable=realisable,
-        diverged_at=diverged_at,
-        divergence=divergence,
+        realisable=tally.realisable,
+        diverged_at=tally.diverged_at,
+        divergence=tally.divergence,
         ring_delivered=target == world.layout.ring_colour,
         min_clearance=sampled,
         min_clearance_between=between,
@@ -699,13 +741,13 @@ def _outcome(
         speed_ok=speed_ok,
         max_speed_ratio=ratio,
         task_time=round(task_time, 9),
-        states_visited=visited,
+        states_visited=tuple(tally.visited),
         safe=safe,
         ring_target=target,
         collision=collision,
         fallbacks=fallbacks,
-        held_ticks=held_ticks,
+        held_ticks=tally.held_ticks,
         invalid_samples=invalid,
         missed_grasps=world.missed_grasps[_AS],
-        at_goal_mismatches=mismatches,
+        at_goal_mismatches=tally.mismatches,
     )

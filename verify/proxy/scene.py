@@ -1,4 +1,4 @@
-"""The 2D pymunk proxy of the pick-and-place task (issue 7): tools, ring, targets, physics.
+"""The 2D pymunk proxy of the pick-and-place task: tools, ring, targets, physics.
 
 This is the only module of taskvet that imports pymunk (lazily, inside :class:`Scene`), so
 ``import verify`` stays light. Units are metres and seconds; the plane is the thesis's planar
@@ -9,7 +9,7 @@ body placed at the tip, turned toward the trocar, whose segment shape reaches th
 Tools are driven by velocity only (:meth:`Scene.set_velocity`), never teleported; the angular
 velocity is chosen every step so that the shaft still passes through the trocar after the step,
 and the shaft's length (the part inside the patient) follows before any query. Distances
-between capsules are exact segment-to-segment distances (:func:`segment_distance`), since
+between capsules are exact segment-to-segment distances (:func:`mpc.segment_distance`), since
 pymunk's ``shapes_collide`` crashes on separated shapes in pymunk 7; overlaps are confirmed
 with ``Space.shape_query`` and point distances with ``Shape.point_query``, after
 ``Space.reindex_shapes_for_body`` so that queries never see stale geometry.
@@ -37,13 +37,9 @@ import numpy as np
 import numpy.typing as npt
 
 from automaton.errors import MissingExtraError
+from mpc import segment_distance
 
-__all__ = [
-    "Layout",
-    "PickAndPlace",
-    "Scene",
-    "segment_distance",
-]
+__all__ = ["Layout", "PickAndPlace", "Scene"]
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float]
@@ -55,72 +51,6 @@ def _pymunk() -> Any:
     except ImportError:  # pragma: no cover - depends on the environment
         raise MissingExtraError("the 2D proxy needs pymunk", "proxy") from None
     return pymunk
-
-
-def segment_distance(
-    p0: npt.ArrayLike, p1: npt.ArrayLike, q0: npt.ArrayLike, q1: npt.ArrayLike
-) -> FloatArray:
-    """Distance between segments ``p0–p1`` and ``q0–q1``, batched over leading axes.
-
-    Points have shape ``(..., 2)`` (or 3); the result has the broadcast leading shape.
-
-    >>> float(segment_distance((0, 0), (1, 0), (0.5, 1), (0.5, 2)))
-    1.0
-    >>> float(segment_distance((0, 0), (1, 1), (0, 1), (1, 0)))  # crossing
-    0.0
-    """
-    a0, a1 = np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64)
-    b0, b1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
-    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.sum(d1 * d1, axis=-1)
-    e = np.sum(d2 * d2, axis=-1)
-    f = np.sum(d2 * r, axis=-1)
-    c = np.sum(d1 * r, axis=-1)
-    b = np.sum(d1 * d2, axis=-1)
-    eps = 1e-24
-    a_ok, e_ok = a > eps, e > eps
-    sa, se = np.where(a_ok, a, 1.0), np.where(e_ok, e, 1.0)
-    denom = a * e - b * b
-    d_ok = denom > 1e-12 * sa * se
-    # Ericson, Real-Time Collision Detection 5.1.9, batched
-    s = np.where(d_ok, np.clip((b * f - c * e) / np.where(d_ok, denom, 1.0), 0.0, 1.0), 0.0)
-    t = (b * s + f) / se
-    s = np.where(t < 0.0, np.clip(-c / sa, 0.0, 1.0), np.where(t > 1.0,
-                 np.clip((b - c) / sa, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    # one segment a point
-    s = np.where(e_ok, s, np.clip(-c / sa, 0.0, 1.0))
-    t = np.where(e_ok, t, 0.0)
-    s = np.where(a_ok, s, 0.0)
-    t = np.where(a_ok, t, np.where(e_ok, np.clip(f / se, 0.0, 1.0), 0.0))
-    diff = (a0 + s[..., None] * d1) - (b0 + t[..., None] * d2)
-    out: FloatArray = np.sqrt(np.sum(diff * diff, axis=-1))
-    return out
-
-
-def _segment_distance_2d(
-    p0: tuple[float, float], p1: tuple[float, float], q0: tuple[float, float],
-    q1: tuple[float, float],
-) -> float:
-    """Scalar :func:`segment_distance` for two planar segments (plain floats, no numpy)."""
-    if _cross_2d(p0, p1, q0) * _cross_2d(p0, p1, q1) < 0.0 and (
-        _cross_2d(q0, q1, p0) * _cross_2d(q0, q1, p1) < 0.0
-    ):
-        return 0.0  # proper crossing
-    return min(_point_segment(p0, q0, q1), _point_segment(p1, q0, q1),
-               _point_segment(q0, p0, p1), _point_segment(q1, p0, p1))
-
-
-def _cross_2d(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
-    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-
-def _point_segment(p: tuple[float, float], a: tuple[float, float],
-                   b: tuple[float, float]) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    ll = dx * dx + dy * dy
-    t = 0.0 if ll <= 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / ll))
-    return math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy)
 
 
 @dataclass(frozen=True, slots=True)
@@ -270,10 +200,7 @@ class Scene:
         """Surface-to-surface distance between two tool capsules (negative: overlap)."""
         _b, _s, ta, ra = self._tools[first]
         _b2, _s2, tb, rb = self._tools[second]
-        d = _segment_distance_2d(
-            (float(ta[0]), float(ta[1])), self.tip_xy(first),
-            (float(tb[0]), float(tb[1])), self.tip_xy(second),
-        )
+        d = float(segment_distance(ta, self.tip_xy(first), tb, self.tip_xy(second)))
         return d - ra - rb
 
     def overlapping(self, first: str, second: str) -> bool:
@@ -313,6 +240,9 @@ class PickAndPlace:
         self.missed_grasps = {self.AS: 0, self.MS: 0}
         self._offset = np.zeros(2)
         self.gripper_closed = {self.AS: False, self.MS: False}
+        self.jaw = {self.AS: 1.0, self.MS: 1.0}
+        self.ring_visible = True
+        self._ring_seen = self.ring.copy()
         self.target_shapes = {
             name: self.scene.add_marker(pos, lay.target_radius) for name, pos in lay.targets
         }
@@ -355,6 +285,7 @@ class PickAndPlace:
         """Apply a gripper command of tool ``who``."""
         was = self.gripper_closed[who]
         self.gripper_closed[who] = closed
+        self.jaw[who] = 0.0 if closed else 1.0
         if closed and not was:
             reach = float(np.hypot(*(self.scene.tip(who) - self.grasp_point(who))))
             if reach <= self.layout.grasp_reach and self.holder != who:
@@ -364,6 +295,23 @@ class PickAndPlace:
                 self.missed_grasps[who] += 1
         elif not closed and was and self.holder == who:
             self.holder = None  # drops it where it is
+
+    def set_jaw(self, who: str, opening: float) -> None:
+        """The jaw opening of tool ``who`` as a camera or encoder reads it (1 open, 0 closed),
+        while its gripper is moving; :meth:`grip` sets it to the end value."""
+        self.jaw[who] = float(opening)
+
+    def set_ring_visible(self, visible: bool) -> None:
+        """Whether the ring tracker sees the ring; while it does not, :meth:`ring_seen` keeps
+        the last position it saw."""
+        if self.ring_visible and not visible:
+            self._ring_seen = self.ring.copy()
+        self.ring_visible = visible
+
+    def ring_seen(self) -> FloatArray:
+        """The ring's position as the tracker reports it (the last one seen while lost)."""
+        out: FloatArray = (self.ring if self.ring_visible else self._ring_seen).copy()
+        return out
 
     def release_by(self, who: str) -> None:
         """Tool ``who`` lets go (its gripper opens)."""

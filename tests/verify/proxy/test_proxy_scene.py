@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("pymunk")
 pytest.importorskip("casadi")
 
-from mpc import MPC, Capsule, MPCConfig, Obstacle
-from verify.proxy.scene import PickAndPlace, Scene, segment_distance
+from mpc import MPC, Capsule, MPCConfig, Obstacle, segment_distance
+from verify.proxy.scene import PickAndPlace, Scene
 
 
 def _brute(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
@@ -34,14 +34,11 @@ def test_segment_distance_matches_brute_force() -> None:
     # the brute force samples, so it can only be larger, by at most a sampling step
     assert np.all(got <= want + 1e-12)
     assert np.all(want - got < 6e-3)
-    # the scalar planar version the scene uses per step agrees, crossings included
-    from verify.proxy.scene import _segment_distance_2d
-
-    for p in pts:
-        pp = [(float(x), float(y)) for x, y in p]
-        assert _segment_distance_2d(*pp) == pytest.approx(
-            float(segment_distance(*p)), abs=1e-12
-        )
+    # the scene's clearance is the same closed form, minus both radii
+    sc = Scene()
+    sc.add_tool("a", trocar=tuple(pts[0, 0]), tip=tuple(pts[0, 1]), radius=0.0)
+    sc.add_tool("b", trocar=tuple(pts[0, 2]), tip=tuple(pts[0, 3]), radius=0.0)
+    assert sc.clearance("a", "b") == pytest.approx(float(got[0]), abs=1e-12)
 
 
 def test_tools_are_driven_by_velocity_through_their_trocars() -> None:
