@@ -24,8 +24,8 @@ With the extra installed (``pip install 'taskvet[perception]'``)::
 ``alpha`` is the top softmax probability (thesis section 5.2); ``action`` its class.
 
 The network classes and functions (``TiFC``, ``EDTCN``, ``StreamingSegmenter``, ``save_model``,
-``load_model``) are loaded on first access, so ``import perception`` (and ``from perception
-import *``) works without torch; touching them without torch raises
+``load_model``, ``set_threads``) are loaded on first access, so ``import perception`` (and
+``from perception import *``) works without torch; touching them without torch raises
 :class:`MissingExtraError`, which says how to install the extra. Metrics live in
 :mod:`perception.metrics`, the benchmark in :mod:`perception.synthetic`, the motion model in
 :mod:`perception.motion`, the commands in :mod:`perception.commands`.
@@ -55,6 +55,7 @@ if TYPE_CHECKING:  # provided lazily by __getattr__ (they need torch)
     from perception._network import TiFC as TiFC
     from perception._network import load_model as load_model
     from perception._network import save_model as save_model
+    from perception._network import set_threads as set_threads
 
 __all__ = [
     "ACTIONS",
@@ -73,7 +74,7 @@ __all__ = [
     "receptive_field",
 ]
 
-_LAZY = ("EDTCN", "TiFC", "StreamingSegmenter", "load_model", "save_model")
+_LAZY = ("EDTCN", "TiFC", "StreamingSegmenter", "load_model", "save_model", "set_threads")
 
 
 def __getattr__(name: str) -> Any:

@@ -70,7 +70,23 @@ _common = [
         help="Network: TiFC or the ED-TCN baseline.",
     ),
     click.option("--progress/--no-progress", default=True, help="Show rich progress bars."),
+    click.option(
+        "--data",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="Recorded trials (JSON Lines, e.g. from 'taskvet episodes') in place of the "
+        "synthetic benchmark; --users and --trials are then ignored.",
+    ),
 ]
+
+
+def _trials(data: Path | None, seed: int, users: int, trials: int) -> tuple[Any, ...]:
+    """The trials to use: the recorded file if given, else the synthetic benchmark."""
+    from perception.synthetic import generate_benchmark, read_trials
+
+    if data is not None:
+        return read_trials(data)
+    return generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
 
 
 def _with_common(f: Any) -> Any:
@@ -107,22 +123,26 @@ def train(
     kernel: int,
     kind: str,
     progress: bool,
+    data: Path | None,
     out: Path,
     calibration_user: int | None,
 ) -> None:
-    """Train the causal network on the synthetic benchmark and save it."""
+    """Train the causal network on the synthetic benchmark (or --data) and save it."""
     require_torch()
     from perception import _network
     from perception._experiment import Settings, train_deployable
-    from perception.synthetic import generate_benchmark
 
-    if users < 2:
+    if data is None and users < 2:
         raise PerceptionError(f"--users {users}: need at least 2 (one trains, one calibrates)")
-    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
-    cal = users - 1 if calibration_user is None else calibration_user
+    trial_set = _trials(data, seed, users, trials)
+    ids = sorted({t.user for t in trial_set})
+    if len(ids) < 2:
+        raise PerceptionError(f"{data}: trials of {len(ids)} user; need at least 2 (one "
+                              f"trains, one calibrates)")
+    cal = ids[-1] if calibration_user is None else calibration_user
     settings = Settings(kind=kind, epochs=epochs, kernel=kernel, seed=seed)
     with _progress(progress) as cb:
-        model = train_deployable(data, settings, cal, cb)
+        model = train_deployable(trial_set, settings, cal, cb)
     _network.save_model(model, out)
     click.echo(
         f"saved {kind} ({_network.count_params(model)} parameters, temperature "
@@ -172,21 +192,21 @@ def eval_(
     kernel: int,
     kind: str,
     progress: bool,
+    data: Path | None,
     out_dir: Path,
     forms: str,
     n_boot: int,
 ) -> None:
     """Leave-one-user-out evaluation; writes results.json and PNG plots."""
     from perception._experiment import Settings, louo, write_report
-    from perception.synthetic import generate_benchmark
 
     chosen = tuple(f.strip() for f in forms.split(",") if f.strip())
-    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    trial_set = _trials(data, seed, users, trials)
     settings = Settings(
         kind=kind, epochs=epochs, kernel=kernel, seed=seed, forms=chosen, n_boot=n_boot
     )
     with _progress(progress) as cb:
-        report, _ = louo(data, settings, cb)
+        report, _ = louo(trial_set, settings, cb)
     files = write_report(report, out_dir)
     _table(report)
     for f in files:

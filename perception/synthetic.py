@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from perception._types import ACTIONS
+from perception._types import ACTIONS, PerceptionError
 from perception.motion import UserStyle, grip, hold, reach, sample_styles
 
-__all__ = ["FEATURES", "Trial", "generate_benchmark", "write_features_jsonl"]
+__all__ = ["FEATURES", "Trial", "generate_benchmark", "read_trials", "write_features_jsonl"]
 
 #: Feature names, in column order.
 FEATURES: tuple[str, ...] = (
@@ -299,3 +299,67 @@ def write_features_jsonl(trial: Trial, path: str | Path) -> None:
         for t, row in zip(trial.times, trial.features, strict=True)
     )
     Path(path).write_text("".join(line + "\n" for line in lines), encoding="utf-8")
+
+
+def read_trials(path: str | Path) -> tuple[Trial, ...]:
+    """Read recorded trials from a JSON Lines file, one trial per line.
+
+    Each line is an object with ``user`` (int), ``trial`` (int), ``fps`` (number),
+    ``labels`` (action names, one per frame), ``features`` (one list of
+    ``len(FEATURES)`` numbers per frame) and optionally ``events`` (names) and any other
+    keys (``source`` says where the data came from; unknown keys are ignored). The
+    closed-loop episodes of the 2D proxy are written in this form
+    (``taskvet episodes``). Trials keep the file's order.
+
+    Raises
+    ------
+    PerceptionError
+        The file is missing, or a line is not such an object (the message names the line
+        and the field).
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PerceptionError(f"{path}: cannot read the trials ({exc.strerror})") from None
+    out = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        if line.strip():
+            out.append(_trial_line(line, f"{path}:{n}"))
+    if not out:
+        raise PerceptionError(f"{path}: no trials (one JSON object per line)")
+    return tuple(out)
+
+
+def _trial_line(line: str, where: str) -> Trial:
+    try:
+        row = json.loads(line)
+    except json.JSONDecodeError as exc:
+        raise PerceptionError(f"{where}: not JSON ({exc.msg})") from None
+    if not isinstance(row, dict):
+        raise PerceptionError(f"{where}: expected a JSON object")
+    for key in ("user", "trial"):
+        if not isinstance(row.get(key), int) or isinstance(row.get(key), bool):
+            raise PerceptionError(f"{where}: field '{key}': expected an integer")
+    fps = row.get("fps")
+    if not isinstance(fps, int | float) or isinstance(fps, bool) or not fps > 0:
+        raise PerceptionError(f"{where}: field 'fps': expected a positive number")
+    labels, feats = row.get("labels"), row.get("features")
+    if not isinstance(labels, list) or not labels or any(a not in ACTIONS for a in labels):
+        raise PerceptionError(
+            f"{where}: field 'labels': expected a non-empty list of {', '.join(ACTIONS)}"
+        )
+    try:
+        x = np.asarray(feats, dtype=np.float64)
+    except (TypeError, ValueError):
+        x = np.empty((0, 0))
+    if x.shape != (len(labels), len(FEATURES)) or not np.isfinite(x).all():
+        raise PerceptionError(
+            f"{where}: field 'features': expected {len(labels)} lists of {len(FEATURES)} "
+            f"finite numbers (one per label)"
+        )
+    events = row.get("events", [])
+    return Trial(
+        user=row["user"], index=row["trial"], features=x.astype(np.float32),
+        labels=np.asarray([ACTIONS.index(a) for a in labels], dtype=np.int64),
+        fps=float(fps), events=tuple(str(e) for e in events),
+    )

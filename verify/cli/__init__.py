@@ -255,6 +255,11 @@ from verify.cli.replay import replay  # noqa: E402
 
 main.add_command(replay)
 
+from verify.cli.experiment import episodes, experiment  # noqa: E402
+
+main.add_command(experiment)
+main.add_command(episodes)
+
 from verify.cli.fuzz import fuzz, monitor  # noqa: E402
 
 main.add_command(fuzz)

@@ -1,6 +1,7 @@
 """``taskvet replay``: a trace in the 2D pymunk proxy, closed loop, with pictures.
 
-    taskvet replay SPEC TRACE [--gif F] [--mp4 F] [--plot F] [--json F|-] [--seed S] [--set K=V]
+    taskvet replay SPEC TRACE [--gif F] [--mp4 F] [--plot F] [--json F|-] [--seed S]
+                   [--model MODEL] [--set K=V]
 
 Exit 0 when every physical safety condition held (clearance at and between samples, speed
 limit, no collision), 1 when one did not, 2 on spec, trace or usage errors.
@@ -32,10 +33,13 @@ def _mm(x: float) -> str:
 @click.option("--json", "json_out", metavar="FILE|-", help="Write outcome and summary as JSON.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the surgeon's motion.")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+              help="A perception network that reads the scene and replaces the trace's "
+              "action and alpha (needs taskvet[perception]).")
 @set_option
 def replay(
     spec: str, trace: str, gif: str | None, mp4: str | None, plot: str | None,
-    json_out: str | None, seed: int, sets: tuple[str, ...],
+    json_out: str | None, seed: int, model_path: str | None, sets: tuple[str, ...],
 ) -> None:
     """Replay TRACE in the 2D proxy: SPEC's supervisor, the MPC and pymunk in closed loop.
 
@@ -53,7 +57,13 @@ def replay(
     for path, suffixes in ((gif, (".gif",)), (mp4, (".mp4",)), (plot, (".png", ".svg"))):
         if path is not None and Path(path).suffix.lower() not in suffixes:
             raise click.UsageError(f"{path}: expected a file ending in {' or '.join(suffixes)}")
-    r = run_replay(model, samples, seed=seed)
+    segmenter = None
+    if model_path is not None:
+        import perception
+
+        segmenter = perception.load_segmenter(model_path)
+        perception.set_threads(1)
+    r = run_replay(model, samples, seed=seed, segmenter=segmenter)
     o = r.outcome
     if json_out is not None:
         text = json.dumps(r.to_json(), indent=2) + "\n"

@@ -72,6 +72,7 @@ __all__ = [
     "SceneSnapshot",
     "Surgeon",
     "ToolView",
+    "dataset_line",
     "read_episodes_summary",
     "run_episode",
     "write_dataset",
@@ -456,19 +457,23 @@ def _by_action(result: Replay, source: str, target: str, on_action: set[str]) ->
                for tr in result.spec.transitions)
 
 
+def dataset_line(episode: Episode, *, source: str) -> str:
+    """One episode as a line of perception training data (see :func:`write_dataset`)."""
+    s = episode.surgeon
+    return json.dumps({
+        "user": s.user, "trial": s.trial, "population": s.population, "source": source,
+        "events": list(s.events), "fps": round(1.0 / _period(episode), 9),
+        "labels": [tk.label for tk in episode.ticks],
+        "features": [[round(v, 7) for v in tk.features] for tk in episode.ticks],
+    }, separators=(",", ":"))
+
+
 def write_dataset(episodes: Iterable[Episode], path: str | Path, *, source: str) -> int:
     """Write episodes as perception training data (JSON Lines, one trial per line, read by
-    :func:`perception.synthetic.read_trials`); ``source`` says where they came from (kept in
-    every line). Returns the number of lines."""
-    lines = []
-    for ep in episodes:
-        s = ep.surgeon
-        lines.append(json.dumps({
-            "user": s.user, "trial": s.trial, "population": s.population, "source": source,
-            "events": list(s.events), "fps": round(1.0 / _period(ep), 9),
-            "labels": [tk.label for tk in ep.ticks],
-            "features": [[round(v, 7) for v in tk.features] for tk in ep.ticks],
-        }, separators=(",", ":")))
+    :func:`perception.synthetic.read_trials`): user, trial, population, events, fps, the
+    labels and the features per tick; ``source`` says where they came from (kept in every
+    line). Returns the number of lines."""
+    lines = [dataset_line(ep, source=source) for ep in episodes]
     Path(path).write_text("".join(line + "\n" for line in lines), encoding="utf-8")
     return len(lines)
 
