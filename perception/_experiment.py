@@ -24,7 +24,7 @@ from perception.metrics import (
 )
 from perception.synthetic import FEATURES, Trial
 
-__all__ = ["Settings", "augment_trial", "louo", "train_deployable"]
+__all__ = ["Settings", "augment_trial", "choose_thresholds", "louo", "train_deployable"]
 
 _POSITION_COLUMNS = [i for i, name in enumerate(FEATURES) if name.endswith(("_x", "_y"))]
 
@@ -244,7 +244,65 @@ def louo(
             "accuracy": acc.tolist(),
             "count": count.tolist(),
         }
+    if "online" in results:
+        report["thresholds"] = choose_thresholds(results["online"], fps=trials[0].fps)
     return report, results
+
+
+def choose_thresholds(
+    results: Sequence[_UserResult], *, fps: float, max_wrong: float = 0.01,
+    quantile: float = 0.95, t_l: float = 0.125,
+) -> dict[str, Any]:
+    """``T_h`` and ``M_tol`` from held-out users' online readings.
+
+    ``T_h`` is the smallest value on a 0.01 grid (0.30 to 0.99) at which at most
+    ``max_wrong`` of the readings with ``alpha >= T_h`` are wrong (so a confident reading
+    is right at least 99 % of the time by default); if no value reaches it, the one with the
+    fewest wrong confident readings. ``M_tol`` is the ``quantile`` of the longest stretch
+    per held-out trial of consecutive readings in the band ``t_l < alpha < T_h``, in
+    seconds, rounded up to a frame: the uncertainty a held-out user's trial shows at most,
+    in all but 1 - ``quantile`` of the trials. The rates at the chosen values come with it.
+    """
+    alpha = np.concatenate([r.alpha for r in results])
+    ok = np.concatenate([r.correct for r in results])
+    grid = np.round(np.arange(0.30, 0.995, 0.01), 2)
+    wrong_share = np.array([
+        float((~ok[alpha >= g]).mean()) if (alpha >= g).any() else 1.0 for g in grid
+    ])
+    meets = np.flatnonzero(wrong_share <= max_wrong)
+    k = int(meets[0]) if len(meets) else int(np.argmin(wrong_share))
+    t_h = float(grid[k])
+    longest = []
+    for r in results:
+        start = 0
+        for y in r.labels:
+            a = r.alpha[start:start + len(y)]
+            start += len(y)
+            band = (a > t_l) & (a < t_h)
+            run = best = 0
+            for b in band:
+                run = run + 1 if b else 0
+                best = max(best, run)
+            longest.append(best)
+    m_frames = int(np.ceil(np.quantile(np.asarray(longest, dtype=np.float64), quantile)))
+    m_tol = round(max(1, m_frames) / fps, 6)
+    confident = alpha >= t_h
+    return {
+        "T_h": t_h,
+        "M_tol": m_tol,
+        "rule": (f"T_h: smallest alpha on a 0.01 grid with at most {max_wrong:g} wrong among "
+                 f"readings at or above it; M_tol: {quantile:g} quantile of the longest band "
+                 f"stretch per held-out trial"),
+        "wrong_among_confident": round(float(wrong_share[k]), 6),
+        "confident_share_of_correct": round(float(confident[ok].mean()), 6) if ok.any() else 0.0,
+        "wrong_above_T_h": round(float(confident[~ok].mean()), 6) if (~ok).any() else 0.0,
+        "band_share": round(float(((alpha > t_l) & (alpha < t_h)).mean()), 6),
+        "trials": len(longest),
+        "longest_band_seconds": {
+            "median": round(float(np.median(longest)) / fps, 6),
+            "max": round(float(max(longest)) / fps, 6),
+        },
+    }
 
 
 def write_report(report: dict[str, Any], out_dir: str | Path) -> list[Path]:

@@ -1,6 +1,28 @@
 # The SARAS pick-and-place supervisor (thesis section 5.2, Fig. 5.5).
 # A perception network labels the surgeon's action (A01..A08) with a confidence alpha; this
 # hybrid automaton turns them into the assistant arm's goal, gripper command and speed scale.
+#
+# Where this spec departs from section 5.2, and why (each choice has a property below):
+# - The band is strict, T_l < alpha < T_h (the thesis writes T_l <= alpha <= T_h): alpha = T_l
+#   is a failure (ERR wins on that tick), alpha = T_h is a trusted reading (it advances), so
+#   neither is uncertainty. Property: band_counts_only_uncertainty.
+# - The band timer counts consecutive ticks, as the thesis's "remains for too long below T_h":
+#   a reading at or above T_h is trusted by definition, so it ends the uncertainty. The timer
+#   guards against a stall (H5, H8), not against a misreading; misreadings are stopped by T_h
+#   itself (H2), set from the network's wrong readings on held-out users. Properties:
+#   band_counts_only_uncertainty, uncertainty_asks_the_surgeon.
+# - The thesis gives no exit from ERR; here the surgeon's ack leads to UI, where the surgeon
+#   says which action comes next (after a perception failure the robot does not know where
+#   the task stands). Properties: err_exits_only_through_ack, ui_follows_the_surgeon.
+# - The thesis keeps the arm moving in Idle to make A04 easier to read (section 5.3); here the
+#   arm stays still in I (SR3): the network is trained on the closed loop's own data, in which
+#   A04 begins when the surgeon holds the ring still at the exchange, which the surgeon's tool
+#   shows without any motion of the arm (taskvet experiment measures it). Property:
+#   still_outside_motion_states.
+# - GTT follows G without a grasp confirmation ("once the robot arm has grasped the ring"):
+#   the arm has no grasp sensor in this interface, so a slip (H10) stays undetected here and
+#   shows as an undelivered ring in taskvet experiment. Properties: autonomous_steps_in_order,
+#   transport_only_after_a_grasp.
 taskvet: 1
 name: pick_and_place
 description: >
@@ -211,6 +233,22 @@ properties:
     ltl: >-
       G (state == UI and not Y state == UI ->
          band > M_tol or (Y state == ERR and user == ack))
+  - name: band_counts_only_uncertainty
+    requirement: SR2
+    description: >-
+      the band timer runs only while T_l < alpha < T_h (strict: alpha = T_l is a failure,
+      alpha = T_h a trusted reading) and restarts on any tick outside it
+    invariant: not (T_l < alpha and alpha < T_h) -> band == 0
+  - name: err_exits_only_through_ack
+    requirement: SR7
+    description: the arm leaves ERR only on the surgeon's acknowledgement, and then to UI
+    invariant: prev(state) == ERR and state != ERR -> state == UI and user == ack
+  - name: transport_only_after_a_grasp
+    requirement: SR5
+    description: GTT is entered autonomously only from G, with the gripper closed
+    invariant: >-
+      state == GTT and prev(state) != GTT and prev(state) != UI ->
+      prev(state) == G and gripper == closed
   - name: end_reachable
     description: the task can be completed
     reachable: state == End
