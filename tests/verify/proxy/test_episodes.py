@@ -13,7 +13,8 @@ pytest.importorskip("pymunk")
 pytest.importorskip("casadi")
 
 from automaton import load
-from perception.synthetic import FEATURES
+from perception import PerceptionError
+from perception.synthetic import FEATURES, read_trials
 from tests.paths import SPEC
 from verify.proxy.episodes import EXPERIMENT, Episode, Surgeon, run_episode, write_dataset
 from verify.proxy.replay import replay
@@ -78,3 +79,21 @@ def test_dataset_file(episode: Episode, tmp_path: Path) -> None:
     row = json.loads(path.read_text().splitlines()[0])
     assert row["source"] == "test" and row["user"] == 1 and row["fps"] == 10.0
     assert len(row["labels"]) == len(row["features"]) == len(episode.ticks)
+    (trial,) = read_trials(path)
+    assert trial.user == 1 and trial.events == episode.surgeon.events
+    assert [ORDER[k] for k in trial.labels] == [tk.label for tk in episode.ticks]
+    assert trial.features.shape == (len(episode.ticks), len(FEATURES))
+    assert float(trial.features[0, 0]) == pytest.approx(episode.ticks[0].features[0], abs=1e-6)
+
+
+@pytest.mark.parametrize(("line", "why"), [
+    ("{", r"bad.jsonl:1: not JSON"),
+    ('{"user": 0, "trial": 0, "fps": 10, "labels": ["A09"], "features": [[0]]}', "'labels'"),
+    ('{"user": 0, "trial": 0, "fps": 10, "labels": ["A01"], "features": [[0]]}', "'features'"),
+    ('{"user": "a", "trial": 0}', "'user'"),
+])
+def test_bad_dataset_lines_say_where(tmp_path: Path, line: str, why: str) -> None:
+    path = tmp_path / "bad.jsonl"
+    path.write_text(line + "\n")
+    with pytest.raises(PerceptionError, match=why):
+        read_trials(path)
