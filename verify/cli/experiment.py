@@ -3,7 +3,7 @@
     taskvet experiment SPEC --model MODEL --runs N --seed S [--workers K | --dask ADDR]
                        [--json F|-] [--out DIR] [--no-baseline] [--max-time T] [--set K=V]
     taskvet episodes SPEC --users U --trials T [--first-trial F] [--population P]
-                     [--model MODEL] --out FILE [--workers K | --dask ADDR]
+                     [--model MODEL] [--max-stall S] --out FILE [--workers K | --dask ADDR]
 
 ``experiment`` exits 0 when every run was safe, 1 when one was not, 2 on usage errors.
 ``episodes`` records perception training data from the closed loop (the format of
@@ -145,10 +145,13 @@ def experiment(
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--dask", "dask_address", metavar="ADDRESS", default=None)
 @click.option("--max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True)
+@click.option("--max-stall", type=click.FloatRange(min=0.1), default=8.0, show_default=True,
+              help="Seconds of one unchanged label after which a trial is cut.")
 @set_option
 def episodes(
     spec: str, users: int, trials: int, first_trial: int, population: str, model: str | None,
-    out: str, workers: int, dask_address: str | None, max_time: float, sets: tuple[str, ...],
+    out: str, workers: int, dask_address: str | None, max_time: float, max_stall: float,
+    sets: tuple[str, ...],
 ) -> None:
     """Record USERS x TRIALS closed-loop episodes of SPEC as perception training data.
 
@@ -165,7 +168,7 @@ def episodes(
         n = record_dataset(
             loaded, out, users=users, trials=trials, first_trial=first_trial,
             population=_POPULATIONS[population], model=model, workers=workers,
-            dask=dask_address, max_time=max_time,
+            dask=dask_address, max_time=max_time, max_stall=max_stall,
             progress=lambda done, _total: bar.update(task, completed=done),
         )
     click.echo(f"wrote {n} trials to {out}")

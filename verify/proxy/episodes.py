@@ -75,6 +75,7 @@ __all__ = [
     "dataset_line",
     "read_episodes_summary",
     "run_episode",
+    "stall_cut",
     "write_dataset",
 ]
 
@@ -457,14 +458,30 @@ def _by_action(result: Replay, source: str, target: str, on_action: set[str]) ->
                for tr in result.spec.transitions)
 
 
-def dataset_line(episode: Episode, *, source: str) -> str:
-    """One episode as a line of perception training data (see :func:`write_dataset`)."""
+def stall_cut(labels: Sequence[str], limit: int) -> int:
+    """How many frames to keep: all, or up to ``limit`` frames into the first run of one
+    label longer than ``limit`` (a stall repeats one situation; its tail adds nothing but
+    weight to one class)."""
+    start = 0
+    for i in range(1, len(labels) + 1):
+        if i == len(labels) or labels[i] != labels[start]:
+            if i - start > limit:
+                return start + limit
+            start = i
+    return len(labels)
+
+
+def dataset_line(episode: Episode, *, source: str, max_stall: float | None = 8.0) -> str:
+    """One episode as a line of perception training data (see :func:`write_dataset`),
+    cut ``max_stall`` seconds into its first stall (:func:`stall_cut`; None keeps all)."""
     s = episode.surgeon
+    labels = [tk.label for tk in episode.ticks]
+    fps = 1.0 / _period(episode)
+    keep = len(labels) if max_stall is None else stall_cut(labels, round(max_stall * fps))
     return json.dumps({
         "user": s.user, "trial": s.trial, "population": s.population, "source": source,
-        "events": list(s.events), "fps": round(1.0 / _period(episode), 9),
-        "labels": [tk.label for tk in episode.ticks],
-        "features": [[round(v, 7) for v in tk.features] for tk in episode.ticks],
+        "events": list(s.events), "fps": round(fps, 9), "labels": labels[:keep],
+        "features": [[round(v, 7) for v in tk.features] for tk in episode.ticks[:keep]],
     }, separators=(",", ":"))
 
 
