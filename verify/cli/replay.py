@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from typing import Any
 
 import click
 
@@ -20,6 +21,52 @@ from verify.cli.options import load_spec, set_option
 
 def _mm(x: float) -> str:
     return f"{1000 * x:.2f} mm" if math.isfinite(x) else "none"
+
+
+def _echo(r: Any, *, trace: str, seed: int) -> None:
+    """The replay's outcome for a reader."""
+    model = r.spec
+    o = r.outcome
+    cfg = r.config
+    hz = 1 / model.period
+    click.echo(
+        f"{trace}: {r.samples} samples, {r.ticks} ticks ({len(r.records) / cfg.mpc_hz:.1f} s)"
+        f"; supervisor {float(hz):g} Hz, MPC {cfg.mpc_hz} Hz, physics {cfg.physics_hz} Hz;"
+        f" seed {seed}"
+    )
+    click.echo(
+        "realisable:     " + ("yes" if o.realisable else f"no - {o.divergence}")
+    )
+    delivered = "yes" if o.ring_delivered else "no"
+    where = o.ring_target or "no target"
+    click.echo(f"ring delivered: {delivered} (on {where}; the right one is "
+               f"{cfg.layout.ring_colour})")
+    ok_c = o.min_clearance >= o.d_s - cfg.clearance_tolerance and (
+        o.min_clearance_between >= o.d_s - cfg.clearance_tolerance
+    )
+    click.echo(
+        f"clearance:      {_mm(o.min_clearance)} at samples, {_mm(o.min_clearance_between)}"
+        f" between (d_s {_mm(o.d_s)}): {'ok' if ok_c else 'VIOLATED'}"
+        + ("; the capsules touched" if o.collision else "")
+    )
+    ratio = "inf" if not math.isfinite(o.max_speed_ratio) else f"{o.max_speed_ratio:.4f}"
+    click.echo(
+        f"speed:          max |v| / (alpha u_max) = {ratio}: "
+        f"{'ok' if o.speed_ok else 'VIOLATED'}"
+    )
+    click.echo(f"task time:      {o.task_time:.1f} s")
+    click.echo(f"states visited: {' '.join(o.states_visited)}")
+    extra = []
+    if o.held_ticks:
+        extra.append(f"{o.held_ticks} ticks held for the plant")
+    if o.fallbacks:
+        extra.append(f"{o.fallbacks} MPC fallbacks")
+    if o.invalid_samples:
+        extra.append(f"{o.invalid_samples} invalid samples")
+    click.echo(f"safe:           {'yes' if o.safe else 'NO'}"
+               + (f" ({', '.join(extra)})" if extra else ""))
+    for n, why in r.invalid:
+        click.echo(f"invalid:        line {n}: {why}")
 
 
 @click.command()
@@ -73,46 +120,7 @@ def replay(
             Path(json_out).parent.mkdir(parents=True, exist_ok=True)
             Path(json_out).write_text(text)
     if json_out != "-":
-        cfg = r.config
-        hz = 1 / model.period
-        click.echo(
-            f"{trace}: {r.samples} samples, {r.ticks} ticks ({len(r.records) / cfg.mpc_hz:.1f} s)"
-            f"; supervisor {float(hz):g} Hz, MPC {cfg.mpc_hz} Hz, physics {cfg.physics_hz} Hz;"
-            f" seed {seed}"
-        )
-        click.echo(
-            "realisable:     " + ("yes" if o.realisable else f"no - {o.divergence}")
-        )
-        delivered = "yes" if o.ring_delivered else "no"
-        where = o.ring_target or "no target"
-        click.echo(f"ring delivered: {delivered} (on {where}; the right one is "
-                   f"{cfg.layout.ring_colour})")
-        ok_c = o.min_clearance >= o.d_s - cfg.clearance_tolerance and (
-            o.min_clearance_between >= o.d_s - cfg.clearance_tolerance
-        )
-        click.echo(
-            f"clearance:      {_mm(o.min_clearance)} at samples, {_mm(o.min_clearance_between)}"
-            f" between (d_s {_mm(o.d_s)}): {'ok' if ok_c else 'VIOLATED'}"
-            + ("; the capsules touched" if o.collision else "")
-        )
-        ratio = "inf" if not math.isfinite(o.max_speed_ratio) else f"{o.max_speed_ratio:.4f}"
-        click.echo(
-            f"speed:          max |v| / (alpha u_max) = {ratio}: "
-            f"{'ok' if o.speed_ok else 'VIOLATED'}"
-        )
-        click.echo(f"task time:      {o.task_time:.1f} s")
-        click.echo(f"states visited: {' '.join(o.states_visited)}")
-        extra = []
-        if o.held_ticks:
-            extra.append(f"{o.held_ticks} ticks held for the plant")
-        if o.fallbacks:
-            extra.append(f"{o.fallbacks} MPC fallbacks")
-        if o.invalid_samples:
-            extra.append(f"{o.invalid_samples} invalid samples")
-        click.echo(f"safe:           {'yes' if o.safe else 'NO'}"
-                   + (f" ({', '.join(extra)})" if extra else ""))
-        for n, why in r.invalid:
-            click.echo(f"invalid:        line {n}: {why}")
+        _echo(r, trace=trace, seed=seed)
     if gif is not None or mp4 is not None or plot is not None:
         from verify.proxy.pictures import write_animation, write_timeline
 

@@ -289,8 +289,8 @@ class _Script:
 
     def _grip(self, label: str, closed: bool) -> Iterator[None]:
         at = self.world.scene.tip(_MS)
-        ramp = grip(1.0, 0.0, self.style, self.rng, self.fps) if closed else \
-            grip(0.0, 1.0, self.style, self.rng, self.fps)
+        start, end = (1.0, 0.0) if closed else (0.0, 1.0)
+        ramp = grip(start, end, self.style, self.rng, fps=self.fps)
         for j in ramp[1:-1]:
             self.world.set_jaw(_MS, float(j))
             self.label, self.next_pos = label, at

@@ -1,4 +1,4 @@
-"""Pictures of a replay (issue 7): an animation (GIF with PIL, MP4 through ffmpeg) and a
+"""Pictures of a replay: an animation (GIF with PIL, MP4 through ffmpeg) and a
 timeline plot in the style of thesis Fig. 5.7 and 4.7 (matplotlib, PNG or SVG).
 
 Both are deterministic: the same replay gives the same bytes (GIF, PNG; SVG with a fixed hash
@@ -53,7 +53,7 @@ def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
     def px(p: tuple[float, float] | Any) -> tuple[float, float]:
         return ((float(p[0]) - x0) * scale, (y1 - float(p[1])) * scale + 24)
 
-    def capsule(d: Any, a: Any, b: Any, radius: float, fill: tuple[int, int, int]) -> None:
+    def capsule(d: Any, a: Any, b: Any, *, radius: float, fill: tuple[int, int, int]) -> None:
         pa, pb = px(a), px(b)
         rr = radius * scale
         d.line([pa, pb], fill=fill, width=max(1, round(2 * rr)))
@@ -81,9 +81,10 @@ def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
         d.rectangle([q[0] - 4, q[1] - 4, q[0] + 4, q[1] + 4], outline=(80, 80, 80))
         for tro in (lay.assist_trocar, lay.surgeon_trocar):
             disc(d, tro, 0.0025, outline=(0, 0, 0), width=2)
-        capsule(d, lay.surgeon_trocar, s.surgeon_tip, lay.surgeon_radius, (120, 120, 120))
-        capsule(d, lay.assist_trocar, s.tip, lay.tool_radius,
-                (230, 120, 20) if s.gripper == "closed" else (250, 170, 70))
+        capsule(d, lay.surgeon_trocar, s.surgeon_tip, radius=lay.surgeon_radius,
+                fill=(120, 120, 120))
+        capsule(d, lay.assist_trocar, s.tip, radius=lay.tool_radius,
+                fill=(230, 120, 20) if s.gripper == "closed" else (250, 170, 70))
         ring_rgb = _TARGET_RGB.get(lay.ring_colour, (200, 0, 0))
         disc(d, s.ring, lay.ring_radius, outline=ring_rgb, width=3)
         if s.speed > 0:

@@ -505,7 +505,7 @@ class _Loop:
             self.held = True
             tally.settle += self.period
             new_state, tick = self.sup.step(self.state, feed)
-            self._took(new_state, tick, feed, self.inputs.last_line, t_now)
+            self._took(new_state, tick, feed=feed, line=self.inputs.last_line, t_now=t_now)
         return True
 
     def _sample_tick(self, t_now: float, estimate: Estimate | None) -> tuple[Any, Any]:
@@ -558,15 +558,15 @@ class _Loop:
         else:
             tally.wait = 0.0
             self.next += 1
-        self._took(new_state, tick, feed, line, t_now)
+        self._took(new_state, tick, feed=feed, line=line, t_now=t_now)
         return new_state, tick
 
     def _diverged(self, i: int, line: int, why: str) -> None:
         self.tally.realisable, self.tally.diverged_at = False, i
         self.tally.divergence = f"tick {i} (trace line {line}): {why}"
 
-    def _took(self, new_state: Any, tick: Any, feed: Mapping[str, Any] | BadLine, line: int,
-              t_now: float) -> None:
+    def _took(self, new_state: Any, tick: Any, *, feed: Mapping[str, Any] | BadLine,
+              line: int, t_now: float) -> None:
         """Enter the tick's state: outputs, visits, the inputs the records show, the gripper."""
         tally, inputs = self.tally, self.inputs
         self.state = new_state

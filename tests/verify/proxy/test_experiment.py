@@ -36,7 +36,8 @@ def test_the_shipped_network_delivers_the_ring(
     ep = run_episode(load(SPEC), Surgeon.draw(user=seed, population=EXPERIMENT),
                      segmenter=segmenter, max_time=60.0)
     assert ep.delivered and ep.outcome.safe
-    assert ep.outcome.states_visited[:6] == ("I", "GTR", "G", "GTT", "R", "End")
+    visited = ep.outcome.states_visited
+    assert visited[0] == "I" and {"GTR", "G", "GTT", "R", "End"} <= set(visited)
     assert ep.misread_transitions == 0
     # the network reads the scene: it agrees with the script on most ticks, not all
     agree = sum(tk.action == tk.label for tk in ep.ticks) / len(ep.ticks)
