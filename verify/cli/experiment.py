@@ -83,7 +83,7 @@ def _lines(summary: dict[str, Any], name: str) -> list[str]:
               show_default=True, help="Where failed runs are saved as traces.")
 @click.option("--baseline/--no-baseline", default=True, show_default=True,
               help="Also run the same surgeons with the script's true actions as perception.")
-@click.option("--max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True,
+@click.option("--max-time", type=click.FloatRange(min=1.0), default=60.0, show_default=True,
               help="Seconds after which a run stops.")
 @set_option
 def experiment(
@@ -144,7 +144,7 @@ def experiment(
               help="The data file (JSON Lines, one trial per line).")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--dask", "dask_address", metavar="ADDRESS", default=None)
-@click.option("--max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True)
+@click.option("--max-time", type=click.FloatRange(min=1.0), default=60.0, show_default=True)
 @click.option("--max-stall", type=click.FloatRange(min=0.1), default=8.0, show_default=True,
               help="Seconds of one unchanged label after which a trial is cut.")
 @set_option

@@ -407,7 +407,7 @@ def _snapshot(world: PickAndPlace) -> SceneSnapshot:
 
 def run_episode(
     spec: Spec, surgeon: Surgeon, *, segmenter: Segmenter | None = None,
-    config: ReplayConfig | None = None, max_time: float = 120.0,
+    config: ReplayConfig | None = None, max_time: float = 60.0,
 ) -> Episode:
     """Run one episode of ``surgeon`` in the closed loop of ``spec``'s supervisor and the MPC.
 

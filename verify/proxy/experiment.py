@@ -240,7 +240,7 @@ def _ignore_interrupts() -> None:
 def run_experiment(
     spec: Spec, model: str, *, runs: int, seed: int = 0, workers: int = 1,
     dask: str | None = None, out_dir: str | Path | None = None, baseline: bool = True,
-    max_time: float = 120.0, progress: Callable[[int, int], None] | None = None,
+    max_time: float = 60.0, progress: Callable[[int, int], None] | None = None,
 ) -> Experiment:
     """Run seeds ``seed .. seed + runs - 1`` through the closed loop with ``model`` (a saved
     perception network) as perception, and with the script's true actions beside it when
@@ -324,7 +324,7 @@ def _data_line(job: _DataJob, k: int) -> str:
 def record_dataset(
     spec: Spec, path: str | Path, *, users: int, trials: int, first_trial: int = 0,
     population: int = 0, model: str | None = None, workers: int = 1, dask: str | None = None,
-    max_time: float = 120.0, max_stall: float | None = 8.0,
+    max_time: float = 60.0, max_stall: float | None = 8.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
     """Record ``users`` x ``trials`` closed-loop episodes as perception data (one line per
