@@ -78,12 +78,13 @@ def _pt(p: Sequence[float] | FloatArray) -> tuple[float, float]:
 
 class Control(NamedTuple):
     """What one control step did: the command and the scene at its start, the clearance at
-    its start and the smallest one over it, and the velocity the physics integrated."""
+    its start and the smallest one over it, and the velocity the physics integrated (the
+    fields of :class:`verify.proxy.replay.Step` of the same names)."""
 
     goal_pos: tuple[float, float]
     v_cmd: tuple[float, float]
     waypoint: tuple[float, float]
-    status: str
+    mpc_status: str
     tip: tuple[float, float]
     surgeon_tip: tuple[float, float]
     ring: tuple[float, float]
@@ -160,7 +161,7 @@ class Plant:
         self.timings["mpc"] += c1 - c0
         self.timings["physics"] += clock() - c1
         return Control(
-            goal_pos=_pt(goal_pos), v_cmd=_pt(v_cmd), waypoint=_pt(waypoint), status=status,
+            goal_pos=_pt(goal_pos), v_cmd=_pt(v_cmd), waypoint=_pt(waypoint), mpc_status=status,
             tip=_pt(tip), surgeon_tip=_pt(start_ms), ring=ring_now, holder=holder_now,
             clearance=clear_now, clearance_between=_between(hist, lay),
             v_actual=_pt((hist[-1, 0] - hist[0, 0]) / self.dt),

@@ -602,10 +602,7 @@ class _Loop:
             state=self.tick_state, action=inputs.action, alpha=inputs.alpha, user=inputs.user,
             at_goal=self.at_goal, surgeon_action=inputs.surgeon_action,
             held=self.held, goal=goal, gripper=str(self.outputs["gripper"]), speed=speed,
-            limit=speed * self.cfg.u_max, v_cmd=c.v_cmd, v_actual=c.v_actual,
-            tip=c.tip, surgeon_tip=c.surgeon_tip, waypoint=c.waypoint,
-            goal_pos=c.goal_pos, ring=c.ring, holder=c.holder,
-            clearance=c.clearance, clearance_between=c.clearance_between, mpc_status=c.status,
+            limit=speed * self.cfg.u_max, **c._asdict(),
         ))
         self.timings["recording"] += time.perf_counter() - c0
 
