@@ -35,6 +35,12 @@ parameters:
   T_l: 0.125    # below the chance level of 8 classes: perception has failed
   T_h: 0.6      # the lowest confidence at which an action is trusted
   M_tol: 2.0    # seconds of uncertainty tolerated before asking the surgeon
+  # For the shipped network (models/tifc.pt) leave-one-user-out on its closed-loop data gives
+  # T_h = 0.93 (the smallest alpha at which at most 1 % of held-out readings at or above it
+  # are wrong: 0.83 %, and 85 % of the correct readings reach it) and M_tol = 2.3 s (the 95th
+  # percentile over held-out trials of the longest run of consecutive band readings; median
+  # 1.2 s, max 2.9 s): models/tifc_eval/louo_tifc_loop.json, "thresholds". Run the network
+  # with them: taskvet experiment ... --set T_h=0.93 --set M_tol=2.3.
 
 constraints:                    # checked by taskvet check, also after --set
   - 0 < T_l < T_h < 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,6 +22,12 @@ from verify.proxy.experiment import run_experiment, wilson
 from verify.proxy.replay import replay
 
 MODEL = ROOT / "models" / "tifc.pt"
+#: The thresholds chosen for the shipped network (models/tifc_eval/louo_tifc_loop.json).
+CHOSEN = {"T_h": "0.93", "M_tol": "2.3"}
+
+
+def _spec() -> Any:
+    return load(SPEC, CHOSEN)
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +40,7 @@ def segmenter() -> perception.StreamingSegmenter:
 def test_the_shipped_network_delivers_the_ring(
     seed: int, segmenter: perception.StreamingSegmenter
 ) -> None:
-    ep = run_episode(load(SPEC), Surgeon.draw(user=seed, population=EXPERIMENT),
+    ep = run_episode(_spec(), Surgeon.draw(user=seed, population=EXPERIMENT),
                      segmenter=segmenter, max_time=60.0)
     assert ep.delivered and ep.outcome.safe
     visited = ep.outcome.states_visited
@@ -45,7 +52,7 @@ def test_the_shipped_network_delivers_the_ring(
 
 
 def test_the_json_is_the_same_for_any_number_of_workers(tmp_path: Path) -> None:
-    spec = load(SPEC)
+    spec = _spec()
     kw = {"runs": 2, "seed": 5, "max_time": 20.0}
     one = run_experiment(spec, str(MODEL), workers=1, out_dir=tmp_path / "a", **kw).to_json()
     two = run_experiment(spec, str(MODEL), workers=2, out_dir=tmp_path / "a", **kw).to_json()
@@ -59,18 +66,20 @@ def test_the_json_is_the_same_for_any_number_of_workers(tmp_path: Path) -> None:
     assert s["baseline"]["success_rate"] == 1.0  # the script's own actions finish in 20 s
     assert [r["seed"] for r in one["runs"]] == [5, 6]
     assert one["sha256"] == spec.sha256
+    chosen = json.loads((ROOT / "models" / "tifc_eval" / "louo_tifc_loop.json").read_text())
+    assert {k: str(v) for k, v in chosen["thresholds"].items() if k in CHOSEN} == CHOSEN
 
 
 def test_a_failed_run_is_saved_and_replays_to_the_same_outcome(
     tmp_path: Path, segmenter: perception.StreamingSegmenter
 ) -> None:
     # 6 s is too short for anyone to finish: the run fails and is saved
-    res = run_experiment(load(SPEC), str(MODEL), runs=1, seed=3, max_time=6.0,
+    res = run_experiment(_spec(), str(MODEL), runs=1, seed=3, max_time=6.0,
                          out_dir=tmp_path, baseline=False)
     run = res.runs[0]
     assert not run.delivered and run.trace == str(tmp_path / "run-3.jsonl")
     segmenter.reset()
-    again = replay(load(SPEC), list(read_trace(run.trace)), segmenter=segmenter)
+    again = replay(_spec(), list(read_trace(run.trace)), segmenter=segmenter)
     o = again.outcome
     assert (o.ring_delivered, o.safe, o.states_visited, o.task_time) == (
         run.delivered, run.safe, run.states_visited, run.task_time)
@@ -89,7 +98,8 @@ def test_the_command_writes_the_contract(
 ) -> None:
     out = tmp_path / "e.json"
     code = entry([
-        "experiment", str(SPEC), "--model", str(MODEL), "--runs", "1", "--seed", "4",
+        "experiment", str(SPEC), "--set", "T_h=0.93", "--model", str(MODEL), "--runs", "1",
+        "--seed", "4",
         "--max-time", "5", "--out", str(tmp_path / "runs"), "--json", str(out),
         "--no-baseline",
     ])
