@@ -55,6 +55,7 @@ if TYPE_CHECKING:  # provided lazily by __getattr__ (they need torch)
     from perception._network import TiFC as TiFC
     from perception._network import load_model as load_model
     from perception._network import save_model as save_model
+    from perception._vision_net import VisionSegmenter as VisionSegmenter
 
 __all__ = [
     "ACTIONS",
@@ -82,16 +83,28 @@ def __getattr__(name: str) -> Any:
         from perception import _network
 
         return getattr(_network, name)
+    if name == "VisionSegmenter":
+        require_torch()
+        from perception import _vision_net
+
+        return _vision_net.VisionSegmenter
     raise AttributeError(f"module 'perception' has no attribute {name!r}")
 
 
-def load_segmenter(path: str, feature_dim: int | None = None) -> StreamingSegmenter:
+def load_segmenter(
+    path: str, feature_dim: int | None = None
+) -> StreamingSegmenter | VisionSegmenter:
     """Load a saved causal network (``torch.load(weights_only=True)``) as a :class:`Segmenter`.
+
+    A kinematic network (TiFC, ED-TCN) streams feature frames; a vision network (kClass,
+    ResNet, sResNet, skResNet, EdSkResNet) streams :class:`perception.vision.Observation`
+    values (RGB frame and kinematics).
 
     Parameters
     ----------
     path : str
-        A file written by :func:`save_model` (``taskvet perception train``).
+        A file written by :func:`save_model` (``taskvet perception train``) or by
+        ``taskvet perception train --network NAME``.
     feature_dim : int, optional
         The feature dimension the caller will send; a mismatch is a clear error now rather
         than invalid estimates later.
@@ -106,6 +119,8 @@ def load_segmenter(path: str, feature_dim: int | None = None) -> StreamingSegmen
         The file is missing, is not a perception model, or its model is not causal.
     """
     require_torch()
-    from perception import _network
+    from perception import _network, _vision_net
 
+    if _vision_net.is_vision_model(path):
+        return _vision_net.VisionSegmenter(_vision_net.load_vision_model(path), feature_dim)
     return _network.StreamingSegmenter(_network.load_model(path), feature_dim)

@@ -23,8 +23,18 @@ from perception.metrics import (
     segment_scores,
 )
 from perception.synthetic import FEATURES, Trial
+from perception.vision import VisionTrial
 
-__all__ = ["Settings", "augment_trial", "louo", "train_deployable"]
+__all__ = [
+    "Settings",
+    "UserResult",
+    "augment_trial",
+    "louo",
+    "pooled_scores",
+    "summaries",
+    "train_deployable",
+    "user_result",
+]
 
 _POSITION_COLUMNS = [i for i, name in enumerate(FEATURES) if name.endswith(("_x", "_y"))]
 
@@ -93,7 +103,7 @@ def _softmax_t(logits: npt.NDArray[np.float64], temperature: float) -> npt.NDArr
 
 
 @dataclass(frozen=True, slots=True)
-class _UserResult:
+class UserResult:
     """One test user's frames in one form."""
 
     user: int
@@ -104,7 +114,7 @@ class _UserResult:
     correct: npt.NDArray[np.bool_]
 
 
-def _pooled(results: Sequence[_UserResult]) -> dict[str, float]:
+def pooled_scores(results: Sequence[UserResult]) -> dict[str, float]:
     labels = [y for r in results for y in r.labels]
     preds = [p for r in results for p in r.preds]
     seg = segment_scores(preds, labels).as_dict()
@@ -121,18 +131,18 @@ def _pooled(results: Sequence[_UserResult]) -> dict[str, float]:
     return out
 
 
-def _summaries(
-    results: Sequence[_UserResult], n_boot: int, seed: int
+def summaries(
+    results: Sequence[UserResult], n_boot: int, seed: int
 ) -> dict[str, Any]:
-    pooled = _pooled(results)
-    per_user = {str(r.user): _pooled([r]) for r in results}
+    pooled = pooled_scores(results)
+    per_user = {str(r.user): pooled_scores([r]) for r in results}
     # percentile bootstrap over users: resample users with replacement, recompute pooled scores
     keys = ("accuracy", "edit", "f1@10", "f1@25", "f1@50", "ece", "alpha_gap", "auroc")
     rng = np.random.default_rng(seed)
     draws: dict[str, list[float]] = {k: [] for k in keys}
     for _ in range(n_boot):
         pick = rng.integers(0, len(results), size=len(results))
-        p = _pooled([results[i] for i in pick])
+        p = pooled_scores([results[i] for i in pick])
         for k in keys:
             if np.isfinite(p[k]):
                 draws[k].append(p[k])
@@ -155,14 +165,17 @@ def _predict(
     return [fn(model, t.features) for t in trials]
 
 
-def _user_result(
-    user: int, trials: Sequence[Trial], logits: Sequence[npt.NDArray[np.float64]], temp: float
-) -> _UserResult:
+def user_result(
+    user: int,
+    trials: Sequence[Trial | VisionTrial],
+    logits: Sequence[npt.NDArray[np.float64]],
+    temp: float,
+) -> UserResult:
     probs = [_softmax_t(z, temp) for z in logits]
     raw = [_softmax_t(z, 1.0) for z in logits]
     preds = tuple(p.argmax(axis=1).astype(np.int64) for p in probs)
     labels = tuple(t.labels for t in trials)
-    return _UserResult(
+    return UserResult(
         user=user,
         labels=labels,
         preds=preds,
@@ -174,7 +187,7 @@ def _user_result(
 
 def louo(
     trials: Sequence[Trial], settings: Settings, progress: Progress | None = None
-) -> tuple[dict[str, Any], dict[str, list[_UserResult]]]:
+) -> tuple[dict[str, Any], dict[str, list[UserResult]]]:
     """Leave-one-user-out: per fold one user tests, the next user (cyclically) calibrates the
     temperature, the rest train. Returns the JSON-friendly report and the raw per-user results.
     """
@@ -190,7 +203,7 @@ def louo(
     if bad or not settings.forms:
         raise PerceptionError(f"forms {settings.forms!r}: use 'online' and/or 'offline'")
     _network.set_threads(1)
-    results: dict[str, list[_UserResult]] = {f: [] for f in settings.forms}
+    results: dict[str, list[UserResult]] = {f: [] for f in settings.forms}
     folds: list[dict[str, Any]] = []
     for k, test_user in enumerate(users):
         calib_user = users[(k + 1) % len(users)]
@@ -219,9 +232,9 @@ def louo(
             temp = fit_temperature(
                 np.concatenate(cal_logits), np.concatenate([t.labels for t in calib])
             )
-            res = _user_result(test_user, test, _predict(model, test, form), temp)
+            res = user_result(test_user, test, _predict(model, test, form), temp)
             results[form].append(res)
-            fold[form] = {"temperature": temp, "final_loss": losses[-1], **_pooled([res])}
+            fold[form] = {"temperature": temp, "final_loss": losses[-1], **pooled_scores([res])}
         folds.append(fold)
     report: dict[str, Any] = {
         "settings": asdict(settings),
@@ -231,7 +244,7 @@ def louo(
         "folds": folds,
     }
     for form, form_res in results.items():
-        report[form] = _summaries(form_res, settings.n_boot, settings.seed)
+        report[form] = summaries(form_res, settings.n_boot, settings.seed)
         labels = np.concatenate([y for r in form_res for y in r.labels])
         preds = np.concatenate([p for r in form_res for p in r.preds])
         report[form]["confusion"] = confusion_matrix(preds, labels, len(ACTIONS)).tolist()

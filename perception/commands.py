@@ -84,6 +84,99 @@ def group() -> None:
     """Action segmentation: train, evaluate and stream the TiFC network."""
 
 
+_vision = [
+    click.option(
+        "--network",
+        default=None,
+        help="Vision network(s) of the ablation, comma-separated, or 'all': kClass, ResNet, "
+        "sResNet, skResNet, EdSkResNet (needs --data). Without it: the kinematic --kind.",
+    ),
+    click.option(
+        "--data",
+        "data_path",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="Rendered vision data set (.npz, python -m verify.proxy.camera OUT.npz).",
+    ),
+    click.option("--frame-epochs", default=6, show_default=True,
+                 help="Epochs of the per-frame vision networks (--epochs: EdSkResNet's TiFC)."),
+    click.option("--lookahead", default="0", show_default=True,
+                 help="EdSkResNet look-ahead(s) in seconds, comma-separated; the first one "
+                 "is the trained/main one, the others are extra rows of eval."),
+]
+
+
+def _with_vision(f: Any) -> Any:
+    for opt in reversed(_vision):
+        f = opt(f)
+    return f
+
+
+def _vision_settings(seed: int, epochs: int, kernel: int, frame_epochs: int, lookahead: str,
+                     n_boot: int) -> Any:
+    from perception._vision_experiment import VisionSettings
+
+    try:
+        las = [float(v) for v in lookahead.split(",") if v.strip()]
+    except ValueError:
+        raise click.BadParameter(f"{lookahead!r}: seconds, comma-separated",
+                                 param_hint="--lookahead") from None
+    if not las or any(v < 0 for v in las):
+        raise click.BadParameter(f"{lookahead!r}: non-negative seconds",
+                                 param_hint="--lookahead")
+    return VisionSettings(epochs=frame_epochs, tifc_epochs=epochs, kernel=kernel, seed=seed,
+                          lookahead_s=las[0], extra_lookaheads=tuple(las[1:]), n_boot=n_boot)
+
+
+def _vision_data(network: str, data: Path | None) -> tuple[list[str], Any]:
+    from perception.vision import NETWORKS, load_dataset
+
+    names = list(NETWORKS) if network == "all" else [n.strip() for n in network.split(",")]
+    bad = [n for n in names if n not in NETWORKS]
+    if bad:
+        raise click.BadParameter(f"{bad}: use names from {list(NETWORKS)} or 'all'",
+                                 param_hint="--network")
+    if data is None:
+        raise click.BadParameter("a vision network needs --data (a rendered data set)",
+                                 param_hint="--data")
+    return names, load_dataset(data)
+
+
+def _eval_vision(network: str, data: Path | None, *, out_dir: Path, settings: Any,
+                 progress: bool) -> None:
+    from perception._vision_experiment import ablation_table, louo_vision
+
+    names, trials = _vision_data(network, data)
+    with _progress(progress) as cb:
+        report = louo_vision(trials, names, settings, cb)
+    report["data"] = str(data)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n",
+                                          encoding="utf-8")
+    table = ablation_table(report)
+    (out_dir / "table.md").write_text(table + "\n", encoding="utf-8")
+    click.echo(table)
+    click.echo(f"wrote {out_dir / 'results.json'} and {out_dir / 'table.md'}")
+
+
+def _train_vision(network: str, data: Path | None, *, out: Path,
+                  calibration_user: int | None, settings: Any, progress: bool) -> None:
+    from perception import _vision_net
+    from perception._vision_experiment import train_vision
+
+    names, trials = _vision_data(network, data)
+    if len(names) != 1:
+        raise click.BadParameter("train takes one network", param_hint="--network")
+    users = sorted({t.user for t in trials})
+    cal = users[-1] if calibration_user is None else calibration_user
+    with _progress(progress) as cb:
+        model = train_vision(trials, names[0], settings, cal, cb)
+    _vision_net.save_vision_model(model, out)
+    n = sum(p.numel() for p in model.parameters())
+    click.echo(f"saved {names[0]} ({n} parameters, temperature {model.cfg.temperature:.3f}) "
+               f"to {out}")
+
+
 @group.command()
 @_with_common
 @click.option(
@@ -99,6 +192,7 @@ def group() -> None:
     default=None,
     help="User whose trials fit the temperature (default: the last user).",
 )
+@_with_vision
 def train(
     seed: int,
     users: int,
@@ -109,9 +203,19 @@ def train(
     progress: bool,
     out: Path,
     calibration_user: int | None,
+    network: str | None,
+    data_path: Path | None,
+    frame_epochs: int,
+    lookahead: str,
 ) -> None:
-    """Train the causal network on the synthetic benchmark and save it."""
+    """Train the causal network on the synthetic benchmark (or, with --network, a vision
+    network on a rendered data set) and save it."""
     require_torch()
+    if network is not None:
+        _train_vision(network, data_path, out=out, calibration_user=calibration_user,
+                      settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
+                                                1000), progress=progress)
+        return
     from perception import _network
     from perception._experiment import Settings, train_deployable
     from perception.synthetic import generate_benchmark
@@ -164,6 +268,7 @@ def _table(report: dict[str, Any]) -> None:
     help="Comma-separated forms to evaluate: offline, online.",
 )
 @click.option("--n-boot", default=1000, show_default=True, help="Bootstrap resamples.")
+@_with_vision
 def eval_(
     seed: int,
     users: int,
@@ -175,8 +280,18 @@ def eval_(
     out_dir: Path,
     forms: str,
     n_boot: int,
+    network: str | None,
+    data_path: Path | None,
+    frame_epochs: int,
+    lookahead: str,
 ) -> None:
-    """Leave-one-user-out evaluation; writes results.json and PNG plots."""
+    """Leave-one-user-out evaluation; writes results.json and PNG plots (with --network:
+    the vision ablation over a rendered data set, results.json and table.md)."""
+    if network is not None:
+        _eval_vision(network, data_path, out_dir=out_dir,
+                     settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
+                                               n_boot), progress=progress)
+        return
     from perception._experiment import Settings, louo, write_report
     from perception.synthetic import generate_benchmark
 
