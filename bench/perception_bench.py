@@ -11,6 +11,11 @@ Run: ``.venv/bin/python bench/perception_bench.py [--out results/perception/benc
   what the incremental step must equal), with the ratios reported (absolute times depend on
   the machine; ratios less so).
 * Parameters and multiply-accumulates of TiFC vs ED-TCN at the same D, C and H.
+* ``--vision MODEL`` (or ``--vision fresh``): the streaming step of a vision network
+  (``VisionSegmenter.update`` on an :class:`Observation`: validation, motion history,
+  kinematic window, backbone, and for EdSkResNet the incremental TiFC) over frames the proxy's
+  camera renders, steady state, with its p95 as a ratio of the kinematic TiFC's steady p95
+  measured in the same run; the bar is p95 <= 20 ms on one core (the camera runs at 10 fps).
 """
 
 from __future__ import annotations
@@ -71,12 +76,50 @@ def _stats(times: tuple[np.ndarray, np.ndarray]) -> dict[str, float]:
     }
 
 
+def _vision(model: str, steps: int, tifc_steady: dict[str, float]) -> dict[str, Any]:
+    """Steady-state streaming step of a vision network on rendered frames."""
+    from perception._vision_net import VisionSegmenter, build_vision_model, load_vision_model
+    from perception.vision import Observation, VisionConfig
+    from verify.proxy.camera import render_benchmark
+
+    if model == "fresh":
+        net = build_vision_model(VisionConfig("EdSkResNet"), NetworkConfig(feature_dim=64))
+    else:
+        net = load_vision_model(model)
+    trial = render_benchmark(seed=0, n_users=1, trials_per_user=1)[0]
+    seg = VisionSegmenter(net)
+    obs = [Observation(f, k) for f, k in zip(trial.frames, trial.kinematics, strict=True)]
+    for i in range(50):  # warm up
+        seg.update(obs[i % len(obs)], float(i))
+    seg.reset()
+    wall, cpu = np.empty(steps), np.empty(steps)
+    for i in range(steps):
+        if i % len(obs) == 0:
+            seg.reset()
+        c0, t0 = time.thread_time(), time.perf_counter()
+        est = seg.update(obs[i % len(obs)], float(i))
+        wall[i], cpu[i] = time.perf_counter() - t0, time.thread_time() - c0
+        assert est.valid, est.reason
+    stats = _stats((wall, cpu))
+    return {
+        "model": model, "network": net.cfg.network, "image_size": net.cfg.image_size,
+        "widths": list(net.cfg.widths), "params": count_params(net), "steady": stats,
+        "p95_ratio_over_tifc": stats["p95_ms"] / tifc_steady["p95_ms"],
+        "cpu_p95_ratio_over_tifc": stats["cpu_p95_ms"] / tifc_steady["cpu_p95_ms"],
+        "bar_p95_le_20ms": stats["p95_ms"] <= 20.0,
+        "bar_cpu_p95_le_20ms": stats["cpu_p95_ms"] <= 20.0,
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kernel", type=int, default=10, help="H")
     ap.add_argument("--reps", type=int, default=200, help="streams per buffer length")
     ap.add_argument("--steady", type=int, default=3000, help="steps at full buffer")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    ap.add_argument("--vision", default=None,
+                    help="a vision model file, or 'fresh' (untrained EdSkResNet, 96 px)")
+    ap.add_argument("--vision-steps", type=int, default=600, help="vision steps timed")
     args = ap.parse_args()
     torch.set_num_threads(1)
     d = len(FEATURES)
@@ -130,6 +173,9 @@ def main() -> None:
         "macs_ratio": me / mt,
         "bar_params_ge_2x": pe / pt >= 2, "bar_macs_ge_5x": me / mt >= 5,
     }
+    if args.vision is not None:
+        result["vision"] = _vision(args.vision, args.vision_steps, st)
+        result["load_average"] = list(os.getloadavg())
     text = json.dumps(result, indent=2)
     print(text)
     if args.out is not None:

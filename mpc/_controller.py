@@ -310,6 +310,7 @@ class MPC:
         goals: npt.ArrayLike,
         alpha: float,
         obstacles: Sequence[Obstacle] = (),
+        alpha_ahead: npt.ArrayLike | None = None,
     ) -> MPCResult:
         """One control step: the command to apply now, and the plan behind it.
 
@@ -324,6 +325,11 @@ class MPC:
             Confidence in [0, 1]; scales both speed limits.
         obstacles
             Obstacle capsules with their constant velocities over the horizon.
+        alpha_ahead
+            Optional predicted confidence per interval of the horizon (``horizon`` values in
+            [0, 1], e.g. a look-ahead action segmenter's): interval ``k`` of the plan is bounded
+            by ``alpha_ahead[k] · u_max`` instead of holding ``alpha`` over the horizon (QP
+            solver only). The command applied now is still clipped to ``alpha · u_max``.
 
         Returns
         -------
@@ -348,6 +354,7 @@ class MPC:
                 f"alpha must be in [0, 1] (the action-recognition confidence), got {alpha!r}"
             )
         obs = self._obstacles(obstacles)
+        alphas = self._alphas(alpha, alpha_ahead)
         d = cfg.dim
         tips, goal_pos = xs[:, :d], gs[:, :d]
         self._goal_jumped = self._prev_raw_goal is None or bool(
@@ -360,7 +367,7 @@ class MPC:
         )
         omega, theta_path = self._theta(xs[:, d], gs[:, d], alpha)
         try:
-            plan, iters, slack, msg = self._solve_positions(tips, waypoints, alpha, geometry)
+            plan, iters, slack, msg = self._solve_positions(tips, waypoints, alphas, geometry)
             status = MPCStatus.RELAXED if slack > 1e-6 else MPCStatus.SOLVED
             u_lin = (plan[1] - plan[0]) / cfg.dt
             u_lin = self._clip_speed(u_lin, alpha)
@@ -395,6 +402,24 @@ class MPC:
         )
 
     # ------------------------------------------------------------------ parts
+    def _alphas(self, alpha: float, ahead: npt.ArrayLike | None) -> FloatArray:
+        """The speed bound of every interval of the horizon: alpha held, or the prediction."""
+        n = self.config.horizon
+        if ahead is None:
+            return np.full(n, alpha)
+        if self.config.solver != "piqp":
+            raise MPCInputError("alpha_ahead needs the QP solver (MPCConfig.solver='piqp')")
+        try:
+            out = np.asarray(ahead, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise MPCInputError(f"alpha_ahead must be {n} numbers in [0, 1] ({exc})") from None
+        if out.shape != (n,) or not np.all(np.isfinite(out)) or out.min() < 0 or out.max() > 1:
+            raise MPCInputError(
+                f"alpha_ahead must be {n} finite numbers in [0, 1] (one per interval of the "
+                f"horizon), got shape {out.shape}"
+            )
+        return out
+
     def _waypoints(
         self, tips: FloatArray, goals: FloatArray, geometry: tuple[FloatArray, ...]
     ) -> FloatArray:
@@ -453,9 +478,11 @@ class MPC:
         return ends[:, 0], ends[:, 1], ends[:, 2], ends[:, 3], r
 
     def _solve_positions(
-        self, tips: FloatArray, goals: FloatArray, alpha: float, geometry: tuple[FloatArray, ...]
+        self, tips: FloatArray, goals: FloatArray, alphas: FloatArray,
+        geometry: tuple[FloatArray, ...],
     ) -> tuple[FloatArray, int, float, str]:
         cfg = self.config
+        alpha = float(alphas[0])
         s = self._scale
         p0 = tips / s
         g = goals / s
@@ -476,7 +503,7 @@ class MPC:
             iters = 0
             plan, slack, ok, msg = guess, 0.0, True, ""
             for _ in range(2 if jump else 1):
-                plan, slack, ok, msg = self._solve_qp(p0, g, alpha, arrays, plan)
+                plan, slack, ok, msg = self._solve_qp(p0, g, alphas, arrays, plan)
                 iters += 1
                 if not ok:
                     break
@@ -487,14 +514,14 @@ class MPC:
         return plan * s, iters, slack * s, msg
 
     def _first_rows(
-        self, now: FloatArray, alpha: float, arrays: tuple[FloatArray, ...]
+        self, now: FloatArray, alphas: FloatArray | float, arrays: tuple[FloatArray, ...]
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
         """First interval whose collision rows can bind, per (arm, obstacle) and arm pair.
 
         ``now`` holds the current shafts' axis distances, in :meth:`_shafts_closest`'s column
         order (scaled units).
 
-        Within the speed limit a tip moves at most α (scaled units) per interval and every
+        Within the speed limit a tip moves at most α_k (scaled units) in interval k and every
         point of its shaft at most as far (the trocar is fixed); an obstacle's axis moves at
         most its faster end's speed times t. So until its first interval whose distance bound
         ``now − reach − drift`` falls below the needed clearance, a pair cannot come close,
@@ -503,7 +530,8 @@ class MPC:
         cfg = self.config
         _, _, va, vb, rad = arrays
         na, nh, big_n = cfg.n_arms, rad.size, cfg.horizon
-        reach = alpha * (np.arange(big_n) + 1.0) + 1e-6  # (N,), with room for round-off
+        per = np.broadcast_to(np.asarray(alphas, dtype=np.float64), (big_n,))
+        reach = np.cumsum(per) + 1e-6  # (N,), with room for round-off
         drift = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))  # (nh,)
         need = self._surfaces(rad, self._scale) + cfg.d_s / self._scale
         free_obs = (now[: na * nh].reshape(1, na, nh) - reach[:, None, None]
@@ -518,7 +546,7 @@ class MPC:
         return first(free_obs), first(free_pair)
 
     def _solve_qp(
-        self, p0: FloatArray, g: FloatArray, alpha: float, arrays: tuple[FloatArray, ...],
+        self, p0: FloatArray, g: FloatArray, alphas: FloatArray, arrays: tuple[FloatArray, ...],
         lin: FloatArray,
     ) -> tuple[FloatArray, float, bool, str]:
         cfg = self.config
@@ -546,7 +574,7 @@ class MPC:
             tro, np.concatenate([tips_lin, p0[None]]), np.concatenate([oa_t, oa[None]]),
             np.concatenate([ob_t, ob[None]]), np.concatenate([pair_lin, p0[None]]),
         )
-        obs_first, pair_first = self._first_rows(dist[big_n], alpha, arrays)
+        obs_first, pair_first = self._first_rows(dist[big_n], alphas, arrays)
         dist, x1, x2 = dist[:big_n], x1[:big_n], x2[:big_n]
         key = (nh, obs_first.tobytes(), pair_first.tobytes())
         pat = self._patterns.get(key)
@@ -601,8 +629,8 @@ class MPC:
                 bounds["pair_start"][first] = np.minimum(pat.half, gap0)[:, None]
         lbx, ubx = pat.lbx, pat.ubx
         lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
-        lbx[:big_n, nx:pat.s_col] = -alpha
-        ubx[:big_n, nx:pat.s_col] = alpha
+        lbx[:big_n, nx:pat.s_col] = -alphas[:, None]
+        ubx[:big_n, nx:pat.s_col] = alphas[:, None]
         z, ok, msg = pat.qp.solve(
             pat.h, pat.q.ravel()[: pat.n], pat.values, pat.lba, pat.uba,
             lbx.ravel()[: pat.n], ubx.ravel()[: pat.n],

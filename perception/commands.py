@@ -128,6 +128,15 @@ def _vision_settings(seed: int, epochs: int, kernel: int, frame_epochs: int, loo
                           lookahead_s=las[0], extra_lookaheads=tuple(las[1:]), n_boot=n_boot)
 
 
+def _shifted(data: Any, seconds: float) -> Any:
+    """Benchmark trials with look-ahead labels (frame t labelled with frame t + seconds)."""
+    from dataclasses import replace
+
+    from perception.vision import shift_labels
+
+    return tuple(replace(t, labels=shift_labels(t.labels, round(seconds * t.fps))) for t in data)
+
+
 def _vision_data(network: str, data: Path | None) -> tuple[list[str], Any]:
     from perception.vision import NETWORKS, load_dataset
 
@@ -297,11 +306,18 @@ def eval_(
 
     chosen = tuple(f.strip() for f in forms.split(",") if f.strip())
     data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    ahead = _vision_settings(seed, epochs, kernel, 1, lookahead, n_boot)
+    if ahead.extra_lookaheads:
+        raise click.BadParameter("the kinematic network takes one look-ahead per run",
+                                 param_hint="--lookahead")
+    if ahead.lookahead_s > 0:
+        data = _shifted(data, ahead.lookahead_s)
     settings = Settings(
         kind=kind, epochs=epochs, kernel=kernel, seed=seed, forms=chosen, n_boot=n_boot
     )
     with _progress(progress) as cb:
         report, _ = louo(data, settings, cb)
+    report["lookahead_s"] = ahead.lookahead_s
     files = write_report(report, out_dir)
     _table(report)
     for f in files:
