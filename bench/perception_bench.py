@@ -16,6 +16,10 @@ Run: ``.venv/bin/python bench/perception_bench.py [--out results/perception/benc
   kinematic window, backbone, and for EdSkResNet the incremental TiFC) over frames the proxy's
   camera renders, steady state, with its p95 as a ratio of the kinematic TiFC's steady p95
   measured in the same run; the bar is p95 <= 20 ms on one core (the camera runs at 10 fps).
+* ``--mpc-lookahead``: the MPC's look-ahead option on the thesis's MPC scene (alpha 1.0 ->
+  0.5 at step 40 -> 0.8 at step 90): held alpha against the schedule's alpha over the
+  horizon (a perfect look-ahead; an upper bound of what a look-ahead segmenter can give),
+  time to reach the goals and the clearance, in the same run.
 """
 
 from __future__ import annotations
@@ -111,6 +115,47 @@ def _vision(model: str, steps: int, tifc_steady: dict[str, float]) -> dict[str, 
     }
 
 
+class _LookAhead:
+    """An MPC whose every step also gets the scenario's alpha over the horizon."""
+
+    def __init__(self, ctrl: Any, alpha: Any) -> None:
+        self.ctrl, self.alpha, self.k = ctrl, alpha, 0
+
+    def step(self, x: Any, goals: Any, alpha: float, obstacles: Any) -> Any:
+        n = self.ctrl.config.horizon
+        ahead = np.array([self.alpha(self.k + j) for j in range(n)])
+        self.k += 1
+        return self.ctrl.step(x, goals, alpha, obstacles, alpha_ahead=ahead)
+
+
+def _reach_step(states: np.ndarray, goal: np.ndarray, start: int, d: int) -> int | None:
+    err = np.linalg.norm(states[start:, :, :d] - goal[None, :, :d], axis=2).max(axis=1)
+    hit = np.flatnonzero(err < 1e-3)
+    return int(start + hit[0]) if len(hit) else None
+
+
+def _mpc_lookahead() -> dict[str, Any]:
+    from mpc import MPC
+    from mpc._scenario import simulate, thesis_scenario
+
+    out: dict[str, Any] = {}
+    for name in ("held", "lookahead"):
+        sc = thesis_scenario(moving=True)
+        ctrl = MPC(sc.config)
+        t0 = time.perf_counter()
+        tr = simulate(ctrl if name == "held" else _LookAhead(ctrl, sc.alpha), sc)
+        d = sc.config.dim
+        out[name] = {
+            "reach_first_goals_step": _reach_step(tr.states[:71], sc.goals(0), 0, d),
+            "reach_final_goals_step": _reach_step(tr.states, sc.goals(sc.steps - 1), 70, d),
+            "clearance_between_m": tr.clearance_between,
+            "speed_ratio": tr.speed_ratio,
+            "all_solved": all(r.status.ok for r in tr.results),
+            "wall_s": time.perf_counter() - t0,
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kernel", type=int, default=10, help="H")
@@ -120,6 +165,8 @@ def main() -> None:
     ap.add_argument("--vision", default=None,
                     help="a vision model file, or 'fresh' (untrained EdSkResNet, 96 px)")
     ap.add_argument("--vision-steps", type=int, default=600, help="vision steps timed")
+    ap.add_argument("--mpc-lookahead", action="store_true",
+                    help="also compare the MPC with held and predicted alpha")
     args = ap.parse_args()
     torch.set_num_threads(1)
     d = len(FEATURES)
@@ -175,6 +222,8 @@ def main() -> None:
     }
     if args.vision is not None:
         result["vision"] = _vision(args.vision, args.vision_steps, st)
+    if args.mpc_lookahead:
+        result["mpc_lookahead"] = _mpc_lookahead()
         result["load_average"] = list(os.getloadavg())
     text = json.dumps(result, indent=2)
     print(text)
