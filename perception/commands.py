@@ -70,7 +70,24 @@ _common = [
         help="Network: TiFC or the ED-TCN baseline.",
     ),
     click.option("--progress/--no-progress", default=True, help="Show rich progress bars."),
+    click.option(
+        "--data",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="Recorded trials (JSON Lines, e.g. from 'taskvet episodes') in place of the "
+        "synthetic benchmark; --users and --trials are then ignored. With --network: a "
+        "rendered vision data set (.npz, python -m verify.proxy.camera OUT.npz).",
+    ),
 ]
+
+
+def _trials(data: Path | None, seed: int, users: int, trials: int) -> tuple[Any, ...]:
+    """The trials to use: the recorded file if given, else the synthetic benchmark."""
+    from perception.synthetic import generate_benchmark, read_trials
+
+    if data is not None:
+        return read_trials(data)
+    return generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
 
 
 def _with_common(f: Any) -> Any:
@@ -90,13 +107,6 @@ _vision = [
         default=None,
         help="Vision network(s) of the ablation, comma-separated, or 'all': kClass, ResNet, "
         "sResNet, skResNet, EdSkResNet (needs --data). Without it: the kinematic --kind.",
-    ),
-    click.option(
-        "--data",
-        "data_path",
-        type=click.Path(dir_okay=False, path_type=Path),
-        default=None,
-        help="Rendered vision data set (.npz, python -m verify.proxy.camera OUT.npz).",
     ),
     click.option("--frame-epochs", default=6, show_default=True,
                  help="Epochs of the per-frame vision networks (--epochs: EdSkResNet's TiFC)."),
@@ -210,32 +220,35 @@ def train(
     kernel: int,
     kind: str,
     progress: bool,
+    data: Path | None,
     out: Path,
     calibration_user: int | None,
     network: str | None,
-    data_path: Path | None,
     frame_epochs: int,
     lookahead: str,
 ) -> None:
-    """Train the causal network on the synthetic benchmark (or, with --network, a vision
-    network on a rendered data set) and save it."""
+    """Train the causal network on the synthetic benchmark (or --data) and save it; with
+    --network, a vision network on a rendered data set (--data, .npz)."""
     require_torch()
     if network is not None:
-        _train_vision(network, data_path, out=out, calibration_user=calibration_user,
+        _train_vision(network, data, out=out, calibration_user=calibration_user,
                       settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
                                                 1000), progress=progress)
         return
     from perception import _network
     from perception._experiment import Settings, train_deployable
-    from perception.synthetic import generate_benchmark
 
-    if users < 2:
+    if data is None and users < 2:
         raise PerceptionError(f"--users {users}: need at least 2 (one trains, one calibrates)")
-    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
-    cal = users - 1 if calibration_user is None else calibration_user
+    trial_set = _trials(data, seed, users, trials)
+    ids = sorted({t.user for t in trial_set})
+    if len(ids) < 2:
+        raise PerceptionError(f"{data}: trials of {len(ids)} user; need at least 2 (one "
+                              f"trains, one calibrates)")
+    cal = ids[-1] if calibration_user is None else calibration_user
     settings = Settings(kind=kind, epochs=epochs, kernel=kernel, seed=seed)
     with _progress(progress) as cb:
-        model = train_deployable(data, settings, cal, cb)
+        model = train_deployable(trial_set, settings, cal, cb)
     _network.save_model(model, out)
     click.echo(
         f"saved {kind} ({_network.count_params(model)} parameters, temperature "
@@ -286,37 +299,36 @@ def eval_(
     kernel: int,
     kind: str,
     progress: bool,
+    data: Path | None,
     out_dir: Path,
     forms: str,
     n_boot: int,
     network: str | None,
-    data_path: Path | None,
     frame_epochs: int,
     lookahead: str,
 ) -> None:
     """Leave-one-user-out evaluation; writes results.json and PNG plots (with --network:
     the vision ablation over a rendered data set, results.json and table.md)."""
     if network is not None:
-        _eval_vision(network, data_path, out_dir=out_dir,
+        _eval_vision(network, data, out_dir=out_dir,
                      settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
                                                n_boot), progress=progress)
         return
     from perception._experiment import Settings, louo, write_report
-    from perception.synthetic import generate_benchmark
 
     chosen = tuple(f.strip() for f in forms.split(",") if f.strip())
-    data = generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    trial_set = _trials(data, seed, users, trials)
     ahead = _vision_settings(seed, epochs, kernel, 1, lookahead, n_boot)
     if ahead.extra_lookaheads:
         raise click.BadParameter("the kinematic network takes one look-ahead per run",
                                  param_hint="--lookahead")
     if ahead.lookahead_s > 0:
-        data = _shifted(data, ahead.lookahead_s)
+        trial_set = _shifted(trial_set, ahead.lookahead_s)
     settings = Settings(
         kind=kind, epochs=epochs, kernel=kernel, seed=seed, forms=chosen, n_boot=n_boot
     )
     with _progress(progress) as cb:
-        report, _ = louo(data, settings, cb)
+        report, _ = louo(trial_set, settings, cb)
     report["lookahead_s"] = ahead.lookahead_s
     files = write_report(report, out_dir)
     _table(report)

@@ -180,3 +180,18 @@ def test_train_vision_and_the_cli(tmp_path: Path, trials: tuple[VisionTrial, ...
     assert res.exit_code != 0 and "ResNet34" in res.output
     res = runner.invoke(group, ["eval", "--network", "kClass"])
     assert res.exit_code != 0 and "--data" in res.output
+
+
+def test_kinematic_eval_with_lookahead_labels(tmp_path: Path) -> None:
+    runner = CliRunner()
+    args = ["eval", "--users", "3", "--trials", "1", "--epochs", "2", "--forms", "online",
+            "--n-boot", "5", "--no-progress"]
+    res = runner.invoke(group, [*args, "--lookahead", "1.0", "--out-dir", str(tmp_path / "a")])
+    assert res.exit_code == 0, res.output
+    ahead = json.loads((tmp_path / "a" / "results.json").read_text())
+    res = runner.invoke(group, [*args, "--out-dir", str(tmp_path / "b")])
+    now = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert (ahead["lookahead_s"], now["lookahead_s"]) == (1.0, 0.0)
+    assert ahead["online"]["pooled"] != now["online"]["pooled"]
+    res = runner.invoke(group, [*args, "--lookahead", "0.5,1.0"])
+    assert res.exit_code != 0 and "one look-ahead" in res.output
