@@ -65,7 +65,9 @@ class VisionSettings:
     Attributes
     ----------
     epochs : int
-        Passes over the training frames of the per-frame networks (minibatch AdamW).
+        Epochs of the per-frame networks (minibatch AdamW).
+    subsample : int
+        Each epoch of a per-frame network visits a random ``1/subsample`` of the frames.
     tifc_epochs : int
         Full-batch epochs of EdSkResNet's TiFC over the feature sequences.
     lr, batch, seed : training hyper-parameters.
@@ -82,6 +84,7 @@ class VisionSettings:
     """
 
     epochs: int = 6
+    subsample: int = 1
     tifc_epochs: int = 150
     lr: float = 2e-3
     batch: int = 32
@@ -146,6 +149,7 @@ class _Fold:
         self.calib, self.test = data.pick([calib]), data.pick([test])
         self.test_user = test
         self._sk: Any = None
+        self._feats: dict[int, Any] | None = None
 
     def _cb(self, what: str, total: int) -> Callable[[int, float], None]:
         def cb(epoch: int, loss: float) -> None:
@@ -159,7 +163,8 @@ class _Fold:
         model = self.net.build_vision_model(cfg, seed=self.seed)
         enh, win, y = self.data.stacked(self.train)
         self.net.train_frames(model, enh, win, y, epochs=s.epochs, lr=s.lr, batch=s.batch,
-                              seed=self.seed, progress=self._cb(network, s.epochs))
+                              seed=self.seed, subsample=s.subsample,
+                              progress=self._cb(network, s.epochs))
         return model
 
     def logits(self, model: Any, idx: Sequence[int]) -> list[Any]:
@@ -176,6 +181,14 @@ class _Fold:
         if self._sk is None:
             self._sk = self.per_frame("skResNet")
         return self._sk
+
+    def features(self) -> dict[int, Any]:
+        """The fold's skResNet features of every trial (computed once)."""
+        if self._feats is None:
+            sk, d = self.sk(), self.data
+            self._feats = {i: self.net.frame_features(sk, d.enhanced[i], d.windows[i])
+                           for i in [*self.train, *self.calib, *self.test]}
+        return self._feats
 
     def tifc(self, feats: Sequence[Any], labels: Sequence[Any], causal: bool) -> Any:
         from perception import _network
@@ -211,11 +224,9 @@ def _ed_form(fold: _Fold, feats: dict[int, Any], labels: dict[int, Any], causal:
 
 
 def _edsk(fold: _Fold, lookahead_s: float) -> tuple[dict[str, UserResult], dict[str, float]]:
-    sk = fold.sk()
     d = fold.data
-    everyone = [*fold.train, *fold.calib, *fold.test]
-    feats = {i: fold.net.frame_features(sk, d.enhanced[i], d.windows[i]) for i in everyone}
-    labels = {i: _lookahead(d.trials[i], lookahead_s) for i in everyone}
+    feats = fold.features()
+    labels = {i: _lookahead(d.trials[i], lookahead_s) for i in feats}
     out, temps = {}, {}
     for form, causal in (("online", True), ("offline", False)):
         out[form], temps[form], _ = _ed_form(fold, feats, labels, causal)

@@ -199,25 +199,28 @@ def train_frames(
     lr: float = 2e-3,
     batch: int = 32,
     seed: int = 0,
+    subsample: int = 1,
     progress: Callable[[int, float], None] | None = None,
 ) -> list[float]:
-    """Minibatch AdamW (cosine schedule, weight decay 1e-4) on the per-frame cross-entropy of
-    the spatial-kinematic classifier; frames shuffled every epoch. Returns the mean loss per
-    epoch."""
+    """Minibatch AdamW (one-cycle schedule, weight decay 1e-4) on the per-frame cross-entropy
+    of the spatial-kinematic classifier. Every epoch visits a fresh random ``1/subsample`` of
+    the frames (neighbouring frames at 10 fps are nearly alike), shuffled. Returns the mean
+    loss per epoch."""
     net = _spatial(model)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     n = len(labels)
-    steps = max(1, epochs * math.ceil(n / batch))
+    per_epoch = math.ceil(n / max(1, subsample))
+    steps = max(1, epochs * math.ceil(per_epoch / batch))
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps)
     y_all = torch.from_numpy(np.asarray(labels, dtype=np.int64))
     losses: list[float] = []
     for epoch in range(epochs):
         net.train()
-        order = rng.permutation(n)
+        order = rng.permutation(n)[:per_epoch]
         total = 0.0
-        for i in range(0, n, batch):
+        for i in range(0, per_epoch, batch):
             pick = np.sort(order[i : i + batch])
             if len(pick) < 2:  # batch norm needs two samples
                 continue
@@ -229,7 +232,7 @@ def train_frames(
             opt.step()
             sched.step()
             total += float(loss.detach()) * len(pick)
-        losses.append(total / n)
+        losses.append(total / per_epoch)
         if progress is not None:
             progress(epoch, losses[-1])
     net.eval()

@@ -110,6 +110,8 @@ _vision = [
     ),
     click.option("--frame-epochs", default=6, show_default=True,
                  help="Epochs of the per-frame vision networks (--epochs: EdSkResNet's TiFC)."),
+    click.option("--subsample", default=1, show_default=True,
+                 help="Each epoch of a per-frame vision network visits 1/N of the frames."),
     click.option("--lookahead", default="0", show_default=True,
                  help="EdSkResNet look-ahead(s) in seconds, comma-separated; the first one "
                  "is the trained/main one, the others are extra rows of eval."),
@@ -123,7 +125,7 @@ def _with_vision(f: Any) -> Any:
 
 
 def _vision_settings(seed: int, epochs: int, kernel: int, frame_epochs: int, lookahead: str,
-                     n_boot: int) -> Any:
+                     n_boot: int, subsample: int = 1) -> Any:
     from perception._vision_experiment import VisionSettings
 
     try:
@@ -134,7 +136,10 @@ def _vision_settings(seed: int, epochs: int, kernel: int, frame_epochs: int, loo
     if not las or any(v < 0 for v in las):
         raise click.BadParameter(f"{lookahead!r}: non-negative seconds",
                                  param_hint="--lookahead")
-    return VisionSettings(epochs=frame_epochs, tifc_epochs=epochs, kernel=kernel, seed=seed,
+    if subsample < 1:
+        raise click.BadParameter(f"{subsample}: must be >= 1", param_hint="--subsample")
+    return VisionSettings(epochs=frame_epochs, subsample=subsample, tifc_epochs=epochs,
+                          kernel=kernel, seed=seed,
                           lookahead_s=las[0], extra_lookaheads=tuple(las[1:]), n_boot=n_boot)
 
 
@@ -225,6 +230,7 @@ def train(
     calibration_user: int | None,
     network: str | None,
     frame_epochs: int,
+    subsample: int,
     lookahead: str,
 ) -> None:
     """Train the causal network on the synthetic benchmark (or --data) and save it; with
@@ -233,7 +239,7 @@ def train(
     if network is not None:
         _train_vision(network, data, out=out, calibration_user=calibration_user,
                       settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
-                                                1000), progress=progress)
+                                                1000, subsample), progress=progress)
         return
     from perception import _network
     from perception._experiment import Settings, train_deployable
@@ -305,6 +311,7 @@ def eval_(
     n_boot: int,
     network: str | None,
     frame_epochs: int,
+    subsample: int,
     lookahead: str,
 ) -> None:
     """Leave-one-user-out evaluation; writes results.json and PNG plots (with --network:
@@ -312,7 +319,7 @@ def eval_(
     if network is not None:
         _eval_vision(network, data, out_dir=out_dir,
                      settings=_vision_settings(seed, epochs, kernel, frame_epochs, lookahead,
-                                               n_boot), progress=progress)
+                                               n_boot, subsample), progress=progress)
         return
     from perception._experiment import Settings, louo, write_report
 

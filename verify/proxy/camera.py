@@ -41,13 +41,18 @@ from verify.proxy.scene import Layout, PickAndPlace
 if TYPE_CHECKING:
     from perception.synthetic import Trial
     from perception.vision import VisionTrial
+    from verify.proxy.episodes import Episode
+    from verify.proxy.episodes import SceneSnapshot as EpisodeScene
 
 __all__ = [
     "COLOURS",
     "Camera",
     "CameraStyle",
     "SceneSnapshot",
+    "from_episode",
     "render_benchmark",
+    "render_episode",
+    "render_episodes",
     "render_trial",
     "snapshot",
     "snapshot_from_features",
@@ -118,6 +123,31 @@ def snapshot(world: PickAndPlace, *, ring_visible: bool = True) -> SceneSnapshot
         target_radius=lay.target_radius,
         ring_radius=lay.ring_radius,
         tool_radius=lay.tool_radius,
+    )
+
+
+def from_episode(scene: EpisodeScene, *, tracker_hides_ring: bool = True) -> SceneSnapshot:
+    """The camera's snapshot of a closed-loop episode's tick (:mod:`verify.proxy.episodes`).
+
+    ``tracker_hides_ring``: a tick where the ring tracker lost the ring shows it under tissue
+    (the camera and the tracker agree on what is hidden)."""
+    return SceneSnapshot(
+        as_trocar=scene.assistant.trocar,
+        as_tip=scene.assistant.tip,
+        as_jaw=scene.assistant.jaw,
+        ms_trocar=scene.surgeon.trocar,
+        ms_tip=scene.surgeon.tip,
+        ms_jaw=scene.surgeon.jaw,
+        ring=scene.ring,
+        ring_held=scene.ring_holder is not None,
+        ring_visible=scene.ring_visible or not tracker_hides_ring,
+        ring_colour=scene.ring_colour,
+        targets=scene.targets,
+        exchange=scene.exchange,
+        exchange_radius=scene.exchange_radius,
+        target_radius=scene.target_radius,
+        ring_radius=scene.ring_radius,
+        tool_radius=scene.assistant.radius,
     )
 
 
@@ -402,6 +432,46 @@ def render_trial(trial: Trial, camera_seed: int, *, size: int = 96,
     )
 
 
+def render_episode(episode: Episode, camera_seed: int, *, user: int, index: int,
+                   size: int = 96, source: str = "") -> VisionTrial:
+    """Film one closed-loop episode through a camera seeded ``[camera_seed, user, index]``:
+    its ticks' snapshots, features and true actions become a labelled vision trial."""
+    from perception._types import ACTIONS
+    from perception.vision import VisionTrial
+
+    cam = Camera([camera_seed, user, index], size=size)
+    frames = np.stack([cam.render(from_episode(tk.scene)) for tk in episode.ticks])
+    times = [tk.t for tk in episode.ticks]
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
+    return VisionTrial(
+        user=user, index=index, frames=frames,
+        kinematics=np.asarray([tk.features for tk in episode.ticks], dtype=np.float32),
+        labels=np.asarray([ACTIONS.index(tk.label) for tk in episode.ticks], dtype=np.int64),
+        fps=round(fps, 6),
+        source=f"{source}; camera seed [{camera_seed}, {user}, {index}], {size} px",
+    )
+
+
+def render_episodes(
+    spec_path: str = "specs/pick_and_place.yaml", n_users: int = 4, trials_per_user: int = 3,
+    *, camera_seed: int = 0, size: int = 96,
+) -> tuple[VisionTrial, ...]:
+    """Closed-loop episodes of the training surgeons (:data:`verify.proxy.episodes.TRAINING`),
+    the script in the loop, filmed: the one-world vision data set."""
+    from automaton import load
+    from verify.proxy.episodes import TRAINING, Surgeon, run_episode
+
+    spec = load(spec_path)
+    out = []
+    for u in range(n_users):
+        for i in range(trials_per_user):
+            ep = run_episode(spec, Surgeon.draw(user=u, trial=i, population=TRAINING))
+            src = (f"verify.proxy.episodes.run_episode({spec_path}, Surgeon.draw(user={u}, "
+                   f"trial={i}, population=TRAINING))")
+            out.append(render_episode(ep, camera_seed, user=u, index=i, size=size, source=src))
+    return tuple(out)
+
+
 def render_benchmark(
     seed: int = 0, n_users: int = 4, trials_per_user: int = 3, *, camera_seed: int = 0,
     size: int = 96,
@@ -417,22 +487,29 @@ def render_benchmark(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m verify.proxy.camera OUT.npz [--seed S --users U --trials N --camera-seed C
-    --size PX]``: render a vision data set."""
+    """``python -m verify.proxy.camera OUT.npz [--source episodes|benchmark --users U
+    --trials N --camera-seed C --size PX --seed S --spec SPEC]``: render a vision data set."""
     import argparse
 
     from perception.vision import save_dataset
 
     ap = argparse.ArgumentParser(prog="python -m verify.proxy.camera", description=main.__doc__)
     ap.add_argument("out")
+    ap.add_argument("--source", choices=("episodes", "benchmark"), default="episodes",
+                    help="closed-loop proxy episodes (one world) or the synthetic benchmark")
+    ap.add_argument("--spec", default="specs/pick_and_place.yaml")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--users", type=int, default=4)
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--camera-seed", type=int, default=0)
     ap.add_argument("--size", type=int, default=96)
     ns = ap.parse_args(argv)
-    data = render_benchmark(ns.seed, ns.users, ns.trials, camera_seed=ns.camera_seed,
-                            size=ns.size)
+    if ns.source == "episodes":
+        data = render_episodes(ns.spec, ns.users, ns.trials, camera_seed=ns.camera_seed,
+                               size=ns.size)
+    else:
+        data = render_benchmark(ns.seed, ns.users, ns.trials, camera_seed=ns.camera_seed,
+                                size=ns.size)
     save_dataset(data, ns.out)
     print(f"wrote {len(data)} trials, {sum(len(t.labels) for t in data)} frames to {ns.out}")
     return 0

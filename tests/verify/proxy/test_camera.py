@@ -113,3 +113,19 @@ def test_snapshot_from_features_maps_the_unit_square_to_the_plane() -> None:
     assert snap.as_tip == pytest.approx((0.25 * lay.scale, -0.25 * lay.scale))
     assert snap.as_jaw == 0.0 and snap.ms_jaw == 1.0 and not snap.ring_visible
     assert dict(snap.targets)[lay.ring_colour] == pytest.approx(snap.as_tip)
+
+
+def test_a_closed_loop_episode_is_filmed_with_its_labels() -> None:
+    from automaton import load
+    from perception import ACTIONS
+    from verify.proxy.camera import render_episode
+    from verify.proxy.episodes import Surgeon, run_episode
+
+    ep = run_episode(load("specs/pick_and_place.yaml"), Surgeon.draw(user=0))
+    vt = render_episode(ep, camera_seed=2, user=0, index=0, size=32, source="episode")
+    assert len(vt.frames) == len(ep.ticks) and vt.fps == pytest.approx(10.0)
+    assert [ACTIONS[k] for k in vt.labels] == [tk.label for tk in ep.ticks]
+    assert np.allclose(vt.kinematics, np.asarray([tk.features for tk in ep.ticks]), atol=1e-6)
+    assert vt.source == "episode; camera seed [2, 0, 0], 32 px"
+    # the frames follow the scene: the surgeon's tool moves, so consecutive frames differ
+    assert np.abs(np.diff(vt.frames.astype(int), axis=0)).sum(axis=(1, 2, 3)).max() > 1000
