@@ -195,3 +195,19 @@ def test_kinematic_eval_with_lookahead_labels(tmp_path: Path) -> None:
     assert ahead["online"]["pooled"] != now["online"]["pooled"]
     res = runner.invoke(group, [*args, "--lookahead", "0.5,1.0"])
     assert res.exit_code != 0 and "one look-ahead" in res.output
+
+
+def test_a_vision_network_films_the_closed_loop() -> None:
+    from automaton import load
+    from verify.proxy.camera import CameraSegmenter
+    from verify.proxy.episodes import EXPERIMENT, Surgeon, run_episode
+
+    spec = load("specs/pick_and_place.yaml")
+    seg = CameraSegmenter(VisionSegmenter(_model("EdSkResNet")))  # type: ignore[arg-type]
+    surgeon = Surgeon.draw(user=0, population=EXPERIMENT)
+    runs = [run_episode(spec, surgeon, segmenter=seg, max_time=3.0) for _ in range(2)]
+    alphas = [[tk.alpha for tk in ep.ticks] for ep in runs]
+    assert alphas[0] == alphas[1]  # reset between episodes: the same run twice
+    assert len(alphas[0]) >= 20 and all(0.0 < a <= 1.0 for a in alphas[0])
+    assert len(set(alphas[0])) > 1  # the readings follow the filmed scene
+    assert not seg.update(np.zeros(9), 0.0).valid  # without the scene: no frame

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +39,7 @@ import numpy.typing as npt
 from verify.proxy.scene import Layout, PickAndPlace
 
 if TYPE_CHECKING:
+    from perception import Estimate
     from perception.synthetic import Trial
     from perception.vision import VisionTrial
     from verify.proxy.episodes import Episode
@@ -47,6 +48,7 @@ if TYPE_CHECKING:
 __all__ = [
     "COLOURS",
     "Camera",
+    "CameraSegmenter",
     "CameraStyle",
     "SceneSnapshot",
     "from_episode",
@@ -101,21 +103,24 @@ class SceneSnapshot:
     tool_radius: float = Layout().tool_radius
 
 
-def snapshot(world: PickAndPlace, *, ring_visible: bool = True) -> SceneSnapshot:
-    """The snapshot of a live proxy scene."""
+def snapshot(world: PickAndPlace, *, ring_visible: bool | None = None) -> SceneSnapshot:
+    """The snapshot of a live proxy scene (the jaws as they open and close; the ring under
+    tissue while its tracker has lost it, unless ``ring_visible`` says otherwise)."""
     lay = world.layout
+    seen = bool(getattr(world, "ring_visible", True)) if ring_visible is None else ring_visible
+    jaw = getattr(world, "jaw", None)
     ax, ay = world.scene.tip_xy(world.AS)
     mx, my = world.scene.tip_xy(world.MS)
     return SceneSnapshot(
         as_trocar=lay.assist_trocar,
         as_tip=(ax, ay),
-        as_jaw=0.0 if world.gripper_closed[world.AS] else 1.0,
+        as_jaw=float(jaw[world.AS]) if jaw else 0.0 if world.gripper_closed[world.AS] else 1.0,
         ms_trocar=lay.surgeon_trocar,
         ms_tip=(mx, my),
-        ms_jaw=0.0 if world.gripper_closed[world.MS] else 1.0,
+        ms_jaw=float(jaw[world.MS]) if jaw else 0.0 if world.gripper_closed[world.MS] else 1.0,
         ring=(float(world.ring[0]), float(world.ring[1])),
         ring_held=world.holder is not None,
-        ring_visible=ring_visible,
+        ring_visible=seen,
         ring_colour=lay.ring_colour,
         targets=lay.targets,
         exchange=lay.exchange,
@@ -401,6 +406,45 @@ def _blur(img: FloatArray, sigma: float) -> FloatArray:
     rows = sum(k[i] * pad[i : i + n, :, :] for i in range(len(k)))
     out: FloatArray = sum(k[i] * rows[:, i : i + img.shape[1], :] for i in range(len(k)))
     return out
+
+
+class CameraSegmenter:
+    """A vision segmenter in the closed loop: films the live scene every tick.
+
+    The loop hands it the world (:meth:`observe`); it renders the frame with its
+    :class:`Camera` and passes ``Observation(frame, features)`` to the wrapped segmenter.
+    :meth:`reset` restarts both (a new episode).
+    """
+
+    def __init__(self, inner: Any, camera: Camera | None = None) -> None:
+        self.inner = inner
+        self.camera = Camera(0, size=inner.cfg.image_size) if camera is None else camera
+
+    @property
+    def feature_dim(self) -> int:
+        """Kinematic features per frame."""
+        return int(self.inner.feature_dim)
+
+    def reset(self) -> None:
+        """Start a new episode."""
+        self.camera.reset()
+        self.inner.reset()
+
+    def observe(self, world: PickAndPlace, features: Sequence[float], t: float) -> Estimate:
+        """Film ``world`` now and estimate the action from the frame and ``features``."""
+        from perception.vision import Observation
+
+        image = self.camera.render(snapshot(world))
+        return self.inner.update(  # type: ignore[no-any-return]
+            Observation(image, np.asarray(features, dtype=np.float32)), t)
+
+    def update(self, features: Any, t: float) -> Estimate:
+        """Without the scene there is no frame: pass an Observation through, else invalid."""
+        from perception import Estimate
+
+        if isinstance(features, tuple) and len(features) == 2:
+            return self.inner.update(features, t)  # type: ignore[no-any-return]
+        return Estimate.invalid(float(t), "a camera segmenter needs the scene (observe)")
 
 
 # ------------------------------------------------------------------ rendered data sets

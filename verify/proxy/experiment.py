@@ -211,7 +211,12 @@ def _segmenter(model: str) -> Any:
     if model not in _SEGMENTERS:
         import perception
 
-        _SEGMENTERS[model] = perception.load_segmenter(model)
+        seg: Any = perception.load_segmenter(model)
+        if hasattr(seg.cfg, "image_size"):  # a vision network: the loop films the scene
+            from verify.proxy.camera import CameraSegmenter
+
+            seg = CameraSegmenter(seg)
+        _SEGMENTERS[model] = seg
         perception.set_threads(1)
     return _SEGMENTERS[model]
 

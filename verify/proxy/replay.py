@@ -485,7 +485,9 @@ class _Loop:
                 command.apply(world)  # once per sample, not again while it is held
         estimate = None
         if self.segmenter is not None:
-            estimate = self.segmenter.update(features(world), t_now)
+            observe = getattr(self.segmenter, "observe", None)  # a camera films the scene
+            estimate = (observe(world, features(world), t_now) if observe is not None
+                        else self.segmenter.update(features(world), t_now))
         if self.next < len(self.samples):
             new_state, tick = self._sample_tick(t_now, estimate)
         else:
