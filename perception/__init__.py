@@ -120,8 +120,6 @@ def load_segmenter(
         The file is missing, is not a perception model, or its model is not causal.
     """
     require_torch()
-    from perception import _network, _vision_net
+    from perception import _vision_net
 
-    if _vision_net.is_vision_model(path):
-        return _vision_net.VisionSegmenter(_vision_net.load_vision_model(path), feature_dim)
-    return _network.StreamingSegmenter(_network.load_model(path), feature_dim)
+    return _vision_net.load_any_segmenter(path, feature_dim)

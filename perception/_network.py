@@ -34,10 +34,13 @@ __all__ = [
     "count_macs",
     "count_params",
     "load_model",
+    "model_from_payload",
     "offline_logits",
     "online_logits",
+    "read_payload",
     "save_model",
     "train_model",
+    "write_payload",
 ]
 
 _FORMAT = "taskvet.perception/1"
@@ -558,20 +561,16 @@ class StreamingSegmenter:
         return Estimate.from_probs(float(t), p / p.sum())
 
 
-def save_model(model: Model, path: str | Path) -> None:
-    """Save ``{"format", "config" (JSON text), "state_dict"}``: no pickled objects."""
-    payload = {
-        "format": _FORMAT,
-        "config": model.cfg.to_json(),
-        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
-    }
+def write_payload(payload: dict[str, Any], path: str | Path) -> None:
+    """``torch.save`` a model file's dict (plain values and tensors: no pickled objects)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     torch.save(payload, p)
 
 
-def load_model(path: str | Path) -> Model:
-    """Load a model saved by :func:`save_model` with ``torch.load(weights_only=True)``."""
+def read_payload(path: str | Path) -> dict[str, Any]:
+    """A model file's dict, read with ``torch.load(weights_only=True)``; a missing or
+    unreadable file raises :class:`PerceptionError`."""
     p = Path(path)
     if not p.is_file():
         raise PerceptionError(f"model file {str(p)!r} does not exist; train one first")
@@ -582,7 +581,29 @@ def load_model(path: str | Path) -> Model:
             f"cannot load model {str(p)!r}: not a file torch.load(weights_only=True) can read "
             f"({type(exc).__name__}: {exc}); save models with perception.save_model"
         ) from exc
-    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
+    if not isinstance(payload, dict):
+        raise PerceptionError(f"{str(p)!r} is not a taskvet perception model")
+    return payload
+
+
+def save_model(model: Model, path: str | Path) -> None:
+    """Save ``{"format", "config" (JSON text), "state_dict"}``: no pickled objects."""
+    write_payload({
+        "format": _FORMAT,
+        "config": model.cfg.to_json(),
+        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+    }, path)
+
+
+def load_model(path: str | Path) -> Model:
+    """Load a model saved by :func:`save_model` with ``torch.load(weights_only=True)``."""
+    return model_from_payload(read_payload(path), path)
+
+
+def model_from_payload(payload: dict[str, Any], path: str | Path) -> Model:
+    """The network of a :func:`read_payload` dict written by :func:`save_model`."""
+    p = Path(path)
+    if payload.get("format") != _FORMAT:
         raise PerceptionError(f"{str(p)!r} is not a taskvet perception model (format {_FORMAT})")
     cfg = NetworkConfig.from_json(str(payload["config"]))
     model = build_model(cfg)

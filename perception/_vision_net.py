@@ -25,7 +25,14 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from perception._config import NetworkConfig
-from perception._network import StreamingSegmenter, TiFC, build_model
+from perception._network import (
+    StreamingSegmenter,
+    TiFC,
+    build_model,
+    model_from_payload,
+    read_payload,
+    write_payload,
+)
 from perception._types import Estimate, FeatureDimensionError, PerceptionError, check_frame
 from perception.vision import MotionHistory, Observation, VisionConfig, enhanced_frame
 
@@ -37,6 +44,7 @@ __all__ = [
     "build_vision_model",
     "frame_features",
     "frame_logits",
+    "load_any_segmenter",
     "load_vision_model",
     "save_vision_model",
     "train_frames",
@@ -351,43 +359,37 @@ class VisionSegmenter:
 
 def save_vision_model(model: VisionModel, path: str | Path) -> None:
     """Save ``{"format", "config", "tifc_config", "state_dict"}`` (no pickled objects)."""
-    payload = {
+    write_payload({
         "format": _FORMAT,
         "config": model.cfg.to_json(),
         "tifc_config": model.tifc.cfg.to_json() if isinstance(model, EdSkResNet) else "",
         "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
-    }
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(payload, p)
+    }, path)
 
 
 def load_vision_model(path: str | Path) -> VisionModel:
     """Load a model saved by :func:`save_vision_model` (``torch.load(weights_only=True)``)."""
-    p = Path(path)
-    if not p.is_file():
-        raise PerceptionError(f"model file {str(p)!r} does not exist; train one first")
-    try:
-        payload: Any = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise PerceptionError(f"cannot load model {str(p)!r} ({type(exc).__name__}: {exc})") \
-            from exc
-    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
-        raise PerceptionError(f"{str(p)!r} is not a taskvet vision model ({_FORMAT})")
+    return _vision_from_payload(read_payload(path), path)
+
+
+def _vision_from_payload(payload: dict[str, Any], path: str | Path) -> VisionModel:
+    if payload.get("format") != _FORMAT:
+        raise PerceptionError(f"{str(path)!r} is not a taskvet vision model ({_FORMAT})")
     cfg = VisionConfig.from_json(str(payload["config"]))
     tifc = NetworkConfig.from_json(payload["tifc_config"]) if payload["tifc_config"] else None
     model = build_vision_model(cfg, tifc)
     try:
         model.load_state_dict(payload["state_dict"])
     except RuntimeError as exc:
-        raise PerceptionError(f"weights in {str(p)!r} do not fit its config ({exc})") from exc
+        raise PerceptionError(f"weights in {str(path)!r} do not fit its config ({exc})") \
+            from exc
     return model.eval()
 
 
-def is_vision_model(path: str | Path) -> bool:
-    """Whether ``path`` holds a vision model (rather than a kinematic TiFC / ED-TCN)."""
-    try:
-        payload: Any = torch.load(Path(path), map_location="cpu", weights_only=True)
-    except Exception:
-        return False
-    return isinstance(payload, dict) and payload.get("format") == _FORMAT
+def load_any_segmenter(path: str | Path,
+                       feature_dim: int | None = None) -> StreamingSegmenter | VisionSegmenter:
+    """The streaming segmenter of any saved network: kinematic (TiFC, ED-TCN) or vision."""
+    payload = read_payload(path)
+    if payload.get("format") == _FORMAT:
+        return VisionSegmenter(_vision_from_payload(payload, path), feature_dim)
+    return StreamingSegmenter(model_from_payload(payload, path), feature_dim)
