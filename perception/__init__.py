@@ -23,6 +23,11 @@ With the extra installed (``pip install 'taskvet[perception]'``)::
 
 ``alpha`` is the top softmax probability (thesis section 5.2); ``action`` its class.
 
+The vision networks of the thesis's ablation (kClass, ResNet, sResNet, skResNet, EdSkResNet)
+load the same way and stream :class:`perception.vision.Observation` values (an RGB frame from
+the proxy's camera and the kinematic frame); their inputs (motion history image, kinematic
+window, look-ahead labels, the data set file) live in :mod:`perception.vision`.
+
 The network classes and functions (``TiFC``, ``EDTCN``, ``StreamingSegmenter``, ``save_model``,
 ``load_model``, ``set_threads``) are loaded on first access, so ``import perception`` (and
 ``from perception import *``) works without torch; touching them without torch raises
