@@ -60,8 +60,9 @@ def replay(
     segmenter = None
     if model_path is not None:
         import perception
+        from verify.proxy.camera import in_the_loop
 
-        segmenter = perception.load_segmenter(model_path)
+        segmenter = in_the_loop(perception.load_segmenter(model_path))
         perception.set_threads(1)
     r = run_replay(model, samples, seed=seed, segmenter=segmenter)
     o = r.outcome

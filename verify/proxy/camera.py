@@ -52,6 +52,7 @@ __all__ = [
     "CameraStyle",
     "SceneSnapshot",
     "from_episode",
+    "in_the_loop",
     "render_benchmark",
     "render_episode",
     "render_episodes",
@@ -445,6 +446,14 @@ class CameraSegmenter:
         if isinstance(features, tuple) and len(features) == 2:
             return self.inner.update(features, t)  # type: ignore[no-any-return]
         return Estimate.invalid(float(t), "a camera segmenter needs the scene (observe)")
+
+
+def in_the_loop(segmenter: Any) -> Any:
+    """The segmenter the closed loop runs: a vision network behind a :class:`CameraSegmenter`
+    (it films the scene), anything else as it is."""
+    if hasattr(getattr(segmenter, "cfg", None), "image_size"):
+        return CameraSegmenter(segmenter)
+    return segmenter
 
 
 # ------------------------------------------------------------------ rendered data sets

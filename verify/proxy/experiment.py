@@ -210,13 +210,9 @@ def _segmenter(model: str) -> Any:
     """The process's segmenter of ``model`` (loaded once per process, one torch thread)."""
     if model not in _SEGMENTERS:
         import perception
+        from verify.proxy.camera import in_the_loop
 
-        seg: Any = perception.load_segmenter(model)
-        if hasattr(seg.cfg, "image_size"):  # a vision network: the loop films the scene
-            from verify.proxy.camera import CameraSegmenter
-
-            seg = CameraSegmenter(seg)
-        _SEGMENTERS[model] = seg
+        _SEGMENTERS[model] = in_the_loop(perception.load_segmenter(model))
         perception.set_threads(1)
     return _SEGMENTERS[model]
 
