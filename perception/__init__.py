@@ -23,6 +23,11 @@ With the extra installed (``pip install 'taskvet[perception]'``)::
 
 ``alpha`` is the top softmax probability (thesis section 5.2); ``action`` its class.
 
+The vision networks of the thesis's ablation (kClass, ResNet, sResNet, skResNet, EdSkResNet)
+load the same way and stream :class:`perception.vision.Observation` values (an RGB frame from
+the proxy's camera and the kinematic frame); their inputs (motion history image, kinematic
+window, look-ahead labels, the data set file) live in :mod:`perception.vision`.
+
 The network classes and functions (``TiFC``, ``EDTCN``, ``StreamingSegmenter``, ``save_model``,
 ``load_model``, ``set_threads``) are loaded on first access, so ``import perception`` (and
 ``from perception import *``) works without torch; touching them without torch raises
@@ -56,6 +61,7 @@ if TYPE_CHECKING:  # provided lazily by __getattr__ (they need torch)
     from perception._network import load_model as load_model
     from perception._network import save_model as save_model
     from perception._network import set_threads as set_threads
+    from perception._vision_net import VisionSegmenter as VisionSegmenter
 
 __all__ = [
     "ACTIONS",
@@ -83,16 +89,28 @@ def __getattr__(name: str) -> Any:
         from perception import _network
 
         return getattr(_network, name)
+    if name == "VisionSegmenter":
+        require_torch()
+        from perception import _vision_net
+
+        return _vision_net.VisionSegmenter
     raise AttributeError(f"module 'perception' has no attribute {name!r}")
 
 
-def load_segmenter(path: str, feature_dim: int | None = None) -> StreamingSegmenter:
+def load_segmenter(
+    path: str, feature_dim: int | None = None
+) -> StreamingSegmenter | VisionSegmenter:
     """Load a saved causal network (``torch.load(weights_only=True)``) as a :class:`Segmenter`.
+
+    A kinematic network (TiFC, ED-TCN) streams feature frames; a vision network (kClass,
+    ResNet, sResNet, skResNet, EdSkResNet) streams :class:`perception.vision.Observation`
+    values (RGB frame and kinematics).
 
     Parameters
     ----------
     path : str
-        A file written by :func:`save_model` (``taskvet perception train``).
+        A file written by :func:`save_model` (``taskvet perception train``) or by
+        ``taskvet perception train --network NAME``.
     feature_dim : int, optional
         The feature dimension the caller will send; a mismatch is a clear error now rather
         than invalid estimates later.
@@ -107,6 +125,6 @@ def load_segmenter(path: str, feature_dim: int | None = None) -> StreamingSegmen
         The file is missing, is not a perception model, or its model is not causal.
     """
     require_torch()
-    from perception import _network
+    from perception import _vision_net
 
-    return _network.StreamingSegmenter(_network.load_model(path), feature_dim)
+    return _vision_net.load_any_segmenter(path, feature_dim)

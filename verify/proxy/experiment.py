@@ -212,8 +212,9 @@ def _segmenter(model: str) -> Any:
     """The process's segmenter of ``model`` (loaded once per process, one torch thread)."""
     if model not in _SEGMENTERS:
         import perception
+        from verify.proxy.camera import in_the_loop
 
-        _SEGMENTERS[model] = perception.load_segmenter(model)
+        _SEGMENTERS[model] = in_the_loop(perception.load_segmenter(model))
         perception.set_threads(1)
     return _SEGMENTERS[model]
 
