@@ -417,7 +417,7 @@ def fuzz(
         from verify.fuzz.falsify import falsify
 
         try:
-            outcome = falsify(spec, budget=falsify_budget, seed=seed)
+            outcome = falsify(spec, budget=falsify_budget, seed=seed, product=product)
             searched = outcome.traces
             for name in outcome.properties:
                 falsified[name] = list(outcome.samples)

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from automaton import Spec, compile
+from automaton import Spec
 from automaton.model import BoolDomain, EnumDomain, RealDomain
 from verify.fuzz.monitor import monitors
 from verify.fuzz.product import Product
@@ -100,10 +100,10 @@ class _Judge:
     """Violations of a population through the fuzzer's tables; one property's robustness
     through ``step`` and that property's online monitor."""
 
-    def __init__(self, spec: Spec, space: _Space) -> None:
+    def __init__(self, spec: Spec, space: _Space, product: Product | None) -> None:
         self.space = space
-        self.product = Product(spec)
-        self.sup = compile(spec)
+        self.product = product if product is not None else Product(spec)
+        self.sup = self.product.sup
         self.monitors = monitors(spec)
 
     def violations(self, arrays: dict[str, np.ndarray]) -> tuple[int, tuple[str, ...]] | None:
@@ -138,6 +138,7 @@ def falsify(
     population: int = 40,
     elite: int = 5,
     explore: float = 0.2,
+    product: Product | None = None,
 ) -> Falsification:
     """Cross-entropy search over ``budget`` traces at most; stops at the first violation.
 
@@ -145,11 +146,14 @@ def falsify(
     of its own: robustness is compared within a property, never across (a property that is
     tight by construction, such as ``speed <= alpha`` where speed is alpha, would otherwise
     hide every other one at margin 0).
+
+    ``product`` is the spec's :class:`~verify.fuzz.product.Product` where the caller has one
+    (building it is most of a short search's cost).
     """
     space = _Space(spec, segments, length)
-    judge = _Judge(spec, space)
+    judge = _Judge(spec, space, product)
     rng = np.random.default_rng([seed, 0xFA15])
-    targets = [j for j, m in enumerate(judge.monitors) if _measured(judge, m.name)]
+    targets = [j for j, m in enumerate(judge.monitors) if m.measured]
     means = {j: np.full(space.dim, 0.5) for j in targets}
     stds = {j: np.full(space.dim, 0.5) for j in targets}
     used = 0
@@ -230,27 +234,18 @@ def _newton(
     return np.array(out), space.dim
 
 
-def _measured(judge: _Judge, name: str) -> bool:
-    """Whether a property reads a real input or a timer (else its margin is only +-inf)."""
-    from automaton import expr as ex
-    from verify.fuzz.monitor import monitorable  # noqa: F401  (the monitors are the monitorable ones)
-
-    m = next(m for m in judge.monitors if m.name == name)
-    ctx = m._ctx
-    parts = list(m.property.parts.values())
-    if m.property.formula is not None:
-        from verify.logic.ltl import expressions
-
-        parts += expressions(m.property.formula)
-    return any(ex.names(p) & ctx.measured for p in parts)
-
-
 def random_search(
-    spec: Spec, budget: int = 100_000, seed: int = 0, *, segments: int = 6, length: int = 60
+    spec: Spec,
+    budget: int = 100_000,
+    seed: int = 0,
+    *,
+    segments: int = 6,
+    length: int = 60,
+    product: Product | None = None,
 ) -> Falsification:
     """The baseline: the same traces, drawn uniformly, checked with the fuzzer's tables."""
     space = _Space(spec, segments, length)
-    product = Product(spec)
+    product = product if product is not None else Product(spec)
     rng = np.random.default_rng([seed, 0x5EA7])
     used = 0
     while used < budget:

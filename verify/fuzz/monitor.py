@@ -38,7 +38,7 @@ from typing import Any, NamedTuple
 from automaton import Spec, Tick, compile
 from automaton import expr as ex
 from automaton.model import RealDomain, Value
-from verify.logic.ltl import Atom, Binary, Formula, Unary, future_free
+from verify.logic.ltl import Atom, Binary, Formula, Unary, expressions, future_free
 from verify.logic.past import PastMonitor
 from verify.logic.propcode import PropertyCodegen, required_on_invalid_ticks
 from verify.logic.properties import Property, parse_properties
@@ -103,6 +103,7 @@ class _Context:
         self.initial = (init.state, init.outputs, init.counts)
         self._bool: dict[int, Callable[..., bool]] = {}
         self._num: dict[int, Callable[..., float]] = {}
+        self._plans: dict[int, tuple[Any, ...]] = {}
         self._keep: list[ex.Expr] = []  # keeps the nodes alive, so ids stay unique
 
     def arguments(
@@ -139,6 +140,34 @@ class _Context:
         kind = self.gen.operand(node).kind
         return kind in ("exact", "float")
 
+    def _compare_plan(self, node: ex.Compare) -> tuple[Any, ...]:
+        """How :meth:`robustness` measures a comparison, worked out once per node: by
+        distance (its truth, whether it reads an input, both operands' functions), split
+        into pairs (a chain), or by truth only."""
+        plan = self._plans.get(id(node))
+        if plan is not None:
+            return plan
+        names = ex.names(node)
+        if (
+            len(node.ops) == 1
+            and names & self.measured
+            and all(self.numeric(o) for o in node.operands)
+        ):
+            left, right = (self.number(o) for o in node.operands)
+            plan = ("distance", self.truth(node), bool(names & self.inputs), left, right)
+        elif len(node.ops) > 1:
+            pairs = tuple(
+                ex.Compare((node.operands[k], node.operands[k + 1]), (op,), node.offset)
+                for k, op in enumerate(node.ops)
+            )
+            self._keep.extend(pairs)
+            plan = ("pairs", pairs)
+        else:
+            plan = ("truth", self.truth(node))
+        self._plans[id(node)] = plan
+        self._keep.append(node)
+        return plan
+
     def robustness(self, node: ex.Expr, args: tuple[Any, ...]) -> float:
         """Quantitative value of ``node``: its sign is its truth (where not 0)."""
         match node:
@@ -149,24 +178,17 @@ class _Context:
                 return min(values) if op == "and" else max(values)
             case ex.Implies(left=a, right=b):
                 return max(-self.robustness(a, args), self.robustness(b, args))
-            case ex.Compare(operands=operands, ops=ops) if (
-                len(ops) == 1
-                and ex.names(node) & self.measured
-                and all(self.numeric(o) for o in operands)
-            ):
-                holds = self.truth(node)(*args)
-                if args[-1] and ex.names(node) & self.inputs:
-                    return _INF if holds else -_INF  # no inputs on an invalid tick
-                left, right = (self.number(o)(*args) for o in operands)
-                distance = abs(left - right)
-                return distance if holds else -distance
-            case ex.Compare(operands=operands, ops=ops) if len(ops) > 1:
-                pairs = [
-                    ex.Compare((operands[k], operands[k + 1]), (op,), node.offset)
-                    for k, op in enumerate(ops)
-                ]
-                self._keep.extend(pairs)
-                return min(self.robustness(p, args) for p in pairs)
+            case ex.Compare():
+                plan = self._compare_plan(node)
+                if plan[0] == "distance":
+                    _, truth, reads_inputs, left, right = plan
+                    holds = truth(*args)
+                    if args[-1] and reads_inputs:
+                        return _INF if holds else -_INF  # no inputs on an invalid tick
+                    distance: float = abs(left(*args) - right(*args))
+                    return distance if holds else -distance
+                if plan[0] == "pairs":
+                    return min(self.robustness(p, args) for p in plan[1])
         return _INF if self.truth(node)(*args) else -_INF
 
 
@@ -233,6 +255,15 @@ class Monitor:
     def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
         truth = self._ctx.truth
         return self.advance(self._memory, lambda node: truth(node)(*args), args[-1])
+
+    @property
+    def measured(self) -> bool:
+        """Whether the property compares a real input or a timer: only then can
+        :attr:`margin` be finite (elsewhere it is only ``+inf`` or ``-inf``)."""
+        parts = list(self.property.parts.values())
+        if self.property.formula is not None:
+            parts += expressions(self.property.formula)
+        return any(ex.names(p) & self._ctx.measured for p in parts)
 
     @property
     def margin(self) -> float:

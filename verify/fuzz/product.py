@@ -72,13 +72,17 @@ class Product:
         rows_next: list[list[int]] = []
         rows_bad: list[list[int]] = []
         rows_tr: list[list[int]] = []
+        # A monitor's step depends only on its own memory and the edge: nodes that share a
+        # configuration share both the truths of its edges and most monitors' steps.
+        truths: dict[tuple[int, int], dict[int, bool]] = {}
+        steps: dict[tuple[int, Any, int, int], tuple[Any, bool]] = {}
         queue = deque([0])
         while queue:
             p = queue.popleft()
             cfg, memories = nodes[p]
             r_next, r_bad, r_tr = [], [], []
-            for edge in a.edges[cfg]:
-                cache: dict[int, bool] = {}
+            for e, edge in enumerate(a.edges[cfg]):
+                cache = truths.setdefault((cfg, e), {})
 
                 def truth(
                     node: ex.Expr, cfg: int = cfg, edge: Edge = edge, cache: dict[int, bool] = cache
@@ -92,7 +96,11 @@ class Product:
                 bits = 0
                 new = []
                 for j, (m, mem) in enumerate(zip(ms, memories, strict=True)):
-                    mem2, ok = m.advance(mem, truth, invalid)
+                    key_j = (j, mem, cfg, e)
+                    got = steps.get(key_j)
+                    if got is None:
+                        got = steps[key_j] = m.advance(mem, truth, invalid)
+                    mem2, ok = got
                     new.append(mem2)
                     if not ok:
                         bits |= 1 << j
