@@ -12,6 +12,9 @@
 - **The rule over classes**: :class:`TransitionRule` (``Supervisor.rule``) applies steps 2–4 of
   a tick on chosen inputs and counts; :class:`RuleTables` tabulates it over partitions;
   :func:`strides` and :func:`representatives` index the classes in mixed radix.
+- **Table walks**: :func:`walk_states` and :func:`walk_product` run classes through flat
+  next-configuration tables, :func:`regions` encodes real values by their cuts; compiled
+  (numba, the ``taskvet[fast]`` extra) where :data:`COMPILED`, numpy otherwise, same arrays.
 - **Scopes**: :func:`scope_of` and :func:`make_scope` give the names an expression may use.
 - **Caching**: :func:`per_spec` remembers a derived value per spec object.
 """
@@ -23,6 +26,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
+from ._kernel import COMPILED, regions, walk_product, walk_states
 from ._loader import make_scope, scope_of
 from ._regions import (
     InputPartition,
@@ -37,6 +41,7 @@ from ._tables import RuleTables, representatives, strides
 from .model import Spec
 
 __all__ = [
+    "COMPILED",
     "MIRRORED",
     "Codegen",
     "Fn",
@@ -52,10 +57,13 @@ __all__ = [
     "partition",
     "per_spec",
     "region_of",
+    "regions",
     "representatives",
     "scope_of",
     "strides",
     "uses",
+    "walk_product",
+    "walk_states",
 ]
 
 T = TypeVar("T")

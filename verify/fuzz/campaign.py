@@ -13,8 +13,8 @@ A campaign draws traces in batches of :data:`BATCH` (batch ``b`` from the seed p
    monitor's verdict;
 2. :meth:`~automaton.Supervisor.run_batch`, whose states must be the same tick for tick;
 3. :meth:`~automaton.Supervisor.step` with the online monitors (:mod:`verify.monitor`), on
-   the first traces of each batch and on every trace that violates something: same states,
-   same violations.
+   the first traces of every :data:`CHECK_EVERY`-th batch and on every trace that violates
+   something: same states, same violations.
 
 Any disagreement is reported on its own (it is a bug in taskvet, not in the spec). Each
 violated property gets up to :data:`KEPT` traces, each shrunk to a minimal one (first cut
@@ -54,7 +54,13 @@ KEPT = 3
 """Violating traces shrunk per property (the earliest found)."""
 
 CHECKED = 2
-"""Traces of each batch also run through ``step`` and the online monitors."""
+"""Traces of every :data:`CHECK_EVERY`-th batch also run through ``step`` and the online
+monitors (besides every trace that violates something)."""
+
+CHECK_EVERY = 16
+"""Batches per ``step`` cross-check: sized so that the checks cost a few percent of a
+campaign (a trace through ``step`` and every monitor costs about what the tables take for a
+thousand)."""
 
 CONFIDENCE = 0.95
 
@@ -215,7 +221,8 @@ def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
         if rows.size:
             counts[j] = int(rows.size)
             violating[j] = rows[:KEPT].tolist()
-    check_rows = sorted(set(range(min(CHECKED, n))) | {r for v in violating.values() for r in v})
+    sampled = range(min(CHECKED, n)) if index % CHECK_EVERY == 0 else range(0)
+    check_rows = sorted(set(sampled) | {r for v in violating.values() for r in v})
     for row in check_rows:
         found = _step_disagreement(spec, product, plan, batch, row, states[row], int(bad[row]))
         if found is not None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import strides
+from automaton.analysis import regions, strides, walk_product
 from automaton.model import BoolDomain, EnumDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
 from verify.check.evaluator import Evaluator
@@ -27,8 +27,6 @@ from verify.logic.properties import parse_properties
 
 _MAX_ENTRIES = 1 << 26
 _MAX_MONITORS = 64
-_LANES = 2048
-_TICKS = 64
 
 
 class Product:
@@ -51,6 +49,7 @@ class Product:
         self.class_strides = strides(sizes)
         self.n_classes = len(a.representatives)
         self.width = self.n_classes + 1  # the invalid class is last
+        self.cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in a.inputs}
         self._build()
 
     def _build(self) -> None:
@@ -160,7 +159,7 @@ class Product:
             elif isinstance(d, EnumDomain):
                 region = np.clip(x, 0, part.size - 1).astype(np.int32)
             else:
-                region = np.searchsorted(np.asarray(part.cuts), x, side="right").astype(np.int32)
+                region = regions(x, self.cuts[part.name])
             cls += region * stride
         cls[invalid] = self.width - 1
         return cls
@@ -169,29 +168,14 @@ class Product:
         """Run classes ``(n, T)``: violated-monitor bits per trace, states per tick, which
         (node, class) entries were taken, and how often each transition fired (index 0: the
         state stayed; k + 1: transition k)."""
-        n, length = cls.shape
-        bad = np.zeros(n, dtype=np.uint64)
-        states = np.empty((n, length), dtype=np.int16)
-        taken = np.zeros(self.n_nodes * self.width, dtype=bool)
-        fired = np.zeros(self.n_fired, dtype=np.int64)
-        table, bits = self.next_scaled, self.bad
-        for r0 in range(0, n, _LANES):
-            r1 = min(r0 + _LANES, n)
-            node = np.zeros(r1 - r0, dtype=np.int32)
-            acc = np.zeros(r1 - r0, dtype=np.uint64)
-            for t0 in range(0, length, _TICKS):
-                t1 = min(t0 + _TICKS, length)
-                keys = np.ascontiguousarray(cls[r0:r1, t0:t1])
-                for j in range(t1 - t0):
-                    column = keys[:, j]
-                    np.add(column, node, out=column)
-                    acc |= bits[column]
-                    np.take(table, column, out=node)
-                states[r0:r1, t0:t1] = self.state_after[keys]
-                taken[keys.reshape(-1)] = True
-                fired += np.bincount(self.fired[keys.reshape(-1)], minlength=fired.size)
-            bad[r0:r1] = acc
-        return bad, states, taken, fired
+        return walk_product(
+            cls,
+            table=self.next_scaled,
+            after=self.state_after,
+            bits=self.bad,
+            fired_of=self.fired,
+            n_fired=self.n_fired,
+        )
 
     def violated(self, bits: int) -> list[str]:
         """The names of the monitors whose bits are set."""

@@ -43,13 +43,35 @@ INVALID_KINDS = ("valid", *_FUZZ_KINDS)
 """The kinds of :data:`verify.fuzz.INVALID_KINDS`, after ``valid`` (index 0)."""
 
 
-class Batch(NamedTuple):
+class Batch:
     """Traces as arrays ``(n, T)``: enum value indices, bools, floats; ``invalid`` holds the
-    kind (index into :data:`INVALID_KINDS`) of each invalid sample, 0 elsewhere."""
+    kind (index into :data:`INVALID_KINDS`) of each invalid sample, 0 elsewhere. The times
+    ``t`` (which no table reads) are drawn when first asked for, from the generator's state
+    where the other draws ended."""
 
-    arrays: dict[str, np.ndarray]
-    invalid: np.ndarray
-    t: np.ndarray
+    __slots__ = ("_t", "_tail", "arrays", "invalid")
+
+    def __init__(
+        self, arrays: dict[str, np.ndarray], invalid: np.ndarray, tail: tuple[Any, float]
+    ) -> None:
+        self.arrays = arrays
+        self.invalid = invalid
+        self._tail = tail  # (the bit generator's state, the period)
+        self._t: np.ndarray | None = None
+
+    @property
+    def t(self) -> np.ndarray:
+        """Each sample's time ``(n, T)``: the tick's nominal time, jittered in some traces."""
+        if self._t is None:
+            state, period = self._tail
+            rng = np.random.default_rng()
+            rng.bit_generator.state = state
+            n, length = self.invalid.shape
+            jitter = rng.choice([0.0, 0.0, 0.2], size=(n, 1)) * (
+                rng.random((n, length), dtype=np.float32) - 0.5
+            )
+            self._t = (np.arange(1, length + 1)[None, :] + jitter) * period
+        return self._t
 
 
 class Plan(NamedTuple):
@@ -242,11 +264,7 @@ def generate(spec: Spec, p: Plan, n: int, length: int, seed: Any) -> Batch:
         1 + np.minimum((u / np.maximum(rate, 1e-9) * kinds).astype(np.int64), kinds - 1),
         0,
     ).astype(np.int8)
-    jitter = rng.choice([0.0, 0.0, 0.2], size=(n, 1)) * (
-        rng.random((n, length), dtype=np.float32) - 0.5
-    )
-    t = (np.arange(1, length + 1)[None, :] + jitter) * p.period
-    return Batch(arrays, invalid, t)
+    return Batch(arrays, invalid, (rng.bit_generator.state, p.period))
 
 
 def samples(spec: Spec, p: Plan, batch: Batch, row: int, ticks: int | None = None) -> list[Any]:

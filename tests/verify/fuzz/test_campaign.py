@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import pty
+import re
+import select
 import signal
 import subprocess
 import sys
@@ -13,7 +17,7 @@ from typing import Any
 from automaton import compile, load, loads, read_trace
 from tests.paths import ROOT, SPEC
 from verify.fuzz import tracegen as tg
-from verify.fuzz.campaign import fuzz
+from verify.fuzz.campaign import CHECK_EVERY, CHECKED, fuzz
 from verify.fuzz.monitor import monitor_trace
 from verify.fuzz.product import Product
 
@@ -42,7 +46,8 @@ def test_bundled_spec_is_clean_and_covered() -> None:
     assert cov["regions"]["covered"] == cov["regions"]["total"]
     assert cov["invalid_samples"]
     assert 0 < data["violation_bound"]["probability"] < 1e-3
-    assert data["checked_with_step"] >= 3 * 2
+    # no violating trace: exactly the sampled traces of every CHECK_EVERY-th batch
+    assert data["checked_with_step"] == CHECKED * len(range(0, 3, CHECK_EVERY))
 
 
 def test_tables_run_batch_and_step_agree_on_generated_traces() -> None:
@@ -211,19 +216,60 @@ def test_cli_monitor(tmp_path: Path) -> None:
     assert missing.returncode == 2 and "Traceback" not in missing.stderr
 
 
+def _wait_for_traces(fd: int, deadline: float) -> str:
+    """What the progress bar wrote to the terminal ``fd`` until it counted a finished trace
+    (the campaign is under way), or until ``deadline`` (then the test fails on it)."""
+    seen = ""
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 1.0)
+        if not ready:
+            continue
+        try:
+            seen += os.read(fd, 4096).decode(errors="replace")
+        except OSError:  # the process closed the terminal
+            break
+        if any(int(n.replace(",", "")) > 0 for n in re.findall(r"([\d,]+)/[\d,]+ traces", seen)):
+            return seen
+    raise AssertionError(f"no trace finished before the deadline; the terminal showed {seen!r}")
+
+
 def test_ctrl_c_stops_with_a_partial_report(tmp_path: Path) -> None:
     out = tmp_path / "partial.json"
+    # stderr on a terminal, so the progress bar shows how many traces are done: Ctrl-C goes
+    # in once some are, however loaded the machine.
+    master, slave = pty.openpty()
     proc = subprocess.Popen(
         [*TASKVET, "fuzz", str(SPEC), "--budget", "100000000", "--json", str(out)],
         cwd=ROOT,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=slave,
         text=True,
+        env={**os.environ, "COLUMNS": "200", "TERM": "xterm"},
     )
-    time.sleep(6)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    os.close(slave)
+    try:
+        _wait_for_traces(master, time.monotonic() + 600)
+        proc.send_signal(signal.SIGINT)
+        stdout, _ = proc.communicate(timeout=600)
+        stderr = _drain(master)
+    finally:
+        proc.kill()
+        os.close(master)
     assert proc.returncode == 130, stderr
     data = json.loads(out.read_text())
     assert data["interrupted"] is True and 0 < data["traces"] < 100000000
     assert "interrupted" in stdout and "Traceback" not in stderr
+
+
+def _drain(fd: int) -> str:
+    """Whatever is left to read on the terminal ``fd``."""
+    text = ""
+    while select.select([fd], [], [], 0.1)[0]:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        text += chunk.decode(errors="replace")
+    return text

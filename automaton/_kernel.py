@@ -1,0 +1,203 @@
+"""Table walks: the one loop that batch runs and fuzz campaigns spend their time in.
+
+A walk starts every trace at one key offset, and per tick adds the sample's class to the
+offset to get a key into flat tables: ``next_scaled[key]`` is the next offset (the next
+configuration times the table's width), ``state_after[key]`` the state entered. The product
+walk of a fuzz campaign also ORs ``bits[key]`` into a per-trace word, marks ``key`` as taken
+and counts ``fired[key]``.
+
+Two implementations give the same arrays: compiled loops (numba, the ``taskvet[fast]`` extra;
+this is the only module that imports it), one pass per trace with the real inputs' encoding
+fused in, and numpy, a tile of traces at a time, one vectorised gather per tick (the fallback
+when numba is not installed, and the reference the compiled loops are tested against).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+_LANES = 1024  # traces stepped together by the numpy walk: a (lanes, ticks) tile in cache
+_TICKS = 64
+
+_numba: Any
+try:  # pragma: no cover - depends on the environment
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _numba = None
+
+COMPILED = _numba is not None
+"""Whether the compiled loops are in use (numba is installed)."""
+
+
+# ---------------------------------------------------------------------------- numpy
+
+
+def _states_numpy(cls: np.ndarray, table: np.ndarray, after: np.ndarray, start: int) -> np.ndarray:
+    n, length = cls.shape
+    out = np.empty((n, length), dtype=np.int16)
+    for r0 in range(0, n, _LANES):
+        r1 = min(r0 + _LANES, n)
+        node = np.full(r1 - r0, start, dtype=np.int32)
+        for t0 in range(0, length, _TICKS):
+            t1 = min(t0 + _TICKS, length)
+            keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
+            for j in range(t1 - t0):
+                column = keys[:, j]
+                np.add(column, node, out=column)
+                np.take(table, column, out=node)
+            out[r0:r1, t0:t1] = after[keys]
+    return out
+
+
+def _product_numpy(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    bits: np.ndarray,
+    fired_of: np.ndarray,
+    n_fired: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    n, length = cls.shape
+    bad = np.zeros(n, dtype=np.uint64)
+    states = np.empty((n, length), dtype=np.int16)
+    taken = np.zeros(table.size, dtype=bool)
+    fired = np.zeros(n_fired, dtype=np.int64)
+    for r0 in range(0, n, _LANES):
+        r1 = min(r0 + _LANES, n)
+        node = np.zeros(r1 - r0, dtype=np.int32)
+        acc = np.zeros(r1 - r0, dtype=np.uint64)
+        for t0 in range(0, length, _TICKS):
+            t1 = min(t0 + _TICKS, length)
+            keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
+            for j in range(t1 - t0):
+                column = keys[:, j]
+                np.add(column, node, out=column)
+                acc |= bits[column]
+                np.take(table, column, out=node)
+            states[r0:r1, t0:t1] = after[keys]
+            taken[keys.reshape(-1)] = True
+            fired += np.bincount(fired_of[keys.reshape(-1)], minlength=n_fired)
+        bad[r0:r1] = acc
+    return bad, states, taken, fired
+
+
+def _regions_numpy(x: np.ndarray, cuts: np.ndarray) -> np.ndarray:
+    region: np.ndarray = np.searchsorted(cuts, x, side="right").astype(np.int32)
+    return region
+
+
+# ---------------------------------------------------------------------------- compiled
+
+
+def _states_loop(cls: Any, table: Any, after: Any, start: int, out: Any) -> None:
+    n, length = cls.shape
+    for r in range(n):
+        node = start
+        for t in range(length):
+            key = node + cls[r, t]
+            out[r, t] = after[key]
+            node = table[key]
+
+
+def _product_loop(
+    cls: Any, table: Any, after: Any, bits: Any, fired_of: Any, out: tuple[Any, ...]
+) -> None:
+    bad, states, taken, fired = out
+    n, length = cls.shape
+    for r in range(n):
+        node = 0
+        acc = np.uint64(0)
+        for t in range(length):
+            key = node + cls[r, t]
+            acc |= bits[key]
+            states[r, t] = after[key]
+            taken[key] = True
+            fired[fired_of[key]] += 1
+            node = table[key]
+        bad[r] = acc
+
+
+def _regions_loop(x: Any, cuts: Any, out: Any) -> None:
+    # side="right" of searchsorted: the number of cuts <= x (NaN is above every cut).
+    n, length = x.shape
+    k = cuts.size
+    for r in range(n):
+        for t in range(length):
+            v = x[r, t]
+            lo, hi = 0, k
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if cuts[mid] <= v or v != v:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            out[r, t] = lo
+
+
+def _jit(fn: Callable[..., None]) -> Callable[..., None]:
+    if _numba is None:
+        return fn
+    compiled: Callable[..., None] = _numba.njit(cache=True, nogil=True)(fn)
+    return compiled
+
+
+_states_jit = _jit(_states_loop)
+_product_jit = _jit(_product_loop)
+_regions_jit = _jit(_regions_loop)
+
+
+# ---------------------------------------------------------------------------- public
+
+
+def walk_states(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    start: int,
+    *,
+    compiled: bool = COMPILED,
+) -> np.ndarray:
+    """States entered, ``(n, T)`` int16, walking classes ``cls`` ``(n, T)`` from ``start``."""
+    if not compiled:
+        return _states_numpy(cls, table, after, start)
+    out = np.empty(cls.shape, dtype=np.int16)
+    _states_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, int(start), out)
+    return out
+
+
+def walk_product(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    bits: np.ndarray,
+    fired_of: np.ndarray,
+    n_fired: int,
+    *,
+    compiled: bool = COMPILED,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Walk classes ``cls`` ``(n, T)`` from offset 0: each trace's OR of ``bits``, the states
+    entered ``(n, T)``, which keys were taken, and how often each ``fired_of`` value was."""
+    if not compiled:
+        return _product_numpy(cls, table, after, bits, fired_of, n_fired)
+    n, length = cls.shape
+    out = (
+        np.zeros(n, dtype=np.uint64),
+        np.empty((n, length), dtype=np.int16),
+        np.zeros(table.size, dtype=np.bool_),
+        np.zeros(n_fired, dtype=np.int64),
+    )
+    _product_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, bits, fired_of, out)
+    return out
+
+
+def regions(x: np.ndarray, cuts: np.ndarray, *, compiled: bool = COMPILED) -> np.ndarray:
+    """The region of each real value in ``x`` ``(n, T)``: how many ``cuts`` (sorted) are at
+    or below it (NaN: all of them), as int32."""
+    if not compiled:
+        return _regions_numpy(x, cuts)
+    out = np.empty(x.shape, dtype=np.int32)
+    _regions_jit(np.ascontiguousarray(x, dtype=np.float64), np.asarray(cuts, float), out)
+    return out
