@@ -39,14 +39,23 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from statistics import NormalDist
-from typing import Any, NamedTuple, TypeAlias
+from typing import Any, NamedTuple
 
 from hypothesis import strategies as st
 
-from automaton import BadLine, Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
+from automaton import Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
 from automaton import expr as ex
 from automaton.analysis import MIRRORED, Codegen, comparisons, first_int, partition, per_spec
 from automaton.model import BoolDomain, EnumDomain, Hold, Input, RealDomain
+from verify.fuzz.invalid import (
+    INVALID_KINDS,
+    Corruption,
+    Sample,
+    accepted_t,
+    admits,
+    corrupt,
+    corruptions,
+)
 from verify.logic.properties import (
     Assumption,
     Property,
@@ -68,32 +77,8 @@ __all__ = [
     "traces",
 ]
 
-Sample: TypeAlias = dict[str, Any] | BadLine
-"""One line of a trace: a sample dict, or a line that is not a JSON object."""
-
 ANNOTATION = "_fuzz"
 """The annotation field that names the kind of an invalid sample."""
-
-INVALID_KINDS: tuple[str, ...] = (
-    "bad_type",
-    "missing",
-    "nan",
-    "inf",
-    "out_of_range",
-    "unknown_enum",
-    "unknown_field",
-    "t_not_increasing",
-    "bad_line",
-)
-"""Every kind of invalid sample the supervisor recognises.
-
-``bad_type``: a value of the wrong JSON type (a string or null for a real, a number for an enum,
-1 for a bool, a string for ``t``); ``missing``: an input without a default (or ``t``) left out;
-``nan``, ``inf``: a real input (or ``t``) that is not finite; ``out_of_range``: a real below its
-``min`` or above its ``max``; ``unknown_enum``: a string that is not one of an enum's values;
-``unknown_field``: a field that is no input (a typo of one); ``t_not_increasing``: ``t`` not
-after the last accepted one; ``bad_line``: a line that is not a JSON object.
-"""
 
 CONFIDENCE_MODELS: tuple[str, ...] = (
     "jitter",
@@ -180,7 +165,7 @@ class _Context:
     holds: tuple[int, ...]  # tick counts a generic sample is held for
     kinds: tuple[str, ...]  # the invalid kinds this spec admits
     hold: st.SearchStrategy[int]
-    corruption: st.SearchStrategy[_Corruption]
+    corruption: st.SearchStrategy[Corruption]
 
 
 def _context(spec: Spec) -> _Context:
@@ -194,7 +179,7 @@ def _make_context(spec: Spec) -> _Context:
     for name, inp in spec.inputs.items():
         values[name] = _value_strategy(inp, reals.get(name, ()))
     holds = sorted({1, 2, *(n for v in counts.values() for n in v)})
-    kinds = [k for k in INVALID_KINDS if _admits(spec, k)]
+    kinds = [k for k in INVALID_KINDS if admits(spec, k)]
     ctx = _Context(
         spec,
         compile(spec),
@@ -220,19 +205,6 @@ def _value_strategy(inp: Input, favoured: Sequence[float]) -> st.SearchStrategy[
     if not favoured:
         return anywhere
     return st.one_of(st.sampled_from(tuple(favoured)), anywhere)
-
-
-def _admits(spec: Spec, kind: str) -> bool:
-    inputs = spec.inputs.values()
-    if kind == "out_of_range":
-        return any(
-            isinstance(i.domain, RealDomain)
-            and (math.isfinite(i.domain.min) or math.isfinite(i.domain.max))
-            for i in inputs
-        )
-    if kind == "unknown_enum":
-        return any(isinstance(i.domain, EnumDomain) for i in inputs)
-    return True
 
 
 def _time(spec: Spec, tick: int, tenths: int = 0) -> float:
@@ -298,111 +270,28 @@ def invalid_sample(
     )
 
 
-class _Corruption(NamedTuple):
-    """What makes a sample invalid, drawn apart from the sample (so it shrinks on its own)."""
+def _corruption(ctx: _Context, kinds: tuple[str, ...]) -> st.SearchStrategy[Corruption]:
+    """A corruption of one of ``kinds``, drawn apart from the sample (so it shrinks on its
+    own, towards the first kind and its simplest corruption)."""
+    options = {k: st.sampled_from(corruptions(ctx.spec, k)) for k in kinds}
 
-    kind: str
-    key: str = ""
-    value: Any = None
+    @st.composite
+    def draw_one(draw: st.DrawFn) -> Corruption:
+        one: Corruption = draw(options[draw(st.sampled_from(kinds))])
+        return one
 
-
-@st.composite
-def _corruption(draw: st.DrawFn, ctx: _Context, kinds: tuple[str, ...]) -> _Corruption:
-    spec = ctx.spec
-    kind = draw(st.sampled_from(kinds))
-    inputs = list(spec.inputs.values())
-    reals = [i.name for i in inputs if isinstance(i.domain, RealDomain)]
-    if kind == "bad_line":
-        reasons = (
-            "expected a JSON object, got a list",
-            "not valid JSON: Expecting value at column 1",
-            "empty line (expected a JSON object)",
-            "expected a JSON object, got 3",
-        )
-        return _Corruption(kind, "", draw(st.sampled_from(reasons)))
-    if kind == "bad_type":
-        key = draw(st.sampled_from(["t", *spec.inputs]))
-        domain = spec.inputs[key].domain if key != "t" else RealDomain()
-        if isinstance(domain, RealDomain):
-            wrong: tuple[Any, ...] = ("0.5", None, True, [0.5], {"value": 1})
-        elif isinstance(domain, EnumDomain):
-            wrong = (0, None, True, [domain.values[0]])
-        else:
-            wrong = (1, 0, "true", None)
-        return _Corruption(kind, key, draw(st.sampled_from(wrong)))
-    if kind == "missing":
-        required = ["t", *(i.name for i in inputs if i.default is None)]
-        return _Corruption(kind, draw(st.sampled_from(required)))
-    if kind in ("nan", "inf"):
-        key = draw(st.sampled_from(["t", *reals]))
-        value = math.nan if kind == "nan" else draw(st.sampled_from((math.inf, -math.inf)))
-        return _Corruption(kind, key, value)
-    if kind == "out_of_range":
-        options = []
-        for i in inputs:
-            d = i.domain
-            if not isinstance(d, RealDomain):
-                continue
-            if math.isfinite(d.min):
-                options += [(i.name, math.nextafter(d.min, -math.inf)), (i.name, d.min - 1.0)]
-            if math.isfinite(d.max):
-                options += [(i.name, math.nextafter(d.max, math.inf)), (i.name, d.max + 0.5)]
-        key, value = draw(st.sampled_from(options))
-        return _Corruption(kind, key, value)
-    if kind == "unknown_enum":
-        enums = [i for i in inputs if isinstance(i.domain, EnumDomain)]
-        inp = draw(st.sampled_from(enums))
-        assert isinstance(inp.domain, EnumDomain)
-        values = inp.domain.values
-        known = set(values)
-        candidates = [v.lower() for v in values] + [v + "x" for v in values] + ["high", ""]
-        return _Corruption(
-            kind, inp.name, draw(st.sampled_from([c for c in candidates if c not in known]))
-        )
-    if kind == "unknown_field":
-        fields = {"t", *spec.inputs}
-        typos = [(n[:-1], n) for n in spec.inputs if len(n) > 1]
-        typos += [(n + "s", n) for n in spec.inputs]
-        typos = [(typo, n) for typo, n in typos if typo not in fields and typo[:1] != "_"]
-        typo, base = draw(st.sampled_from(typos or [("unknown", "")]))
-        return _Corruption(kind, typo, base)
-    assert kind == "t_not_increasing"
-    return _Corruption(kind, "t", draw(st.sampled_from((0, 1))))  # periods before last_t
+    return draw_one()
 
 
 def _apply(
-    c: _Corruption, values: dict[str, Any], t: float, last_t: float | None, period: float
+    c: Corruption, values: dict[str, Any], t: float, last_t: float | None, period: float
 ) -> Sample:
-    """The sample at ``t`` with ``values``, made invalid by ``c`` (annotated with its kind).
-
-    A ``t_not_increasing`` with no accepted time before it cannot be made: the sample stays
-    valid (and is not annotated).
-    """
-    if c.kind == "bad_line":
-        return BadLine(str(c.value))
-    sample: dict[str, Any] = {"t": t, **values}
-    if c.kind == "missing":
-        del sample[c.key]
-    elif c.kind == "unknown_field":
-        sample[c.key] = sample.get(c.value, 0.5)
-    elif c.kind == "t_not_increasing":
-        if last_t is None:
-            return sample
-        sample["t"] = last_t - c.value * period
-    else:
-        sample[c.key] = c.value
-    sample[ANNOTATION] = c.kind
+    """The sample at ``t`` with ``values``, made invalid by ``c`` and annotated with its kind
+    (a line that is not a JSON object carries no annotation)."""
+    sample = corrupt(c, values, t, last_t, period)
+    if isinstance(sample, dict):
+        sample[ANNOTATION] = c.kind
     return sample
-
-
-def _accepted_t(sample: Sample, last_t: float | None) -> float | None:
-    """The last accepted time once ``sample`` is processed (as ``Supervisor.validate`` says)."""
-    if isinstance(sample, BadLine):
-        return last_t
-    value = sample.get("t")
-    if type(value) is float and math.isfinite(value) and (last_t is None or value > last_t):
-        return value
-    return last_t
 
 
 # --------------------------------------------------------------------------- generic traces
@@ -456,7 +345,7 @@ def traces(
 class _Segment(NamedTuple):
     values: dict[str, Any]
     hold: int
-    bad: _Corruption | None
+    bad: Corruption | None
 
 
 @st.composite
@@ -485,7 +374,7 @@ def _generic(
         if seg.bad is not None:  # one invalid sample
             sample = _apply(seg.bad, seg.values, _time(spec, len(out)), last_t, period)
             out.append(sample)
-            last_t = _accepted_t(sample, last_t)
+            last_t = accepted_t(sample, last_t)
             continue
         for _ in range(seg.hold):
             t = _time(spec, len(out))
@@ -1130,7 +1019,7 @@ class _Tick(NamedTuple):
 
     confidence: tuple[float, float]
     tenths: int
-    bad: _Corruption | None
+    bad: Corruption | None
     shown: int  # 0..16: the right action; 17: the next; 18: the previous; 19: ``other``
     other: int
     roll: int  # the operator: answers when >= 10 in an attention state; 29: a stray press
@@ -1244,7 +1133,7 @@ def _assemble(
             else:
                 sample = {"t": t, **sample_values}
             out.append(sample)
-            last_t = _accepted_t(sample, last_t)
+            last_t = accepted_t(sample, last_t)
             state, _ = sup.step(state, sample)
     return out
 

@@ -14,7 +14,7 @@ regions and timer thresholds), so the same generator serves any spec:
 * segment lengths are geometric, or one tick either side of a timer's threshold (hovering for
   just under and just over a tolerance time);
 * a few traces carry invalid samples of every kind the supervisor recognises
-  (:data:`INVALID_KINDS`, the vocabulary of :mod:`verify.fuzz`).
+  (:data:`INVALID_KINDS`, made by :mod:`verify.fuzz.invalid`, as the strategies make them).
 
 :func:`generate` draws a batch; :func:`samples` renders one trace as the samples ``step`` and
 trace files take.
@@ -23,15 +23,15 @@ trace files take.
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from automaton import BadLine, Spec
+from automaton import Spec
 from automaton.model import BoolDomain, EnumDomain, RealDomain
 from verify.check.abstraction import Abstraction
-from verify.fuzz.strategies import INVALID_KINDS as _FUZZ_KINDS
+from verify.fuzz.invalid import FALLBACK, Corruption, accepted_t, corrupt, corruptions
+from verify.fuzz.invalid import INVALID_KINDS as _FUZZ_KINDS
 
 # Real-input models, per segment.
 HIGH, BAND, LOW, EXACT, NEAR, DRIFT, OSCILLATE, SPIKE, UNIFORM = range(9)
@@ -40,7 +40,7 @@ _REAL_WEIGHTS = np.array([0.30, 0.16, 0.07, 0.07, 0.08, 0.09, 0.07, 0.07, 0.09])
 
 # Invalid-sample kinds (0: a valid sample).
 INVALID_KINDS = ("valid", *_FUZZ_KINDS)
-"""The kinds of :data:`verify.fuzz.INVALID_KINDS`, after ``valid`` (index 0)."""
+"""The kinds of :data:`verify.fuzz.invalid.INVALID_KINDS`, after ``valid`` (index 0)."""
 
 
 class Batch:
@@ -85,6 +85,7 @@ class Plan(NamedTuple):
     defaults: tuple[int, ...]  # enum: index of the default, -1 if none
     durations: np.ndarray  # timer thresholds in ticks (for segment lengths)
     period: float
+    corruptions: tuple[tuple[Corruption, ...], ...]  # per index into INVALID_KINDS
 
 
 def plan(spec: Spec, a: Abstraction) -> Plan:
@@ -124,6 +125,7 @@ def plan(spec: Spec, a: Abstraction) -> Plan:
         tuple(defaults),
         np.array(durations, dtype=np.int64),
         float(spec.period),
+        ((), *(corruptions(spec, kind) for kind in INVALID_KINDS[1:])),
     )
 
 
@@ -279,66 +281,23 @@ def samples(spec: Spec, p: Plan, batch: Batch, row: int, ticks: int | None = Non
     }
     times = batch.t[row, :length].tolist()
     kinds = batch.invalid[row, :length].tolist()
+    last_t: float | None = None
     for j in range(length):
-        sample: dict[str, Any] = {"t": round(times[j], 9)}
+        sample: Any = {"t": round(times[j], 9)}
         for name, kind in zip(p.names, p.kinds, strict=True):
             v = values[name][j]
             sample[name] = enums[name][v] if kind == "enum" else v
         if kinds[j]:
-            sample = _spoil(spec, p, sample, kinds[j], out)
+            sample = _spoil(p, sample, kinds[j], last_t, row + j)
+        last_t = accepted_t(sample, last_t)
         out.append(sample)
     return out
 
 
-def _spoil(spec: Spec, p: Plan, sample: dict[str, Any], kind: int, before: list[Any]) -> Any:
-    """``sample`` made invalid in the way ``kind`` names (another way where it cannot be)."""
-    reals = [n for n, k in zip(p.names, p.kinds, strict=True) if k == "real"]
-    enums = [n for n, k in zip(p.names, p.kinds, strict=True) if k == "enum"]
-    required = [n for n, i in spec.inputs.items() if i.default is None]
-    name = INVALID_KINDS[kind]
-    if name == "out_of_range" and reals:
-        r = reals[0]
-        lo, hi = p.bounds[p.names.index(r)]
-        d = spec.inputs[r].domain
-        assert isinstance(d, RealDomain)
-        if math.isfinite(d.max):
-            return {**sample, r: d.max + 0.5 * (hi - lo or 1.0)}
-        if math.isfinite(d.min):
-            return {**sample, r: d.min - 0.5 * (hi - lo or 1.0)}
-    if name == "nan" and reals:
-        return {**sample, reals[0]: math.nan}
-    if name == "inf" and reals:
-        return {**sample, reals[0]: math.inf}
-    if name == "unknown_enum" and enums:
-        return {**sample, enums[0]: "?" + str(sample[enums[0]])}
-    if name == "missing" and required:
-        return {k: v for k, v in sample.items() if k != required[0]}
-    if name == "unknown_field":
-        return {**sample, "unexpected": 1}
-    if name == "t_not_increasing" and before:
-        last = next((s["t"] for s in reversed(before) if isinstance(s, dict) and "t" in s), None)
-        if isinstance(last, float):
-            return {**sample, "t": last}
-    if name == "bad_line":
-        return BadLine("not a JSON object")
-    # bad_type, and the fallback for kinds the spec cannot have: a list where a value is
-    first = p.names[0] if p.names else None
-    if first is None:
-        return BadLine("not a JSON object")
-    return {**sample, first: [sample[first]]}
-
-
-def fraction_text(value: Fraction) -> str:
-    """An exact decimal for a parameter value (parameters are read from decimals).
-
-    >>> fraction_text(Fraction(1, 8)), fraction_text(Fraction(-7, 10)), fraction_text(Fraction(2))
-    ('0.125', '-0.7', '2')
-    """
-    den = value.denominator
-    k = 0
-    while (10**k) % den:
-        k += 1
-    units = value.numerator * (10**k // den)
-    digits = str(abs(units)).rjust(k + 1, "0")
-    text = digits[:-k] + "." + digits[-k:] if k else digits
-    return ("-" if units < 0 else "") + text
+def _spoil(p: Plan, sample: dict[str, Any], kind: int, last_t: float | None, at: int) -> Any:
+    """``sample`` made invalid in the way ``kind`` names: the corruption at position ``at``
+    (modulo their number) of those the spec admits, else the one fallback."""
+    options = p.corruptions[kind]
+    c = options[at % len(options)] if options else FALLBACK
+    values = {k: v for k, v in sample.items() if k != "t"}
+    return corrupt(c, values, sample["t"], last_t, p.period)
