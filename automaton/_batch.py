@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import _kernel as kernel
+from ._kernel import COMPILED
 from ._regions import InputPartition, partition, region_of
 from ._rule import TransitionRule
 from ._tables import RuleTables, strides
@@ -28,6 +30,7 @@ if TYPE_CHECKING:
 
 _TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
 _LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
+_COMPILED_TICKS = 256  # compiled loops: fewer, larger tiles (still in cache)
 _MAX_TABLE = 1 << 26  # entries of the (configuration, class) table
 _MAX_FLOAT = 1.7976931348623157e308
 
@@ -104,9 +107,18 @@ class BatchRunner:
         next_ext = table2d[:, column].reshape(-1)
         self.next_scaled = (next_ext * self.width_ext).astype(np.int32)
         self.state_after = self.state_of[next_ext]
+        self.real_cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in self.inputs}
 
-    def run(self, arrays: Mapping[str, npt.ArrayLike], valid: npt.ArrayLike | None) -> np.ndarray:
+    def run(
+        self,
+        arrays: Mapping[str, npt.ArrayLike],
+        valid: npt.ArrayLike | None,
+        *,
+        compiled: bool = COMPILED,
+    ) -> np.ndarray:
         columns, (n, length) = self._columns(arrays, valid)
+        if compiled:
+            return self._run_compiled(columns, n, length)
         out = np.empty((n, length), dtype=np.int16)
         # Per tick: key = configuration * width + class; the table gives the next
         # configuration premultiplied by width, and the state it is in.
@@ -123,6 +135,35 @@ class BatchRunner:
                     np.take(table, column, out=cfg)
                 out[r0:r1, t0:t1] = state_after[keys]
         return out
+
+    def _run_compiled(self, columns: Mapping[str, Any], n: int, length: int) -> np.ndarray:
+        """The same walk in compiled loops: per tile, each input's encoding adds into the
+        classes, then one pass per trace through the table."""
+        out = np.empty((n, length), dtype=np.int16)
+        for r0 in range(0, n, _LANES):
+            r1 = min(r0 + _LANES, n)
+            node = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
+            for t0 in range(0, length, _COMPILED_TICKS):
+                t1 = min(t0 + _COMPILED_TICKS, length)
+                cls = np.zeros((r1 - r0, t1 - t0), dtype=np.int32)
+                self._encode_compiled(columns, (slice(r0, r1), slice(t0, t1)), cls)
+                kernel.tile_jit(cls, self.next_scaled, self.state_after, node, out[r0:r1, t0:t1])
+        return out
+
+    def _encode_compiled(
+        self, columns: Mapping[str, Any], tile: tuple[slice, slice], cls: np.ndarray
+    ) -> None:
+        for part, stride, (lo, hi) in zip(self.inputs, self.ext_strides, self.bounds, strict=True):
+            arr = columns.get(part.name)
+            if arr is None:
+                cls += stride * self.default_ext[part.name]
+            elif part.cuts or lo is not None:
+                cuts = self.real_cuts[part.name]
+                kernel.add_real_jit(arr[tile], lo, hi, cuts, stride, cls)
+            else:
+                kernel.add_index_jit(arr[tile], part.size, stride, cls)
+        if "valid" in columns:
+            kernel.fill_invalid_jit(columns["valid"][tile], self.width_ext - 1, cls)
 
     def _columns(
         self, arrays: Mapping[str, npt.ArrayLike], valid: npt.ArrayLike | None

@@ -7,8 +7,9 @@ walk of a fuzz campaign also ORs ``bits[key]`` into a per-trace word, marks ``ke
 and counts ``fired[key]``.
 
 Two implementations give the same arrays: compiled loops (numba, the ``taskvet[fast]`` extra;
-this is the only module that imports it), one pass per trace with the real inputs' encoding
-fused in, and numpy, a tile of traces at a time, one vectorised gather per tick (the fallback
+this is the only module that imports it), the inputs' encoding in compiled loops too
+(tick-major: the lookups of many traces overlap in memory), and numpy, a tile of
+traces at a time, one vectorised gather per tick (the fallback
 when numba is not installed, and the reference the compiled loops are tested against).
 """
 
@@ -92,32 +93,22 @@ def _regions_numpy(x: np.ndarray, cuts: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------- compiled
 
 
-def _states_loop(cls: Any, table: Any, after: Any, start: int, out: Any) -> None:
-    n, length = cls.shape
-    for r in range(n):
-        node = start
-        for t in range(length):
-            key = node + cls[r, t]
-            out[r, t] = after[key]
-            node = table[key]
-
-
 def _product_loop(
     cls: Any, table: Any, after: Any, bits: Any, fired_of: Any, out: tuple[Any, ...]
 ) -> None:
+    # Tick-major, like the tile walk: the traces' lookups are independent, so the memory
+    # accesses of many traces overlap.
     bad, states, taken, fired = out
     n, length = cls.shape
-    for r in range(n):
-        node = 0
-        acc = np.uint64(0)
-        for t in range(length):
-            key = node + cls[r, t]
-            acc |= bits[key]
+    node = np.zeros(n, dtype=np.int32)
+    for t in range(length):
+        for r in range(n):
+            key = node[r] + cls[r, t]
+            bad[r] |= bits[key]
             states[r, t] = after[key]
             taken[key] = True
             fired[fired_of[key]] += 1
-            node = table[key]
-        bad[r] = acc
+            node[r] = table[key]
 
 
 def _regions_loop(x: Any, cuts: Any, out: Any) -> None:
@@ -137,6 +128,47 @@ def _regions_loop(x: Any, cuts: Any, out: Any) -> None:
             out[r, t] = lo
 
 
+def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
+    # One tile: node (per trace) carries over from the tile before. Tick-major: one trace's
+    # lookups depend on each other, different traces' do not, so many are in flight at once
+    # (four times the rate of walking one trace to its end, then the next).
+    n, length = cls.shape
+    for t in range(length):
+        for r in range(n):
+            key = node[r] + cls[r, t]
+            out[r, t] = after[key]
+            node[r] = table[key]
+
+
+def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
+    # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
+    n, length = x.shape
+    for r in range(n):
+        for t in range(length):
+            v = x[r, t]
+            region = int(v >= lo) + int(v > hi)  # no branches: the data are random
+            for c in cuts:
+                region += int(v >= c)
+            cls[r, t] += region * stride
+
+
+def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
+    # An enum index or a bool: anything outside [0, size) becomes size.
+    n, length = x.shape
+    for r in range(n):
+        for t in range(length):
+            v = int(x[r, t])
+            cls[r, t] += (v if 0 <= v < size else size) * stride
+
+
+def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
+    n, length = cls.shape
+    for r in range(n):
+        for t in range(length):
+            if not valid[r, t]:
+                cls[r, t] = value
+
+
 def _jit(fn: Callable[..., None]) -> Callable[..., None]:
     if _numba is None:
         return fn
@@ -144,9 +176,12 @@ def _jit(fn: Callable[..., None]) -> Callable[..., None]:
     return compiled
 
 
-_states_jit = _jit(_states_loop)
 _product_jit = _jit(_product_loop)
 _regions_jit = _jit(_regions_loop)
+tile_jit = _jit(_tile_loop)
+add_real_jit = _jit(_add_real_loop)
+add_index_jit = _jit(_add_index_loop)
+fill_invalid_jit = _jit(_fill_invalid_loop)
 
 
 # ---------------------------------------------------------------------------- public
@@ -164,7 +199,8 @@ def walk_states(
     if not compiled:
         return _states_numpy(cls, table, after, start)
     out = np.empty(cls.shape, dtype=np.int16)
-    _states_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, int(start), out)
+    node = np.full(cls.shape[0], start, dtype=np.int32)
+    tile_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, node, out)
     return out
 
 

@@ -10,6 +10,8 @@ from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 from automaton import Spec, UnsupportedSpecError, compile, load, loads
+from automaton._batch import BatchRunner
+from automaton._kernel import COMPILED
 from tests.paths import SPEC
 from tests.specgen import batches, samples_of, specs
 
@@ -122,3 +124,17 @@ def test_generated_fast_path_agrees_with_reference_validation(data: st.DataObjec
         fast, tick_fast = sup.step(fast, sample)
         slow, tick_slow = sup._slow_step(slow, sample)
         assert (fast, tick_fast) == (slow, tick_slow)
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba is not installed (pip install 'taskvet[fast]')")
+@settings(max_examples=100)
+@given(st.data())
+def test_compiled_batch_equals_the_numpy_batch(data: st.DataObject) -> None:
+    spec = data.draw(specs())
+    arrays = data.draw(batches(spec))
+    valid = arrays.pop("valid", None)
+    runner = BatchRunner(compile(spec).rule)
+    want = runner.run(arrays, valid, compiled=False)
+    got = runner.run(arrays, valid, compiled=True)
+    assert got.dtype == want.dtype == np.int16
+    np.testing.assert_array_equal(got, want)
