@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import _kernel as kernel
-from ._kernel import COMPILED
 from ._regions import InputPartition, partition, region_of
 from ._rule import TransitionRule
 from ._tables import RuleTables, strides
@@ -114,10 +113,10 @@ class BatchRunner:
         arrays: Mapping[str, npt.ArrayLike],
         valid: npt.ArrayLike | None,
         *,
-        compiled: bool = COMPILED,
+        compiled: bool | None = None,
     ) -> np.ndarray:
         columns, (n, length) = self._columns(arrays, valid)
-        if compiled:
+        if kernel.COMPILED if compiled is None else compiled:
             return self._run_compiled(columns, n, length)
         out = np.empty((n, length), dtype=np.int16)
         # Per tick: key = configuration * width + class; the table gives the next
@@ -128,7 +127,9 @@ class BatchRunner:
             cfg = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
             for t0 in range(0, length, _TICKS):
                 t1 = min(t0 + _TICKS, length)
-                keys = self._classes(columns, r0, r1, t0, t1)  # (lanes, ticks), in cache
+                keys = self._classes(
+                    columns=columns, i0=r0, i1=r1, t0=t0, t1=t1
+                )  # (lanes, ticks), in cache
                 for j in range(t1 - t0):
                     column = keys[:, j]
                     np.add(column, cfg, out=column)
@@ -147,7 +148,13 @@ class BatchRunner:
                 t1 = min(t0 + _COMPILED_TICKS, length)
                 cls = np.zeros((r1 - r0, t1 - t0), dtype=np.int32)
                 self._encode_compiled(columns, (slice(r0, r1), slice(t0, t1)), cls)
-                kernel.tile_jit(cls, self.next_scaled, self.state_after, node, out[r0:r1, t0:t1])
+                kernel.tile_jit(
+                    cls=cls,
+                    table=self.next_scaled,
+                    after=self.state_after,
+                    node=node,
+                    out=out[r0:r1, t0:t1],
+                )
         return out
 
     def _encode_compiled(
@@ -159,7 +166,7 @@ class BatchRunner:
                 cls += stride * self.default_ext[part.name]
             elif part.cuts or lo is not None:
                 cuts = self.real_cuts[part.name]
-                kernel.add_real_jit(arr[tile], lo, hi, cuts, stride, cls)
+                kernel.add_real_jit(x=arr[tile], lo=lo, hi=hi, cuts=cuts, stride=stride, cls=cls)
             else:
                 kernel.add_index_jit(arr[tile], part.size, stride, cls)
         if "valid" in columns:

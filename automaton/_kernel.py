@@ -30,7 +30,8 @@ except ImportError:  # pragma: no cover
     _numba = None
 
 COMPILED = _numba is not None
-"""Whether the compiled loops are in use (numba is installed)."""
+"""Whether the compiled loops are in use: numba is installed (a benchmark may set it False to
+time the numpy walks; ``compiled=`` chooses per call)."""
 
 
 # ---------------------------------------------------------------------------- numpy
@@ -193,14 +194,16 @@ def walk_states(
     after: np.ndarray,
     start: int,
     *,
-    compiled: bool = COMPILED,
+    compiled: bool | None = None,
 ) -> np.ndarray:
     """States entered, ``(n, T)`` int16, walking classes ``cls`` ``(n, T)`` from ``start``."""
-    if not compiled:
+    if not (COMPILED if compiled is None else compiled):
         return _states_numpy(cls, table, after, start)
     out = np.empty(cls.shape, dtype=np.int16)
     node = np.full(cls.shape[0], start, dtype=np.int32)
-    tile_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, node, out)
+    tile_jit(
+        cls=np.ascontiguousarray(cls, dtype=np.int32), table=table, after=after, node=node, out=out
+    )
     return out
 
 
@@ -212,12 +215,14 @@ def walk_product(
     fired_of: np.ndarray,
     n_fired: int,
     *,
-    compiled: bool = COMPILED,
+    compiled: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Walk classes ``cls`` ``(n, T)`` from offset 0: each trace's OR of ``bits``, the states
     entered ``(n, T)``, which keys were taken, and how often each ``fired_of`` value was."""
-    if not compiled:
-        return _product_numpy(cls, table, after, bits, fired_of, n_fired)
+    if not (COMPILED if compiled is None else compiled):
+        return _product_numpy(
+            cls=cls, table=table, after=after, bits=bits, fired_of=fired_of, n_fired=n_fired
+        )
     n, length = cls.shape
     out = (
         np.zeros(n, dtype=np.uint64),
@@ -225,14 +230,21 @@ def walk_product(
         np.zeros(table.size, dtype=np.bool_),
         np.zeros(n_fired, dtype=np.int64),
     )
-    _product_jit(np.ascontiguousarray(cls, dtype=np.int32), table, after, bits, fired_of, out)
+    _product_jit(
+        cls=np.ascontiguousarray(cls, dtype=np.int32),
+        table=table,
+        after=after,
+        bits=bits,
+        fired_of=fired_of,
+        out=out,
+    )
     return out
 
 
-def regions(x: np.ndarray, cuts: np.ndarray, *, compiled: bool = COMPILED) -> np.ndarray:
+def regions(x: np.ndarray, cuts: np.ndarray, *, compiled: bool | None = None) -> np.ndarray:
     """The region of each real value in ``x`` ``(n, T)``: how many ``cuts`` (sorted) are at
     or below it (NaN: all of them), as int32."""
-    if not compiled:
+    if not (COMPILED if compiled is None else compiled):
         return _regions_numpy(x, cuts)
     out = np.empty(x.shape, dtype=np.int32)
     _regions_jit(np.ascontiguousarray(x, dtype=np.float64), np.asarray(cuts, float), out)

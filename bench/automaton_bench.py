@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 import tracemalloc
@@ -26,7 +27,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from automaton import compile, load  # noqa: E402
+from automaton import analysis, compile, load  # noqa: E402
+from automaton._batch import BatchRunner  # noqa: E402  (the numpy walk, for the baseline)
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 ACTIONS = [f"A0{k}" for k in range(1, 9)]
@@ -285,6 +287,10 @@ def bench_batch(n: int, length: int) -> None:
     arrays = make_arrays(n, length, seed=2)
     sup.run_batch({k: v[:1, :1] for k, v in arrays.items()})  # build the tables once
     t_batch = best_of(lambda: sup.run_batch(arrays), 3)
+    # The bare numpy table loop on the same arrays: encode a tile, one gather per tick (the
+    # fallback where numba is not installed).
+    runner = BatchRunner(sup.rule)
+    t_numpy = best_of(lambda: runner.run(arrays, None, compiled=False), 3)
     # Baseline in the same run: a Python loop over step on a slice of the same traces.
     rows = max(1, n // 200)
     traces = [samples(arrays, r) for r in range(rows)]
@@ -305,7 +311,15 @@ def bench_batch(n: int, length: int) -> None:
     extra = peak - result.nbytes
     inputs_mb = sum(a.nbytes for a in arrays.values()) / 1e6
     print(f"run_batch, {n} traces x {length} ticks")
-    print(f"  run_batch          {rate / 1e6:8.1f} M sample-steps/s (bar: >= 50)")
+    print(f"  load               {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(
+        f"  run_batch          {rate / 1e6:8.1f} M sample-steps/s (bar: >= 50; "
+        f"{'compiled' if analysis.COMPILED else 'numpy: numba not installed'})"
+    )
+    print(
+        f"  bare numpy loop    {n * length / t_numpy / 1e6:8.1f} M sample-steps/s "
+        f"(run_batch {t_numpy / t_batch:.1f}x; bar: >= 4x)"
+    )
     print(f"  loop over step     {loop_rate / 1e6:8.3f} M sample-steps/s")
     print(f"  ratio              {rate / loop_rate:8.0f}x")
     print(

@@ -3,6 +3,13 @@
     python bench/fuzz_bench.py                 # throughput, falsification, mutation gap
     python bench/fuzz_bench.py --quick         # smaller sizes (a smoke run)
     python bench/fuzz_bench.py --skip-mutants  # no mutation gap (the longest part)
+    python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV
+
+0. The whole campaign as ``taskvet fuzz --budget N`` runs it (tables built, random traces,
+   cross-checks, falsification, merging), each in a fresh process, CPU time from the call
+   (imports excluded): this tree with its compiled walks, this tree with the numpy walks
+   (numba not used), and with ``--baseline REV`` the code of commit REV (extracted with
+   ``git archive``), interleaved, best of ``--repeat``; with the load before and after.
 
 1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
    the tables alone (the abstraction's prediction with every monitor), a whole campaign
@@ -23,8 +30,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -48,6 +58,66 @@ def cpu(fn: object) -> float:
     t0 = time.process_time()
     fn()  # type: ignore[operator]
     return time.process_time() - t0
+
+
+_CHILD = """
+import sys, time
+import numpy as np
+np.seterr(all="ignore")
+from automaton import load
+if sys.argv[2] == "numpy":
+    import automaton._kernel as k
+    k.COMPILED = False
+from verify.fuzz.campaign import fuzz
+spec = load(sys.argv[3])
+t0 = time.process_time()
+c = fuzz(spec, budget=int(sys.argv[1]), seed=3)
+print(time.process_time() - t0, c.traces)
+"""
+
+
+def _campaign_cpu(tree: Path, n: int, mode: str) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(n), mode, str(SPEC)],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    assert int(out[1]) == n
+    return float(out[0])
+
+
+def campaigns(n: int, baseline: str | None, repeat: int) -> None:
+    runs: dict[str, tuple[Path, str]] = {
+        "this tree, compiled walks": (ROOT, "compiled"),
+        "this tree, numpy walks": (ROOT, "numpy"),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        if baseline is not None:
+            tree = Path(tmp) / "baseline"
+            tree.mkdir()
+            archive = subprocess.run(
+                ["git", "-C", str(ROOT), "archive", baseline], capture_output=True, check=True
+            ).stdout
+            subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+            runs[f"commit {baseline}"] = (tree, "compiled")
+        print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
+        print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+        best = {name: math.inf for name in runs}
+        for _ in range(repeat):
+            for name, (tree, mode) in runs.items():
+                best[name] = min(best[name], _campaign_cpu(tree, n, mode))
+        print(f"   load after:  {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    first = best["this tree, compiled walks"]
+    for name, seconds in best.items():
+        print(
+            f"   {name:28s} {seconds:7.2f} s CPU  {n / seconds:10,.0f} traces/s  "
+            f"(compiled is {seconds / first:.2f}x faster)"
+        )
+    print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 
 
 def throughput(n: int) -> None:
@@ -175,8 +245,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-mutants", action="store_true")
+    ap.add_argument("--baseline", metavar="REV", help="also time the campaign of commit REV")
+    ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
+    ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
     args = ap.parse_args()
     np.seterr(all="ignore")
+    campaigns(20_000 if args.quick else 100_000, args.baseline, args.repeat)
+    if args.only_campaign:
+        return
     throughput(20_000 if args.quick else 200_000)
     falsification(2 if args.quick else 5, 200_000 if args.quick else 5_000_000)
     if not args.skip_mutants:

@@ -230,7 +230,13 @@ def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
             killed_by[m.name] = (broken,)
         else:
             survivors.append(m)
-    return MutationRun(total, tuple(killed), tuple(survivors), killed_by, tuple(equivalent))
+    return MutationRun(
+        total=total,
+        killed=tuple(killed),
+        survivors=tuple(survivors),
+        killed_by=killed_by,
+        equivalent=tuple(equivalent),
+    )
 
 
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:

@@ -11,7 +11,8 @@ A campaign draws traces in batches of :data:`BATCH` (batch ``b`` from the seed p
 1. the abstraction's prediction — one table lookup per tick, over the product of the
    abstraction and the monitors' memories (:mod:`verify._product`), which gives every
    monitor's verdict;
-2. :meth:`~automaton.Supervisor.run_batch`, whose states must be the same tick for tick;
+2. :meth:`~automaton.Supervisor.run_batch` on the first :data:`CROSSED` traces of each
+   batch and on every violating one, whose states must be the same tick for tick;
 3. :meth:`~automaton.Supervisor.step` with the online monitors (:mod:`verify.monitor`), on
    the first traces of every :data:`CHECK_EVERY`-th batch and on every trace that violates
    something: same states, same violations.
@@ -61,6 +62,9 @@ CHECK_EVERY = 16
 """Batches per ``step`` cross-check: sized so that the checks cost a few percent of a
 campaign (a trace through ``step`` and every monitor costs about what the tables take for a
 thousand)."""
+
+CROSSED = 128
+"""Traces of each batch also run through ``run_batch`` (besides every violating trace)."""
 
 CONFIDENCE = 0.95
 
@@ -188,7 +192,7 @@ def _prepared(job: _Job) -> tuple[Spec, Product, tg.Plan]:
 
 def _draw(job: _Job, index: int, n: int) -> tg.Batch:
     spec, _, plan = _prepared(job)
-    return tg.generate(spec, plan, n, job.length, [job.seed, index])
+    return tg.generate(spec=spec, p=plan, n=n, length=job.length, seed=[job.seed, index])
 
 
 def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
@@ -199,21 +203,6 @@ def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
     bad, states, taken, transitions = product.walk(cls)
     sup = product.sup
     disagreements: list[dict[str, Any]] = []
-    batch_states = sup.run_batch(batch.arrays, valid=~invalid)
-    differ = np.argwhere(batch_states != states)
-    if differ.size:
-        row, tick = (int(v) for v in differ[0])
-        disagreements.append(
-            {
-                "kind": "run_batch",
-                "batch": index,
-                "row": row,
-                "tick": tick,
-                "table": sup.state_names[int(states[row, tick])],
-                "run_batch": sup.state_names[int(batch_states[row, tick])],
-                "rows": int(np.unique(differ[:, 0]).size),
-            }
-        )
     violating: dict[int, list[int]] = {}
     counts: dict[int, int] = {}
     for j in range(len(product.monitors)):
@@ -221,22 +210,51 @@ def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
         if rows.size:
             counts[j] = int(rows.size)
             violating[j] = rows[:KEPT].tolist()
+    # run_batch on the first rows and on every violating one: a few percent of a batch's
+    # cost, and the traces whose verdicts are reported are always among them.
+    crossed = np.union1d(np.arange(min(CROSSED, n)), [r for v in violating.values() for r in v])
+    crossed = crossed.astype(np.intp)
+    batch_states = sup.run_batch(
+        {k: v[crossed] for k, v in batch.arrays.items()}, valid=~invalid[crossed]
+    )
+    differ = np.argwhere(batch_states != states[crossed])
+    if differ.size:
+        row, tick = int(crossed[differ[0][0]]), int(differ[0][1])
+        disagreements.append(
+            {
+                "kind": "run_batch",
+                "batch": index,
+                "row": row,
+                "tick": tick,
+                "table": sup.state_names[int(states[row, tick])],
+                "run_batch": sup.state_names[int(batch_states[differ[0][0], tick])],
+                "rows": int(np.unique(differ[:, 0]).size),
+            }
+        )
     sampled = range(min(CHECKED, n)) if index % CHECK_EVERY == 0 else range(0)
     check_rows = sorted(set(sampled) | {r for v in violating.values() for r in v})
     for row in check_rows:
-        found = _step_disagreement(spec, product, plan, batch, row, states[row], int(bad[row]))
+        found = _step_disagreement(
+            spec=spec,
+            product=product,
+            plan=plan,
+            batch=batch,
+            row=row,
+            predicted=states[row],
+            bits=int(bad[row]),
+        )
         if found is not None:
             disagreements.append({"kind": "step", "batch": index, "row": row, **found})
     return _BatchResult(
-        index,
-        n,
-        violating,
-        counts,
-        np.packbits(taken).tobytes(),
-        np.bincount(states.reshape(-1), minlength=len(sup.state_names)).tolist(),
-        transitions.tolist(),
-        disagreements,
-        len(check_rows),
+        number=index,
+        n=n,
+        violating=violating,
+        counts=counts,
+        taken=np.packbits(taken).tobytes(),
+        state_ticks=np.bincount(states.reshape(-1), minlength=len(sup.state_names)).tolist(),
+        transition_ticks=transitions.tolist(),
+        disagreements=disagreements,
+        checked=len(check_rows),
     )
 
 
@@ -408,7 +426,9 @@ def fuzz(
             for b, n in plan_batches:
                 collect(_run_batch(job, b, n))
         else:
-            _parallel(job, plan_batches, workers, dask, collect)
+            _parallel(
+                job=job, plan_batches=plan_batches, workers=workers, dask=dask, collect=collect
+            )
     except KeyboardInterrupt:
         interrupted = True
     # Only the batches before the first missing one count: the result stays a function of
@@ -431,7 +451,17 @@ def fuzz(
         except KeyboardInterrupt:
             interrupted = True
     c = _merge(
-        spec, product, plan, job, done, budget, out_dir, spec_path, t0, interrupted, falsified
+        spec=spec,
+        product=product,
+        plan=plan,
+        job=job,
+        done=done,
+        budget=budget,
+        out_dir=out_dir,
+        spec_path=spec_path,
+        t0=t0,
+        interrupted=interrupted,
+        falsified=falsified,
     )
     return replace(c, falsification_traces=searched)
 
@@ -511,9 +541,24 @@ def _merge(
         taken |= bits.astype(bool)
         state_ticks += r.state_ticks
         transition_ticks += r.transition_ticks
-    coverage = _coverage(spec, product, taken, state_ticks, transition_ticks)
+    coverage = _coverage(
+        spec=spec,
+        product=product,
+        taken=taken,
+        state_ticks=state_ticks,
+        transition_ticks=transition_ticks,
+    )
     shown = spec_path or spec.file
-    violations = _violations(spec, plan, job, firsts, falsified, out_dir, shown, budget)
+    violations = _violations(
+        spec=spec,
+        plan=plan,
+        job=job,
+        firsts=firsts,
+        falsified=falsified,
+        out_dir=out_dir,
+        shown=shown,
+        budget=budget,
+    )
     for name in falsified:
         counts.setdefault(name, 0)  # found by falsification only
     disagreements = tuple(d for r in done for d in r.disagreements)
@@ -627,17 +672,17 @@ def _violations(
             )
             out.append(
                 FoundViolation(
-                    name,
-                    path,
-                    job.seed,
-                    b,
-                    row,
-                    len(small) - 1,
-                    transition,
-                    len(small),
-                    command,
-                    tuple(small),
-                    "falsification" if b < 0 else "random",
+                    property=name,
+                    trace=path,
+                    seed=job.seed,
+                    batch=b,
+                    row=row,
+                    tick=len(small) - 1,
+                    transition=transition,
+                    ticks=len(small),
+                    command=command,
+                    samples=tuple(small),
+                    method="falsification" if b < 0 else "random",
                 )
             )
     return tuple(out)

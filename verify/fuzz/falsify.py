@@ -171,7 +171,7 @@ def falsify(
                 (rng.random(size) < explore)[:, None], fresh, np.clip(guided, 0.0, 1.0)
             )
         arrays = space.arrays(theta)
-        found = _found(judge, space, arrays, used, history)
+        found = _found(judge=judge, space=space, arrays=arrays, used=used, history=history)
         if found is not None:
             return found
         used += size
@@ -187,14 +187,28 @@ def falsify(
         # Local refinement of the best trace: a Newton step on its margin, aimed at the
         # threshold itself and just beyond it (the margin is locally linear in a real input).
         if math.isfinite(scores[order[0]]) and used + space.dim + 4 <= budget:
-            candidates, cost = _newton(judge, space, theta[order[0]], scores[order[0]], target)
+            candidates, cost = _newton(
+                judge=judge,
+                space=space,
+                point=theta[order[0]],
+                score=scores[order[0]],
+                target=target,
+            )
             used += cost
             if candidates.size:
-                found = _found(judge, space, space.arrays(candidates), used, history)
+                found = _found(
+                    judge=judge,
+                    space=space,
+                    arrays=space.arrays(candidates),
+                    used=used,
+                    history=history,
+                )
                 if found is not None:
                     return found
                 used += candidates.shape[0]
-    return Falsification(False, used, (), (), tuple(history))
+    return Falsification(
+        found=False, traces=used, properties=(), samples=(), robustness=tuple(history)
+    )
 
 
 def _found(
@@ -207,7 +221,13 @@ def _found(
         return None
     row, names = hit
     samples = tuple(space.samples(arrays, row))
-    return Falsification(True, used + row + 1, names, samples, (*history, -math.inf))
+    return Falsification(
+        found=True,
+        traces=used + row + 1,
+        properties=names,
+        samples=samples,
+        robustness=(*history, -math.inf),
+    )
 
 
 _AIMS = (0.0, -1e-12, -1e-9, -1e-6)  # margins to aim at: the threshold, then just past it

@@ -450,7 +450,9 @@ def monitor_trace(spec: Spec, samples: Sequence[Any]) -> MonitorRun:
         for j, m in enumerate(ms):
             if bits >> j & 1 and m.name not in found:
                 line = sample.get("_line", k + 1) if isinstance(sample, Mapping) else k + 1
-                found[m.name] = Violation(m.name, k, int(line), tick.t, m.margin)
+                found[m.name] = Violation(
+                    property=m.name, tick=k, line=int(line), t=tick.t, margin=m.margin
+                )
     order = {m.name: j for j, m in enumerate(ms)}
     violations = tuple(sorted(found.values(), key=lambda v: (v.tick, order[v.property])))
     return MonitorRun(tuple(ticks), violations, tuple(m.name for m in ms))

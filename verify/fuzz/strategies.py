@@ -181,13 +181,13 @@ def _make_context(spec: Spec) -> _Context:
     holds = sorted({1, 2, *(n for v in counts.values() for n in v)})
     kinds = [k for k in INVALID_KINDS if admits(spec, k)]
     ctx = _Context(
-        spec,
-        compile(spec),
-        values,
-        tuple(holds),
-        tuple(kinds),
-        st.sampled_from(holds),
-        st.nothing(),
+        spec=spec,
+        sup=compile(spec),
+        values=values,
+        holds=tuple(holds),
+        kinds=tuple(kinds),
+        hold=st.sampled_from(holds),
+        corruption=st.nothing(),
     )
     return dataclasses.replace(ctx, corruption=_corruption(ctx, ctx.kinds))
 
@@ -262,11 +262,11 @@ def invalid_sample(
         raise FuzzError("no kind of invalid sample left to draw for this spec")
     return st.builds(
         _apply,
-        _corruption(ctx, tuple(chosen)),
-        st.fixed_dictionaries({name: ctx.values[name] for name in spec.inputs}),
-        st.just(t),
-        st.just(last_t),
-        st.just(float(spec.period)),
+        c=_corruption(ctx, tuple(chosen)),
+        values=st.fixed_dictionaries({name: ctx.values[name] for name in spec.inputs}),
+        t=st.just(t),
+        last_t=st.just(last_t),
+        period=st.just(float(spec.period)),
     )
 
 
@@ -288,7 +288,7 @@ def _apply(
 ) -> Sample:
     """The sample at ``t`` with ``values``, made invalid by ``c`` and annotated with its kind
     (a line that is not a JSON object carries no annotation)."""
-    sample = corrupt(c, values, t, last_t, period)
+    sample = corrupt(c=c, values=values, t=t, last_t=last_t, period=period)
     if isinstance(sample, dict):
         sample[ANNOTATION] = c.kind
     return sample
@@ -372,7 +372,9 @@ def _generic(
     last_t: float | None = None
     for seg in segments:
         if seg.bad is not None:  # one invalid sample
-            sample = _apply(seg.bad, seg.values, _time(spec, len(out)), last_t, period)
+            sample = _apply(
+                c=seg.bad, values=seg.values, t=_time(spec, len(out)), last_t=last_t, period=period
+            )
             out.append(sample)
             last_t = accepted_t(sample, last_t)
             continue
@@ -561,7 +563,7 @@ def _make_task_shape(spec: Spec) -> TaskShape:
     for name, timer in spec.timers.items():
         if conf not in ex.names(timer.while_):
             continue
-        first = _first_count(spec, gen, guards, name, timer_names)
+        first = _first_count(spec=spec, gen=gen, guards=guards, timer=name, names=timer_names)
         if first is None:
             continue
         while_fn = gen.callable(gen.expr(timer.while_))
@@ -754,12 +756,14 @@ def _levels(spec: Spec, shape: TaskShape) -> _Levels:
     if math.nextafter(low, math.inf) < high:
         inside = st.one_of(
             st.sampled_from((math.nextafter(low, math.inf), math.nextafter(high, -math.inf))),
-            st.floats(low, high, exclude_min=True, exclude_max=True, allow_nan=False),
+            st.floats(
+                min_value=low, max_value=high, exclude_min=True, exclude_max=True, allow_nan=False
+            ),
         ).filter(shape.in_band)
     else:  # one threshold, no band between: "uncertain" is just around it
         around = {math.nextafter(low, -math.inf), low, high, math.nextafter(high, math.inf)}
         inside = st.sampled_from(sorted(_clip(x, lo, hi) for x in around))
-    return _Levels(lo, hi, confident, drops, inside, {})
+    return _Levels(lo=lo, hi=hi, confident=confident, drops=drops, inside=inside, per_tick={})
 
 
 @st.composite
@@ -769,17 +773,17 @@ def _model(draw: st.DrawFn, lv: _Levels, shape: TaskShape, name: str) -> _Model:
         return _Model(name, draw(lv.confident), draw(st.sampled_from((0.02, 0.0, 0.05, 0.1))))
     if name == "dropout":
         return _Model(
-            name,
-            draw(lv.confident),
-            draw(st.sampled_from((0.0, 0.02))),
+            name=name,
+            level=draw(lv.confident),
+            sigma=draw(st.sampled_from((0.0, 0.02))),
             start=draw(st.integers(0, 39)),
             run=draw(st.integers(1, 40)),
         )
     if name == "spike":
         up = draw(st.booleans())
         return _Model(
-            name,
-            draw(lv.confident),
+            name=name,
+            level=draw(lv.confident),
             start=draw(st.integers(0, 39)),
             run=draw(st.integers(1, 2)),
             up=up,
@@ -1004,7 +1008,14 @@ def task_traces(
         models = tuple(m for m in models if not m.startswith("hover")) or ("jitter",)
     ctx = _context(spec)
     options = _TaskOptions(models, invalid, jitter, confusion)
-    return _task(ctx, shape, _levels(spec, shape), min_ticks, max_ticks, options)
+    return _task(
+        ctx=ctx,
+        shape=shape,
+        lv=_levels(spec, shape),
+        min_ticks=min_ticks,
+        max_ticks=max_ticks,
+        o=options,
+    )
 
 
 class _TaskOptions(NamedTuple):
@@ -1041,7 +1052,15 @@ def _tick(draw: st.DrawFn, ctx: _Context, lv: _Levels, m: _Model, o: _TaskOption
     shown = draw(_SHOWN) if o.confusion else 0
     other = draw(_PICK) if shown == 19 else 0
     op = draw(_OPERATOR)
-    return _Tick(conf, tenths, bad, shown, other, op % 30, op // 30)
+    return _Tick(
+        confidence=conf,
+        tenths=tenths,
+        bad=bad,
+        shown=shown,
+        other=other,
+        roll=op % 30,
+        pick=op // 30,
+    )
 
 
 @st.composite
@@ -1084,12 +1103,12 @@ def _task(
     delay = draw(st.integers(0, 10))  # ticks into a phase before a flag rises
     covered = {shape.confidence, *shape.flags, shape.action, shape.operator}
     others = tuple(name for name in spec.inputs if name not in covered)
-    phase = _phase(ctx, shape, lv, tempo, others, o)
+    phase = _phase(ctx=ctx, shape=shape, lv=lv, tempo=tempo, others=others, o=o)
     # A list, so the shrinker deletes whole phases (and ticks) and the rest stays aligned.
     phases = draw(st.lists(phase, min_size=min(min_ticks, 1), max_size=max(max_ticks, 1)))
     while sum(len(p.ticks) for p in phases) < min_ticks:
         phases.append(draw(phase))
-    return _assemble(ctx, shape, lv, phases, max_ticks, delay)
+    return _assemble(ctx=ctx, shape=shape, lv=lv, phases=phases, n=max_ticks, delay=delay)
 
 
 def _assemble(
@@ -1129,7 +1148,7 @@ def _assemble(
                 else:
                     sample_values[name] = phase.held[name]
             if tk.bad is not None:
-                sample = _apply(tk.bad, sample_values, t, last_t, period)
+                sample = _apply(c=tk.bad, values=sample_values, t=t, last_t=last_t, period=period)
             else:
                 sample = {"t": t, **sample_values}
             out.append(sample)

@@ -117,15 +117,15 @@ def plan(spec: Spec, a: Abstraction) -> Plan:
             defaults.append(-1)
     durations = sorted({c for t in a.timers for c in t.cuts if c > 1})
     return Plan(
-        tuple(names),
-        tuple(kinds),
-        tuple(cuts),
-        tuple(bounds),
-        tuple(sizes),
-        tuple(defaults),
-        np.array(durations, dtype=np.int64),
-        float(spec.period),
-        ((), *(corruptions(spec, kind) for kind in INVALID_KINDS[1:])),
+        names=tuple(names),
+        kinds=tuple(kinds),
+        cuts=tuple(cuts),
+        bounds=tuple(bounds),
+        sizes=tuple(sizes),
+        defaults=tuple(defaults),
+        durations=np.array(durations, dtype=np.int64),
+        period=float(spec.period),
+        corruptions=((), *(corruptions(spec, kind) for kind in INVALID_KINDS[1:])),
     )
 
 
@@ -252,9 +252,9 @@ def generate(spec: Spec, p: Plan, n: int, length: int, seed: Any) -> Batch:
     for k, name in enumerate(p.names):
         kind = p.kinds[k]
         if kind == "real":
-            arrays[name] = _real(p, k, rng, lay, n)
+            arrays[name] = _real(p=p, k=k, rng=rng, lay=lay, n=n)
         elif kind == "enum":
-            arrays[name] = _enum(p, k, rng, lay, n)
+            arrays[name] = _enum(p=p, k=k, rng=rng, lay=lay, n=n)
         else:
             rate = rng.choice([0.1, 0.3, 0.6], size=(n, 1))
             arrays[name] = (rng.random((n, lay.n_seg)) < rate).reshape(-1)[lay.flat]
@@ -288,7 +288,7 @@ def samples(spec: Spec, p: Plan, batch: Batch, row: int, ticks: int | None = Non
             v = values[name][j]
             sample[name] = enums[name][v] if kind == "enum" else v
         if kinds[j]:
-            sample = _spoil(p, sample, kinds[j], last_t, row + j)
+            sample = _spoil(p=p, sample=sample, kind=kinds[j], last_t=last_t, at=row + j)
         last_t = accepted_t(sample, last_t)
         out.append(sample)
     return out
@@ -300,4 +300,4 @@ def _spoil(p: Plan, sample: dict[str, Any], kind: int, last_t: float | None, at:
     options = p.corruptions[kind]
     c = options[at % len(options)] if options else FALLBACK
     values = {k: v for k, v in sample.items() if k != "t"}
-    return corrupt(c, values, sample["t"], last_t, p.period)
+    return corrupt(c=c, values=values, t=sample["t"], last_t=last_t, period=p.period)
