@@ -130,10 +130,7 @@ class BatchRunner:
                 keys = self._classes(
                     columns=columns, i0=r0, i1=r1, t0=t0, t1=t1
                 )  # (lanes, ticks), in cache
-                for j in range(t1 - t0):
-                    column = keys[:, j]
-                    np.add(column, cfg, out=column)
-                    np.take(table, column, out=cfg)
+                kernel.tile_numpy(keys, table, cfg)
                 out[r0:r1, t0:t1] = state_after[keys]
         return out
 

@@ -37,6 +37,20 @@ time the numpy walks; ``compiled=`` chooses per call)."""
 # ---------------------------------------------------------------------------- numpy
 
 
+def tile_numpy(
+    keys: np.ndarray, table: np.ndarray, node: np.ndarray, acc: tuple[Any, Any] | None = None
+) -> None:
+    """Walk one tile in place, a vectorised gather per tick: column ``j`` of ``keys`` (the
+    classes) becomes the keys of tick ``j``, ``node`` the offsets after the tile; with
+    ``acc`` = (bits, per-trace words), each word ORs the bits of its trace's keys."""
+    for j in range(keys.shape[1]):
+        column = keys[:, j]
+        np.add(column, node, out=column)
+        if acc is not None:
+            acc[1][...] |= acc[0][column]
+        np.take(table, column, out=node)
+
+
 def _states_numpy(cls: np.ndarray, table: np.ndarray, after: np.ndarray, start: int) -> np.ndarray:
     n, length = cls.shape
     out = np.empty((n, length), dtype=np.int16)
@@ -46,10 +60,7 @@ def _states_numpy(cls: np.ndarray, table: np.ndarray, after: np.ndarray, start: 
         for t0 in range(0, length, _TICKS):
             t1 = min(t0 + _TICKS, length)
             keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
-            for j in range(t1 - t0):
-                column = keys[:, j]
-                np.add(column, node, out=column)
-                np.take(table, column, out=node)
+            tile_numpy(keys, table, node)
             out[r0:r1, t0:t1] = after[keys]
     return out
 
@@ -74,11 +85,7 @@ def _product_numpy(
         for t0 in range(0, length, _TICKS):
             t1 = min(t0 + _TICKS, length)
             keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
-            for j in range(t1 - t0):
-                column = keys[:, j]
-                np.add(column, node, out=column)
-                acc |= bits[column]
-                np.take(table, column, out=node)
+            tile_numpy(keys, table, node, acc=(bits, acc))
             states[r0:r1, t0:t1] = after[keys]
             taken[keys.reshape(-1)] = True
             fired += np.bincount(fired_of[keys.reshape(-1)], minlength=n_fired)

@@ -16,9 +16,11 @@ equivalent to the spec or a hole in the suite.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from fractions import Fraction
+from multiprocessing import get_context
 from typing import Any
 
 from automaton import Spec, UnsupportedSpecError
@@ -197,46 +199,84 @@ def _verdicts(report: Report) -> dict[str, str]:
     return {r.name: r.status for r in report.results}
 
 
-def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
-    """Check every mutant; killed when a result that holds on ``spec`` does not hold on it."""
+def mutation_run(
+    spec: Spec,
+    baseline: Report | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
+) -> MutationRun:
+    """Check every mutant; killed when a result that holds on ``spec`` does not hold on it.
+
+    ``progress(done, total)`` is called after each mutant. ``workers`` > 1 judges mutants in
+    a process pool; the result is the same (mutants are independent and merged in order).
+    """
     base = _verdicts(baseline or check(spec))
     reference = _behaviour(abstraction_of(spec))
-    equivalent: list[str] = []
-    killed: list[str] = []
-    killed_by: dict[str, tuple[str, ...]] = {}
-    survivors: list[Mutant] = []
-    total = 0
-    for m in mutants(spec):
-        total += 1
-        try:
-            a = abstraction_of(m.spec)
-            if _behaviour(a) == reference:  # the same graph: no property can tell them apart
-                equivalent.append(m.name)
-                continue
-            # Cheapest results first; the first one that breaks kills the mutant.
-            broken = next(
-                (
-                    r.name
-                    for r in results(m.spec, a)
-                    if base.get(r.name) == "holds" and r.status != "holds"
-                ),
-                None,
-            )
-        except UnsupportedSpecError:
-            survivors.append(m)
-            continue
-        if broken is not None:
-            killed.append(m.name)
-            killed_by[m.name] = (broken,)
-        else:
-            survivors.append(m)
+    every = list(mutants(spec))
+    verdicts: list[tuple[str, str | None]] = []
+
+    def tick() -> None:
+        if progress is not None:
+            progress(len(verdicts), len(every))
+
+    tick()
+    if workers <= 1:
+        for m in every:
+            verdicts.append(_judge(m, base, reference))
+            tick()
+    else:
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=get_context("spawn"),
+            initializer=_remember,
+            initargs=(base, reference),
+        )
+        with pool:
+            for verdict in pool.map(_judge_remembered, every, chunksize=2):
+                verdicts.append(verdict)
+                tick()
+    killed = [m.name for m, (v, _) in zip(every, verdicts, strict=True) if v == "killed"]
     return MutationRun(
-        total=total,
+        total=len(every),
         killed=tuple(killed),
-        survivors=tuple(survivors),
-        killed_by=killed_by,
-        equivalent=tuple(equivalent),
+        survivors=tuple(m for m, (v, _) in zip(every, verdicts, strict=True) if v == "survivor"),
+        killed_by={m.name: (b,) for m, (v, b) in zip(every, verdicts, strict=True) if b},
+        equivalent=tuple(
+            m.name for m, (v, _) in zip(every, verdicts, strict=True) if v == "equivalent"
+        ),
     )
+
+
+def _judge(m: Mutant, base: dict[str, str], reference: tuple[Any, ...]) -> tuple[str, str | None]:
+    """``equivalent``, ``killed`` (with the first result that broke, cheapest first) or
+    ``survivor``."""
+    try:
+        a = abstraction_of(m.spec)
+        if _behaviour(a) == reference:  # the same graph: no property can tell them apart
+            return "equivalent", None
+        broken = next(
+            (
+                r.name
+                for r in results(m.spec, a)
+                if base.get(r.name) == "holds" and r.status != "holds"
+            ),
+            None,
+        )
+    except UnsupportedSpecError:
+        return "survivor", None
+    return ("killed", broken) if broken is not None else ("survivor", None)
+
+
+_REMEMBERED: list[Any] = []  # in a pool worker: the spec's verdicts and behaviour
+
+
+def _remember(base: dict[str, str], reference: tuple[Any, ...]) -> None:
+    _REMEMBERED[:] = [base, reference]
+
+
+def _judge_remembered(m: Mutant) -> tuple[str, str | None]:
+    return _judge(m, _REMEMBERED[0], _REMEMBERED[1])
 
 
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:

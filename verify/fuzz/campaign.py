@@ -43,8 +43,10 @@ import numpy as np
 
 from automaton import BadLine, Spec, compile
 from verify.fuzz import tracegen as tg
+from verify.fuzz.falsify import falsify
 from verify.fuzz.monitor import first_violation, step_all
 from verify.fuzz.product import Product
+from verify.fuzz.strategies import FuzzError
 
 __all__ = ["BATCH", "Campaign", "FoundViolation", "fuzz"]
 
@@ -300,7 +302,7 @@ def shrink(spec: Spec, name: str, samples: Sequence[Any]) -> list[Any]:
     first = first_violation(spec, name)
     at = first(samples)
     if at is None:
-        raise ValueError(f"the trace does not violate {name}")
+        raise FuzzError(f"the trace does not violate {name}")
     current = list(samples[: at + 1])
     chunk = max(1, len(current) // 2)
     while chunk >= 1:
@@ -402,12 +404,47 @@ def fuzz(
     ``interrupted`` set.
     """
     if budget < 1:
-        raise ValueError(f"budget must be at least 1 trace, got {budget}")
+        raise FuzzError(f"budget must be at least 1 trace, got {budget}")
     if length < 1:
-        raise ValueError(f"length must be at least 1 tick, got {length}")
+        raise FuzzError(f"length must be at least 1 tick, got {length}")
     t0 = time.perf_counter()
     job = _job(spec, length, seed)
     _, product, plan = _prepared(job)
+    done, interrupted = _random_batches(
+        job=job, budget=budget, workers=workers, dask=dask, progress=progress
+    )
+    falsified: dict[str, list[Any]] = {}
+    searched = 0
+    if falsify_budget > 0 and not interrupted:
+        try:
+            outcome = falsify(spec, budget=falsify_budget, seed=seed, product=product)
+            searched = outcome.traces
+            for name in outcome.properties:
+                falsified[name] = list(outcome.samples)
+        except KeyboardInterrupt:
+            interrupted = True
+    c = _merge(
+        spec=spec,
+        product=product,
+        plan=plan,
+        job=job,
+        done=done,
+        budget=budget,
+        out_dir=out_dir,
+        spec_path=spec_path,
+        t0=t0,
+        interrupted=interrupted,
+        falsified=falsified,
+    )
+    return replace(c, falsification_traces=searched)
+
+
+def _random_batches(
+    job: _Job, budget: int, workers: int, dask: str | None, progress: Progress | None
+) -> tuple[list[_BatchResult], bool]:
+    """Every batch of the budget, in a pool or here; the results in batch order, and whether
+    Ctrl-C stopped them. Only the batches before the first missing one count: the result
+    stays a function of the seed and the number of batches, whatever finished out of order."""
     plan_batches = _batches(budget)
     results: dict[int, _BatchResult] = {}
     interrupted = False
@@ -431,39 +468,12 @@ def fuzz(
             )
     except KeyboardInterrupt:
         interrupted = True
-    # Only the batches before the first missing one count: the result stays a function of
-    # the seed and the number of batches, whatever finished out of order.
     done: list[_BatchResult] = []
     for b, _n in plan_batches:
         if b not in results:
             break
         done.append(results[b])
-    falsified: dict[str, list[Any]] = {}
-    searched = 0
-    if falsify_budget > 0 and not interrupted:
-        from verify.fuzz.falsify import falsify
-
-        try:
-            outcome = falsify(spec, budget=falsify_budget, seed=seed, product=product)
-            searched = outcome.traces
-            for name in outcome.properties:
-                falsified[name] = list(outcome.samples)
-        except KeyboardInterrupt:
-            interrupted = True
-    c = _merge(
-        spec=spec,
-        product=product,
-        plan=plan,
-        job=job,
-        done=done,
-        budget=budget,
-        out_dir=out_dir,
-        spec_path=spec_path,
-        t0=t0,
-        interrupted=interrupted,
-        falsified=falsified,
-    )
-    return replace(c, falsification_traces=searched)
+    return done, interrupted
 
 
 def _ignore_interrupts() -> None:

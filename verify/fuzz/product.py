@@ -53,6 +53,8 @@ class Product:
         self._build()
 
     def _build(self) -> None:
+        """Explore the nodes reachable from the initial one, breadth first, one row of
+        successors, violated bits and transitions per node (one entry per edge)."""
         a, ms = self.a, self.monitors
         ev = Evaluator(a)
         parts: dict[int, Callable[[int, Edge], bool]] = {}
@@ -120,6 +122,17 @@ class Product:
                     f"the fuzzer's tables would exceed {_MAX_ENTRIES} entries ({len(nodes)} "
                     f"nodes of configuration and monitor memory x {self.width} input classes)"
                 )
+        self._tables(nodes, rows_next, rows_bad, rows_tr)
+
+    def _tables(
+        self,
+        nodes: list[tuple[int, tuple[Any, ...]]],
+        rows_next: list[list[int]],
+        rows_bad: list[list[int]],
+        rows_tr: list[list[int]],
+    ) -> None:
+        """Flat tables over (node, class) from the explored rows over (node, edge)."""
+        a = self.a
         n = len(nodes)
         widest = max(len(r) for r in rows_next)
 

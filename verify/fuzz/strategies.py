@@ -96,7 +96,9 @@ _BIG_COUNT = 1 << 24
 
 
 class FuzzError(TaskvetError, ValueError):
-    """A strategy was asked for something it cannot draw (bad bounds, unknown model)."""
+    """A fuzzing tool was asked for something it cannot do: a strategy for what it cannot
+    draw (bad bounds, an unknown model), a campaign for fewer than one trace or tick, a
+    shrink of a trace that does not violate the property."""
 
 
 # --------------------------------------------------------------------------- constants
@@ -527,25 +529,7 @@ def _task_shape(spec: Spec) -> TaskShape:
 def _make_task_shape(spec: Spec) -> TaskShape:
     gen = Codegen(spec)
     guards = [t.when for t in spec.transitions]
-    whiles = [t.while_ for t in spec.timers.values()]
-    compared = [*guards, *whiles]
-    best: tuple[int, str] | None = None
-    atoms_of: dict[str, list[tuple[str, float]]] = {}
-    for name, inp in spec.inputs.items():
-        if not isinstance(inp.domain, RealDomain):
-            continue
-        atoms = _var_atoms(spec, gen, compared, name)
-        atoms = [(op, c) for op, c in atoms if op in _OPS]
-        atoms_of[name] = atoms
-        if atoms and (best is None or len(atoms) > best[0]):
-            best = (len(atoms), name)
-    if best is None:
-        raise UnsupportedSpecError(
-            f"task_traces needs a real input that the guards of spec {spec.name!r} compare "
-            "with a constant (the confidence); use verify.fuzz.traces(spec) for this spec"
-        )
-    conf = best[1]
-    atoms = atoms_of[conf]
+    conf, atoms = _confidence_input(spec, gen, [*guards, *(t.while_ for t in spec.timers.values())])
     low = min(c for _, c in atoms)
     high = max(c for _, c in atoms)
     low_ops = [op for op, c in atoms if c == low and op in ("<", "<=")]
@@ -554,84 +538,21 @@ def _make_task_shape(spec: Spec) -> TaskShape:
     def low_values(x: float, _c: float = low, _op: str = low_op) -> bool:
         return _OPS[_op](x, _c)
 
-    # The tolerance timer: its while reads the confidence; a guard compares it with a duration.
-    initial = spec.state_names.index(spec.initial_state)
-    tolerance_timer: str | None = None
-    tolerance: int | None = None
-    band_fn: Callable[[float], bool] | None = None
-    timer_names = list(spec.timers)
-    for name, timer in spec.timers.items():
-        if conf not in ex.names(timer.while_):
-            continue
-        first = _first_count(spec=spec, gen=gen, guards=guards, timer=name, names=timer_names)
-        if first is None:
-            continue
-        while_fn = gen.callable(gen.expr(timer.while_))
-        defaults = _representative_inputs(spec)
-        zeros = (0,) * len(timer_names)
-
-        def timer_holds(
-            x: float, _f: Any = while_fn, _d: dict[str, Any] = defaults, _z: Any = zeros
-        ) -> bool:
-            return bool(_f({**_d, conf: x}, _z, initial))
-
-        tolerance_timer, tolerance, band_fn = name, first, timer_holds
-        break
+    tolerance_timer, tolerance, band_fn = _tolerance(spec, gen, conf)
     if band_fn is None:
 
         def between(x: float) -> bool:
             return low < x < high
 
         band_fn = between
-
-    attention = [spec.on_invalid]
-    if tolerance_timer is not None:
-        for tr in spec.transitions:
-            if tolerance_timer in ex.names(tr.when) and tr.target not in attention:
-                attention.append(tr.target)
-    enums = [n for n, i in spec.inputs.items() if isinstance(i.domain, EnumDomain)]
-    from_attention = [tr.when for tr in spec.transitions if set(tr.sources) & set(attention)]
-    operator = next(
-        (
-            n
-            for n in enums
-            if any(n in ex.names(w) for w in from_attention)
-            and not any(
-                n in ex.names(tr.when)
-                for tr in spec.transitions
-                if not set(tr.sources) <= set(attention)
-            )
-        ),
-        None,
-    )
-    action = next(
-        (
-            n
-            for n in enums
-            if n != operator
-            and any(
-                n in ex.names(tr.when)
-                for tr in spec.transitions
-                if not set(tr.sources) <= set(attention)
-            )
-        ),
-        None,
-    )
+    attention = _attention_states(spec, tolerance_timer)
+    action, operator = _action_and_operator(spec, attention)
     actions: tuple[str, ...] = ()
     if action is not None:
         domain = spec.inputs[action].domain
         assert isinstance(domain, EnumDomain)
         actions = domain.values
-    answers: dict[str, tuple[str, ...]] = {}
-    operator_default: str | None = None
-    if operator is not None:
-        domain = spec.inputs[operator].domain
-        assert isinstance(domain, EnumDomain)
-        default = spec.inputs[operator].default
-        operator_default = default if isinstance(default, str) else domain.values[0]
-        for state in attention:
-            whens = [tr.when for tr in spec.transitions if state in tr.sources]
-            answers[state] = tuple(_equal_values(whens, operator, domain.values))
+    operator_default, answers = _operator_answers(spec, operator, attention)
     flags = tuple(
         n
         for n, i in spec.inputs.items()
@@ -653,6 +574,104 @@ def _make_task_shape(spec: Spec) -> TaskShape:
         attention=tuple(attention),
         answers=answers,
     )
+
+
+def _confidence_input(
+    spec: Spec, gen: Codegen, compared: list[ex.Expr]
+) -> tuple[str, list[tuple[str, float]]]:
+    """The real input compared with constants most often, and those comparisons."""
+    best: tuple[int, str] | None = None
+    atoms_of: dict[str, list[tuple[str, float]]] = {}
+    for name, inp in spec.inputs.items():
+        if not isinstance(inp.domain, RealDomain):
+            continue
+        atoms = _var_atoms(spec, gen, compared, name)
+        atoms = [(op, c) for op, c in atoms if op in _OPS]
+        atoms_of[name] = atoms
+        if atoms and (best is None or len(atoms) > best[0]):
+            best = (len(atoms), name)
+    if best is None:
+        raise UnsupportedSpecError(
+            f"task_traces needs a real input that the guards of spec {spec.name!r} compare "
+            "with a constant (the confidence); use verify.fuzz.traces(spec) for this spec"
+        )
+    return best[1], atoms_of[best[1]]
+
+
+def _tolerance(
+    spec: Spec, gen: Codegen, conf: str
+) -> tuple[str | None, int | None, Callable[[float], bool] | None]:
+    """The tolerance timer (its while reads the confidence; a guard compares it with a
+    duration), its first count that a guard accepts, and the confidences it counts on."""
+    guards = [t.when for t in spec.transitions]
+    initial = spec.state_names.index(spec.initial_state)
+    timer_names = list(spec.timers)
+    for name, timer in spec.timers.items():
+        if conf not in ex.names(timer.while_):
+            continue
+        first = _first_count(spec=spec, gen=gen, guards=guards, timer=name, names=timer_names)
+        if first is None:
+            continue
+        while_fn = gen.callable(gen.expr(timer.while_))
+        defaults = _representative_inputs(spec)
+        zeros = (0,) * len(timer_names)
+
+        def timer_holds(
+            x: float, _f: Any = while_fn, _d: dict[str, Any] = defaults, _z: Any = zeros
+        ) -> bool:
+            return bool(_f({**_d, conf: x}, _z, initial))
+
+        return name, first, timer_holds
+    return None, None, None
+
+
+def _attention_states(spec: Spec, tolerance_timer: str | None) -> list[str]:
+    """The states that wait for the operator: the invalid-sample state and the targets of
+    transitions on the tolerance timer."""
+    attention = [spec.on_invalid]
+    if tolerance_timer is not None:
+        for tr in spec.transitions:
+            if tolerance_timer in ex.names(tr.when) and tr.target not in attention:
+                attention.append(tr.target)
+    return attention
+
+
+def _action_and_operator(spec: Spec, attention: list[str]) -> tuple[str | None, str | None]:
+    """The enum the task's transitions read (the action), and the one only transitions out
+    of the attention states read (the operator's command)."""
+    enums = [n for n, i in spec.inputs.items() if isinstance(i.domain, EnumDomain)]
+    from_attention = [tr.when for tr in spec.transitions if set(tr.sources) & set(attention)]
+    elsewhere = [tr.when for tr in spec.transitions if not set(tr.sources) <= set(attention)]
+
+    def read_elsewhere(n: str) -> bool:
+        return any(n in ex.names(w) for w in elsewhere)
+
+    operator = next(
+        (
+            n
+            for n in enums
+            if any(n in ex.names(w) for w in from_attention) and not read_elsewhere(n)
+        ),
+        None,
+    )
+    action = next((n for n in enums if n != operator and read_elsewhere(n)), None)
+    return action, operator
+
+
+def _operator_answers(
+    spec: Spec, operator: str | None, attention: list[str]
+) -> tuple[str | None, dict[str, tuple[str, ...]]]:
+    """The operator's default command, and per attention state the commands it answers."""
+    answers: dict[str, tuple[str, ...]] = {}
+    if operator is None:
+        return None, answers
+    domain = spec.inputs[operator].domain
+    assert isinstance(domain, EnumDomain)
+    default = spec.inputs[operator].default
+    for state in attention:
+        whens = [tr.when for tr in spec.transitions if state in tr.sources]
+        answers[state] = tuple(_equal_values(whens, operator, domain.values))
+    return (default if isinstance(default, str) else domain.values[0]), answers
 
 
 def _representative_inputs(spec: Spec) -> dict[str, Any]:

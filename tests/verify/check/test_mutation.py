@@ -98,3 +98,13 @@ def test_cli_mutants_json(tmp_path: Path) -> None:
         timeout=300,
     )
     assert "mutants: " in human.stdout and "boundary_start_0" in human.stdout
+
+
+def test_workers_and_progress_give_the_same_run() -> None:
+    spec = loads(TINY, "tiny.yaml")
+    seen: list[tuple[int, int]] = []
+    alone = mutation_run(spec, progress=lambda done, total: seen.append((done, total)))
+    pooled = mutation_run(spec, workers=2)
+    assert pooled.to_json() == alone.to_json()
+    total = alone.total
+    assert seen == [(k, total) for k in range(total + 1)]

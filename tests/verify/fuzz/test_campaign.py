@@ -273,3 +273,33 @@ def _drain(fd: int) -> str:
             break
         text += chunk.decode(errors="replace")
     return text
+
+
+def test_a_walk_that_disagrees_is_reported(monkeypatch: Any) -> None:
+    """The cross-checks are live: a run_batch that enters another state on one tick of the
+    checked traces, or a step that does, is reported as a disagreement."""
+    from automaton import Supervisor
+
+    real = Supervisor.run_batch
+
+    def off_by_one(self: Supervisor, arrays: Any, valid: Any = None) -> Any:
+        states = real(self, arrays, valid).copy()
+        states[0, 5] = (states[0, 5] + 1) % len(self.state_names)
+        return states
+
+    monkeypatch.setattr(Supervisor, "run_batch", off_by_one)
+    c = fuzz(load(SPEC), budget=1000, seed=2, falsify_budget=0)
+    (d,) = c.disagreements
+    assert d["kind"] == "run_batch" and (d["row"], d["tick"], d["rows"]) == (0, 5, 1)
+
+
+def test_bad_budgets_are_fuzz_errors() -> None:
+    from verify.fuzz.strategies import FuzzError
+
+    for kwargs in ({"budget": 0}, {"budget": 10, "length": 0}):
+        try:
+            fuzz(load(SPEC), falsify_budget=0, **kwargs)  # type: ignore[arg-type]
+        except FuzzError as e:
+            assert isinstance(e, ValueError) and "at least 1" in str(e)
+        else:
+            raise AssertionError(f"no error for {kwargs}")
