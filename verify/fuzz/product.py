@@ -18,7 +18,7 @@ import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import strides
+from automaton.analysis import regions, strides, walk_product
 from automaton.model import BoolDomain, EnumDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
 from verify.check.evaluator import Evaluator
@@ -27,8 +27,6 @@ from verify.logic.properties import parse_properties
 
 _MAX_ENTRIES = 1 << 26
 _MAX_MONITORS = 64
-_LANES = 2048
-_TICKS = 64
 
 
 class Product:
@@ -51,9 +49,12 @@ class Product:
         self.class_strides = strides(sizes)
         self.n_classes = len(a.representatives)
         self.width = self.n_classes + 1  # the invalid class is last
+        self.cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in a.inputs}
         self._build()
 
     def _build(self) -> None:
+        """Explore the nodes reachable from the initial one, breadth first, one row of
+        successors, violated bits and transitions per node (one entry per edge)."""
         a, ms = self.a, self.monitors
         ev = Evaluator(a)
         parts: dict[int, Callable[[int, Edge], bool]] = {}
@@ -72,13 +73,17 @@ class Product:
         rows_next: list[list[int]] = []
         rows_bad: list[list[int]] = []
         rows_tr: list[list[int]] = []
+        # A monitor's step depends only on its own memory and the edge: nodes that share a
+        # configuration share both the truths of its edges and most monitors' steps.
+        truths: dict[tuple[int, int], dict[int, bool]] = {}
+        steps: dict[tuple[int, Any, int, int], tuple[Any, bool]] = {}
         queue = deque([0])
         while queue:
             p = queue.popleft()
             cfg, memories = nodes[p]
             r_next, r_bad, r_tr = [], [], []
-            for edge in a.edges[cfg]:
-                cache: dict[int, bool] = {}
+            for e, edge in enumerate(a.edges[cfg]):
+                cache = truths.setdefault((cfg, e), {})
 
                 def truth(
                     node: ex.Expr, cfg: int = cfg, edge: Edge = edge, cache: dict[int, bool] = cache
@@ -92,7 +97,11 @@ class Product:
                 bits = 0
                 new = []
                 for j, (m, mem) in enumerate(zip(ms, memories, strict=True)):
-                    mem2, ok = m.advance(mem, truth, invalid)
+                    key_j = (j, mem, cfg, e)
+                    got = steps.get(key_j)
+                    if got is None:
+                        got = steps[key_j] = m.advance(mem, truth, invalid)
+                    mem2, ok = got
                     new.append(mem2)
                     if not ok:
                         bits |= 1 << j
@@ -113,6 +122,17 @@ class Product:
                     f"the fuzzer's tables would exceed {_MAX_ENTRIES} entries ({len(nodes)} "
                     f"nodes of configuration and monitor memory x {self.width} input classes)"
                 )
+        self._tables(nodes, rows_next, rows_bad, rows_tr)
+
+    def _tables(
+        self,
+        nodes: list[tuple[int, tuple[Any, ...]]],
+        rows_next: list[list[int]],
+        rows_bad: list[list[int]],
+        rows_tr: list[list[int]],
+    ) -> None:
+        """Flat tables over (node, class) from the explored rows over (node, edge)."""
+        a = self.a
         n = len(nodes)
         widest = max(len(r) for r in rows_next)
 
@@ -152,7 +172,7 @@ class Product:
             elif isinstance(d, EnumDomain):
                 region = np.clip(x, 0, part.size - 1).astype(np.int32)
             else:
-                region = np.searchsorted(np.asarray(part.cuts), x, side="right").astype(np.int32)
+                region = regions(x, self.cuts[part.name])
             cls += region * stride
         cls[invalid] = self.width - 1
         return cls
@@ -161,29 +181,14 @@ class Product:
         """Run classes ``(n, T)``: violated-monitor bits per trace, states per tick, which
         (node, class) entries were taken, and how often each transition fired (index 0: the
         state stayed; k + 1: transition k)."""
-        n, length = cls.shape
-        bad = np.zeros(n, dtype=np.uint64)
-        states = np.empty((n, length), dtype=np.int16)
-        taken = np.zeros(self.n_nodes * self.width, dtype=bool)
-        fired = np.zeros(self.n_fired, dtype=np.int64)
-        table, bits = self.next_scaled, self.bad
-        for r0 in range(0, n, _LANES):
-            r1 = min(r0 + _LANES, n)
-            node = np.zeros(r1 - r0, dtype=np.int32)
-            acc = np.zeros(r1 - r0, dtype=np.uint64)
-            for t0 in range(0, length, _TICKS):
-                t1 = min(t0 + _TICKS, length)
-                keys = np.ascontiguousarray(cls[r0:r1, t0:t1])
-                for j in range(t1 - t0):
-                    column = keys[:, j]
-                    np.add(column, node, out=column)
-                    acc |= bits[column]
-                    np.take(table, column, out=node)
-                states[r0:r1, t0:t1] = self.state_after[keys]
-                taken[keys.reshape(-1)] = True
-                fired += np.bincount(self.fired[keys.reshape(-1)], minlength=fired.size)
-            bad[r0:r1] = acc
-        return bad, states, taken, fired
+        return walk_product(
+            cls,
+            table=self.next_scaled,
+            after=self.state_after,
+            bits=self.bad,
+            fired_of=self.fired,
+            n_fired=self.n_fired,
+        )
 
     def violated(self, bits: int) -> list[str]:
         """The names of the monitors whose bits are set."""

@@ -39,14 +39,23 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from statistics import NormalDist
-from typing import Any, NamedTuple, TypeAlias
+from typing import Any, NamedTuple
 
 from hypothesis import strategies as st
 
-from automaton import BadLine, Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
+from automaton import Spec, Supervisor, TaskvetError, UnsupportedSpecError, compile
 from automaton import expr as ex
 from automaton.analysis import MIRRORED, Codegen, comparisons, first_int, partition, per_spec
 from automaton.model import BoolDomain, EnumDomain, Hold, Input, RealDomain
+from verify.fuzz.invalid import (
+    INVALID_KINDS,
+    Corruption,
+    Sample,
+    accepted_t,
+    admits,
+    corrupt,
+    corruptions,
+)
 from verify.logic.properties import (
     Assumption,
     Property,
@@ -68,32 +77,8 @@ __all__ = [
     "traces",
 ]
 
-Sample: TypeAlias = dict[str, Any] | BadLine
-"""One line of a trace: a sample dict, or a line that is not a JSON object."""
-
 ANNOTATION = "_fuzz"
 """The annotation field that names the kind of an invalid sample."""
-
-INVALID_KINDS: tuple[str, ...] = (
-    "bad_type",
-    "missing",
-    "nan",
-    "inf",
-    "out_of_range",
-    "unknown_enum",
-    "unknown_field",
-    "t_not_increasing",
-    "bad_line",
-)
-"""Every kind of invalid sample the supervisor recognises.
-
-``bad_type``: a value of the wrong JSON type (a string or null for a real, a number for an enum,
-1 for a bool, a string for ``t``); ``missing``: an input without a default (or ``t``) left out;
-``nan``, ``inf``: a real input (or ``t``) that is not finite; ``out_of_range``: a real below its
-``min`` or above its ``max``; ``unknown_enum``: a string that is not one of an enum's values;
-``unknown_field``: a field that is no input (a typo of one); ``t_not_increasing``: ``t`` not
-after the last accepted one; ``bad_line``: a line that is not a JSON object.
-"""
 
 CONFIDENCE_MODELS: tuple[str, ...] = (
     "jitter",
@@ -111,7 +96,9 @@ _BIG_COUNT = 1 << 24
 
 
 class FuzzError(TaskvetError, ValueError):
-    """A strategy was asked for something it cannot draw (bad bounds, unknown model)."""
+    """A fuzzing tool was asked for something it cannot do: a strategy for what it cannot
+    draw (bad bounds, an unknown model), a campaign for fewer than one trace or tick, a
+    shrink of a trace that does not violate the property."""
 
 
 # --------------------------------------------------------------------------- constants
@@ -180,7 +167,7 @@ class _Context:
     holds: tuple[int, ...]  # tick counts a generic sample is held for
     kinds: tuple[str, ...]  # the invalid kinds this spec admits
     hold: st.SearchStrategy[int]
-    corruption: st.SearchStrategy[_Corruption]
+    corruption: st.SearchStrategy[Corruption]
 
 
 def _context(spec: Spec) -> _Context:
@@ -194,15 +181,15 @@ def _make_context(spec: Spec) -> _Context:
     for name, inp in spec.inputs.items():
         values[name] = _value_strategy(inp, reals.get(name, ()))
     holds = sorted({1, 2, *(n for v in counts.values() for n in v)})
-    kinds = [k for k in INVALID_KINDS if _admits(spec, k)]
+    kinds = [k for k in INVALID_KINDS if admits(spec, k)]
     ctx = _Context(
-        spec,
-        compile(spec),
-        values,
-        tuple(holds),
-        tuple(kinds),
-        st.sampled_from(holds),
-        st.nothing(),
+        spec=spec,
+        sup=compile(spec),
+        values=values,
+        holds=tuple(holds),
+        kinds=tuple(kinds),
+        hold=st.sampled_from(holds),
+        corruption=st.nothing(),
     )
     return dataclasses.replace(ctx, corruption=_corruption(ctx, ctx.kinds))
 
@@ -220,19 +207,6 @@ def _value_strategy(inp: Input, favoured: Sequence[float]) -> st.SearchStrategy[
     if not favoured:
         return anywhere
     return st.one_of(st.sampled_from(tuple(favoured)), anywhere)
-
-
-def _admits(spec: Spec, kind: str) -> bool:
-    inputs = spec.inputs.values()
-    if kind == "out_of_range":
-        return any(
-            isinstance(i.domain, RealDomain)
-            and (math.isfinite(i.domain.min) or math.isfinite(i.domain.max))
-            for i in inputs
-        )
-    if kind == "unknown_enum":
-        return any(isinstance(i.domain, EnumDomain) for i in inputs)
-    return True
 
 
 def _time(spec: Spec, tick: int, tenths: int = 0) -> float:
@@ -290,119 +264,36 @@ def invalid_sample(
         raise FuzzError("no kind of invalid sample left to draw for this spec")
     return st.builds(
         _apply,
-        _corruption(ctx, tuple(chosen)),
-        st.fixed_dictionaries({name: ctx.values[name] for name in spec.inputs}),
-        st.just(t),
-        st.just(last_t),
-        st.just(float(spec.period)),
+        c=_corruption(ctx, tuple(chosen)),
+        values=st.fixed_dictionaries({name: ctx.values[name] for name in spec.inputs}),
+        t=st.just(t),
+        last_t=st.just(last_t),
+        period=st.just(float(spec.period)),
     )
 
 
-class _Corruption(NamedTuple):
-    """What makes a sample invalid, drawn apart from the sample (so it shrinks on its own)."""
+def _corruption(ctx: _Context, kinds: tuple[str, ...]) -> st.SearchStrategy[Corruption]:
+    """A corruption of one of ``kinds``, drawn apart from the sample (so it shrinks on its
+    own, towards the first kind and its simplest corruption)."""
+    options = {k: st.sampled_from(corruptions(ctx.spec, k)) for k in kinds}
 
-    kind: str
-    key: str = ""
-    value: Any = None
+    @st.composite
+    def draw_one(draw: st.DrawFn) -> Corruption:
+        one: Corruption = draw(options[draw(st.sampled_from(kinds))])
+        return one
 
-
-@st.composite
-def _corruption(draw: st.DrawFn, ctx: _Context, kinds: tuple[str, ...]) -> _Corruption:
-    spec = ctx.spec
-    kind = draw(st.sampled_from(kinds))
-    inputs = list(spec.inputs.values())
-    reals = [i.name for i in inputs if isinstance(i.domain, RealDomain)]
-    if kind == "bad_line":
-        reasons = (
-            "expected a JSON object, got a list",
-            "not valid JSON: Expecting value at column 1",
-            "empty line (expected a JSON object)",
-            "expected a JSON object, got 3",
-        )
-        return _Corruption(kind, "", draw(st.sampled_from(reasons)))
-    if kind == "bad_type":
-        key = draw(st.sampled_from(["t", *spec.inputs]))
-        domain = spec.inputs[key].domain if key != "t" else RealDomain()
-        if isinstance(domain, RealDomain):
-            wrong: tuple[Any, ...] = ("0.5", None, True, [0.5], {"value": 1})
-        elif isinstance(domain, EnumDomain):
-            wrong = (0, None, True, [domain.values[0]])
-        else:
-            wrong = (1, 0, "true", None)
-        return _Corruption(kind, key, draw(st.sampled_from(wrong)))
-    if kind == "missing":
-        required = ["t", *(i.name for i in inputs if i.default is None)]
-        return _Corruption(kind, draw(st.sampled_from(required)))
-    if kind in ("nan", "inf"):
-        key = draw(st.sampled_from(["t", *reals]))
-        value = math.nan if kind == "nan" else draw(st.sampled_from((math.inf, -math.inf)))
-        return _Corruption(kind, key, value)
-    if kind == "out_of_range":
-        options = []
-        for i in inputs:
-            d = i.domain
-            if not isinstance(d, RealDomain):
-                continue
-            if math.isfinite(d.min):
-                options += [(i.name, math.nextafter(d.min, -math.inf)), (i.name, d.min - 1.0)]
-            if math.isfinite(d.max):
-                options += [(i.name, math.nextafter(d.max, math.inf)), (i.name, d.max + 0.5)]
-        key, value = draw(st.sampled_from(options))
-        return _Corruption(kind, key, value)
-    if kind == "unknown_enum":
-        enums = [i for i in inputs if isinstance(i.domain, EnumDomain)]
-        inp = draw(st.sampled_from(enums))
-        assert isinstance(inp.domain, EnumDomain)
-        values = inp.domain.values
-        known = set(values)
-        candidates = [v.lower() for v in values] + [v + "x" for v in values] + ["high", ""]
-        return _Corruption(
-            kind, inp.name, draw(st.sampled_from([c for c in candidates if c not in known]))
-        )
-    if kind == "unknown_field":
-        fields = {"t", *spec.inputs}
-        typos = [(n[:-1], n) for n in spec.inputs if len(n) > 1]
-        typos += [(n + "s", n) for n in spec.inputs]
-        typos = [(typo, n) for typo, n in typos if typo not in fields and typo[:1] != "_"]
-        typo, base = draw(st.sampled_from(typos or [("unknown", "")]))
-        return _Corruption(kind, typo, base)
-    assert kind == "t_not_increasing"
-    return _Corruption(kind, "t", draw(st.sampled_from((0, 1))))  # periods before last_t
+    return draw_one()
 
 
 def _apply(
-    c: _Corruption, values: dict[str, Any], t: float, last_t: float | None, period: float
+    c: Corruption, values: dict[str, Any], t: float, last_t: float | None, period: float
 ) -> Sample:
-    """The sample at ``t`` with ``values``, made invalid by ``c`` (annotated with its kind).
-
-    A ``t_not_increasing`` with no accepted time before it cannot be made: the sample stays
-    valid (and is not annotated).
-    """
-    if c.kind == "bad_line":
-        return BadLine(str(c.value))
-    sample: dict[str, Any] = {"t": t, **values}
-    if c.kind == "missing":
-        del sample[c.key]
-    elif c.kind == "unknown_field":
-        sample[c.key] = sample.get(c.value, 0.5)
-    elif c.kind == "t_not_increasing":
-        if last_t is None:
-            return sample
-        sample["t"] = last_t - c.value * period
-    else:
-        sample[c.key] = c.value
-    sample[ANNOTATION] = c.kind
+    """The sample at ``t`` with ``values``, made invalid by ``c`` and annotated with its kind
+    (a line that is not a JSON object carries no annotation)."""
+    sample = corrupt(c=c, values=values, t=t, last_t=last_t, period=period)
+    if isinstance(sample, dict):
+        sample[ANNOTATION] = c.kind
     return sample
-
-
-def _accepted_t(sample: Sample, last_t: float | None) -> float | None:
-    """The last accepted time once ``sample`` is processed (as ``Supervisor.validate`` says)."""
-    if isinstance(sample, BadLine):
-        return last_t
-    value = sample.get("t")
-    if type(value) is float and math.isfinite(value) and (last_t is None or value > last_t):
-        return value
-    return last_t
 
 
 # --------------------------------------------------------------------------- generic traces
@@ -456,7 +347,7 @@ def traces(
 class _Segment(NamedTuple):
     values: dict[str, Any]
     hold: int
-    bad: _Corruption | None
+    bad: Corruption | None
 
 
 @st.composite
@@ -483,9 +374,11 @@ def _generic(
     last_t: float | None = None
     for seg in segments:
         if seg.bad is not None:  # one invalid sample
-            sample = _apply(seg.bad, seg.values, _time(spec, len(out)), last_t, period)
+            sample = _apply(
+                c=seg.bad, values=seg.values, t=_time(spec, len(out)), last_t=last_t, period=period
+            )
             out.append(sample)
-            last_t = _accepted_t(sample, last_t)
+            last_t = accepted_t(sample, last_t)
             continue
         for _ in range(seg.hold):
             t = _time(spec, len(out))
@@ -636,25 +529,7 @@ def _task_shape(spec: Spec) -> TaskShape:
 def _make_task_shape(spec: Spec) -> TaskShape:
     gen = Codegen(spec)
     guards = [t.when for t in spec.transitions]
-    whiles = [t.while_ for t in spec.timers.values()]
-    compared = [*guards, *whiles]
-    best: tuple[int, str] | None = None
-    atoms_of: dict[str, list[tuple[str, float]]] = {}
-    for name, inp in spec.inputs.items():
-        if not isinstance(inp.domain, RealDomain):
-            continue
-        atoms = _var_atoms(spec, gen, compared, name)
-        atoms = [(op, c) for op, c in atoms if op in _OPS]
-        atoms_of[name] = atoms
-        if atoms and (best is None or len(atoms) > best[0]):
-            best = (len(atoms), name)
-    if best is None:
-        raise UnsupportedSpecError(
-            f"task_traces needs a real input that the guards of spec {spec.name!r} compare "
-            "with a constant (the confidence); use verify.fuzz.traces(spec) for this spec"
-        )
-    conf = best[1]
-    atoms = atoms_of[conf]
+    conf, atoms = _confidence_input(spec, gen, [*guards, *(t.while_ for t in spec.timers.values())])
     low = min(c for _, c in atoms)
     high = max(c for _, c in atoms)
     low_ops = [op for op, c in atoms if c == low and op in ("<", "<=")]
@@ -663,84 +538,21 @@ def _make_task_shape(spec: Spec) -> TaskShape:
     def low_values(x: float, _c: float = low, _op: str = low_op) -> bool:
         return _OPS[_op](x, _c)
 
-    # The tolerance timer: its while reads the confidence; a guard compares it with a duration.
-    initial = spec.state_names.index(spec.initial_state)
-    tolerance_timer: str | None = None
-    tolerance: int | None = None
-    band_fn: Callable[[float], bool] | None = None
-    timer_names = list(spec.timers)
-    for name, timer in spec.timers.items():
-        if conf not in ex.names(timer.while_):
-            continue
-        first = _first_count(spec, gen, guards, name, timer_names)
-        if first is None:
-            continue
-        while_fn = gen.callable(gen.expr(timer.while_))
-        defaults = _representative_inputs(spec)
-        zeros = (0,) * len(timer_names)
-
-        def timer_holds(
-            x: float, _f: Any = while_fn, _d: dict[str, Any] = defaults, _z: Any = zeros
-        ) -> bool:
-            return bool(_f({**_d, conf: x}, _z, initial))
-
-        tolerance_timer, tolerance, band_fn = name, first, timer_holds
-        break
+    tolerance_timer, tolerance, band_fn = _tolerance(spec, gen, conf)
     if band_fn is None:
 
         def between(x: float) -> bool:
             return low < x < high
 
         band_fn = between
-
-    attention = [spec.on_invalid]
-    if tolerance_timer is not None:
-        for tr in spec.transitions:
-            if tolerance_timer in ex.names(tr.when) and tr.target not in attention:
-                attention.append(tr.target)
-    enums = [n for n, i in spec.inputs.items() if isinstance(i.domain, EnumDomain)]
-    from_attention = [tr.when for tr in spec.transitions if set(tr.sources) & set(attention)]
-    operator = next(
-        (
-            n
-            for n in enums
-            if any(n in ex.names(w) for w in from_attention)
-            and not any(
-                n in ex.names(tr.when)
-                for tr in spec.transitions
-                if not set(tr.sources) <= set(attention)
-            )
-        ),
-        None,
-    )
-    action = next(
-        (
-            n
-            for n in enums
-            if n != operator
-            and any(
-                n in ex.names(tr.when)
-                for tr in spec.transitions
-                if not set(tr.sources) <= set(attention)
-            )
-        ),
-        None,
-    )
+    attention = _attention_states(spec, tolerance_timer)
+    action, operator = _action_and_operator(spec, attention)
     actions: tuple[str, ...] = ()
     if action is not None:
         domain = spec.inputs[action].domain
         assert isinstance(domain, EnumDomain)
         actions = domain.values
-    answers: dict[str, tuple[str, ...]] = {}
-    operator_default: str | None = None
-    if operator is not None:
-        domain = spec.inputs[operator].domain
-        assert isinstance(domain, EnumDomain)
-        default = spec.inputs[operator].default
-        operator_default = default if isinstance(default, str) else domain.values[0]
-        for state in attention:
-            whens = [tr.when for tr in spec.transitions if state in tr.sources]
-            answers[state] = tuple(_equal_values(whens, operator, domain.values))
+    operator_default, answers = _operator_answers(spec, operator, attention)
     flags = tuple(
         n
         for n, i in spec.inputs.items()
@@ -762,6 +574,104 @@ def _make_task_shape(spec: Spec) -> TaskShape:
         attention=tuple(attention),
         answers=answers,
     )
+
+
+def _confidence_input(
+    spec: Spec, gen: Codegen, compared: list[ex.Expr]
+) -> tuple[str, list[tuple[str, float]]]:
+    """The real input compared with constants most often, and those comparisons."""
+    best: tuple[int, str] | None = None
+    atoms_of: dict[str, list[tuple[str, float]]] = {}
+    for name, inp in spec.inputs.items():
+        if not isinstance(inp.domain, RealDomain):
+            continue
+        atoms = _var_atoms(spec, gen, compared, name)
+        atoms = [(op, c) for op, c in atoms if op in _OPS]
+        atoms_of[name] = atoms
+        if atoms and (best is None or len(atoms) > best[0]):
+            best = (len(atoms), name)
+    if best is None:
+        raise UnsupportedSpecError(
+            f"task_traces needs a real input that the guards of spec {spec.name!r} compare "
+            "with a constant (the confidence); use verify.fuzz.traces(spec) for this spec"
+        )
+    return best[1], atoms_of[best[1]]
+
+
+def _tolerance(
+    spec: Spec, gen: Codegen, conf: str
+) -> tuple[str | None, int | None, Callable[[float], bool] | None]:
+    """The tolerance timer (its while reads the confidence; a guard compares it with a
+    duration), its first count that a guard accepts, and the confidences it counts on."""
+    guards = [t.when for t in spec.transitions]
+    initial = spec.state_names.index(spec.initial_state)
+    timer_names = list(spec.timers)
+    for name, timer in spec.timers.items():
+        if conf not in ex.names(timer.while_):
+            continue
+        first = _first_count(spec=spec, gen=gen, guards=guards, timer=name, names=timer_names)
+        if first is None:
+            continue
+        while_fn = gen.callable(gen.expr(timer.while_))
+        defaults = _representative_inputs(spec)
+        zeros = (0,) * len(timer_names)
+
+        def timer_holds(
+            x: float, _f: Any = while_fn, _d: dict[str, Any] = defaults, _z: Any = zeros
+        ) -> bool:
+            return bool(_f({**_d, conf: x}, _z, initial))
+
+        return name, first, timer_holds
+    return None, None, None
+
+
+def _attention_states(spec: Spec, tolerance_timer: str | None) -> list[str]:
+    """The states that wait for the operator: the invalid-sample state and the targets of
+    transitions on the tolerance timer."""
+    attention = [spec.on_invalid]
+    if tolerance_timer is not None:
+        for tr in spec.transitions:
+            if tolerance_timer in ex.names(tr.when) and tr.target not in attention:
+                attention.append(tr.target)
+    return attention
+
+
+def _action_and_operator(spec: Spec, attention: list[str]) -> tuple[str | None, str | None]:
+    """The enum the task's transitions read (the action), and the one only transitions out
+    of the attention states read (the operator's command)."""
+    enums = [n for n, i in spec.inputs.items() if isinstance(i.domain, EnumDomain)]
+    from_attention = [tr.when for tr in spec.transitions if set(tr.sources) & set(attention)]
+    elsewhere = [tr.when for tr in spec.transitions if not set(tr.sources) <= set(attention)]
+
+    def read_elsewhere(n: str) -> bool:
+        return any(n in ex.names(w) for w in elsewhere)
+
+    operator = next(
+        (
+            n
+            for n in enums
+            if any(n in ex.names(w) for w in from_attention) and not read_elsewhere(n)
+        ),
+        None,
+    )
+    action = next((n for n in enums if n != operator and read_elsewhere(n)), None)
+    return action, operator
+
+
+def _operator_answers(
+    spec: Spec, operator: str | None, attention: list[str]
+) -> tuple[str | None, dict[str, tuple[str, ...]]]:
+    """The operator's default command, and per attention state the commands it answers."""
+    answers: dict[str, tuple[str, ...]] = {}
+    if operator is None:
+        return None, answers
+    domain = spec.inputs[operator].domain
+    assert isinstance(domain, EnumDomain)
+    default = spec.inputs[operator].default
+    for state in attention:
+        whens = [tr.when for tr in spec.transitions if state in tr.sources]
+        answers[state] = tuple(_equal_values(whens, operator, domain.values))
+    return (default if isinstance(default, str) else domain.values[0]), answers
 
 
 def _representative_inputs(spec: Spec) -> dict[str, Any]:
@@ -865,12 +775,14 @@ def _levels(spec: Spec, shape: TaskShape) -> _Levels:
     if math.nextafter(low, math.inf) < high:
         inside = st.one_of(
             st.sampled_from((math.nextafter(low, math.inf), math.nextafter(high, -math.inf))),
-            st.floats(low, high, exclude_min=True, exclude_max=True, allow_nan=False),
+            st.floats(
+                min_value=low, max_value=high, exclude_min=True, exclude_max=True, allow_nan=False
+            ),
         ).filter(shape.in_band)
     else:  # one threshold, no band between: "uncertain" is just around it
         around = {math.nextafter(low, -math.inf), low, high, math.nextafter(high, math.inf)}
         inside = st.sampled_from(sorted(_clip(x, lo, hi) for x in around))
-    return _Levels(lo, hi, confident, drops, inside, {})
+    return _Levels(lo=lo, hi=hi, confident=confident, drops=drops, inside=inside, per_tick={})
 
 
 @st.composite
@@ -880,17 +792,17 @@ def _model(draw: st.DrawFn, lv: _Levels, shape: TaskShape, name: str) -> _Model:
         return _Model(name, draw(lv.confident), draw(st.sampled_from((0.02, 0.0, 0.05, 0.1))))
     if name == "dropout":
         return _Model(
-            name,
-            draw(lv.confident),
-            draw(st.sampled_from((0.0, 0.02))),
+            name=name,
+            level=draw(lv.confident),
+            sigma=draw(st.sampled_from((0.0, 0.02))),
             start=draw(st.integers(0, 39)),
             run=draw(st.integers(1, 40)),
         )
     if name == "spike":
         up = draw(st.booleans())
         return _Model(
-            name,
-            draw(lv.confident),
+            name=name,
+            level=draw(lv.confident),
             start=draw(st.integers(0, 39)),
             run=draw(st.integers(1, 2)),
             up=up,
@@ -1115,7 +1027,14 @@ def task_traces(
         models = tuple(m for m in models if not m.startswith("hover")) or ("jitter",)
     ctx = _context(spec)
     options = _TaskOptions(models, invalid, jitter, confusion)
-    return _task(ctx, shape, _levels(spec, shape), min_ticks, max_ticks, options)
+    return _task(
+        ctx=ctx,
+        shape=shape,
+        lv=_levels(spec, shape),
+        min_ticks=min_ticks,
+        max_ticks=max_ticks,
+        o=options,
+    )
 
 
 class _TaskOptions(NamedTuple):
@@ -1130,7 +1049,7 @@ class _Tick(NamedTuple):
 
     confidence: tuple[float, float]
     tenths: int
-    bad: _Corruption | None
+    bad: Corruption | None
     shown: int  # 0..16: the right action; 17: the next; 18: the previous; 19: ``other``
     other: int
     roll: int  # the operator: answers when >= 10 in an attention state; 29: a stray press
@@ -1152,7 +1071,15 @@ def _tick(draw: st.DrawFn, ctx: _Context, lv: _Levels, m: _Model, o: _TaskOption
     shown = draw(_SHOWN) if o.confusion else 0
     other = draw(_PICK) if shown == 19 else 0
     op = draw(_OPERATOR)
-    return _Tick(conf, tenths, bad, shown, other, op % 30, op // 30)
+    return _Tick(
+        confidence=conf,
+        tenths=tenths,
+        bad=bad,
+        shown=shown,
+        other=other,
+        roll=op % 30,
+        pick=op // 30,
+    )
 
 
 @st.composite
@@ -1195,12 +1122,12 @@ def _task(
     delay = draw(st.integers(0, 10))  # ticks into a phase before a flag rises
     covered = {shape.confidence, *shape.flags, shape.action, shape.operator}
     others = tuple(name for name in spec.inputs if name not in covered)
-    phase = _phase(ctx, shape, lv, tempo, others, o)
+    phase = _phase(ctx=ctx, shape=shape, lv=lv, tempo=tempo, others=others, o=o)
     # A list, so the shrinker deletes whole phases (and ticks) and the rest stays aligned.
     phases = draw(st.lists(phase, min_size=min(min_ticks, 1), max_size=max(max_ticks, 1)))
     while sum(len(p.ticks) for p in phases) < min_ticks:
         phases.append(draw(phase))
-    return _assemble(ctx, shape, lv, phases, max_ticks, delay)
+    return _assemble(ctx=ctx, shape=shape, lv=lv, phases=phases, n=max_ticks, delay=delay)
 
 
 def _assemble(
@@ -1240,11 +1167,11 @@ def _assemble(
                 else:
                     sample_values[name] = phase.held[name]
             if tk.bad is not None:
-                sample = _apply(tk.bad, sample_values, t, last_t, period)
+                sample = _apply(c=tk.bad, values=sample_values, t=t, last_t=last_t, period=period)
             else:
                 sample = {"t": t, **sample_values}
             out.append(sample)
-            last_t = _accepted_t(sample, last_t)
+            last_t = accepted_t(sample, last_t)
             state, _ = sup.step(state, sample)
     return out
 

@@ -1,0 +1,258 @@
+"""Table walks: the one loop that batch runs and fuzz campaigns spend their time in.
+
+A walk starts every trace at one key offset, and per tick adds the sample's class to the
+offset to get a key into flat tables: ``next_scaled[key]`` is the next offset (the next
+configuration times the table's width), ``state_after[key]`` the state entered. The product
+walk of a fuzz campaign also ORs ``bits[key]`` into a per-trace word, marks ``key`` as taken
+and counts ``fired[key]``.
+
+Two implementations give the same arrays: compiled loops (numba, the ``taskvet[fast]`` extra;
+this is the only module that imports it), the inputs' encoding in compiled loops too
+(tick-major: the lookups of many traces overlap in memory), and numpy, a tile of
+traces at a time, one vectorised gather per tick (the fallback
+when numba is not installed, and the reference the compiled loops are tested against).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+_LANES = 1024  # traces stepped together by the numpy walk: a (lanes, ticks) tile in cache
+_TICKS = 64
+
+_numba: Any
+try:  # pragma: no cover - depends on the environment
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _numba = None
+
+COMPILED = _numba is not None
+"""Whether the compiled loops are in use: numba is installed (a benchmark may set it False to
+time the numpy walks; ``compiled=`` chooses per call)."""
+
+
+# ---------------------------------------------------------------------------- numpy
+
+
+def tile_numpy(
+    keys: np.ndarray, table: np.ndarray, node: np.ndarray, acc: tuple[Any, Any] | None = None
+) -> None:
+    """Walk one tile in place, a vectorised gather per tick: column ``j`` of ``keys`` (the
+    classes) becomes the keys of tick ``j``, ``node`` the offsets after the tile; with
+    ``acc`` = (bits, per-trace words), each word ORs the bits of its trace's keys."""
+    for j in range(keys.shape[1]):
+        column = keys[:, j]
+        np.add(column, node, out=column)
+        if acc is not None:
+            acc[1][...] |= acc[0][column]
+        np.take(table, column, out=node)
+
+
+def _states_numpy(cls: np.ndarray, table: np.ndarray, after: np.ndarray, start: int) -> np.ndarray:
+    n, length = cls.shape
+    out = np.empty((n, length), dtype=np.int16)
+    for r0 in range(0, n, _LANES):
+        r1 = min(r0 + _LANES, n)
+        node = np.full(r1 - r0, start, dtype=np.int32)
+        for t0 in range(0, length, _TICKS):
+            t1 = min(t0 + _TICKS, length)
+            keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
+            tile_numpy(keys, table, node)
+            out[r0:r1, t0:t1] = after[keys]
+    return out
+
+
+def _product_numpy(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    bits: np.ndarray,
+    fired_of: np.ndarray,
+    n_fired: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    n, length = cls.shape
+    bad = np.zeros(n, dtype=np.uint64)
+    states = np.empty((n, length), dtype=np.int16)
+    taken = np.zeros(table.size, dtype=bool)
+    fired = np.zeros(n_fired, dtype=np.int64)
+    for r0 in range(0, n, _LANES):
+        r1 = min(r0 + _LANES, n)
+        node = np.zeros(r1 - r0, dtype=np.int32)
+        acc = np.zeros(r1 - r0, dtype=np.uint64)
+        for t0 in range(0, length, _TICKS):
+            t1 = min(t0 + _TICKS, length)
+            keys = np.array(cls[r0:r1, t0:t1], dtype=np.int32)
+            tile_numpy(keys, table, node, acc=(bits, acc))
+            states[r0:r1, t0:t1] = after[keys]
+            taken[keys.reshape(-1)] = True
+            fired += np.bincount(fired_of[keys.reshape(-1)], minlength=n_fired)
+        bad[r0:r1] = acc
+    return bad, states, taken, fired
+
+
+def _regions_numpy(x: np.ndarray, cuts: np.ndarray) -> np.ndarray:
+    region: np.ndarray = np.searchsorted(cuts, x, side="right").astype(np.int32)
+    return region
+
+
+# ---------------------------------------------------------------------------- compiled
+
+
+def _product_loop(
+    cls: Any, table: Any, after: Any, bits: Any, fired_of: Any, out: tuple[Any, ...]
+) -> None:
+    # Tick-major, like the tile walk: the traces' lookups are independent, so the memory
+    # accesses of many traces overlap.
+    bad, states, taken, fired = out
+    n, length = cls.shape
+    node = np.zeros(n, dtype=np.int32)
+    for t in range(length):
+        for r in range(n):
+            key = node[r] + cls[r, t]
+            bad[r] |= bits[key]
+            states[r, t] = after[key]
+            taken[key] = True
+            fired[fired_of[key]] += 1
+            node[r] = table[key]
+
+
+def _regions_loop(x: Any, cuts: Any, out: Any) -> None:
+    # side="right" of searchsorted: the number of cuts <= x (NaN is above every cut).
+    n, length = x.shape
+    k = cuts.size
+    for r in range(n):
+        for t in range(length):
+            v = x[r, t]
+            lo, hi = 0, k
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if cuts[mid] <= v or v != v:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            out[r, t] = lo
+
+
+def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
+    # One tile: node (per trace) carries over from the tile before. Tick-major: one trace's
+    # lookups depend on each other, different traces' do not, so many are in flight at once
+    # (four times the rate of walking one trace to its end, then the next).
+    n, length = cls.shape
+    for t in range(length):
+        for r in range(n):
+            key = node[r] + cls[r, t]
+            out[r, t] = after[key]
+            node[r] = table[key]
+
+
+def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
+    # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
+    n, length = x.shape
+    for r in range(n):
+        for t in range(length):
+            v = x[r, t]
+            region = int(v >= lo) + int(v > hi)  # no branches: the data are random
+            for c in cuts:
+                region += int(v >= c)
+            cls[r, t] += region * stride
+
+
+def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
+    # An enum index or a bool: anything outside [0, size) becomes size.
+    n, length = x.shape
+    for r in range(n):
+        for t in range(length):
+            v = int(x[r, t])
+            cls[r, t] += (v if 0 <= v < size else size) * stride
+
+
+def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
+    n, length = cls.shape
+    for r in range(n):
+        for t in range(length):
+            if not valid[r, t]:
+                cls[r, t] = value
+
+
+def _jit(fn: Callable[..., None]) -> Callable[..., None]:
+    if _numba is None:
+        return fn
+    compiled: Callable[..., None] = _numba.njit(cache=True, nogil=True)(fn)
+    return compiled
+
+
+_product_jit = _jit(_product_loop)
+_regions_jit = _jit(_regions_loop)
+tile_jit = _jit(_tile_loop)
+add_real_jit = _jit(_add_real_loop)
+add_index_jit = _jit(_add_index_loop)
+fill_invalid_jit = _jit(_fill_invalid_loop)
+
+
+# ---------------------------------------------------------------------------- public
+
+
+def walk_states(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    start: int,
+    *,
+    compiled: bool | None = None,
+) -> np.ndarray:
+    """States entered, ``(n, T)`` int16, walking classes ``cls`` ``(n, T)`` from ``start``."""
+    if not (COMPILED if compiled is None else compiled):
+        return _states_numpy(cls, table, after, start)
+    out = np.empty(cls.shape, dtype=np.int16)
+    node = np.full(cls.shape[0], start, dtype=np.int32)
+    tile_jit(
+        cls=np.ascontiguousarray(cls, dtype=np.int32), table=table, after=after, node=node, out=out
+    )
+    return out
+
+
+def walk_product(
+    cls: np.ndarray,
+    table: np.ndarray,
+    after: np.ndarray,
+    bits: np.ndarray,
+    fired_of: np.ndarray,
+    n_fired: int,
+    *,
+    compiled: bool | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Walk classes ``cls`` ``(n, T)`` from offset 0: each trace's OR of ``bits``, the states
+    entered ``(n, T)``, which keys were taken, and how often each ``fired_of`` value was."""
+    if not (COMPILED if compiled is None else compiled):
+        return _product_numpy(
+            cls=cls, table=table, after=after, bits=bits, fired_of=fired_of, n_fired=n_fired
+        )
+    n, length = cls.shape
+    out = (
+        np.zeros(n, dtype=np.uint64),
+        np.empty((n, length), dtype=np.int16),
+        np.zeros(table.size, dtype=np.bool_),
+        np.zeros(n_fired, dtype=np.int64),
+    )
+    _product_jit(
+        cls=np.ascontiguousarray(cls, dtype=np.int32),
+        table=table,
+        after=after,
+        bits=bits,
+        fired_of=fired_of,
+        out=out,
+    )
+    return out
+
+
+def regions(x: np.ndarray, cuts: np.ndarray, *, compiled: bool | None = None) -> np.ndarray:
+    """The region of each real value in ``x`` ``(n, T)``: how many ``cuts`` (sorted) are at
+    or below it (NaN: all of them), as int32."""
+    if not (COMPILED if compiled is None else compiled):
+        return _regions_numpy(x, cuts)
+    out = np.empty(x.shape, dtype=np.int32)
+    _regions_jit(np.ascontiguousarray(x, dtype=np.float64), np.asarray(cuts, float), out)
+    return out
