@@ -539,6 +539,18 @@ class StreamingSegmenter:
             out = self.model.step(win)[0]
         return out.double().numpy()
 
+    def _overflow(self, frame: npt.NDArray[np.float32]) -> str:
+        """Why ``frame`` overflows float32 once normalised ("" when it does not)."""
+        norm = getattr(self.model, "norm", None)
+        if norm is None:
+            return ""
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = norm.get_buffer("mean").view(-1).numpy()
+            std = norm.get_buffer("std").view(-1).numpy()
+            h = (frame - mean) / std
+        bad = [i for i in range(frame.shape[0]) if not np.isfinite(h[i])]
+        return f"features overflow float32 once normalised at indices {bad}" if bad else ""
+
     def update(self, features: npt.ArrayLike, t: float) -> Estimate:
         """Consume one frame at time ``t``; never raises on a bad frame."""
         frame, reason = check_frame(features, t, self.cfg.feature_dim, self._last_t)
@@ -548,11 +560,19 @@ class StreamingSegmenter:
             except (TypeError, ValueError):
                 tf = float("nan")
             return Estimate.invalid(tf, reason)
+        reason = self._overflow(frame)
+        if reason:  # checked before the frame enters the ring buffers
+            return Estimate.invalid(float(t), reason)
         try:
             z = self.step_logits(frame) / self.cfg.temperature
         except Exception as exc:  # a failing step must not stop the stream
             return Estimate.invalid(float(t), f"network step failed: {exc}")
         self._last_t = float(t)
+        if not np.all(np.isfinite(z)):
+            # the overflow is in the history now: drop it, so later frames are not poisoned
+            self.reset()
+            self._last_t = float(t)
+            return Estimate.invalid(float(t), "network output not finite; history cleared")
         z = z - z.max()
         p = np.exp(z)
         return Estimate.from_probs(float(t), p / p.sum())

@@ -161,4 +161,9 @@ def check_frame(
     if not np.all(np.isfinite(x)):
         bad = [i for i in range(feature_dim) if not np.isfinite(x[i])]
         return None, f"features contain NaN or inf at indices {bad}"
+    # the network computes in float32: a finite float64 beyond its range would become inf
+    big = np.abs(x) > np.finfo(np.float32).max
+    if np.any(big):
+        bad = [i for i in range(feature_dim) if big[i]]
+        return None, f"features too large for float32 at indices {bad}"
     return x.astype(np.float32), ""

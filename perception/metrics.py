@@ -4,16 +4,16 @@ Segmentation (Farha & Gall 2019, ``eval.py``, itself adapted from Lea et al.'s T
 
 * a *segment* is a maximal run of equal labels; runs of a *background* class are dropped
   (``bg_classes``, explicit; the pick-and-place task has none, so the default is empty). As in
-  ``eval.py``, a segment's end is the index where the next run starts, except for the last
-  segment whose end is ``len - 1``.
+  ``eval.py``, a segment's end is the index where the next run starts, and the last segment's
+  end is ``len``: the version of ``eval.py`` after its 2020 fix (before it, the last segment
+  ended at ``len - 1``, so a perfect prediction ending in a one-frame segment lost a hit).
 * **accuracy**: correct frames / all frames, pooled over videos (x100).
 * **edit**: ``(1 - levenshtein(P, Y) / max(|P|, |Y|)) * 100`` on the segment label sequences, per
   video, then averaged over videos.
 * **F1@k**: each predicted segment is matched to the ground-truth segment of the same label with
   the highest IoU; it is a true positive if that IoU >= k and the ground-truth segment is not
   already hit, else a false positive; unmatched ground-truth segments are false negatives.
-  tp/fp/fn are summed over videos, then ``F1 = 2PR/(P+R) * 100`` (0 when undefined). Kept
-  quirk: a final one-frame segment spans ``[len-1, len-1]``, its IoU is 0/0 and it never hits.
+  tp/fp/fn are summed over videos, then ``F1 = 2PR/(P+R) * 100`` (0 when undefined).
 
 Calibration: ECE with 15 equal-width bins on the top probability (alpha), temperature scaling
 fitted by minimising the negative log-likelihood, the AUROC of alpha for telling correct from
@@ -63,8 +63,8 @@ _F = npt.NDArray[np.float64]
 def segments(
     labels: Sequence[int] | npt.NDArray[np.integer], bg_classes: Sequence[int] = ()
 ) -> tuple[list[int], list[int], list[int]]:
-    """Runs of equal labels as ``(labels, starts, ends)``, exactly as MS-TCN's
-    ``get_labels_start_end_time`` (background runs dropped; the last end is ``len - 1``)."""
+    """Runs of equal labels as ``(labels, starts, ends)``, exactly as MS-TCN's fixed
+    ``get_labels_start_end_time`` (background runs dropped; ends exclusive, the last is ``len``)."""
     seq = [int(v) for v in labels]
     labs: list[int] = []
     starts: list[int] = []
@@ -85,7 +85,7 @@ def segments(
                 ends.append(i)
             last = seq[i]
     if last not in bg_classes:
-        ends.append(i)
+        ends.append(i + 1)
     return labs, starts, ends
 
 

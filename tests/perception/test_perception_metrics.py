@@ -20,10 +20,17 @@ from perception.metrics import (
 )
 
 
-def test_segments_follow_ms_tcn_quirk_last_end_is_len_minus_one() -> None:
-    assert segments([0, 0, 1, 1, 1, 2]) == ([0, 1, 2], [0, 2, 5], [2, 5, 5])
+def test_segments_follow_fixed_ms_tcn_last_end_is_len() -> None:
+    assert segments([0, 0, 1, 1, 1, 2]) == ([0, 1, 2], [0, 2, 5], [2, 5, 6])
     assert segments([5, 0, 0, 5], bg_classes=[5]) == ([0], [1], [3])
+    assert segments([0, 0, 5], bg_classes=[5]) == ([0], [0], [2])
     assert segments([]) == ([], [], [])
+
+
+@pytest.mark.parametrize("labels", [[0, 0, 1], [3], [0, 1, 2, 2], [4, 4, 4]])
+def test_a_perfect_prediction_scores_f1_100(labels: list[int]) -> None:
+    f1 = segment_scores([labels], [labels]).f1
+    assert list(f1.values()) == [100.0] * len(f1)
 
 
 def test_levenshtein() -> None:

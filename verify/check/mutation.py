@@ -16,7 +16,7 @@ equivalent to the spec or a hole in the suite.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
@@ -197,8 +197,15 @@ def _verdicts(report: Report) -> dict[str, str]:
     return {r.name: r.status for r in report.results}
 
 
-def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
-    """Check every mutant; killed when a result that holds on ``spec`` does not hold on it."""
+def mutation_run(
+    spec: Spec,
+    baseline: Report | None = None,
+    *,
+    progress: Callable[[int], None] | None = None,
+) -> MutationRun:
+    """Check every mutant; killed when a result that holds on ``spec`` does not hold on it.
+
+    ``progress(done)`` is called after each mutant is judged."""
     base = _verdicts(baseline or check(spec))
     reference = _behaviour(abstraction_of(spec))
     equivalent: list[str] = []
@@ -206,7 +213,7 @@ def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
     killed_by: dict[str, tuple[str, ...]] = {}
     survivors: list[Mutant] = []
     total = 0
-    for m in mutants(spec):
+    for m in _counted(mutants(spec), progress):
         total += 1
         try:
             a = abstraction_of(m.spec)
@@ -231,6 +238,16 @@ def mutation_run(spec: Spec, baseline: Report | None = None) -> MutationRun:
         else:
             survivors.append(m)
     return MutationRun(total, tuple(killed), tuple(survivors), killed_by, tuple(equivalent))
+
+
+def _counted(
+    ms: Iterator[Mutant], progress: Callable[[int], None] | None
+) -> Iterator[Mutant]:
+    """``ms``, calling ``progress(done)`` as the loop comes back for the next one."""
+    for done, m in enumerate(ms, start=1):
+        yield m
+        if progress is not None:
+            progress(done)
 
 
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:

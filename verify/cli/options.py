@@ -15,6 +15,13 @@ from automaton import Spec, load
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def format_value(value: Any) -> str:
+    """A value as the spec language writes it (``true``/``false`` for booleans)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
 def parse_sets(values: Sequence[str]) -> dict[str, str]:
     """``--set NAME=VALUE`` options as a mapping; a usage error for a malformed one."""
     out: dict[str, str] = {}

@@ -59,6 +59,10 @@ def _progress(enabled: bool) -> Iterator[Any]:
     metavar="MODEL", help="A perception model (models/tifc.pt) for the perception section.",
 )
 @click.option("--pdf", is_flag=True, help="Also write report.pdf (needs taskvet[report-pdf]).")
+@click.option(
+    "--no-mutants", "no_mutants", is_flag=True,
+    help="Skip the mutation analysis (most of the report's time); the report says it was not run.",
+)
 @click.option("--progress/--no-progress", default=True, help="Show the progress display.")
 @set_option
 def report(
@@ -68,6 +72,7 @@ def report(
     seed: int,
     perception_model: str | None,
     pdf: bool,
+    no_mutants: bool,
     progress: bool,
     sets: tuple[str, ...],
 ) -> None:
@@ -79,7 +84,7 @@ def report(
     DIR/junit.xml and DIR/results.sarif. Exit 0 when nothing is found, 1 when a property or
     built-in check fails, is vacuous, or a fuzz trace violates one; 2 on spec or usage errors.
     """
-    from verify.report import DEFAULT_FUZZ_BUDGET, build_report, write_report
+    from verify.report import DEFAULT_FUZZ_BUDGET, ReportOptions, build_report, write_report
 
     model = load_spec(spec, sets)
     if perception_model is not None and not Path(perception_model).exists():
@@ -95,13 +100,16 @@ def report(
         command += ["--perception", perception_model]
     if pdf:
         command.append("--pdf")
+    if no_mutants:
+        command.append("--no-mutants")
     for item in sets:
         command += ["--set", item]
     with _progress(progress) as cb:
-        data = build_report(
-            model, out_dir, command=command, seed=seed, fuzz_budget=budget,
-            perception=perception_model, sets=sets, progress=cb,
+        options = ReportOptions(
+            command=command, seed=seed, fuzz_budget=budget, perception=perception_model,
+            mutants=not no_mutants, sets=sets,
         )
+        data = build_report(model, out_dir, options, progress=cb)
         cb("write", 0, 1)
         paths = write_report(data, out_dir, pdf=pdf)
         cb("write", 1, 1)

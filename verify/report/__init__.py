@@ -31,14 +31,23 @@ from typing import Any
 
 from automaton.errors import TaskvetError
 
-from ._build import DEFAULT_FUZZ_BUDGET, SCHEMA_VERSION, build_report
+from ._build import (
+    DEFAULT_FUZZ_BUDGET,
+    FINDING_KINDS,
+    SCHEMA_VERSION,
+    ReportOptions,
+    build_report,
+)
 
 __all__ = [
     "DEFAULT_FUZZ_BUDGET",
+    "FINDING_KINDS",
     "SCHEMA_PATH",
     "SCHEMA_VERSION",
     "ReportError",
+    "ReportOptions",
     "build_report",
+    "consistency",
     "load_schema",
     "validate",
     "write_report",
@@ -59,7 +68,8 @@ def load_schema() -> dict[str, Any]:
 
 
 def validate(report: Mapping[str, Any]) -> list[str]:
-    """Every way ``report`` breaks the schema, as ``$.path: message`` lines (empty: valid)."""
+    """Every way ``report`` breaks the schema, as ``$.path: message`` lines (empty: valid);
+    when the schema holds, every way the summary does not follow from the results."""
     import jsonschema
 
     validator = jsonschema.Draft202012Validator(load_schema())
@@ -67,6 +77,42 @@ def validate(report: Mapping[str, Any]) -> list[str]:
     for err in sorted(validator.iter_errors(report), key=lambda e: list(map(str, e.path))):
         path = "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err.path)
         out.append(f"{path}: {err.message}")
+    return out or consistency(report)
+
+
+def consistency(report: Mapping[str, Any]) -> list[str]:
+    """The cross-field rule: the summary follows from the results (a schema cannot say it).
+
+    The verdict is ``findings`` exactly when an anomaly of a kind in :data:`FINDING_KINDS`
+    is open, and every property that does not hold, every failing built-in check and every
+    fuzz violation is such an anomaly; the counts are those of the lists.
+    """
+    out = []
+    s = report["summary"]
+    anomalies = report["anomalies"]
+    blocking = {(a["kind"], a["name"]) for a in anomalies if a["kind"] in FINDING_KINDS}
+    verdict = "findings" if blocking else "pass"
+    if s["verdict"] != verdict:
+        out.append(f"$.summary.verdict: is {s['verdict']!r} but the anomalies make it {verdict!r}")
+    for p in report["properties"]:
+        if p["verdict"] != "holds" and s["verdict"] == "pass":
+            out.append(f"$.summary.verdict: 'pass' next to property {p['name']!r} that "
+                       f"{p['verdict']}")
+        if p["status"] != "holds" and ("property", p["name"]) not in blocking:
+            out.append(f"$.anomalies: property {p['name']!r} {p['status']} is not an anomaly")
+    for b in report["builtin"]:
+        if b["status"] != "holds" and ("builtin", b["name"]) not in blocking:
+            out.append(f"$.anomalies: built-in check {b['name']!r} fails but is not an anomaly")
+    counts = {v: sum(1 for p in report["properties"] if p["verdict"] == v)
+              for v in ("holds", "fails", "vacuous")}
+    if dict(s["properties"]) != counts:
+        out.append(f"$.summary.properties: {dict(s['properties'])} but the properties "
+                   f"count {counts}")
+    failing = sum(1 for b in report["builtin"] if b["status"] != "holds")
+    if s["builtin_failing"] != failing:
+        out.append(f"$.summary.builtin_failing: {s['builtin_failing']} but {failing} fail")
+    if s["anomalies"] != len(anomalies):
+        out.append(f"$.summary.anomalies: {s['anomalies']} but {len(anomalies)} are listed")
     return out
 
 
@@ -86,7 +132,7 @@ def write_report(
     if problems:
         raise ReportError(
             "taskvet: error: the report does not match its schema (a bug in taskvet; please "
-            f"report it): {problems[0]}"
+            f"report it; nothing was written): {problems[0]}"
         )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

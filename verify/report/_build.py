@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +22,13 @@ from ._collect import (
     automaton_section,
     read_nominal,
 )
-from ._env import environment
+from ._env import environment, spec_version
 
 SCHEMA_VERSION = "1.0"
 DEFAULT_FUZZ_BUDGET = 20_000
 _ORDER = {"fails": 0, "vacuous": 1, "holds": 2}
+#: Anomaly kinds that make the verdict "findings" (the others are open items to review).
+FINDING_KINDS = ("property", "builtin", "fuzzing", "disagreement")
 
 
 def _now() -> str:
@@ -137,29 +142,12 @@ def _traceability(spec: Spec, properties: list[dict[str, Any]]) -> dict[str, Any
     }
 
 
-def build_report(
-    spec: Spec,
-    out_dir: str | Path,
-    *,
-    command: Sequence[str] = (),
-    seed: int = 0,
-    fuzz_budget: int = DEFAULT_FUZZ_BUDGET,
-    perception: str | Path | None = None,
-    mutants: bool = True,
-    nominal: str | Path | bool | None = True,
-    sets: Sequence[str] = (),
-    progress: Progress | None = None,
-    date: str | None = None,
-) -> dict[str, Any]:
-    """Run every kind of evidence on ``spec`` and return the report as JSON data.
+@dataclass(frozen=True)
+class ReportOptions:
+    """How a report is made; every field has the default of ``taskvet report``.
 
-    Parameters
+    Attributes
     ----------
-    spec : Spec
-        The loaded spec (after ``--set``).
-    out_dir : path
-        Where the report goes; artifacts (counterexample traces, fuzz traces, replay
-        animations) are written under ``out_dir/artifacts`` now.
     command : sequence of str
         The command line that made the report, for its header (by default the
         ``taskvet report`` command that makes the same report).
@@ -168,7 +156,7 @@ def build_report(
     fuzz_budget : int
         Traces of the fuzz campaign (0: no campaign).
     perception : path, optional
-        A perception model (``models/tifc.pt``) for section 7.
+        A perception model (``models/tifc.pt``) for the perception section.
     mutants : bool
         Run the mutation analysis (the slow part).
     nominal : path, True or None
@@ -176,207 +164,292 @@ def build_report(
         the spec; None means none.
     sets : sequence of str
         The ``--set NAME=VALUE`` overrides the spec was loaded with.
-    progress : callable, optional
-        ``progress(phase, done, total)``.
     date : str, optional
-        The report's date (ISO 8601, UTC); now by default. It is the only field that differs
-        between two runs of the same command.
-
-    Returns
-    -------
-    dict
-        Data valid against ``report.schema.json``.
+        The report's date (ISO 8601, UTC); now by default.
     """
-    from verify.logic.properties import parse_assumptions, parse_properties
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    col = Collector(spec, out, seed=seed, fuzz_budget=fuzz_budget, progress=progress)
-    props = {p.name: p for p in parse_properties(spec)}
-    assumptions = parse_assumptions(spec)
+    command: Sequence[str] = ()
+    seed: int = 0
+    fuzz_budget: int = DEFAULT_FUZZ_BUDGET
+    perception: str | Path | None = None
+    mutants: bool = True
+    nominal: str | Path | bool | None = True
+    sets: Sequence[str] = ()
+    date: str | None = None
 
-    report, check_data = col.check()
-    mutation = col.mutants(report, mutants)
-    fuzz = col.fuzz()
+    def nominal_path(self, spec: Spec) -> Path | None:
+        if self.nominal is True:
+            return Path(spec.file).parent / "traces" / "nominal.jsonl"
+        if self.nominal is None or self.nominal is False:
+            return None
+        return Path(self.nominal)
 
-    if nominal is True:
-        nominal_path: Path | None = Path(spec.file).parent / "traces" / "nominal.jsonl"
-    elif nominal is None or nominal is False:
-        nominal_path = None
-    else:
-        nominal_path = Path(nominal)
-    nominal_samples, nominal_source = read_nominal(nominal_path)
-    monitor = (
-        col.monitor("nominal", nominal_samples)
-        if nominal_samples is not None
-        else {"status": "not run", "reason": nominal_source}
-    )
-
-    jobs: list[tuple[str, str, list[Any]]] = []
-    if nominal_samples is not None:
-        jobs.append(("nominal", nominal_source, nominal_samples))
-    for r in report.results:
-        if r.counterexample is not None:
-            kind = "witness" if r.status == "holds" else "counterexample"
-            jobs.append((r.name, f"{kind} of {r.name}", list(r.counterexample.samples)))
-    # a fuzz violation of a property without a counterexample of its own: its first trace
-    seen = {r.name for r in report.results if r.counterexample is not None}
-    for v in fuzz.get("violations", []):
-        name, trace = str(v.get("property")), out / str(v.get("trace"))
-        if name in seen or name not in props or not trace.is_file():
-            continue
-        seen.add(name)
-        jobs.append((f"fuzz-{name}", f"fuzz trace {v['trace']} violating {name}",
-                     list(read_trace(str(trace)))))
-    replay = col.replays(jobs)
-    perception_data = col.perception(Path(perception) if perception is not None else None)
-
-    # ---------------------------------------------------------------- properties, evidence
-    results = {r["name"]: r for r in check_data["results"]}
-    properties = []
-    for name, p in props.items():
-        r = results[name]
-        node = spec.source.node(p.path)
-        item = {
-            "name": name,
-            "kind": p.kind,
-            "requirement": p.requirement,
-            "description": p.description,
-            "text": dict(p.texts),
-            "line": p.line,
-            "column": node.column if node is not None else 1,
-            "path": p.path,
-            "status": r["status"],
-            "message": r["message"],
-            "assumptions": r["assumptions"],
-            "counterexample": r["counterexample"],
-            "evidence": {
-                "proof": {
-                    "status": r["status"],
-                    "detail": r["message"]
-                    or f"exhaustive over {check_data['configurations']} configurations",
-                },
-                "fuzzing": _fuzz_evidence(fuzz, name),
-                "monitor": _monitor_evidence(monitor, name),
-                "replay": _replay_evidence(replay, name),
-            },
-        }
-        verdict = r["status"]
-        if verdict == "holds" and any(
-            item["evidence"][m] is not None and item["evidence"][m]["status"] == "violated"
-            for m in ("fuzzing", "monitor")
-        ):
-            verdict = "fails"  # the proof and the run disagree: an anomaly either way
-            col.anomalies.append({
-                "kind": "disagreement",
-                "name": name,
-                "message": "proved to hold, but a fuzz trace or the nominal trace violates it",
-            })
-        item["verdict"] = verdict
-        properties.append(item)
-    builtin = [r for r in check_data["results"] if r["kind"] == "builtin"]
-
-    # ---------------------------------------------------------------- traceability matrix
-    traceability = _traceability(spec, properties)
-    hazards_without = traceability["hazards_without_requirement"]
-    requirements_without = traceability["requirements_without_property"]
-    by_requirement = traceability.pop("by_requirement")
-
-    # ---------------------------------------------------------------------- anomalies
-    anomalies = list(col.anomalies)
-    for item in properties:
-        if item["status"] != "holds":
-            anomalies.append({"kind": "property", "name": item["name"],
-                              "message": f"{item['status']}: {item['message']}"})
-    for r in builtin:
-        if r["status"] != "holds":
-            anomalies.append({"kind": "builtin", "name": r["name"], "message": r["message"]})
-    for hname in hazards_without:
-        anomalies.append({"kind": "traceability", "name": hname,
-                          "message": "hazard without a requirement"})
-    for rid in requirements_without:
-        anomalies.append({"kind": "traceability", "name": rid,
-                          "message": "requirement without a property"})
-    for m in mutation.get("survivors", []):
-        anomalies.append({"kind": "mutant", "name": m["name"],
-                          "message": f"survives the property suite: {m['description']}"})
-    for v in fuzz.get("violations", []):
-        anomalies.append({"kind": "fuzzing", "name": str(v.get("property")),
-                          "message": f"violated on fuzz trace {v.get('trace')} at tick "
-                          f"{v.get('tick')}"})
-    for d in fuzz.get("disagreements", []):
-        anomalies.append({"kind": "fuzzing", "name": "disagreement", "message": str(d)})
-    if replay.get("status") == "run":
-        for run in replay["runs"]:
-            o = run.get("outcome")
-            if run["name"] == "nominal" and o is not None and not o.get("safe"):
-                anomalies.append({"kind": "replay", "name": "nominal",
-                                  "message": "the nominal run is not safe in the proxy"})
-    not_run = [
-        {"section": name, "reason": data["reason"]}
-        for name, data in (("mutation", mutation), ("fuzzing", fuzz), ("replay", replay),
-                           ("monitor", monitor), ("perception", perception_data))
-        if data.get("status") == "not run"
-    ]
-
-    findings = [a for a in anomalies if a["kind"] in
-                ("property", "builtin", "fuzzing", "disagreement")]
-    counts = {s: sum(1 for i in properties if i["verdict"] == s)
-              for s in ("holds", "fails", "vacuous")}
-    cmd = list(command)
-    if not cmd:
+    def command_line(self, spec: Spec, out_dir: str | Path) -> list[str]:
+        cmd = list(self.command)
+        if cmd:
+            return cmd
         cmd = ["taskvet", "report", spec.file, "--out", str(out_dir), "--fuzz-budget",
-               str(fuzz_budget), "--seed", str(seed)]
-        if perception is not None:
-            cmd += ["--perception", str(perception)]
-        for pair in sets:
+               str(self.fuzz_budget), "--seed", str(self.seed)]
+        if self.perception is not None:
+            cmd += ["--perception", str(self.perception)]
+        for pair in self.sets:
             cmd += ["--set", pair]
-    env = environment(cmd)
-    return {
-        "schema_version": SCHEMA_VERSION,
-        "date": date or _now(),
-        "summary": {
-            "verdict": "findings" if findings else "pass",
-            "properties": counts,
-            "builtin_failing": sum(1 for r in builtin if r["status"] != "holds"),
-            "anomalies": len(anomalies),
-        },
-        "identification": {
+        return cmd
+
+
+def build_report(
+    spec: Spec,
+    out_dir: str | Path,
+    options: ReportOptions | None = None,
+    *,
+    progress: Progress | None = None,
+    **fields: Any,
+) -> dict[str, Any]:
+    """Run every kind of evidence on ``spec`` and return the report as JSON data.
+
+    ``options`` says how (a :class:`ReportOptions`); its fields may also be given as keywords
+    (``build_report(spec, out, seed=0, fuzz_budget=20_000)``), which replace those of
+    ``options``. Artifacts (counterexample traces, fuzz traces, replay animations) are written
+    under ``out_dir/artifacts`` now. ``progress(phase, done, total)`` is called as each phase
+    advances. The result is valid against ``report.schema.json``; two runs of the same options
+    differ only in ``date`` and ``timings``.
+    """
+    opts = dataclasses.replace(options or ReportOptions(), **fields)
+    return _Report(spec, Path(out_dir), opts, progress, out_dir).build()
+
+
+class _Report:
+    """One report being built: each evidence phase timed, then one method per section."""
+
+    def __init__(
+        self, spec: Spec, out: Path, opts: ReportOptions, progress: Progress | None,
+        out_arg: str | Path,
+    ) -> None:
+        from verify.logic.properties import parse_assumptions, parse_properties
+
+        out.mkdir(parents=True, exist_ok=True)
+        self.spec, self.out, self.opts, self.out_arg = spec, out, opts, out_arg
+        self.col = Collector(spec, out, seed=opts.seed, fuzz_budget=opts.fuzz_budget,
+                             progress=progress)
+        self.props = {p.name: p for p in parse_properties(spec)}
+        self.assumptions = parse_assumptions(spec)
+        self.timings: dict[str, Any] = {}
+
+    def _timed(self, phase: str, fn: Any, *args: Any) -> Any:
+        t0 = time.perf_counter()
+        value = fn(*args)
+        self.timings[phase] = round(time.perf_counter() - t0, 6)
+        return value
+
+    # ------------------------------------------------------------------------- evidence
+
+    def gather(self) -> None:
+        col = self.col
+        self.check_report, self.check_data, results_seconds = self._timed("check", col.check)
+        self.timings["check"] = {"total": self.timings["check"], "results": results_seconds}
+        self.mutation = self._timed("mutation", col.mutants, self.check_report,
+                                    self.opts.mutants)
+        self.fuzz = self._timed("fuzz", col.fuzz)
+        samples, source = read_nominal(self.opts.nominal_path(self.spec))
+        self.monitor = self._timed(
+            "monitor",
+            lambda: col.monitor("nominal", samples) if samples is not None
+            else {"status": "not run", "reason": source},
+        )
+        self.replay = self._timed("replay", col.replays, self._replay_jobs(samples, source))
+        model = self.opts.perception
+        self.perception = self._timed("perception", col.perception,
+                                      Path(model) if model is not None else None)
+
+    def _replay_jobs(
+        self, samples: list[Any] | None, source: str
+    ) -> list[tuple[str, str, list[Any]]]:
+        jobs: list[tuple[str, str, list[Any]]] = []
+        if samples is not None:
+            jobs.append(("nominal", source, samples))
+        for r in self.check_report.results:
+            if r.counterexample is not None:
+                kind = "witness" if r.status == "holds" else "counterexample"
+                jobs.append((r.name, f"{kind} of {r.name}", list(r.counterexample.samples)))
+        # a fuzz violation of a property without a counterexample of its own: its first trace
+        seen = {r.name for r in self.check_report.results if r.counterexample is not None}
+        for v in self.fuzz.get("violations", []):
+            name, trace = str(v.get("property")), self.out / str(v.get("trace"))
+            if name in seen or name not in self.props or not trace.is_file():
+                continue
+            seen.add(name)
+            jobs.append((f"fuzz-{name}", f"fuzz trace {v['trace']} violating {name}",
+                         list(read_trace(str(trace)))))
+        return jobs
+
+    # ------------------------------------------------------------------------- sections
+
+    def properties(self) -> list[dict[str, Any]]:
+        """Each property with its evidence per method and its verdict."""
+        results = {r["name"]: r for r in self.check_data["results"]}
+        out = []
+        for name, p in self.props.items():
+            r = results[name]
+            node = self.spec.source.node(p.path)
+            item = {
+                "name": name,
+                "kind": p.kind,
+                "requirement": p.requirement,
+                "description": p.description,
+                "text": dict(p.texts),
+                "line": p.line,
+                "column": node.column if node is not None else 1,
+                "path": p.path,
+                "status": r["status"],
+                "message": r["message"],
+                "assumptions": r["assumptions"],
+                "counterexample": r["counterexample"],
+                "evidence": {
+                    "proof": {
+                        "status": r["status"],
+                        "detail": r["message"]
+                        or f"exhaustive over {self.check_data['configurations']} configurations",
+                    },
+                    "fuzzing": _fuzz_evidence(self.fuzz, name),
+                    "monitor": _monitor_evidence(self.monitor, name),
+                    "replay": _replay_evidence(self.replay, name),
+                },
+            }
+            verdict = r["status"]
+            if verdict == "holds" and any(
+                item["evidence"][m] is not None and item["evidence"][m]["status"] == "violated"
+                for m in ("fuzzing", "monitor")
+            ):
+                verdict = "fails"  # the proof and the run disagree: an anomaly either way
+                self.col.anomalies.append({
+                    "kind": "disagreement",
+                    "name": name,
+                    "message": "proved to hold, but a fuzz trace or the nominal trace violates it",
+                })
+            item["verdict"] = verdict
+            out.append(item)
+        return out
+
+    def anomalies(
+        self,
+        properties: list[dict[str, Any]],
+        builtin: list[dict[str, Any]],
+        traceability: dict[str, Any],
+    ) -> list[dict[str, str]]:
+        """Everything a reviewer must look at, in a fixed order."""
+        anomalies = list(self.col.anomalies)
+        for item in properties:
+            if item["status"] != "holds":
+                anomalies.append({"kind": "property", "name": item["name"],
+                                  "message": f"{item['status']}: {item['message']}"})
+        for r in builtin:
+            if r["status"] != "holds":
+                anomalies.append({"kind": "builtin", "name": r["name"], "message": r["message"]})
+        for hname in traceability["hazards_without_requirement"]:
+            anomalies.append({"kind": "traceability", "name": hname,
+                              "message": "hazard without a requirement"})
+        for rid in traceability["requirements_without_property"]:
+            anomalies.append({"kind": "traceability", "name": rid,
+                              "message": "requirement without a property"})
+        for m in self.mutation.get("survivors", []):
+            anomalies.append({"kind": "mutant", "name": m["name"],
+                              "message": f"survives the property suite: {m['description']}"})
+        for v in self.fuzz.get("violations", []):
+            anomalies.append({"kind": "fuzzing", "name": str(v.get("property")),
+                              "message": f"violated on fuzz trace {v.get('trace')} at tick "
+                              f"{v.get('tick')}"})
+        for d in self.fuzz.get("disagreements", []):
+            anomalies.append({"kind": "fuzzing", "name": "disagreement", "message": str(d)})
+        if self.replay.get("status") == "run":
+            for run in self.replay["runs"]:
+                o = run.get("outcome")
+                if run["name"] == "nominal" and o is not None and not o.get("safe"):
+                    anomalies.append({"kind": "replay", "name": "nominal",
+                                      "message": "the nominal run is not safe in the proxy"})
+        return anomalies
+
+    def not_run(self) -> list[dict[str, str]]:
+        sections = (("mutation", self.mutation), ("fuzzing", self.fuzz),
+                    ("replay", self.replay), ("monitor", self.monitor),
+                    ("perception", self.perception))
+        return [{"section": name, "reason": data["reason"]}
+                for name, data in sections if data.get("status") == "not run"]
+
+    def identification(self) -> dict[str, Any]:
+        spec = self.spec
+        return {
             "title": f"Safety report: {spec.name}",
             "spec": {"name": spec.name, "file": spec.file, "sha256": spec.sha256,
-                     "description": spec.description.strip()},
+                     "description": spec.description.strip(),
+                     "repository": spec_version(spec.file)},
             "context_of_use": CONTEXT_OF_USE.format(name=spec.name, file=spec.file),
             "proxy": {"is": PROXY_IS, "is_not": PROXY_IS_NOT},
-        },
-        "reproducibility": {
-            **env,
-            "spec_sha256": spec.sha256,
-            "seed": seed,
-            "seeds": {"fuzz": seed, "replay": seed, "perception_benchmark": seed},
-            "fuzz_budget": fuzz_budget,
-            "sets": list(sets),
-            "mutants": mutants,
-        },
-        "automaton": automaton_section(spec),
-        "hazards": [{"id": k, "description": h.description, "harm": h.harm,
-                     "severity": h.severity,
-                     "requirements": [rid for rid, r in spec.requirements.items()
-                                      if k in r.hazards]}
-                    for k, h in spec.hazards.items()],
-        "requirements": [{"id": k, "text": r.text, "hazards": list(r.hazards),
-                          "properties": by_requirement.get(k, [])}
-                         for k, r in spec.requirements.items()],
-        "traceability": traceability,
-        "properties": properties,
-        "builtin": builtin,
-        "model": {"configurations": check_data["configurations"], "edges": check_data["edges"]},
-        "mutation": mutation,
-        "fuzzing": fuzz,
-        "monitor": monitor,
-        "replay": replay,
-        "perception": perception_data,
-        "assumptions": [{"name": a.name, "ltl": a.text} for a in assumptions],
-        "limitations": LIMITATIONS,
-        "anomalies": anomalies,
-        "not_run": not_run,
-    }
+        }
+
+    def reproducibility(self) -> dict[str, Any]:
+        o = self.opts
+        return {
+            **environment(o.command_line(self.spec, self.out_arg)),
+            "spec_sha256": self.spec.sha256,
+            "seed": o.seed,
+            "seeds": {"fuzz": o.seed, "replay": o.seed, "perception_benchmark": o.seed},
+            "fuzz_budget": o.fuzz_budget,
+            "sets": list(o.sets),
+            "mutants": o.mutants,
+        }
+
+    def hazards_and_requirements(
+        self, by_requirement: dict[str, list[str]]
+    ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        spec = self.spec
+        hazards = [{"id": k, "description": h.description, "harm": h.harm,
+                    "severity": h.severity,
+                    "requirements": [rid for rid, r in spec.requirements.items()
+                                     if k in r.hazards]}
+                   for k, h in spec.hazards.items()]
+        requirements = [{"id": k, "text": r.text, "hazards": list(r.hazards),
+                         "properties": by_requirement.get(k, [])}
+                        for k, r in spec.requirements.items()]
+        return hazards, requirements
+
+    def build(self) -> dict[str, Any]:
+        self.gather()
+        properties = self.properties()
+        builtin = [r for r in self.check_data["results"] if r["kind"] == "builtin"]
+        traceability = _traceability(self.spec, properties)
+        by_requirement = traceability.pop("by_requirement")
+        anomalies = self.anomalies(properties, builtin, traceability)
+        findings = [a for a in anomalies if a["kind"] in FINDING_KINDS]
+        counts = {s: sum(1 for i in properties if i["verdict"] == s)
+                  for s in ("holds", "fails", "vacuous")}
+        hazards, requirements = self.hazards_and_requirements(by_requirement)
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "date": self.opts.date or _now(),
+            "summary": {
+                "verdict": "findings" if findings else "pass",
+                "properties": counts,
+                "builtin_failing": sum(1 for r in builtin if r["status"] != "holds"),
+                "anomalies": len(anomalies),
+            },
+            "identification": self.identification(),
+            "reproducibility": self.reproducibility(),
+            "automaton": automaton_section(self.spec),
+            "hazards": hazards,
+            "requirements": requirements,
+            "traceability": traceability,
+            "properties": properties,
+            "builtin": builtin,
+            "model": {"configurations": self.check_data["configurations"],
+                      "edges": self.check_data["edges"]},
+            "mutation": self.mutation,
+            "fuzzing": self.fuzz,
+            "monitor": self.monitor,
+            "replay": self.replay,
+            "perception": self.perception,
+            "assumptions": [{"name": a.name, "ltl": a.text} for a in self.assumptions],
+            "limitations": LIMITATIONS,
+            "anomalies": anomalies,
+            "not_run": self.not_run(),
+            "timings": self.timings,
+        }

@@ -11,7 +11,8 @@ import contextlib
 import hashlib
 import importlib
 import math
-from collections.abc import Callable, Mapping, Sequence
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -93,16 +94,25 @@ def _strip_timings(value: Any) -> Any:
     return value
 
 
+def _timed_each(it: Iterator[Any], seconds: dict[str, float]) -> Iterator[Any]:
+    """``it``'s items; ``seconds[item.name]`` is how long each took to produce."""
+    t = time.perf_counter()
+    for item in it:
+        seconds[item.name] = round(time.perf_counter() - t, 6)
+        yield item
+        t = time.perf_counter()
+
+
 def _not_run(reason: str) -> dict[str, Any]:
     return {"status": "not run", "reason": reason}
 
 
-def _optional(module: str, issue: str) -> tuple[Any, str | None]:
+def _optional(module: str, what: str) -> tuple[Any, str | None]:
     """The module, or None and why it could not be used."""
     try:
         return importlib.import_module(module), None
     except ImportError as exc:
-        return None, f"{module} is not available ({issue}): {exc}"
+        return None, f"{module} is not available ({what}): {exc}"
 
 
 # ------------------------------------------------------------------------------ the automaton
@@ -235,14 +245,27 @@ class Collector:
 
     # ------------------------------------------------------------------ check and mutants
 
-    def check(self) -> tuple[Any, dict[str, Any]]:
-        from verify.check.checker import check
+    def check(self) -> tuple[Any, dict[str, Any], dict[str, float]]:
+        """The check's report, its JSON, and the seconds each result took (the abstraction
+        they share is timed as the phase)."""
+        from verify.check.checker import Report, abstraction_of, results
+        from verify.logic.properties import parse_properties
 
         self.progress("check", 0, 1)
-        report = check(self.spec)
+        t0 = time.perf_counter()
+        a = abstraction_of(self.spec)
+        seconds: dict[str, float] = {}
+        collected = []
+        for r in _timed_each(results(self.spec, a), seconds):
+            collected.append(r)
+        order = {p.name: k for k, p in enumerate(parse_properties(self.spec))}
+        builtins = [r for r in collected if r.kind == "builtin"]
+        props = sorted((r for r in collected if r.kind != "builtin"), key=lambda r: order[r.name])
+        report = Report(self.spec, tuple(builtins + props), len(a.configs), a.n_edges,
+                        time.perf_counter() - t0)
         self.progress("check", 1, 1)
         sup = compile(self.spec)
-        results = []
+        items = []
         for r in report.results:
             item = _plain(r.to_json())
             item["line"] = r.line
@@ -255,13 +278,13 @@ class Collector:
                 path.write_text(dump_samples(r.counterexample.samples))
                 item["counterexample"]["trace"] = self.rel(path)
                 item["counterexample"]["witness"] = r.status == "holds"
-            results.append(item)
+            items.append(item)
         data = {
             "configurations": report.configurations,
             "edges": report.edges,
-            "results": results,
+            "results": items,
         }
-        return report, data
+        return report, data, seconds
 
     def mutants(self, report: Any, enabled: bool) -> dict[str, Any]:
         if not enabled:
@@ -270,21 +293,9 @@ class Collector:
 
         total = sum(1 for _ in mut.mutants(self.spec))
         self.progress("mutants", 0, total)
-        # mutation_run checks every mutant; report progress by wrapping the generator
-        original = mut.mutants
-        counter = {"n": 0}
-
-        def counted(spec: Spec) -> Any:
-            for m in original(spec):
-                yield m
-                counter["n"] += 1
-                self.progress("mutants", counter["n"], total)
-
-        mut.mutants = counted
-        try:
-            run = mut.mutation_run(self.spec, report)
-        finally:
-            mut.mutants = original
+        run = mut.mutation_run(
+            self.spec, report, progress=lambda done: self.progress("mutants", done, total)
+        )
         data = dict(run.to_json())
         data["status"] = "run"
         return data
@@ -292,7 +303,7 @@ class Collector:
     # -------------------------------------------------------------------------- fuzzing
 
     def fuzz(self) -> dict[str, Any]:
-        campaign, why = _optional("verify.fuzz.campaign", "the fuzzing of issue 6")
+        campaign, why = _optional("verify.fuzz.campaign", "the fuzz campaign")
         if campaign is None:
             return _not_run(str(why))
         if self.fuzz_budget <= 0:
@@ -330,12 +341,10 @@ class Collector:
 
     def replays(self, jobs: Sequence[tuple[str, str, list[Any]]]) -> dict[str, Any]:
         """Replay each ``(name, source, samples)`` in the 2D proxy; GIF and timeline per run."""
-        module, why = _optional("verify.proxy.replay", "the proxy replay of issue 7")
+        module, why = _optional("verify.proxy.replay", "the proxy replay")
         if module is None:
             return _not_run(str(why))
-        pictures, why_pictures = _optional(
-            "verify.proxy.pictures", "the replay pictures of issue 7"
-        )
+        pictures, why_pictures = _optional("verify.proxy.pictures", "the replay pictures")
         runs = []
         for k, (name, source, samples) in enumerate(jobs):
             self.progress("replay", k, len(jobs))

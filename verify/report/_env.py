@@ -16,12 +16,12 @@ from typing import Any
 _ROOT = Path(__file__).resolve().parents[2]
 
 
-def _git(*args: str) -> str | None:
-    if shutil.which("git") is None or not (_ROOT / ".git").exists():
+def _git(*args: str, cwd: Path = _ROOT) -> str | None:
+    if shutil.which("git") is None or (cwd == _ROOT and not (_ROOT / ".git").exists()):
         return None
     try:
         out = subprocess.run(
-            ["git", *args], cwd=_ROOT, capture_output=True, text=True, timeout=20, check=False
+            ["git", *args], cwd=cwd, capture_output=True, text=True, timeout=20, check=False
         )
     except (OSError, subprocess.SubprocessError):
         return None
@@ -63,6 +63,7 @@ def environment(command: Sequence[str]) -> dict[str, Any]:
     return {
         "command": list(command),
         "command_line": shlex.join(command),
+        "working_directory": Path.cwd().resolve().as_posix(),
         "taskvet": {
             "version": _version("taskvet") or "unknown",
             "commit": commit,
@@ -82,3 +83,20 @@ def environment(command: Sequence[str]) -> dict[str, Any]:
         "tools": {"dot": _tool_version(["dot", "-V"])},
         "dependencies": dependencies(),
     }
+
+
+def spec_version(file: str) -> dict[str, Any] | None:
+    """Where the spec lives in a git repository: its root, its path there, the commit of HEAD
+    and whether the file differs from it; None outside a repository."""
+    folder = Path(file).resolve().parent
+    if not folder.is_dir():
+        return None
+    root = _git("rev-parse", "--show-toplevel", cwd=folder)
+    commit = _git("rev-parse", "HEAD", cwd=folder)
+    if not root or not commit:
+        return None
+    path = Path(file).resolve().relative_to(Path(root).resolve()).as_posix()
+    status = _git("status", "--porcelain", "--", path, cwd=folder)
+    tracked = _git("ls-files", "--error-unmatch", "--", path, cwd=folder)
+    return {"root": Path(root).resolve().as_posix(), "path": path, "commit": commit,
+            "tracked": tracked is not None, "dirty": bool(status)}

@@ -1,73 +1,157 @@
-"""``junit.xml``: one testcase per property (and per built-in check), for CI systems.
+"""``junit.xml`` for CI systems, valid against both common JUnit schemas.
 
-Each testcase carries its requirement, the hazards it traces to, the spec's sha256 and the seed
-as ``<properties>``; a property that fails or is vacuous is a ``<failure>`` whose text is the
-counterexample. Rendered from the report's data only.
+The file satisfies the Ant-style ``JUnit.xsd`` (the stricter: ``testsuites`` without attributes;
+each ``testsuite`` with name, timestamp, hostname, tests, failures, errors, time, id and package,
+its children ``properties``, the testcases, ``system-out`` and ``system-err`` in that order; each
+testcase with name, classname and a decimal time, at most one of ``failure``/``skipped``) and the
+Jenkins xunit plugin's ``junit-10.xsd``.
+
+One testsuite per requirement, holding its properties as testcases (the property is the test
+name) and the requirement, its hazards, the spec's sha256 and the seed as suite properties; the
+properties no requirement claims and the built-in checks have a suite each. A property that
+fails or is vacuous is a ``<failure>`` whose text is the counterexample, tick by tick (inputs,
+the transition taken, state, outputs, timers). Open anomalies that are not failing testcases
+(surviving mutants, traceability gaps, missing evidence, ...) are testcases of an ``anomalies``
+suite: a ``<failure>`` when they make the verdict, else ``<skipped>`` with the anomaly as its
+message, so CI shows them without turning red. Times are the measured seconds. Rendered from
+the report's data only.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ._build import FINDING_KINDS
 
-def _steps_text(cex: Mapping[str, Any] | None) -> str:
+#: Anomaly kinds that already appear as a failing testcase of their own.
+_AS_TESTCASE = ("property", "builtin", "disagreement")
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return str(v)
+
+
+def steps_text(cex: Mapping[str, Any] | None) -> str:
+    """A counterexample tick by tick: inputs, the transition taken, state, outputs, timers."""
     if not cex:
         return ""
     lines = []
     for s in cex["steps"]:
-        inputs = " ".join(f"{k}={v}" for k, v in s["inputs"].items())
-        outputs = " ".join(f"{k}={v}" for k, v in s["outputs"].items())
+        inputs = " ".join(f"{k}={_value(v)}" for k, v in s["inputs"].items())
+        outputs = " ".join(f"{k}={_value(v)}" for k, v in s["outputs"].items())
+        timers = " ".join(f"{k}={_value(v)}" for k, v in s.get("timers", {}).items())
         mark = " (loop)" if cex.get("loop_start") == s["tick"] else ""
-        lines.append(f"tick {s['tick']}{mark}: {inputs} -> {s['state']} {outputs}")
+        taken = s.get("transition")
+        via = f"[{taken}]" if taken else "[no transition]"
+        if s.get("invalid"):
+            via += f" invalid: {s['invalid']}"
+        text = f"tick {s['tick']}{mark}: {inputs or '-'} {via} -> {s['state']} {outputs}"
+        lines.append(f"{text}  timers: {timers}" if timers else text)
     lines.append(f"trace: {cex.get('trace', '')}")
     return "\n".join(lines)
 
 
+def _seconds(x: float) -> str:
+    return f"{max(0.0, float(x)):.6f}"
+
+
+class _Suites:
+    """Builds the ``testsuites`` tree one suite at a time."""
+
+    def __init__(self, report: Mapping[str, Any]) -> None:
+        self.report = report
+        self.spec = report["identification"]["spec"]
+        self.timestamp = str(report["date"]).removesuffix("Z")
+        self.root = ET.Element("testsuites")
+        self.timings = report["timings"]
+
+    def suite(
+        self,
+        name: str,
+        entries: Sequence[tuple[str, str]],
+        cases: Sequence[tuple[str, float, ET.Element | None]],
+    ) -> None:
+        """One testsuite: ``cases`` are (test name, seconds, failure or skipped element)."""
+        failures = sum(1 for _, _, o in cases if o is not None and o.tag == "failure")
+        skipped = sum(1 for _, _, o in cases if o is not None and o.tag == "skipped")
+        number = len(self.root)
+        suite = ET.SubElement(self.root, "testsuite", {
+            "name": f"{self.spec['name']}.{name}",
+            "timestamp": self.timestamp,
+            "hostname": "localhost",
+            "tests": str(len(cases)),
+            "failures": str(failures),
+            "errors": "0",
+            "skipped": str(skipped),
+            "time": _seconds(sum(t for _, t, _ in cases)),
+            "id": str(number),
+            "package": self.spec["name"],
+        })
+        props = ET.SubElement(suite, "properties")
+        common = [("spec_sha256", self.spec["sha256"]),
+                  ("seed", str(self.report["reproducibility"]["seed"])),
+                  ("schema_version", str(self.report["schema_version"]))]
+        for key, value in [*entries, *common]:
+            ET.SubElement(props, "property", {"name": key, "value": value})
+        for test, seconds, outcome in cases:
+            case = ET.SubElement(suite, "testcase", {
+                "name": test, "classname": f"{self.spec['name']}.{name}",
+                "time": _seconds(seconds),
+            })
+            if outcome is not None:
+                case.append(outcome)
+        ET.SubElement(suite, "system-out").text = ""
+        ET.SubElement(suite, "system-err").text = ""
+
+
+def _failure(verdict: str, item: Mapping[str, Any]) -> ET.Element | None:
+    if verdict == "holds":
+        return None
+    fail = ET.Element("failure", {
+        "message": f"{verdict}: {item.get('message', '')}".strip(), "type": verdict,
+    })
+    fail.text = steps_text(item.get("counterexample"))
+    return fail
+
+
 def render_junit(report: Mapping[str, Any]) -> str:
     """The JUnit XML text."""
-    spec = report["identification"]["spec"]
-    seed = str(report["reproducibility"]["seed"])
+    b = _Suites(report)
+    seconds = b.timings["check"]["results"]
     hazards_of = {q["id"]: q["hazards"] for q in report["requirements"]}
-    cases = []
+    by_req: dict[str | None, list[Mapping[str, Any]]] = {}
     for p in report["properties"]:
-        cases.append(("properties", p, p["verdict"]))
-    for b in report["builtin"]:
-        cases.append(("builtin", b, b["status"]))
-    failures = sum(1 for _, _, v in cases if v != "holds")
-    root = ET.Element("testsuites", {
-        "name": "taskvet report", "tests": str(len(cases)), "failures": str(failures),
-        "errors": "0", "skipped": "0",
-    })
-    suite = ET.SubElement(root, "testsuite", {
-        "name": spec["name"], "tests": str(len(cases)), "failures": str(failures),
-        "errors": "0", "skipped": "0", "timestamp": report["date"].removesuffix("Z"),
-        "file": spec["file"],
-    })
-    props = ET.SubElement(suite, "properties")
-    for name, value in (("spec_sha256", spec["sha256"]), ("seed", seed),
-                        ("schema_version", report["schema_version"])):
-        ET.SubElement(props, "property", {"name": name, "value": value})
-    for group, item, verdict in cases:
-        attrs = {"classname": f"{spec['name']}.{group}", "name": item["name"],
-                 "file": spec["file"]}
-        if item.get("line"):
-            attrs["line"] = str(item["line"])
-        case = ET.SubElement(suite, "testcase", attrs)
-        cprops = ET.SubElement(case, "properties")
-        req = item.get("requirement")
-        entries = [("kind", item["kind"])]
-        if req:
-            entries.append(("requirement", req))
-            entries += [("hazard", h) for h in hazards_of.get(req, [])]
-        entries += [("spec_sha256", spec["sha256"]), ("seed", seed)]
-        for name, value in entries:
-            ET.SubElement(cprops, "property", {"name": name, "value": value})
-        if verdict != "holds":
-            fail = ET.SubElement(case, "failure", {
-                "message": f"{verdict}: {item.get('message', '')}".strip(), "type": verdict,
-            })
-            fail.text = _steps_text(item.get("counterexample"))
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+        by_req.setdefault(p["requirement"], []).append(p)
+    for req in [q["id"] for q in report["requirements"]]:
+        items = by_req.get(req, [])
+        if not items:
+            continue
+        entries = [("requirement", req)] + [("hazard", h) for h in hazards_of.get(req, [])]
+        b.suite(req, entries, [(p["name"], seconds.get(p["name"], 0.0),
+                                _failure(p["verdict"], p)) for p in items])
+    untraced = [p for p in report["properties"] if p["requirement"] not in hazards_of]
+    if untraced:
+        b.suite("untraced", [("requirement", "none")],
+                [(p["name"], seconds.get(p["name"], 0.0), _failure(p["verdict"], p))
+                 for p in untraced])
+    b.suite("builtin", [], [(r["name"], seconds.get(r["name"], 0.0), _failure(r["status"], r))
+                            for r in report["builtin"]])
+    open_items = [a for a in report["anomalies"] if a["kind"] not in _AS_TESTCASE]
+    open_items += [{"kind": "missing evidence", "name": n["section"], "message": n["reason"]}
+                   for n in report["not_run"]]
+    if open_items:
+        cases = []
+        for a in open_items:
+            tag = "failure" if a["kind"] in FINDING_KINDS else "skipped"
+            el = ET.Element(tag, {"message": f"{a['kind']}: {a['message']}"})
+            if tag == "failure":
+                el.set("type", a["kind"])
+            cases.append((f"{a['kind']}: {a['name']}", 0.0, el))
+        b.suite("anomalies", [], cases)
+    ET.indent(b.root)
+    text = ET.tostring(b.root, encoding="unicode")
+    return f'<?xml version="1.0" encoding="UTF-8"?>\n{text}\n'

@@ -1,114 +1,212 @@
 """``results.sarif``: SARIF 2.1.0 for code-scanning systems, rendered from the report's data.
 
-One result per violated property (level ``error``; a vacuous property is a ``warning``; a failing
-built-in check an ``error`` at the spec's first line), located at the property's ``name:`` in the
-YAML; the counterexample is a code flow whose steps point at the transition taken on each tick.
+Valid against the OASIS schema, with every field GitHub code scanning requires: rules with
+``help.text``; results with ``partialFingerprints`` and a full region (start and end); the spec
+located relative to a base (``%SRCROOT%``: the root of the git repository the spec lives in,
+else the working directory of the run), the base in ``originalUriBaseIds``, the working
+directory in ``invocations[0]``; ``automationDetails`` naming the spec.
+
+One result per property that does not hold (``error``; a vacuous one is a ``warning``) and per
+failing built-in check, at the property's ``name:`` in the YAML; the counterexample is a code
+flow whose steps point at the transition taken on each tick. Open anomalies are results of their
+own rules (``taskvet/<kind>``): a fuzz violation is an ``error``, a surviving mutant, a
+traceability gap or an unsafe nominal replay a ``warning``, evidence not gathered a ``note``.
+Messages say what was found; they do not repeat the rule id.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from pathlib import PurePosixPath
 from typing import Any
 
 SARIF_SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
+BASE = "%SRCROOT%"
+
+#: anomaly kind -> (level, short description, help text)
+_ANOMALY_RULES: dict[str, tuple[str, str, str]] = {
+    "fuzzing": ("error", "A fuzz trace violates a property",
+                "Replay the named fuzz trace with `taskvet run` and `taskvet monitor`; a property "
+                "proved to hold that a trace violates means the proof and the run disagree."),
+    "mutant": ("warning", "A mutant of the spec survives the property suite",
+               "No property tells the mutated spec from the original: a hole in the property "
+               "suite. Add a property that the mutant breaks, or explain why it is harmless."),
+    "traceability": ("warning", "A hazard or requirement has no evidence",
+                     "Every hazard needs a requirement and every requirement a property that "
+                     "verifies it (ISO 14971 risk control verification)."),
+    "replay": ("warning", "The proxy replay is not safe or did not run",
+               "Open the replay animation of the run in the report and see where the proxy "
+               "left the safe envelope or why it stopped."),
+    "missing evidence": ("note", "Evidence was not gathered",
+                         "A section of the report was not run; its reason says what to install "
+                         "or which option to give."),
+}
+#: anomaly kinds that are results of the property and built-in rules already
+_OWN_RULE = ("property", "builtin", "disagreement")
 
 
-def _uri(file: str) -> str:
-    """A relative path stays relative (to the repository root); an absolute one is a file URI."""
-    path = PurePosixPath(file)
-    return path.as_uri() if path.is_absolute() else path.as_posix()
+def _region(line: int, column: int = 1, width: int = 1) -> dict[str, int]:
+    start_line, start_col = max(1, int(line)), max(1, int(column))
+    return {"startLine": start_line, "startColumn": start_col, "endLine": start_line,
+            "endColumn": start_col + max(1, width)}
 
 
-def _region(line: int, column: int = 1) -> dict[str, int]:
-    return {"startLine": max(1, int(line)), "startColumn": max(1, int(column))}
+def _fingerprint(*parts: object) -> dict[str, str]:
+    digest = hashlib.sha256("\0".join(map(str, parts)).encode()).hexdigest()[:16]
+    return {"primaryLocationLineHash": f"{digest}:1"}
 
 
-def _flow(report: Mapping[str, Any], cex: Mapping[str, Any], uri: str) -> dict[str, Any]:
-    lines = {t["name"]: t["line"] for t in report["automaton"]["transitions"]}
-    locations = []
-    for k, s in enumerate(cex["steps"]):
-        inputs = ", ".join(f"{n}={v}" for n, v in s["inputs"].items())
-        taken = s.get("transition")
-        text = f"tick {s['tick']}: {inputs or 'invalid sample'} -> {s['state']}"
-        text += f" (transition {taken})" if taken else " (no transition)"
-        if s.get("invalid"):
-            text += f"; invalid sample: {s['invalid']}"
-        if cex.get("loop_start") == s["tick"]:
-            text += "; the loop starts here"
-        state = {"state": {"text": str(s["state"])}}
-        for n, v in {**s["inputs"], **s["outputs"], **s["timers"]}.items():
-            state[n] = {"text": str(v)}
-        locations.append({
-            "location": {
-                "physicalLocation": {
-                    "artifactLocation": {"uri": uri},
-                    "region": _region(lines.get(str(taken), 1) if taken else 1),
-                },
-                "message": {"text": text},
-            },
-            "state": state,
-            "executionOrder": k,
-            "nestingLevel": 0,
-        })
-    return {
-        "message": {"text": f"counterexample of {len(cex['steps'])} ticks; replay "
-                    f"{cex.get('trace', '')} with taskvet run"},
-        "threadFlows": [{"locations": locations}],
-    }
-
-
-def render_sarif(report: Mapping[str, Any]) -> dict[str, Any]:
-    """The SARIF log as JSON data."""
+def _base(report: Mapping[str, Any]) -> tuple[str, str]:
+    """(the spec's URI relative to the base, the base's file URI ending in '/')."""
     spec = report["identification"]["spec"]
-    uri = _uri(spec["file"])
-    hazards_of = {q["id"]: q["hazards"] for q in report["requirements"]}
-    rules, results = [], []
-    items = [(p, "property") for p in report["properties"]] + [
-        (b, "builtin") for b in report["builtin"]
-    ]
-    for index, (item, group) in enumerate(items):
+    repo = spec.get("repository")
+    if repo:
+        return repo["path"], PurePosixPath(repo["root"]).as_uri() + "/"
+    cwd = PurePosixPath(report["reproducibility"]["working_directory"])
+    path = PurePosixPath(spec["file"])
+    if path.is_absolute():
+        try:
+            return path.relative_to(cwd).as_posix(), cwd.as_uri() + "/"
+        except ValueError:
+            return path.name, path.parent.as_uri() + "/"
+    return path.as_posix(), cwd.as_uri() + "/"
+
+
+class _Log:
+    """Rules and results being collected, each result located in the spec."""
+
+    def __init__(self, report: Mapping[str, Any]) -> None:
+        self.report = report
+        self.uri, self.base_uri = _base(report)
+        self.rules: list[dict[str, Any]] = []
+        self.results: list[dict[str, Any]] = []
+        self.hazards_of = {q["id"]: q["hazards"] for q in report["requirements"]}
+
+    def location(self, line: int, column: int = 1, width: int = 1) -> dict[str, Any]:
+        return {"physicalLocation": {
+            "artifactLocation": {"uri": self.uri, "uriBaseId": BASE, "index": 0},
+            "region": _region(line, column, width),
+        }}
+
+    def rule(self, rule: dict[str, Any]) -> int:
+        self.rules.append(rule)
+        return len(self.rules) - 1
+
+    def check_rule(self, item: Mapping[str, Any], group: str) -> None:
         req = item.get("requirement")
-        rules.append({
+        hazards = self.hazards_of.get(req, []) if req else []
+        full = " ".join(
+            f"{k}: {v}" if k else v for k, v in item.get("text", {}).items()
+        ) or f"built-in check {item['name']}"
+        traced = f" It verifies requirement {req} (hazards {', '.join(hazards)})." if req else ""
+        index = self.rule({
             "id": item["name"],
             "name": item["name"],
             "shortDescription": {"text": item.get("description") or item["name"]},
-            "fullDescription": {"text": " ".join(
-                f"{k}: {v}" if k else v for k, v in item.get("text", {}).items()
-            ) or f"built-in check {item['name']}"},
+            "fullDescription": {"text": full},
+            "help": {"text": f"{full}.{traced} Reproduce with `taskvet check` on the spec; "
+                             "a counterexample replays with `taskvet run`."},
             "defaultConfiguration": {"level": "error"},
             "properties": {"kind": item["kind"], "group": group, "requirement": req,
-                           "hazards": hazards_of.get(req, []) if req else []},
+                           "hazards": hazards, "tags": ["safety", group]},
         })
         verdict = item["verdict"] if group == "property" else item["status"]
         if verdict == "holds":
-            continue
+            return
         result: dict[str, Any] = {
             "ruleId": item["name"],
             "ruleIndex": index,
             "level": "warning" if verdict == "vacuous" else "error",
             "kind": "fail",
-            "message": {"text": f"{item['name']} {verdict}: {item.get('message', '')}".strip()},
-            "locations": [{
-                "physicalLocation": {
-                    "artifactLocation": {"uri": uri, "index": 0},
-                    "region": _region(item.get("line") or 1, item.get("column", 1)),
-                },
-            }],
+            "message": {"text": f"The property {verdict}: {item.get('message', '')}".strip()
+                        if group == "property"
+                        else f"The built-in check {verdict}: {item.get('message', '')}".strip()},
+            "locations": [self.location(item.get("line") or 1, item.get("column", 1),
+                                        len(item["name"]))],
+            "partialFingerprints": _fingerprint(item["name"], self.uri),
             "properties": {
                 "verdict": verdict,
                 "requirement": req,
-                "hazards": hazards_of.get(req, []) if req else [],
-                "spec_sha256": spec["sha256"],
-                "seed": report["reproducibility"]["seed"],
+                "hazards": hazards,
+                "spec_sha256": self.report["identification"]["spec"]["sha256"],
+                "seed": self.report["reproducibility"]["seed"],
             },
         }
         cex = item.get("counterexample")
         if cex:
-            result["codeFlows"] = [_flow(report, cex, uri)]
+            result["codeFlows"] = [self.flow(cex)]
             result["properties"]["trace"] = cex.get("trace")
-        results.append(result)
+        self.results.append(result)
+
+    def flow(self, cex: Mapping[str, Any]) -> dict[str, Any]:
+        lines = {t["name"]: t["line"] for t in self.report["automaton"]["transitions"]}
+        locations = []
+        for k, s in enumerate(cex["steps"]):
+            inputs = ", ".join(f"{n}={v}" for n, v in s["inputs"].items())
+            taken = s.get("transition")
+            text = f"tick {s['tick']}: {inputs or 'invalid sample'} -> {s['state']}"
+            text += f" (transition {taken})" if taken else " (no transition)"
+            if s.get("invalid"):
+                text += f"; invalid sample: {s['invalid']}"
+            if cex.get("loop_start") == s["tick"]:
+                text += "; the loop starts here"
+            state = {"state": {"text": str(s["state"])}}
+            for n, v in {**s["inputs"], **s["outputs"], **s["timers"]}.items():
+                state[n] = {"text": str(v)}
+            location = self.location(lines.get(str(taken), 1) if taken else 1)
+            location["message"] = {"text": text}
+            locations.append({"location": location, "state": state, "executionOrder": k,
+                              "nestingLevel": 0})
+        return {
+            "message": {"text": f"counterexample of {len(cex['steps'])} ticks; replay "
+                        f"{cex.get('trace', '')} with taskvet run"},
+            "threadFlows": [{"locations": locations}],
+        }
+
+    def anomalies(self) -> None:
+        items = [a for a in self.report["anomalies"] if a["kind"] not in _OWN_RULE]
+        items += [{"kind": "missing evidence", "name": n["section"],
+                   "message": f"{n['section']} not run: {n['reason']}"}
+                  for n in self.report["not_run"]]
+        index: dict[str, int] = {}
+        for a in items:
+            level, short, help_text = _ANOMALY_RULES.get(
+                a["kind"], ("warning", f"Open anomaly: {a['kind']}", "Review it in the report.")
+            )
+            rule_id = f"taskvet/{a['kind'].replace(' ', '-')}"
+            if rule_id not in index:
+                index[rule_id] = self.rule({
+                    "id": rule_id,
+                    "name": a["kind"].title().replace(" ", ""),
+                    "shortDescription": {"text": short},
+                    "fullDescription": {"text": short},
+                    "help": {"text": help_text},
+                    "defaultConfiguration": {"level": level},
+                    "properties": {"group": "anomaly", "tags": ["safety", "anomaly"]},
+                })
+            self.results.append({
+                "ruleId": rule_id,
+                "ruleIndex": index[rule_id],
+                "level": level,
+                "kind": "fail" if level == "error" else "review",
+                "message": {"text": f"{a['name']}: {a['message']}"},
+                "locations": [self.location(1)],
+                "partialFingerprints": _fingerprint(rule_id, a["name"], a["message"]),
+                "properties": {"anomaly": a["kind"], "name": a["name"]},
+            })
+
+
+def render_sarif(report: Mapping[str, Any]) -> dict[str, Any]:
+    """The SARIF log as JSON data."""
+    log = _Log(report)
+    for p in report["properties"]:
+        log.check_rule(p, "property")
+    for b in report["builtin"]:
+        log.check_rule(b, "builtin")
+    log.anomalies()
     rep = report["reproducibility"]
+    spec = report["identification"]["spec"]
     return {
         "$schema": SARIF_SCHEMA,
         "version": "2.1.0",
@@ -117,17 +215,22 @@ def render_sarif(report: Mapping[str, Any]) -> dict[str, Any]:
                 "name": "taskvet",
                 "version": rep["taskvet"]["version"],
                 "semanticVersion": rep["taskvet"]["version"],
-                "rules": rules,
+                "rules": log.rules,
             }},
+            "automationDetails": {"id": f"taskvet/report/{spec['name']}/"},
+            "originalUriBaseIds": {BASE: {"uri": log.base_uri}},
             "invocations": [{
                 "executionSuccessful": True,
                 "commandLine": rep["command_line"],
+                "workingDirectory": {
+                    "uri": PurePosixPath(rep["working_directory"]).as_uri() + "/"
+                },
             }],
             "artifacts": [{
-                "location": {"uri": uri},
+                "location": {"uri": log.uri, "uriBaseId": BASE},
                 "hashes": {"sha-256": spec["sha256"]},
             }],
-            "results": results,
+            "results": log.results,
             "properties": {"schema_version": report["schema_version"], "date": report["date"]},
         }],
     }

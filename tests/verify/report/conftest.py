@@ -52,7 +52,7 @@ def frozen_git() -> Iterator[None]:
     answers = {("rev-parse", "HEAD"): "0" * 40, ("status", "--porcelain",
                                                  "--untracked-files=no"): ""}
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(_env, "_git", lambda *args: answers.get(args))
+        mp.setattr(_env, "_git", lambda *args, cwd=None: answers.get(args))
         yield
 
 

@@ -92,13 +92,16 @@ def test_seeded_bug_shows_counterexample_replay_and_sarif_line(
     # SARIF: at the property's line in the YAML, with the counterexample as a code flow
     sarif = json.loads((out / "results.sarif").read_text())
     assert sarif["version"] == "2.1.0" and sarif["$schema"].endswith("sarif-2.1.0.json")
-    results = {r["ruleId"]: r for r in sarif["runs"][0]["results"]}
+    results = {r["ruleId"]: r for r in sarif["runs"][0]["results"]
+               if not r["ruleId"].startswith("taskvet/")}
     assert set(results) == {p["name"] for p in data["properties"] if p["verdict"] != "holds"}
     r = results["low_confidence_stops"]
     lines = spec.read_text().splitlines()
     want = lines.index("  - name: low_confidence_stops") + 1
     region = r["locations"][0]["physicalLocation"]["region"]
-    assert region == {"startLine": want, "startColumn": 5}
+    width = len("low_confidence_stops")
+    assert region == {"startLine": want, "startColumn": 5, "endLine": want,
+                      "endColumn": 5 + width}
     assert lines[want - 1][region["startColumn"] - 1 :].startswith("name: low_confidence_stops")
     assert r["level"] == "error" and r["properties"]["requirement"] == "SR1"
     assert r["properties"]["hazards"] == ["H4", "H1"]
@@ -114,29 +117,48 @@ def test_seeded_bug_shows_counterexample_replay_and_sarif_line(
     assert rules[r["ruleIndex"]]["id"] == "low_confidence_stops"
 
 
-def test_junit_has_one_testcase_per_property_with_trace_properties(
+def test_junit_has_one_testcase_per_property_in_its_requirements_suite(
     buggy: tuple[Path, Path, dict[str, Any]]
 ) -> None:
     _, out, data = buggy
     root = ET.parse(out / "junit.xml").getroot()
-    assert root.tag == "testsuites"
-    (suite,) = root.findall("testsuite")
-    cases = {c.get("name"): c for c in suite.findall("testcase")}
+    assert root.tag == "testsuites" and root.attrib == {}
+    suites = {s.get("name"): s for s in root.findall("testsuite")}
+    checks = [s for n, s in suites.items() if not str(n).endswith(".anomalies")]
+    cases = {c.get("name"): (s, c) for s in checks for c in s.findall("testcase")}
     names = [p["name"] for p in data["properties"]] + [b["name"] for b in data["builtin"]]
     assert sorted(cases) == sorted(names)
-    failing = [n for n, c in cases.items() if c.find("failure") is not None]
-    assert int(suite.get("failures", "-1")) == len(failing) == int(root.get("failures", "-1"))
-    case = cases["low_confidence_stops"]
-    props = [(p.get("name"), p.get("value")) for p in case.iter("property")]
+    for suite in checks:
+        failing = [c for c in suite.findall("testcase") if c.find("failure") is not None]
+        assert int(suite.get("failures", "-1")) == len(failing)
+    suite, case = cases["low_confidence_stops"]
+    assert suite.get("name") == f"{data['identification']['spec']['name']}.SR1"
+    props = [(p.get("name"), p.get("value")) for p in suite.iter("property")]
     assert ("requirement", "SR1") in props and ("hazard", "H4") in props
     assert ("spec_sha256", data["identification"]["spec"]["sha256"]) in props
     assert ("seed", "0") in props
     failure = case.find("failure")
     assert failure is not None and failure.get("type") == "fails"
-    assert "alpha=0.125" in (failure.text or "")
-    assert cases["speed_within_confidence"].find("failure") is None
-    assert case.get("line") == str(next(
-        p["line"] for p in data["properties"] if p["name"] == "low_confidence_stops"))
+    text = failure.text or ""
+    assert "alpha=0.125" in text
+    # the transition taken and the timers of every tick, as SARIF's code flow has them
+    steps = next(p for p in data["properties"] if p["name"] == "low_confidence_stops")[
+        "counterexample"]["steps"]
+    for step in steps:
+        if step["transition"]:
+            assert f"[{step['transition']}]" in text
+    assert "timers: " in text
+    assert cases["speed_within_confidence"][1].find("failure") is None
+    # measured durations: the suite's time is its testcases' sum, none is missing
+    seconds = data["timings"]["check"]["results"]
+    assert float(case.get("time", "-1")) == pytest.approx(seconds["low_confidence_stops"],
+                                                          abs=1e-6)
+    assert any(float(c.get("time", "0")) > 0 for _, c in cases.values())
+    # the open anomalies are visible in CI without failing it
+    anomalies = suites[f"{data['identification']['spec']['name']}.anomalies"]
+    skipped = {c.get("name") for c in anomalies.findall("testcase")
+               if c.find("skipped") is not None}
+    assert "traceability: H10" in skipped and "missing evidence: mutation" in skipped
 
 
 def test_two_runs_differ_only_in_the_date(
@@ -149,8 +171,8 @@ def test_two_runs_differ_only_in_the_date(
     after = tree(out)
     assert set(before) == set(after)
     assert first["date"] != second["date"]
-    assert {k: v for k, v in first.items() if k != "date"} == {
-        k: v for k, v in second.items() if k != "date"
+    assert {k: v for k, v in first.items() if k not in ("date", "timings")} == {
+        k: v for k, v in second.items() if k not in ("date", "timings")
     }
     main = ("report.json", "index.html", "junit.xml", "results.sarif")
     for name, raw in before.items():
@@ -158,12 +180,23 @@ def test_two_runs_differ_only_in_the_date(
             assert after[name] == raw, name  # artifacts (traces, GIFs, timelines): byte for byte
     old = first["date"].encode()
     for name in main:
-        a = before[Path(name)].replace(old, b"DATE").replace(old[:-1], b"DATE")
-        b = after[Path(name)].replace(b"2099-01-01T00:00:00Z", b"DATE").replace(
+        a = _untimed(before[Path(name)]).replace(old, b"DATE").replace(old[:-1], b"DATE")
+        b = _untimed(after[Path(name)]).replace(b"2099-01-01T00:00:00Z", b"DATE").replace(
             b"2099-01-01T00:00:00", b"DATE"
         )
         assert a == b, name
         assert b.count(b"DATE") >= 1
+
+
+def _untimed(raw: bytes) -> bytes:
+    """The file without its measured durations (report.json's timings, JUnit's time)."""
+    import re
+
+    if raw.startswith(b"{") and b'"timings"' in raw:
+        data = json.loads(raw)
+        data.pop("timings", None)
+        return json.dumps(data, indent=2).encode()
+    return re.sub(rb'time="[0-9.]+"', b'time="T"', raw)
 
 
 TINY = Path(__file__).with_name("tiny.yaml")

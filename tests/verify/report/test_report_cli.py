@@ -65,10 +65,13 @@ def test_set_seeds_a_bug_exit_1_and_sarif_result(tmp_path: Path) -> None:
     assert prop["verdict"] == "fails"
     assert prop["evidence"]["fuzzing"]["status"] == "violated"  # the fuzzer finds it too
     sarif = json.loads((out / "results.sarif").read_text())
-    (result,) = sarif["runs"][0]["results"]
+    (result,) = [r for r in sarif["runs"][0]["results"] if not r["ruleId"].startswith("taskvet/")]
     line = TINY.read_text().splitlines().index("  - name: moves_only_when_confident") + 1
     assert result["locations"][0]["physicalLocation"]["region"]["startLine"] == line
-    assert result["locations"][0]["physicalLocation"]["artifactLocation"]["uri"] == TINY.as_uri()
+    # relative to a base that the log names, so code scanning maps it to the repository file
+    where = result["locations"][0]["physicalLocation"]["artifactLocation"]
+    base = sarif["runs"][0]["originalUriBaseIds"][where["uriBaseId"]]["uri"]
+    assert not where["uri"].startswith("file:") and base + where["uri"] == TINY.resolve().as_uri()
 
 
 def test_spec_and_usage_errors_exit_2(tmp_path: Path) -> None:
@@ -113,7 +116,7 @@ def test_vacuous_property_and_a_spec_without_hazards(tmp_path: Path) -> None:
         "moves_only_when_confident", "stops_when_unsure", "never_triggered", "can_stop"]
     assert data["summary"]["verdict"] == "findings"  # vacuous is a finding
     sarif = json.loads((out / "results.sarif").read_text())
-    (result,) = sarif["runs"][0]["results"]
+    (result,) = [r for r in sarif["runs"][0]["results"] if not r["ruleId"].startswith("taskvet/")]
     assert result["ruleId"] == "never_triggered" and result["level"] == "warning"
     assert "codeFlows" not in result  # nothing to show: the trigger never happens
     case = next(c for c in ET.parse(out / "junit.xml").getroot().iter("testcase")

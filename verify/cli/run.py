@@ -1,0 +1,51 @@
+"""``taskvet run SPEC TRACE``: the supervisor over a JSON Lines trace, one line per sample."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from automaton import compile, read_trace
+from automaton.supervisor import Tick
+from verify.cli.options import format_value, load_spec, set_option
+
+
+def _human(tick: Tick, line: int) -> str:
+    t = "-" if tick.t is None else repr(tick.t)
+    outs = " ".join(f"{k}={format_value(v)}" for k, v in tick.outputs.items())
+    timers = " ".join(f"{k}={v!r}" for k, v in tick.timers.items())
+    text = f"{tick.tick:>5}  t={t:<8} {tick.state:<6} {outs}"
+    if timers:
+        text += f"  {timers}"
+    if tick.transition:
+        text += f"  [{tick.transition}]"
+    if tick.invalid is not None:
+        text += f"  invalid: line {line}: {tick.invalid}"
+    return text
+
+
+@click.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.argument("trace", type=click.Path(dir_okay=False, allow_dash=True))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per sample.")
+@set_option
+def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
+    """Run SPEC's supervisor over TRACE (JSON Lines; '-' reads stdin), one line per sample.
+
+    Invalid samples are not errors: the supervisor enters its on_invalid state and the line
+    says why. With --json each line has the keys tick, t, line, state, outputs, timers,
+    transition and invalid (null when the sample was valid).
+    """
+    sup = compile(load_spec(spec, sets))
+    state = sup.initial()
+    out = sys.stdout
+    for line, sample in enumerate(read_trace(trace), start=1):
+        state, tick = sup.step(state, sample)
+        if as_json:
+            record = tick.to_json()
+            record["line"] = line
+            out.write(json.dumps(record) + "\n")
+        else:
+            out.write(_human(tick, line) + "\n")
