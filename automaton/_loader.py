@@ -16,6 +16,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from . import expr as ex
+from ._risk import risk_control, risk_matrix
 from ._source import Node, SourceMap, parse_yaml
 from .errors import Problem, SpecError
 from .model import (
@@ -57,10 +58,18 @@ TOP_KEYS = (
     "assumptions",
     "hazards",
     "requirements",
+    "risk",
 )
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 RESERVED = frozenset({"state", "any", "hold", "prev", *ex.KEYWORDS})
+_RESERVED_AS = {
+    "state": "the current state in expressions", "any": "the source of a transition from "
+    "every state", "hold": "the output value that keeps the last one", "prev": "the "
+    "previous-tick operator prev(x)", "in": "the membership keyword (x in {A, B})",
+    "and": "a logical keyword", "or": "a logical keyword", "not": "a logical keyword",
+    "true": "a boolean", "false": "a boolean",
+}
 
 
 def load_file(path: str | Path, overrides: Mapping[str, str] | None = None) -> Spec:
@@ -120,6 +129,7 @@ class _Builder:
         self.problems = problems
         self.overrides = overrides
         self.parameter_values: dict[str, Fraction] = {}
+        self.reserved_used: set[str] = set()  # their uses are not reported again
 
     # ---------------------------------------------------------------- helpers
 
@@ -176,7 +186,9 @@ class _Builder:
             self.err(node, f"{what} name {key!r} must be a plain name (letters, digits, _)")
             return False
         if key in RESERVED:
-            self.err(node, f"{what} name {key!r} is reserved by the spec language")
+            self.reserved_used.add(key)
+            self.err(node, f"{what} name {key!r} is reserved by the spec language: it is "
+                     f"{_RESERVED_AS[key]}; choose another name, e.g. {key}_{what[:1]}")
             return False
         return True
 
@@ -207,7 +219,8 @@ class _Builder:
             ex.check(tree, scope, want=want)
             self.divisions(tree)
         except ex.ExprError as exc:
-            self.err(node, f"{what}: {exc.message} (in {text!r})", exc.offset)
+            if not any(re.search(rf"\b{n}\b", text) for n in self.reserved_used):
+                self.err(node, f"{what}: {exc.message} (in {text!r})", exc.offset)
             return None
         return tree, text
 
@@ -282,6 +295,7 @@ class _Builder:
         assumptions = self.listing(top.get("assumptions"), "assumptions")
         hazards = self.hazards(top.get("hazards"))
         requirements = self.requirements(top.get("requirements"), top.get("hazards"), hazards)
+        risk = risk_matrix(self, top.get("risk"))
         self.unused_overrides(parameters)
 
         if self.problems or name is None or period is None or on_invalid is None:
@@ -302,6 +316,7 @@ class _Builder:
             assumptions=tuple(n.plain_value() for n in assumptions),
             hazards=MappingProxyType(hazards),
             requirements=MappingProxyType(requirements),
+            risk=risk,
             file=self.source.file,
             sha256=sha256,
             source=self.source,
@@ -348,7 +363,8 @@ class _Builder:
     def requirements(
         self, node: Node | None, hazards_node: Node | None, hazards: Mapping[str, Hazard]
     ) -> dict[str, Requirement]:
-        """``requirements: {R1: {text, hazards: [H1, ...]}}``; every hazard named must exist."""
+        """``requirements: {R1: {text, hazards: [H1, ...], control}}``; every hazard named must
+        exist; ``control`` is the type of risk control (see :data:`RISK_CONTROLS`)."""
         out: dict[str, Requirement] = {}
         known = [k for k, _ in hazards_node.items()] if hazards_node is not None else []
         for key, child in (self.mapping(node, "requirements") or {}).items():
@@ -358,7 +374,8 @@ class _Builder:
             fields = self.mapping(child, what)
             if fields is None:
                 continue
-            self.keys(child, ("text", "hazards"), what)
+            self.keys(child, ("text", "hazards", "control"), what)
+            control = risk_control(self, fields.get("control"), what)
             if "text" not in fields:
                 self.err(child, f"{what} needs 'text:' (what must hold)")
             text = self.string(fields.get("text"), f"{what} text", required=True)
@@ -393,7 +410,7 @@ class _Builder:
                     else:
                         names.append(name)
             if text is not None and ok and all(n in hazards for n in names):
-                out[key] = Requirement(text, tuple(names))
+                out[key] = Requirement(text, tuple(names), control)
         return out
 
     def listing(self, node: Node | None, what: str) -> list[Node]:

@@ -25,6 +25,7 @@ from ._source import SourceMap
 from .expr import Expr
 
 __all__ = [
+    "RISK_CONTROLS",
     "SEVERITIES",
     "BoolDomain",
     "Domain",
@@ -37,6 +38,8 @@ __all__ = [
     "Parameter",
     "RealDomain",
     "Requirement",
+    "RiskControl",
+    "RiskMatrix",
     "Severity",
     "Spec",
     "State",
@@ -179,12 +182,50 @@ class Hazard:
     severity: Severity
 
 
+RiskControl: TypeAlias = Literal[
+    "inherent safety by design", "protective measure", "information for safety"
+]
+"""The type of a risk-control measure, in ISO 14971's order of priority."""
+
+RISK_CONTROLS: tuple[RiskControl, ...] = (
+    "inherent safety by design", "protective measure", "information for safety"
+)
+
+
 @dataclass(frozen=True, slots=True)
 class Requirement:
-    """One entry of ``requirements``: what must hold, and the hazards (names) it mitigates."""
+    """One entry of ``requirements``: what must hold, the hazards (names) it mitigates, and
+    the type of risk control it is (``control:``, one of :data:`RISK_CONTROLS`; None when the
+    spec does not say)."""
 
     text: str
     hazards: tuple[str, ...]
+    control: RiskControl | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class RiskMatrix:
+    """``risk:``: the risk matrix of the spec's risk-management plan (ISO 14971).
+
+    ``probabilities`` are the probability levels, least probable first; ``levels[severity]``
+    gives the risk level of each probability level; ``acceptable`` lists the risk levels that
+    are acceptable without further risk control.
+
+    >>> m = RiskMatrix(("remote", "frequent"), {"serious": ("low", "high")}, ("low",))
+    >>> m.level("serious", "frequent"), m.is_acceptable("low")
+    ('high', True)
+    """
+
+    probabilities: tuple[str, ...]
+    levels: Mapping[str, tuple[str, ...]]
+    acceptable: tuple[str, ...]
+
+    def level(self, severity: str, probability: str) -> str:
+        """The risk level of a harm of ``severity`` at ``probability``."""
+        return self.levels[severity][self.probabilities.index(probability)]
+
+    def is_acceptable(self, level: str) -> bool:
+        return level in self.acceptable
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,6 +250,7 @@ class Spec:
     file: str = "<string>"
     sha256: str = ""
     source: SourceMap = field(default_factory=lambda: SourceMap("<string>", None), compare=False)
+    risk: RiskMatrix | None = None
 
     @property
     def initial_state(self) -> str:

@@ -284,40 +284,64 @@ requirements:
       when perception fails (alpha <= T_l) the arm is in ERR with speed 0 on that very tick, and
       an invalid sample sends it to ERR
     hazards: [H4, H1]
+    control: protective measure
   SR2:
     text: >-
       uncertainty (T_l < alpha < T_h) for longer than M_tol hands control to the surgeon (UI);
       UI is entered only on that timeout or on the surgeon's acknowledgement in ERR
     hazards: [H5, H2]
+    control: protective measure
   SR3:
     text: >-
       the arm moves only in GTR, GTT and End, and its speed scale never exceeds the confidence
       alpha (the controller limits the speed to alpha * u_max)
     hazards: [H1, H7, H4]
+    control: protective measure
   SR4:
     text: the gripper closes autonomously only at the ring and opens only at the target
     hazards: [H3, H6]
+    control: protective measure
   SR5:
     text: >-
       autonomous moves follow I -> GTR -> G -> GTT -> R -> End one step at a time, only on a
       confident reading (alpha >= T_h); only the surgeon may jump
     hazards: [H2, H9]
+    control: protective measure
   SR6:
     text: the arm enters ERR only when perception fails (or on an invalid sample)
     hazards: [H8]
+    control: protective measure
   SR7:
     text: in UI the surgeon's command on the console selects the next state
     hazards: [H5]
+    control: protective measure
   SR8:
     text: a confident reading of the next action (at the goal where needed) advances the task
     hazards: [H8]
+    control: protective measure
   SR9:
     text: >-
       the task can be completed, and from ERR the surgeon can always bring it back to a task
       state (given that perception recovers and the surgeon answers)
     hazards: [H8]
+    control: protective measure
   SR10:
     text: >-
       the controller keeps a clearance of at least d_s between the assistant's tool and the
       surgeon's instrument, at the samples and between them
     hazards: [H1]
+    control: protective measure
+
+# The risk matrix of the risk-management plan (ISO 14971): the risk level of a harm of each
+# severity at each probability level, and the levels accepted without further risk control.
+# A hazard's probability comes from an error model (taskvet risk); without one the report
+# says "not estimated" and evaluates no risk level.
+risk:
+  probabilities: [improbable, remote, occasional, probable, frequent]
+  matrix:
+    negligible: [low, low, low, low, medium]
+    minor: [low, low, low, medium, medium]
+    serious: [low, low, medium, high, high]
+    critical: [low, medium, high, high, high]
+    catastrophic: [medium, high, high, high, high]
+  acceptable: [low]

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import json
 import shlex
+from typing import Any
 
 import click
 
 from automaton import read_trace
-from verify.cli.options import load_spec, set_option, write_json
+from verify.cli.options import load_spec, set_option, trace_hint, write_json
 
 
 @click.command()
@@ -27,7 +28,10 @@ from verify.cli.options import load_spec, set_option, write_json
     show_default=True,
     help="Number of traces to run.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True,
+    help="Seed of the trace generator: the same seed gives the same traces.",
+)
 @click.option(
     "--ticks", type=click.IntRange(min=1), default=200, show_default=True, help="Ticks per trace."
 )
@@ -178,15 +182,23 @@ def fuzz(
 @set_option
 def monitor(spec: str, trace: str, json_out: str | None, sets: tuple[str, ...]) -> None:
     """Check TRACE against every monitorable property of SPEC (invariants, bounded
-    responses, precedences, past-time LTL); exit 1 if one is violated."""
+    responses, precedences, past-time LTL); exit 1 if one is violated.
+
+    Every invalid sample is listed; invalid ticks are not judged, and a trace without a valid
+    sample is no evidence (exit 1)."""
     from verify.fuzz.monitor import monitor_trace
 
     model = load_spec(spec, sets)
     run = monitor_trace(model, list(read_trace(trace)))
+    invalid = [(k, t.invalid) for k, t in enumerate(run.ticks) if t.invalid is not None]
+    judged = len(run.ticks) - len(invalid)
     data = {
         "spec": spec,
         "trace": trace,
         "ticks": len(run.ticks),
+        "invalid": [{"tick": k, "line": k + 1, "reason": why} for k, why in invalid],
+        "judged": judged,
+        "evidence": judged > 0,
         "monitored": list(run.monitored),
         "violations": [
             {
@@ -200,11 +212,28 @@ def monitor(spec: str, trace: str, json_out: str | None, sets: tuple[str, ...]) 
         ],
     }
     if json_out != "-":
-        if not run.violations:
-            click.echo(f"{trace}: {len(run.ticks)} ticks, {len(run.monitored)} properties hold")
+        for k, why in invalid:
+            click.echo(f"{trace}:{k + 1}: invalid sample at tick {k}: {why}")
         for v in run.violations:
             click.echo(f"{trace}:{v.line}: {v.property} violated at tick {v.tick} (t={v.t})")
+        click.echo(_verdict(trace, run, len(invalid)))
+        if not judged and trace_hint(trace):
+            click.echo(f"hint: {trace_hint(trace)}", err=True)
     if json_out is not None:
         write_json(data, json_out)
-    if run.violations:
+    if run.violations or not judged:
         raise click.exceptions.Exit(1)
+
+
+def _verdict(trace: str, run: Any, invalid: int) -> str:
+    """The last line: what was judged, and that invalid ticks were not."""
+    ticks = len(run.ticks)
+    if ticks == invalid:
+        return (f"{trace}: {ticks} ticks, all invalid: no property was judged; "
+                "the trace is no evidence")
+    held = len(run.monitored) - len({v.property for v in run.violations})
+    text = f"{trace}: {ticks} ticks"
+    if invalid:
+        text += f" ({invalid} invalid, not judged)"
+    return f"{text}; {held} of {len(run.monitored)} properties hold on the valid ticks" \
+        if invalid else f"{text}, {held} of {len(run.monitored)} properties hold"

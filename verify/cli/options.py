@@ -10,7 +10,7 @@ from typing import Any, TypeVar
 
 import click
 
-from automaton import Spec, load
+from automaton import Spec, SpecError, load
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -55,5 +55,53 @@ def write_json(data: Any, target: str) -> None:
 
 
 def load_spec(spec: str, sets: Sequence[str]) -> Spec:
-    """The spec at ``spec`` with the ``--set`` overrides applied."""
-    return load(spec, parse_sets(sets))
+    """The spec at ``spec`` with the ``--set`` overrides applied; a file that looks like a
+    trace gets a hint besides its errors."""
+    try:
+        return load(spec, parse_sets(sets))
+    except SpecError:
+        looks = file_looks_like(spec)
+        if looks in ("JSON Lines", "a JSON array", "pretty-printed JSON"):
+            click.echo(f"hint: {spec} looks like {looks}, a trace, not a spec; the spec comes "
+                       "first: taskvet run SPEC TRACE", err=True)
+        raise
+
+
+def file_looks_like(path: str) -> str:
+    """What a file seems to hold, from its first non-empty lines: "JSON Lines", "a JSON
+    array", "pretty-printed JSON", "YAML" or "" (unknown, unreadable or empty)."""
+    if path == "-":
+        return ""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            head = [line.strip() for line in (handle.readline() for _ in range(20)) if line]
+    except OSError:
+        return ""
+    lines = [x for x in head if x]
+    if not lines:
+        return ""
+    first = lines[0]
+    if first.startswith("["):
+        return "a JSON array"
+    if first == "{" or (first.startswith("{") and not first.endswith("}")):
+        return "pretty-printed JSON"
+    if first.startswith("{"):
+        return "JSON Lines"
+    if any(":" in x and not x.startswith("#") for x in lines):
+        return "YAML"
+    return ""
+
+
+def trace_hint(trace: str) -> str:
+    """What to do with a trace none of whose first lines is a JSON object ("" if unknown)."""
+    looks = file_looks_like(trace)
+    if looks == "a JSON array":
+        return (f"{trace} looks like a JSON array; a trace is JSON Lines, one object per "
+                f"line (jq -c '.[]' {trace} > trace.jsonl)")
+    if looks == "pretty-printed JSON":
+        return (f"{trace} looks like pretty-printed JSON; a trace is JSON Lines, one object "
+                f"per line (jq -c . {trace} > trace.jsonl)")
+    if looks == "YAML":
+        return (f"{trace} looks like YAML (a spec?); a trace is JSON Lines, one object per "
+                "line; the spec comes first: taskvet run SPEC TRACE")
+    return ""

@@ -42,6 +42,41 @@ def _progress(enabled: bool) -> Iterator[Any]:
         yield cb
 
 
+def _read_sign_off(path: str | None) -> dict[str, Any]:
+    """The ``--sign-off`` YAML as a mapping; a usage error that says what is wrong."""
+    if path is None:
+        return {}
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise click.BadParameter(f"cannot read {path}: {exc.strerror}",
+                                 param_hint="--sign-off") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else path
+        raise click.BadParameter(f"{where}: not YAML ({getattr(exc, 'problem', exc)})",
+                                 param_hint="--sign-off") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise click.BadParameter(f"{path}: expected a mapping of prepared_by, reviewed_by, "
+                                 "approved_by", param_hint="--sign-off")
+    return data
+
+
+def _pairs(items: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise click.BadParameter(f"expected HAZARD=LEVEL, got {item!r}",
+                                     param_hint="--probability")
+        out[key.strip()] = value.strip()
+    return out
+
+
 @click.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option(
@@ -63,6 +98,19 @@ def _progress(enabled: bool) -> Iterator[Any]:
     "--no-mutants", "no_mutants", is_flag=True,
     help="Skip the mutation analysis (most of the report's time); the report says it was not run.",
 )
+@click.option(
+    "--sign-off", "sign_off", type=click.Path(dir_okay=False), default=None, metavar="FILE",
+    help="YAML with prepared_by / reviewed_by / approved_by: {name, role, date}; blocks not "
+    "given print as blank lines to sign.",
+)
+@click.option("--document-id", default=None, metavar="ID",
+              help="The report's document id (default: SR-<spec name>).")
+@click.option("--revision", default="draft", show_default=True, help="The report's revision.")
+@click.option(
+    "--probability", "probabilities", multiple=True, metavar="HAZARD=LEVEL",
+    help="A hazard's probability level of the spec's risk matrix, from an error model "
+    "(repeatable); hazards not given are 'not estimated'.",
+)
 @click.option("--progress/--no-progress", default=True, help="Show the progress display.")
 @set_option
 def report(
@@ -73,6 +121,10 @@ def report(
     perception_model: str | None,
     pdf: bool,
     no_mutants: bool,
+    sign_off: str | None,
+    document_id: str | None,
+    revision: str,
+    probabilities: tuple[str, ...],
     progress: bool,
     sets: tuple[str, ...],
 ) -> None:
@@ -102,12 +154,21 @@ def report(
         command.append("--pdf")
     if no_mutants:
         command.append("--no-mutants")
+    if sign_off is not None:
+        command += ["--sign-off", sign_off]
+    if document_id is not None:
+        command += ["--document-id", document_id]
+    if revision != "draft":
+        command += ["--revision", revision]
+    for item in probabilities:
+        command += ["--probability", item]
     for item in sets:
         command += ["--set", item]
     with _progress(progress) as cb:
         options = ReportOptions(
             command=command, seed=seed, fuzz_budget=budget, perception=perception_model,
-            mutants=not no_mutants, sets=sets,
+            mutants=not no_mutants, sets=sets, document_id=document_id, revision=revision,
+            sign_off=_read_sign_off(sign_off), probabilities=_pairs(probabilities),
         )
         data = build_report(model, out_dir, options, progress=cb)
         cb("write", 0, 1)

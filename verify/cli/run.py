@@ -9,7 +9,7 @@ import click
 
 from automaton import compile, read_trace
 from automaton.supervisor import Tick
-from verify.cli.options import format_value, load_spec, set_option
+from verify.cli.options import format_value, load_spec, set_option, trace_hint
 
 
 def _human(tick: Tick, line: int) -> str:
@@ -35,17 +35,25 @@ def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
     """Run SPEC's supervisor over TRACE (JSON Lines; '-' reads stdin), one line per sample.
 
     Invalid samples are not errors: the supervisor enters its on_invalid state and the line
-    says why. With --json each line has the keys tick, t, line, state, outputs, timers,
-    transition and invalid (null when the sample was valid).
+    says why; a last line on stderr counts the samples and the invalid ones. With --json each
+    line has the keys tick, t, line, state, outputs, timers, transition and invalid (null
+    when the sample was valid).
     """
     sup = compile(load_spec(spec, sets))
     state = sup.initial()
     out = sys.stdout
+    samples = invalid = 0
     for line, sample in enumerate(read_trace(trace), start=1):
         state, tick = sup.step(state, sample)
+        samples += 1
+        invalid += tick.invalid is not None
         if as_json:
             record = tick.to_json()
             record["line"] = line
             out.write(json.dumps(record) + "\n")
         else:
             out.write(_human(tick, line) + "\n")
+    if not as_json:  # the count goes to stderr: stdout keeps one line per sample
+        click.echo(f"{trace}: {samples} samples, {invalid} invalid", err=True)
+        if samples and invalid == samples and trace_hint(trace):
+            click.echo(f"hint: {trace_hint(trace)}", err=True)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ from ._collect import (
     read_nominal,
 )
 from ._env import environment, spec_version
+from ._risk import assess_hazards, risk_summary, sign_off_blocks
 
 SCHEMA_VERSION = "1.0"
 DEFAULT_FUZZ_BUDGET = 20_000
@@ -39,6 +41,10 @@ def _fuzz_evidence(fuzz: dict[str, Any], name: str) -> dict[str, Any]:
     if fuzz.get("status") != "run":
         return {"status": "not run", "detail": fuzz.get("reason", "")}
     hits = [v for v in fuzz.get("violations", []) if v.get("property") == name]
+    if not hits and "monitored" in fuzz and name not in fuzz["monitored"]:
+        return {"status": "not checkable",
+                "detail": "a finite fuzz trace can only show a violation of a safety "
+                "property; this liveness property is neither confirmed nor refuted by it"}
     traces = fuzz.get("traces", fuzz.get("budget"))
     if hits:
         first = hits[0]
@@ -63,15 +69,17 @@ def _monitor_evidence(monitor: dict[str, Any], name: str) -> dict[str, Any]:
             "detail": f"violated on the {monitor['trace']} trace at tick {hit['tick']} "
             f"(line {hit['line']})",
         }
-    return {"status": "holds", "detail": f"holds on the {monitor['trace']} trace "
-            f"({monitor['ticks']} ticks)"}
+    return {"status": "no violation", "detail": f"not violated on the {monitor['trace']} "
+            f"trace ({monitor['ticks']} ticks)"}
 
 
 def _g(x: Any) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None:
+def _replay_evidence(
+    replay: dict[str, Any], name: str, verdict: str
+) -> dict[str, Any] | None:
     if replay.get("status") != "run":
         return None
     run = next((r for r in replay["runs"] if r["name"] == name), None)
@@ -87,7 +95,14 @@ def _replay_evidence(replay: dict[str, Any], name: str) -> dict[str, Any] | None
         f"min clearance {_g(o.get('min_clearance'))} m (d_s {_g(o.get('d_s'))} m); "
         f"realisable: {o.get('realisable')}"
     )
-    return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
+    if verdict == "holds" or not o.get("safe"):
+        return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
+    # a counterexample that the proxy survives is not a pass: say what the replay shows
+    shows = ("the counterexample is physically realisable and the proxy stayed safe in this run"
+             if o.get("realisable") else
+             "the counterexample is not physically realisable in the proxy")
+    return {"status": "realisable, proxy safe" if o.get("realisable") else "not realisable",
+            "detail": f"{shows}; {detail}"}
 
 
 def _traceability(spec: Spec, properties: list[dict[str, Any]]) -> dict[str, Any]:
@@ -166,6 +181,16 @@ class ReportOptions:
         The ``--set NAME=VALUE`` overrides the spec was loaded with.
     date : str, optional
         The report's date (ISO 8601, UTC); now by default.
+    probabilities : mapping
+        Hazard id -> probability level of the spec's ``risk:`` matrix, from an error model
+        (``taskvet risk``); a hazard not named is "not estimated".
+    probability_source : str
+        Where the probabilities come from (the error model and the command), for the record.
+    document_id, revision : str
+        The report's document id (default ``SR-<spec name>``) and revision (IEC 62304).
+    sign_off : mapping
+        ``{prepared_by|reviewed_by|approved_by: {name, role, date}}`` (``--sign-off FILE``);
+        a block not given prints as blank lines to sign.
     """
 
     command: Sequence[str] = ()
@@ -176,6 +201,11 @@ class ReportOptions:
     nominal: str | Path | bool | None = True
     sets: Sequence[str] = ()
     date: str | None = None
+    probabilities: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    probability_source: str = ""
+    document_id: str | None = None
+    revision: str = "draft"
+    sign_off: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def nominal_path(self, spec: Spec) -> Path | None:
         if self.nominal is True:
@@ -312,7 +342,7 @@ class _Report:
                     },
                     "fuzzing": _fuzz_evidence(self.fuzz, name),
                     "monitor": _monitor_evidence(self.monitor, name),
-                    "replay": _replay_evidence(self.replay, name),
+                    "replay": _replay_evidence(self.replay, name, r["status"]),
                 },
             }
             verdict = r["status"]
@@ -366,14 +396,22 @@ class _Report:
                 if run["name"] == "nominal" and o is not None and not o.get("safe"):
                     anomalies.append({"kind": "replay", "name": "nominal",
                                       "message": "the nominal run is not safe in the proxy"})
+                elif run["name"] == "nominal" and o is not None and not o.get("realisable"):
+                    anomalies.append({"kind": "replay", "name": "nominal",
+                                      "message": "the nominal run is not realisable in the "
+                                      f"proxy (diverged at tick {o.get('diverged_at')})"})
         return anomalies
 
     def not_run(self) -> list[dict[str, str]]:
         sections = (("mutation", self.mutation), ("fuzzing", self.fuzz),
                     ("replay", self.replay), ("monitor", self.monitor),
                     ("perception", self.perception))
-        return [{"section": name, "reason": data["reason"]}
-                for name, data in sections if data.get("status") == "not run"]
+        out = [{"section": name, "reason": data["reason"]}
+               for name, data in sections if data.get("status") == "not run"]
+        if shutil.which("dot") is None:
+            out.append({"section": "diagram",
+                        "reason": "Graphviz 'dot' is not installed (apt-get install graphviz)"})
+        return out
 
     def identification(self) -> dict[str, Any]:
         spec = self.spec
@@ -408,9 +446,22 @@ class _Report:
                                      if k in r.hazards]}
                    for k, h in spec.hazards.items()]
         requirements = [{"id": k, "text": r.text, "hazards": list(r.hazards),
-                         "properties": by_requirement.get(k, [])}
+                         "properties": by_requirement.get(k, []), "control": r.control}
                         for k, r in spec.requirements.items()]
         return hazards, requirements
+
+    def risk(self, hazards: list[dict[str, Any]], properties: list[dict[str, Any]]) -> None:
+        """ISO 14971 per hazard: probability, risk level, acceptability, controls, residual."""
+        assess_hazards(self.spec, hazards, properties, self.opts.probabilities,
+                       self.opts.probability_source)
+
+    def document(self) -> dict[str, Any]:
+        """IEC 62304 record: document id and revision, the spec's version, the sign-off."""
+        return {
+            "id": self.opts.document_id or f"SR-{self.spec.name}",
+            "revision": self.opts.revision,
+            "sign_off": sign_off_blocks(self.opts.sign_off),
+        }
 
     def build(self) -> dict[str, Any]:
         self.gather()
@@ -423,9 +474,11 @@ class _Report:
         counts = {s: sum(1 for i in properties if i["verdict"] == s)
                   for s in ("holds", "fails", "vacuous")}
         hazards, requirements = self.hazards_and_requirements(by_requirement)
+        self.risk(hazards, properties)
         return {
             "schema_version": SCHEMA_VERSION,
             "date": self.opts.date or _now(),
+            "document": self.document(),
             "summary": {
                 "verdict": "findings" if findings else "pass",
                 "properties": counts,
@@ -437,6 +490,7 @@ class _Report:
             "automaton": automaton_section(self.spec),
             "hazards": hazards,
             "requirements": requirements,
+            "risk_management": risk_summary(self.spec, hazards),
             "traceability": traceability,
             "properties": properties,
             "builtin": builtin,

@@ -95,8 +95,9 @@ def spec_version(file: str) -> dict[str, Any] | None:
     commit = _git("rev-parse", "HEAD", cwd=folder)
     if not root or not commit:
         return None
-    path = Path(file).resolve().relative_to(Path(root).resolve()).as_posix()
-    status = _git("status", "--porcelain", "--", path, cwd=folder)
-    tracked = _git("ls-files", "--error-unmatch", "--", path, cwd=folder)
+    top = Path(root).resolve()
+    path = Path(file).resolve().relative_to(top).as_posix()
+    status = _git("status", "--porcelain", "--", path, cwd=top)
+    tracked = _git("ls-files", "--error-unmatch", "--", path, cwd=top)
     return {"root": Path(root).resolve().as_posix(), "path": path, "commit": commit,
             "tracked": tracked is not None, "dirty": bool(status)}

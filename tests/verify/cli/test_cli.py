@@ -149,3 +149,77 @@ def test_check_writes_json_into_a_new_folder_and_reports_unwritable_paths(tmp_pa
     res = taskvet("check", str(SPEC), "--json", str(blocker / "x.json"))
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert res.stderr.startswith("taskvet: error: cannot write")
+
+
+# ------------------------------------------------------------- what a new user runs into
+
+RESERVED_SPEC = """taskvet: 1
+name: r
+period: 0.1
+parameters: {hold: 0.5, in: 0.2}
+inputs:
+  alpha: {type: real, min: 0, max: 1}
+outputs:
+  speed: {type: real, min: 0, max: 1}
+states:
+  Idle: {initial: true, outputs: {speed: 0}}
+  Move: {outputs: {speed: alpha}}
+on_invalid: Idle
+transitions:
+  - {name: go, from: Idle, to: Move, when: alpha >= hold}
+  - {name: back, from: Move, to: Idle, when: alpha < in}
+"""
+
+
+def test_a_reserved_name_is_one_problem_that_says_what_the_name_means(tmp_path: Path) -> None:
+    path = tmp_path / "r.yaml"
+    path.write_text(RESERVED_SPEC)
+    res = taskvet("validate", str(path))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    problems = [line for line in res.stderr.splitlines() if line.startswith(str(path))]
+    assert len(problems) == 2, res.stderr  # no knock-on 'unknown name' in the guards
+    assert problems[0].startswith(f"{path}:4:20: parameter name 'hold' is reserved")
+    assert "the output value that keeps the last one" in problems[0]
+    assert "'in' is reserved" in problems[1] and "membership keyword (x in {A, B})" in problems[1]
+
+
+def test_monitor_names_every_invalid_sample_and_an_all_invalid_trace_is_no_evidence(
+    tmp_path: Path,
+) -> None:
+    array = tmp_path / "trace.json"
+    array.write_text(json.dumps([json.loads(x) for x in NOMINAL.read_text().splitlines()],
+                                indent=1))
+    res = taskvet("monitor", str(SPEC), str(array))
+    assert res.returncode == 1, res.stdout + res.stderr
+    invalid = [x for x in res.stdout.splitlines() if ": invalid sample at tick " in x]
+    assert len(invalid) == len(array.read_text().splitlines())
+    assert "all invalid: no property was judged; the trace is no evidence" in res.stdout
+    assert "looks like a JSON array" in res.stderr and "jq -c" in res.stderr
+    typo = tmp_path / "typo.jsonl"
+    lines = NOMINAL.read_text().splitlines()
+    typo.write_text("\n".join([lines[0].replace('"alpha"', '"alhpa"'), *lines[1:]]) + "\n")
+    res = taskvet("monitor", str(SPEC), str(typo), "--json", "-")
+    data = json.loads(res.stdout)
+    assert data["invalid"][0]["line"] == 1 and "alpha" in data["invalid"][0]["reason"]
+    assert data["judged"] == len(lines) - 1 and data["evidence"] is True
+    human = taskvet("monitor", str(SPEC), str(typo))
+    assert "(1 invalid, not judged)" in human.stdout and human.returncode == 0
+
+
+def test_run_ends_with_a_count_and_says_what_the_file_looks_like(tmp_path: Path) -> None:
+    array = tmp_path / "trace.json"
+    array.write_text("[" + ",".join(NOMINAL.read_text().splitlines()) + "]\n")
+    res = taskvet("run", str(SPEC), str(array))
+    assert res.returncode == 0
+    assert res.stderr.splitlines()[0] == f"{array}: 1 samples, 1 invalid"
+    assert "looks like a JSON array" in res.stderr
+    ok = taskvet("run", str(SPEC), str(NOMINAL))
+    n = len(NOMINAL.read_text().splitlines())
+    assert ok.stderr.strip() == f"{NOMINAL}: {n} samples, 0 invalid"
+    assert len(ok.stdout.splitlines()) == n  # stdout keeps one line per sample
+
+
+def test_a_trace_given_as_the_spec_gets_a_hint() -> None:
+    res = taskvet("run", str(NOMINAL), str(SPEC))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "hint: " in res.stderr and "looks like JSON Lines, a trace, not a spec" in res.stderr

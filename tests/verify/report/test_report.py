@@ -50,7 +50,7 @@ def test_bundled_report_traces_hazards_to_evidence(bundled: tuple[Path, dict[str
     rows = {(r["hazard"], r["requirement"], r["property"]): r for r in trace["rows"]}
     row = rows[("H4", "SR1", "low_confidence_stops")]
     methods = {m["method"]: m["status"] for m in row["methods"]}
-    assert methods["proof"] == "holds" and methods["monitor"] == "holds"
+    assert methods["proof"] == "holds" and methods["monitor"] == "no violation"
     assert methods["fuzzing"] == "no violation"
     assert row["verdict"] == "holds"
     assert rows[("H10", None, None)]["verdict"] == "untraced"
