@@ -136,43 +136,48 @@ def fuzz(
     data = campaign.to_json()
     data["command"] = command
     if json_out != "-":
-        cov = campaign.coverage
-        status = " (interrupted: partial report)" if campaign.interrupted else ""
-        click.echo(
-            f"{campaign.traces:,} traces of {campaign.length} ticks in {campaign.seconds:.1f} s"
-            f"{status}; seed {seed}"
-        )
-        click.echo(
-            f"coverage: {len(cov['states']) - len(cov['unvisited_states'])}/{len(cov['states'])}"
-            f" states, {len(cov['transitions']) - len(cov['unexercised_transitions'])}/"
-            f"{len(cov['transitions'])} transitions, {cov['regions']['covered']}/"
-            f"{cov['regions']['total']} input regions, {cov['abstract_edges']['covered']}/"
-            f"{cov['abstract_edges']['total']} abstract edges"
-        )
-        if cov["unexercised_transitions"]:
-            click.echo("never exercised: " + ", ".join(cov["unexercised_transitions"]))
-        for v in campaign.violations:
-            n = campaign.violating_traces[v.property]
-            how = f"{n:,} traces" if n else "found by robustness-guided falsification"
-            click.echo(
-                f"VIOLATED {v.property}: {how}; minimal trace of {v.ticks} ticks "
-                f"(last transition {v.transition or 'none'}): {v.command}"
-            )
-        for d in campaign.disagreements:
-            click.echo(f"DISAGREEMENT (a taskvet bug, please report): {json.dumps(d)}")
-        if not campaign.violations:
-            bound = campaign.violation_bound
-            click.echo(
-                f"no violation; at {bound['confidence']:.0%} confidence a trace of this "
-                f"generator violates a property with probability below "
-                f"{bound['probability']:.2g}"
-            )
+        _summary(campaign, seed)
     if json_out is not None:
         write_json(data, json_out)
     if campaign.interrupted:
         raise click.exceptions.Exit(130)
     if campaign.violations or campaign.disagreements:
         raise click.exceptions.Exit(1)
+
+
+def _summary(campaign: Any, seed: int) -> None:
+    """The human summary: traces, coverage, each violation and its command, the bound."""
+    cov = campaign.coverage
+    status = " (interrupted: partial report)" if campaign.interrupted else ""
+    click.echo(
+        f"{campaign.traces:,} traces of {campaign.length} ticks in {campaign.seconds:.1f} s"
+        f"{status}; seed {seed}"
+    )
+    click.echo(
+        f"coverage: {len(cov['states']) - len(cov['unvisited_states'])}/{len(cov['states'])}"
+        f" states, {len(cov['transitions']) - len(cov['unexercised_transitions'])}/"
+        f"{len(cov['transitions'])} transitions, {cov['regions']['covered']}/"
+        f"{cov['regions']['total']} input regions, {cov['abstract_edges']['covered']}/"
+        f"{cov['abstract_edges']['total']} abstract edges"
+    )
+    if cov["unexercised_transitions"]:
+        click.echo("never exercised: " + ", ".join(cov["unexercised_transitions"]))
+    for v in campaign.violations:
+        n = campaign.violating_traces[v.property]
+        how = f"{n:,} traces" if n else "found by robustness-guided falsification"
+        click.echo(
+            f"VIOLATED {v.property}: {how}; minimal trace of {v.ticks} ticks "
+            f"(last transition {v.transition or 'none'}): {v.command}"
+        )
+    for d in campaign.disagreements:
+        click.echo(f"DISAGREEMENT (a taskvet bug, please report): {json.dumps(d)}")
+    if not campaign.violations:
+        bound = campaign.violation_bound
+        click.echo(
+            f"no violation; at {bound['confidence']:.0%} confidence a trace of this "
+            f"generator violates a property with probability below "
+            f"{bound['probability']:.2g}"
+        )
 
 
 @click.command()

@@ -45,59 +45,92 @@ def timeline(
 ) -> str:
     """A counterexample's timeline: real inputs with the thresholds they are compared with,
     the states as coloured bands, real outputs (e.g. the speed scale of alpha * u_max)."""
-    n = max(len(steps), 1)
-    left, right, width = 70, 20, 760
-    plot_w = width - left - right
-    panel_h, band_h, gap = 110, 26, 26
-    top = 28
-    panels = [("inputs", real_inputs), ("outputs", real_outputs)]
-    height = top + 2 * panel_h + band_h + 3 * gap + 30
-    dx = plot_w / n
-
-    def x(k: float) -> float:
-        return left + k * dx
-
-    out = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-        f'viewBox="0 0 {width} {height}" role="img" font-family="Helvetica, Arial, sans-serif" '
-        f'font-size="11">',
-        f"<title>{escape(title or 'timeline')}</title>",
-        f'<rect x="0" y="0" width="{width}" height="{height}" fill="#ffffff"/>',
-    ]
-    if title:
-        out.append(f'<text x="{left}" y="16" font-size="13" font-weight="bold">'
-                   f"{escape(title)}</text>")
-    y0 = top
-    layout = [("inputs", y0), ("states", y0 + panel_h + gap),
-              ("outputs", y0 + panel_h + gap + band_h + gap)]
+    t = _Timeline(steps, states)
+    out = t.header(title)
+    y0 = t.top
+    layout = [("inputs", y0), ("states", y0 + t.panel_h + t.gap),
+              ("outputs", y0 + t.panel_h + t.gap + t.band_h + t.gap)]
+    panels = {"inputs": real_inputs, "outputs": real_outputs}
     for name, ytop in layout:
         if name == "states":
-            out.append(f'<text x="{left - 6}" y="{_f(ytop + band_h / 2 + 4)}" '
-                       f'text-anchor="end">state</text>')
-            for k, s in enumerate(steps):
-                st = str(s.get("state", ""))
-                out.append(
-                    f'<rect x="{_f(x(k))}" y="{ytop}" width="{_f(dx)}" height="{band_h}" '
-                    f'fill="{state_colour(states, st)}" stroke="#ffffff" stroke-width="0.5"/>'
-                )
-                if dx >= 18:
-                    out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{_f(ytop + band_h / 2 + 4)}" '
-                               f'text-anchor="middle" font-size="9">{escape(st)}</text>')
-            continue
-        series = dict(panels)[name]
-        out.append(f'<rect x="{left}" y="{ytop}" width="{plot_w}" height="{panel_h}" '
-                   f'fill="none" stroke="#999999"/>')
+            out += t.state_band(ytop)
+        else:
+            out += t.panel(name, ytop, panels[name], thresholds)
+    out += t.footer(layout[-1][1] + t.panel_h, loop_start)
+    return "\n".join(out) + "\n"
+
+
+class _Timeline:
+    """The geometry of one timeline and its parts, each rendered as SVG lines."""
+
+    left, right, width = 70, 20, 760
+    panel_h, band_h, gap = 110, 26, 26
+    top = 28
+
+    def __init__(self, steps: Sequence[Mapping[str, Any]], states: Sequence[str]) -> None:
+        self.steps, self.states = steps, states
+        self.n = max(len(steps), 1)
+        self.plot_w = self.width - self.left - self.right
+        self.height = self.top + 2 * self.panel_h + self.band_h + 3 * self.gap + 30
+        self.dx = self.plot_w / self.n
+
+    def x(self, k: float) -> float:
+        return self.left + k * self.dx
+
+    def header(self, title: str) -> list[str]:
+        width, height = self.width, self.height
+        out = [
+            f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+            f'viewBox="0 0 {width} {height}" role="img" '
+            f'font-family="Helvetica, Arial, sans-serif" font-size="11">',
+            f"<title>{escape(title or 'timeline')}</title>",
+            f'<rect x="0" y="0" width="{width}" height="{height}" fill="#ffffff"/>',
+        ]
+        if title:
+            out.append(f'<text x="{self.left}" y="16" font-size="13" font-weight="bold">'
+                       f"{escape(title)}</text>")
+        return out
+
+    def state_band(self, ytop: float) -> list[str]:
+        x, dx, band_h = self.x, self.dx, self.band_h
+        out = [f'<text x="{self.left - 6}" y="{_f(ytop + band_h / 2 + 4)}" '
+               f'text-anchor="end">state</text>']
+        for k, s in enumerate(self.steps):
+            st = str(s.get("state", ""))
+            out.append(
+                f'<rect x="{_f(x(k))}" y="{ytop}" width="{_f(dx)}" height="{band_h}" '
+                f'fill="{state_colour(self.states, st)}" stroke="#ffffff" stroke-width="0.5"/>'
+            )
+            if dx >= 18:
+                out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{_f(ytop + band_h / 2 + 4)}" '
+                           f'text-anchor="middle" font-size="9">{escape(st)}</text>')
+        return out
+
+    def _range(self, name: str, series: Mapping[str, tuple[float, float]]) -> tuple[float, float]:
         lo = min((r[0] for r in series.values()), default=0.0)
         hi = max((r[1] for r in series.values()), default=1.0)
         if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-            values = [v for s in steps for v in (
+            values = [v for s in self.steps for v in (
                 _number(s.get(name, {}).get(k)) for k in series) if v is not None]
             lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
             if hi <= lo:
                 lo, hi = lo - 0.5, hi + 0.5
+        return lo, hi
 
-        def y(v: float, _top: float = ytop, _lo: float = lo, _hi: float = hi) -> float:
-            return _top + panel_h - (v - _lo) / (_hi - _lo) * panel_h
+    def panel(
+        self,
+        name: str,
+        ytop: float,
+        series: Mapping[str, tuple[float, float]],
+        thresholds: Mapping[str, Sequence[tuple[str, float]]],
+    ) -> list[str]:
+        left, plot_w, panel_h = self.left, self.plot_w, self.panel_h
+        out = [f'<rect x="{left}" y="{ytop}" width="{plot_w}" height="{panel_h}" '
+               f'fill="none" stroke="#999999"/>']
+        lo, hi = self._range(name, series)
+
+        def y(v: float) -> float:
+            return ytop + panel_h - (v - lo) / (hi - lo) * panel_h
 
         for v in (lo, hi):
             out.append(f'<text x="{left - 6}" y="{_f(y(v) + 4)}" text-anchor="end">'
@@ -113,43 +146,58 @@ def timeline(
                                f'text-anchor="end" fill="#333333">'
                                f"{escape(pname)} = {value:g}</text>")
         for j, var in enumerate(series):
-            colour = LINE_COLOURS[j % len(LINE_COLOURS)]
-            key = "inputs" if name == "inputs" else "outputs"
-            points: list[str] = []
-            misses: list[int] = []
-            for k, s in enumerate(steps):
-                got = _number(s.get(key, {}).get(var))
-                if got is None:
-                    misses.append(k)
-                    continue
-                v = min(max(got, lo), hi)
-                points.append(f"{_f(x(k))},{_f(y(v))} {_f(x(k + 1))},{_f(y(v))}")
-            if points:
-                out.append(f'<polyline fill="none" stroke="{colour}" stroke-width="2" '
-                           f'points="{" ".join(points)}"/>')
-            for k in misses:
-                out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{_f(ytop + panel_h / 2)}" '
-                           f'text-anchor="middle" fill="{colour}">?</text>')
-            label = var + (" (scale of alpha·u_max)" if name == "outputs" and var == "speed"
-                           else "")
-            out.append(f'<text x="{left + 6 + 170 * j}" y="{ytop + 14}" fill="{colour}">'
-                       f"{escape(label)}</text>")
+            out += self._line(name, var, j, ytop, (lo, hi), y)
         out.append(f'<text x="{left - 6}" y="{ytop + panel_h / 2 + 4}" text-anchor="end" '
                    f'fill="#666666">{name}</text>')
-    base = layout[-1][1] + panel_h
-    step = max(1, math.ceil(n / 20))
-    for k in range(0, n, step):
-        out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{base + 14}" text-anchor="middle">'
-                   f"{k}</text>")
-    out.append(f'<text x="{left + plot_w / 2}" y="{base + 27}" text-anchor="middle" '
-               f'fill="#666666">tick</text>')
-    if loop_start is not None and 0 <= loop_start < n:
-        out.append(f'<line x1="{_f(x(loop_start))}" x2="{_f(x(loop_start))}" y1="{top}" '
-                   f'y2="{base}" stroke="#d62728" stroke-width="1.5" stroke-dasharray="2 2"/>')
-        out.append(f'<text x="{_f(x(loop_start) + 3)}" y="{top + 10}" fill="#d62728">'
-                   "loop starts; repeats forever</text>")
-    out.append("</svg>")
-    return "\n".join(out) + "\n"
+        return out
+
+    def _line(
+        self, name: str, var: str, j: int, ytop: float, bounds: tuple[float, float],
+        y: Any,
+    ) -> list[str]:
+        x, dx = self.x, self.dx
+        lo, hi = bounds
+        colour = LINE_COLOURS[j % len(LINE_COLOURS)]
+        key = "inputs" if name == "inputs" else "outputs"
+        points: list[str] = []
+        misses: list[int] = []
+        for k, s in enumerate(self.steps):
+            got = _number(s.get(key, {}).get(var))
+            if got is None:
+                misses.append(k)
+                continue
+            v = min(max(got, lo), hi)
+            points.append(f"{_f(x(k))},{_f(y(v))} {_f(x(k + 1))},{_f(y(v))}")
+        out = []
+        if points:
+            out.append(f'<polyline fill="none" stroke="{colour}" stroke-width="2" '
+                       f'points="{" ".join(points)}"/>')
+        for k in misses:
+            out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{_f(ytop + self.panel_h / 2)}" '
+                       f'text-anchor="middle" fill="{colour}">?</text>')
+        label = var + (" (scale of alpha·u_max)" if name == "outputs" and var == "speed"
+                       else "")
+        out.append(f'<text x="{self.left + 6 + 170 * j}" y="{ytop + 14}" fill="{colour}">'
+                   f"{escape(label)}</text>")
+        return out
+
+    def footer(self, base: float, loop_start: int | None) -> list[str]:
+        x, dx, n, top = self.x, self.dx, self.n, self.top
+        out = []
+        step = max(1, math.ceil(n / 20))
+        for k in range(0, n, step):
+            out.append(f'<text x="{_f(x(k) + dx / 2)}" y="{base + 14}" text-anchor="middle">'
+                       f"{k}</text>")
+        out.append(f'<text x="{self.left + self.plot_w / 2}" y="{base + 27}" '
+                   f'text-anchor="middle" fill="#666666">tick</text>')
+        if loop_start is not None and 0 <= loop_start < n:
+            out.append(f'<line x1="{_f(x(loop_start))}" x2="{_f(x(loop_start))}" y1="{top}" '
+                       f'y2="{base}" stroke="#d62728" stroke-width="1.5" '
+                       f'stroke-dasharray="2 2"/>')
+            out.append(f'<text x="{_f(x(loop_start) + 3)}" y="{top + 10}" fill="#d62728">'
+                       "loop starts; repeats forever</text>")
+        out.append("</svg>")
+        return out
 
 
 def reliability(confidence: Sequence[float], accuracy: Sequence[float],
