@@ -290,3 +290,44 @@ def test_a_fuzz_violation_of_a_proved_property_is_a_disagreement_and_is_replayed
     run = next(r for r in data["replay"]["runs"] if r["name"] == "fuzz-speed_within_confidence")
     assert run["status"] == "run" and run["samples"] == 10
     assert prop["evidence"]["replay"] is not None
+
+
+def test_graphviz_missing_is_missing_evidence_in_the_banner(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil as _shutil
+
+    from automaton import load
+    from verify.report import build_report, write_report
+
+    real = _shutil.which
+    monkeypatch.setattr(_shutil, "which", lambda name, *a, **k: None if name == "dot"
+                        else real(name, *a, **k))
+    out = tmp_path / "r"
+    data = build_report(load(TINY), out, fuzz_budget=0, mutants=False)
+    write_report(data, out)
+    assert {"section": "diagram",
+            "reason": "Graphviz 'dot' is not installed (apt-get install graphviz)"} in data[
+        "not_run"]
+    html = (out / "index.html").read_text()
+    banner = html[html.index('<div class="verdict'):html.index("</div>")]
+    assert "verdict-open" in banner  # not the green "all clear"
+    assert "evidence not gathered: mutation, fuzzing, monitor, perception, diagram" in banner
+    assert "traceability H2" in banner  # each open anomaly by name, linked
+    assert "Diagram not drawn" in html
+
+
+def test_banner_names_each_failing_property_with_a_link(
+    buggy: tuple[Path, Path, dict[str, Any]]
+) -> None:
+    _, out, data = buggy
+    html = (out / "index.html").read_text()
+    banner = html[html.index('<div class="verdict'):html.index("</div>")]
+    for p in data["properties"]:
+        if p["verdict"] != "holds":
+            assert f'<a href="#p-{p["name"]}">{p["name"]}</a> ({p["verdict"]})' in banner
+    # a failing property's replay is not shown as a green "safe"
+    prop = next(p for p in data["properties"] if p["name"] == "low_confidence_stops")
+    assert prop["evidence"]["replay"]["status"] in ("realisable, proxy safe", "not realisable",
+                                                    "unsafe")
+    assert "no bound on the probability of a violation is claimed" in html
