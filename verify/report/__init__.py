@@ -6,15 +6,18 @@ the nominal run and of every counterexample, and, given a model, the perception 
 returns ``report.json``'s data; :func:`write_report` renders it:
 
 * ``DIR/report.json``: the single source of truth, valid against :data:`SCHEMA_PATH`
-  (``schema_version`` says which);
+  (``schema_version`` says which) and :func:`consistency` (checked before anything is written);
 * ``DIR/index.html``: one self-contained page (SVG plots and GIF replays inline);
-* ``DIR/junit.xml``: one testcase per property, its hazards, requirement, the spec's hash and
-  the seed as properties;
-* ``DIR/results.sarif``: SARIF 2.1.0, one result per violated property at its line in the YAML,
-  the counterexample as a code flow;
+* ``DIR/junit.xml``: valid against the Ant-style JUnit.xsd and Jenkins' junit-10.xsd; a suite
+  per requirement with its hazards as properties, one testcase per property, open anomalies as
+  skipped testcases;
+* ``DIR/results.sarif``: SARIF 2.1.0 with GitHub code scanning's required fields, one result
+  per violated property at its line in the YAML (the counterexample as a code flow) and per
+  open anomaly;
 * ``DIR/report.pdf`` with ``pdf=True`` (WeasyPrint: ``pip install 'taskvet[report-pdf]'``).
 
-Two runs of the same command give the same files but for the report's ``date``.
+Two runs of the same command give the same files but for the report's ``date`` and the
+measured durations (``timings``, JUnit's ``time``).
 
     >>> import json
     >>> schema = json.loads(SCHEMA_PATH.read_text())
