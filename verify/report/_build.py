@@ -245,7 +245,8 @@ def build_report(
     differ only in ``date`` and ``timings``.
     """
     opts = dataclasses.replace(options or ReportOptions(), **fields)
-    return _Report(spec, Path(out_dir), opts, progress, out_dir).build()
+    return _Report(spec=spec, out=Path(out_dir), opts=opts, progress=progress,
+                   out_arg=out_dir).build()
 
 
 class _Report:
@@ -452,8 +453,8 @@ class _Report:
 
     def risk(self, hazards: list[dict[str, Any]], properties: list[dict[str, Any]]) -> None:
         """ISO 14971 per hazard: probability, risk level, acceptability, controls, residual."""
-        assess_hazards(self.spec, hazards, properties, self.opts.probabilities,
-                       self.opts.probability_source)
+        assess_hazards(self.spec, hazards, properties, probabilities=self.opts.probabilities,
+                       source=self.opts.probability_source)
 
     def document(self) -> dict[str, Any]:
         """IEC 62304 record: document id and revision, the spec's version, the sign-off."""

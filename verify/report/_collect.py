@@ -261,8 +261,9 @@ class Collector:
         order = {p.name: k for k, p in enumerate(parse_properties(self.spec))}
         builtins = [r for r in collected if r.kind == "builtin"]
         props = sorted((r for r in collected if r.kind != "builtin"), key=lambda r: order[r.name])
-        report = Report(self.spec, tuple(builtins + props), len(a.configs), a.n_edges,
-                        time.perf_counter() - t0)
+        report = Report(spec=self.spec, results=tuple(builtins + props),
+                        configurations=len(a.configs), edges=a.n_edges,
+                        seconds=time.perf_counter() - t0)
         self.progress("check", 1, 1)
         sup = compile(self.spec)
         items = []

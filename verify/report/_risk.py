@@ -38,6 +38,7 @@ def assess_hazards(
     spec: Spec,
     hazards: list[dict[str, Any]],
     properties: list[dict[str, Any]],
+    *,
     probabilities: Mapping[str, str],
     source: str,
 ) -> None:

@@ -146,15 +146,16 @@ class _Timeline:
                                f'text-anchor="end" fill="#333333">'
                                f"{escape(pname)} = {value:g}</text>")
         for j, var in enumerate(series):
-            out += self._line(name, var, j, ytop, (lo, hi), y)
+            out += self._line(name, var, index=j, ytop=ytop, bounds=(lo, hi), y=y)
         out.append(f'<text x="{left - 6}" y="{ytop + panel_h / 2 + 4}" text-anchor="end" '
                    f'fill="#666666">{name}</text>')
         return out
 
     def _line(
-        self, name: str, var: str, j: int, ytop: float, bounds: tuple[float, float],
+        self, name: str, var: str, *, index: int, ytop: float, bounds: tuple[float, float],
         y: Any,
     ) -> list[str]:
+        j = index
         x, dx = self.x, self.dx
         lo, hi = bounds
         colour = LINE_COLOURS[j % len(LINE_COLOURS)]
