@@ -6,15 +6,18 @@ the nominal run and of every counterexample, and, given a model, the perception 
 returns ``report.json``'s data; :func:`write_report` renders it:
 
 * ``DIR/report.json``: the single source of truth, valid against :data:`SCHEMA_PATH`
-  (``schema_version`` says which);
+  (``schema_version`` says which) and :func:`consistency` (checked before anything is written);
 * ``DIR/index.html``: one self-contained page (SVG plots and GIF replays inline);
-* ``DIR/junit.xml``: one testcase per property, its hazards, requirement, the spec's hash and
-  the seed as properties;
-* ``DIR/results.sarif``: SARIF 2.1.0, one result per violated property at its line in the YAML,
-  the counterexample as a code flow;
+* ``DIR/junit.xml``: valid against the Ant-style JUnit.xsd and Jenkins' junit-10.xsd; a suite
+  per requirement with its hazards as properties, one testcase per property, open anomalies as
+  skipped testcases;
+* ``DIR/results.sarif``: SARIF 2.1.0 with GitHub code scanning's required fields, one result
+  per violated property at its line in the YAML (the counterexample as a code flow) and per
+  open anomaly;
 * ``DIR/report.pdf`` with ``pdf=True`` (WeasyPrint: ``pip install 'taskvet[report-pdf]'``).
 
-Two runs of the same command give the same files but for the report's ``date``.
+Two runs of the same command give the same files but for the report's ``date`` and the
+measured durations (``timings``, JUnit's ``time``).
 
     >>> import json
     >>> schema = json.loads(SCHEMA_PATH.read_text())
@@ -31,14 +34,23 @@ from typing import Any
 
 from automaton.errors import TaskvetError
 
-from ._build import DEFAULT_FUZZ_BUDGET, SCHEMA_VERSION, build_report
+from ._build import (
+    DEFAULT_FUZZ_BUDGET,
+    FINDING_KINDS,
+    SCHEMA_VERSION,
+    ReportOptions,
+    build_report,
+)
 
 __all__ = [
     "DEFAULT_FUZZ_BUDGET",
+    "FINDING_KINDS",
     "SCHEMA_PATH",
     "SCHEMA_VERSION",
     "ReportError",
+    "ReportOptions",
     "build_report",
+    "consistency",
     "load_schema",
     "require_pdf",
     "validate",
@@ -67,7 +79,8 @@ def load_schema() -> dict[str, Any]:
 
 
 def validate(report: Mapping[str, Any]) -> list[str]:
-    """Every way ``report`` breaks the schema, as ``$.path: message`` lines (empty: valid)."""
+    """Every way ``report`` breaks the schema, as ``$.path: message`` lines (empty: valid);
+    when the schema holds, every way the summary does not follow from the results."""
     import jsonschema
 
     validator = jsonschema.Draft202012Validator(load_schema())
@@ -75,6 +88,42 @@ def validate(report: Mapping[str, Any]) -> list[str]:
     for err in sorted(validator.iter_errors(report), key=lambda e: list(map(str, e.path))):
         path = "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err.path)
         out.append(f"{path}: {err.message}")
+    return out or consistency(report)
+
+
+def consistency(report: Mapping[str, Any]) -> list[str]:
+    """The cross-field rule: the summary follows from the results (a schema cannot say it).
+
+    The verdict is ``findings`` exactly when an anomaly of a kind in :data:`FINDING_KINDS`
+    is open, and every property that does not hold, every failing built-in check and every
+    fuzz violation is such an anomaly; the counts are those of the lists.
+    """
+    out = []
+    s = report["summary"]
+    anomalies = report["anomalies"]
+    blocking = {(a["kind"], a["name"]) for a in anomalies if a["kind"] in FINDING_KINDS}
+    verdict = "findings" if blocking else "pass"
+    if s["verdict"] != verdict:
+        out.append(f"$.summary.verdict: is {s['verdict']!r} but the anomalies make it {verdict!r}")
+    for p in report["properties"]:
+        if p["verdict"] != "holds" and s["verdict"] == "pass":
+            out.append(f"$.summary.verdict: 'pass' next to property {p['name']!r} that "
+                       f"{p['verdict']}")
+        if p["status"] != "holds" and ("property", p["name"]) not in blocking:
+            out.append(f"$.anomalies: property {p['name']!r} {p['status']} is not an anomaly")
+    for b in report["builtin"]:
+        if b["status"] != "holds" and ("builtin", b["name"]) not in blocking:
+            out.append(f"$.anomalies: built-in check {b['name']!r} fails but is not an anomaly")
+    counts = {v: sum(1 for p in report["properties"] if p["verdict"] == v)
+              for v in ("holds", "fails", "vacuous")}
+    if dict(s["properties"]) != counts:
+        out.append(f"$.summary.properties: {dict(s['properties'])} but the properties "
+                   f"count {counts}")
+    failing = sum(1 for b in report["builtin"] if b["status"] != "holds")
+    if s["builtin_failing"] != failing:
+        out.append(f"$.summary.builtin_failing: {s['builtin_failing']} but {failing} fail")
+    if s["anomalies"] != len(anomalies):
+        out.append(f"$.summary.anomalies: {s['anomalies']} but {len(anomalies)} are listed")
     return out
 
 
@@ -94,7 +143,7 @@ def write_report(
     if problems:
         raise ReportError(
             "taskvet: error: the report does not match its schema (a bug in taskvet; please "
-            f"report it): {problems[0]}"
+            f"report it; nothing was written): {problems[0]}"
         )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
