@@ -17,6 +17,7 @@ from types import MappingProxyType
 
 from . import expr as ex
 from ._risk import risk_control, risk_matrix
+from ._scope import constant_value, make_scope, type_of
 from ._source import Node, SourceMap, parse_yaml
 from .errors import Problem, SpecError
 from .model import (
@@ -231,7 +232,7 @@ class _Builder:
         while stack:
             node = stack.pop()
             if isinstance(node, ex.BinOp):
-                if node.op == "/" and _constant(node.right, self.parameter_values) == 0:
+                if node.op == "/" and constant_value(node.right, self.parameter_values) == 0:
                     raise ex.ExprError("division by zero", node.offset)
                 stack.extend((node.left, node.right))
             elif isinstance(node, ex.Not | ex.Neg):
@@ -756,11 +757,11 @@ class _Builder:
             return self.constant(node, domain, what)
         if isinstance(domain, EnumDomain) and isinstance(value, str) and value in domain.values:
             return value
-        got = self.expression(node, scope, what, want=_type_of(output.name, domain))
+        got = self.expression(node, scope, what, want=type_of(output.name, domain))
         if got is None:
             return None
         if isinstance(domain, RealDomain):
-            constant = _constant(got[0], self.parameter_values)
+            constant = constant_value(got[0], self.parameter_values)
             if constant is not None:  # numbers and parameters only: a constant output
                 if not domain.min <= float(constant) <= domain.max:
                     self.err(
@@ -925,62 +926,3 @@ class _Builder:
             elif item.value not in names:
                 names.append(item.value)
         return tuple(names) if ok else None
-
-
-def _constant(node: ex.Expr, parameters: Mapping[str, Fraction]) -> Fraction | None:
-    """The exact value of a sub-expression made of numbers and parameters, else None."""
-    match node:
-        case ex.Num(value=v):
-            return v
-        case ex.Name(id=ident):
-            return parameters.get(ident)
-        case ex.Neg(operand=a):
-            va = _constant(a, parameters)
-            return None if va is None else -va
-        case ex.BinOp(op=op, left=a, right=b):
-            va, vb = _constant(a, parameters), _constant(b, parameters)
-            if va is None or vb is None or (op == "/" and vb == 0):
-                return None
-            return {"+": va + vb, "-": va - vb, "*": va * vb}[op] if op != "/" else va / vb
-    return None
-
-
-def _type_of(name: str, domain: Domain) -> ex.Type:
-    if isinstance(domain, EnumDomain):
-        return ex.EnumType(name, domain.values)
-    if isinstance(domain, BoolDomain):
-        return "bool"
-    return "num"
-
-
-def make_scope(
-    states: tuple[str, ...],
-    parameters: Mapping[str, Parameter],
-    inputs: Mapping[str, Input],
-    timers: Mapping[str, Timer] | None = None,
-    outputs: Mapping[str, Output] | None = None,
-) -> dict[str, ex.VarInfo]:
-    """The names an expression may use, for :func:`automaton.expr.check`."""
-    scope: dict[str, ex.VarInfo] = {"state": ex.VarInfo("state", ex.EnumType("state", states))}
-    for p in parameters.values():
-        scope[p.name] = ex.VarInfo("parameter", "num")
-    for i in inputs.values():
-        real = isinstance(i.domain, RealDomain)
-        scope[i.name] = ex.VarInfo("input", _type_of(i.name, i.domain), real)
-    for t in (timers or {}).values():
-        scope[t.name] = ex.VarInfo("timer", "num")
-    for o in (outputs or {}).values():
-        real = isinstance(o.domain, RealDomain)
-        scope[o.name] = ex.VarInfo("output", _type_of(o.name, o.domain), real)
-    return scope
-
-
-def scope_of(spec: Spec, *, timers: bool = True, outputs: bool = False) -> dict[str, ex.VarInfo]:
-    """The scope of expressions over a loaded spec (guards by default)."""
-    return make_scope(
-        spec.state_names,
-        spec.parameters,
-        spec.inputs,
-        spec.timers if timers else None,
-        spec.outputs if outputs else None,
-    )

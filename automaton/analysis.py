@@ -27,7 +27,6 @@ from typing import Any, TypeVar
 
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
 from ._kernel import COMPILED, regions, walk_product, walk_states
-from ._loader import make_scope, scope_of
 from ._regions import (
     InputPartition,
     TimerPartition,
@@ -37,6 +36,7 @@ from ._regions import (
     region_of,
 )
 from ._rule import TransitionRule
+from ._scope import make_scope, scope_of
 from ._tables import RuleTables, representatives, strides
 from .model import Spec
 

@@ -389,3 +389,35 @@ risk:
     critical: [low, medium, high, high, high]
     catastrophic: [medium, high, high, high, high]
   acceptable: [low]
+
+# Probabilistic properties (taskvet risk): computed exactly on the product of this supervisor
+# with a perception error model of the shipped network (models/tifc_error_model.json) and the
+# task model fitted with it; a task runs from the initial state until the supervisor enters End.
+risks:
+  - name: misread_motion
+    requirement: SR5
+    description: the supervisor takes an autonomous transition on a misread action in a task
+    probability: F misread
+    bound: "<= 0.05"
+  - name: grasp_while_not_handed_over
+    requirement: SR4
+    description: the gripper closes while the surgeon is not handing over the ring (truth is not A05)
+    probability: F (gripper == closed and prev(gripper) == open and truth != A05)
+    bound: "<= 0.05"
+  - name: end_without_ui
+    requirement: SR9
+    description: the task reaches End without asking the surgeon
+    probability: state != UI U state == End
+    bound: ">= 0.5"
+  - name: ui_requests_per_task
+    requirement: SR2
+    description: the expected number of times the supervisor asks the surgeon, per task
+    expected: ui_entries
+    until: state == End
+    bound: "<= 1"
+  - name: task_ticks
+    requirement: SR9
+    description: the expected number of ticks (0.1 s) of a task before the tick that enters End
+    expected: ticks
+    until: state == End
+    bound: "<= 600"

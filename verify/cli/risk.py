@@ -98,7 +98,7 @@ def _assumptions(errors: Any) -> list[str]:
     return [
         "a task starts in the initial state and ends when the supervisor first enters a "
         "final state",
-        "the surgeon's script does not react to the assistant: " + task.source,
+        "the surgeon's script: " + task.source,
         "perception per tick depends only on the true action and the previous tick's reading "
         f"(Markov chain fitted from {errors.source.get('data', {}).get('frames', '?')} "
         "held-out frames, Dirichlet prior of "
@@ -153,6 +153,9 @@ def _write_traces(result: Any, spec: Any, failing: list[Any], out: Path) -> None
               help="Trials per held-out user.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Seed of the held-out users' trials (default: one no training uses).")
+@click.option("--data", "data", type=click.Path(dir_okay=False, exists=True),
+              help="Recorded held-out trials (JSON Lines, e.g. taskvet episodes --population "
+              "experiment); default: fresh users of the synthetic generator.")
 @click.option("--prior", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Pseudo-counts of the Dirichlet prior per row.")
 @set_option
@@ -163,6 +166,7 @@ def fit(
     users: int,
     trials: int,
     seed: int | None,
+    data: str | None,
     prior: float,
     sets: tuple[str, ...],
 ) -> None:
@@ -182,10 +186,11 @@ def fit(
         trials=trials,
         prior=prior,
         model_digest=digest,
+        data=data,
     )
     errors.save(out)
     frames = errors.source.get("data", {}).get("frames", 0)
     click.echo(
         f"{out}: {len(errors.actions)} actions x {errors.n_classes} alpha classes, "
-        f"fitted on {frames} held-out frames of {users} users"
+        f"fitted on {frames} held-out frames"
     )

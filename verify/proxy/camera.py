@@ -489,7 +489,7 @@ def render_episode(episode: Episode, camera_seed: int, *, user: int, index: int,
                    size: int = 96, source: str = "") -> VisionTrial:
     """Film one closed-loop episode through a camera seeded ``[camera_seed, user, index]``:
     its ticks' snapshots, features and true actions become a labelled vision trial."""
-    from perception._types import ACTIONS
+    from perception import ACTIONS
     from perception.vision import VisionTrial
 
     cam = Camera([camera_seed, user, index], size=size)

@@ -80,7 +80,10 @@ class TaskModel:
 
     ``arrival[goal]`` is the per-tick probability that the arm, moving towards ``goal``, reaches
     it; ``ack`` and ``answer`` the per-tick probabilities that the surgeon acknowledges ERR and
-    answers UI with the true action. These are assumptions, stated with every result.
+    answers UI with the true action. With ``waits`` the surgeon does not end an action while
+    the supervisor waits for it (its state has a transition on that action), as in the proxy's
+    scripted surgeon, who keeps handing the ring over until the arm has taken it. These are
+    assumptions, stated with every result.
     """
 
     phases: tuple[int, ...]
@@ -90,6 +93,7 @@ class TaskModel:
     ack: float
     answer: float
     source: str = ""
+    waits: bool = True
 
 
 @dataclass(frozen=True)
@@ -147,6 +151,7 @@ class ErrorModel:
                 "ack": self.task.ack,
                 "answer": self.task.answer,
                 "source": self.task.source,
+                "waits": self.task.waits,
             },
             "source": dict(self.source),
             "intervals": dict(self.intervals),
@@ -235,6 +240,7 @@ def _from_json(data: Mapping[str, Any], path: Path) -> ErrorModel:
             ack=float(task["ack"]),
             answer=float(task["answer"]),
             source=str(task.get("source", "")),
+            waits=bool(task.get("waits", True)),
         ),
         source=dict(data.get("source", {})),
         intervals=dict(data.get("intervals", {})),

@@ -24,17 +24,24 @@ HELD_OUT_SEED = 1_000_003
 
 
 def network_streams(
-    model_path: str, *, seed: int, users: int, trials: int
+    model_path: str, *, seed: int, users: int, trials: int, data: str | None = None
 ) -> tuple[list[Stream], dict[str, Any]]:
-    """The network's reading of every frame of ``users`` x ``trials`` fresh trials."""
+    """The network's reading of every frame of the recorded trials in ``data`` (JSON Lines,
+    e.g. the proxy's closed-loop episodes of held-out surgeons), or of ``users`` x ``trials``
+    fresh trials of the synthetic generator."""
     import perception
-    from perception.synthetic import generate_benchmark
+    from perception.synthetic import generate_benchmark, read_trials
 
     segmenter = perception.load_segmenter(model_path)
     actions = list(perception.ACTIONS)
     streams = []
     invalid = 0
-    for trial in generate_benchmark(seed=seed, n_users=users, trials_per_user=trials):
+    recorded = (
+        read_trials(data)
+        if data is not None
+        else generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    )
+    for trial in recorded:
         segmenter.reset()
         reads, alphas = [], []
         for k, frame in enumerate(trial.features):
@@ -49,16 +56,30 @@ def network_streams(
         truth = tuple(int(x) for x in trial.labels)
         streams.append(Stream(trial.user, trial.index, truth, tuple(reads), tuple(alphas)))
     frames = sum(len(s.truth) for s in streams)
-    data = {
-        "generator": "perception.synthetic.generate_benchmark",
-        "seed": seed,
-        "users": users,
-        "trials_per_user": trials,
+    provenance: dict[str, Any] = (
+        {"file": data, "sha256": _digest(data), "trials": len(streams)}
+        if data is not None
+        else {
+            "generator": "perception.synthetic.generate_benchmark",
+            "seed": seed,
+            "users": users,
+            "trials_per_user": trials,
+        }
+    )
+    provenance |= {
+        "users_seen": sorted({s.user for s in streams}),
         "frames": frames,
         "invalid_frames": invalid,
         "network": "streamed causally, calibrated, one frame at a time, as deployed",
     }
-    return streams, data
+    return streams, provenance
+
+
+def _digest(path: str) -> str:
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def fit_from_network(
@@ -73,6 +94,7 @@ def fit_from_network(
     answer: float = 0.05,
     arrival: Mapping[str, float] | None = None,
     model_digest: str = "",
+    data: str | None = None,
 ) -> ErrorModel:
     import perception
 
@@ -80,7 +102,9 @@ def fit_from_network(
     risks = parse_risks(spec, actions)
     atoms = [a for r in risks for a in r.atoms.values()]
     cuts = alpha_cuts(spec, actions, atoms)
-    streams, data = network_streams(model_path, seed=seed, users=users, trials=trials)
+    streams, provenance = network_streams(
+        model_path, seed=seed, users=users, trials=trials, data=data
+    )
     truths = [s.truth for s in streams]
     if arrival is None:
         arrival = _arrival_from_dwell(truths, actions)
@@ -94,10 +118,17 @@ def fit_from_network(
             "dwell times and segment order from the held-out trials' labels; arrival: the arm "
             "takes as long as the surgeon's segment that waits for it (A04 for the ring, A06 "
             f"for the target); the surgeon acknowledges ERR with per-tick probability {ack} "
-            f"and answers UI with the true action with per-tick probability {answer}"
+            f"and answers UI with the true action with per-tick probability {answer}; the "
+            "surgeon does not end an action while the supervisor waits for it"
         ),
     )
-    source = {"model": model_path, "model_sha256": model_digest, "spec": spec.file, "data": data}
+    source = {
+        "model": model_path,
+        "model_sha256": model_digest,
+        "spec": spec.file,
+        "spec_sha256": spec.sha256,
+        "data": provenance,
+    }
     return fit_error_model(
         streams, actions=actions, alpha_cuts=cuts, task=task, prior=prior, source=source
     )

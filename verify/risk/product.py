@@ -310,6 +310,14 @@ class _ProductBuilder:
         for t, succ in enumerate(truth.successors):
             for k, (t2, pt) in enumerate(succ):
                 t_next[t, k], t_prob[t, k] = t2, pt
+        # waiting: the last phase of an action the supervisor waits for does not end
+        t_wait, p_wait = t_next.copy(), t_prob.copy()
+        for t, (a, k) in enumerate(truth.states):
+            if k == m.task.phases[a] - 1:
+                t_wait[t], p_wait[t] = 0, 0.0
+                t_wait[t, 0], p_wait[t, 0] = t, 1.0
+        self.awaits = self._awaited() if m.task.waits else None
+        self.t_wait, self.p_wait = t_wait, p_wait
         rows = np.concatenate([m.transition, m.initial[:, None, :]], axis=1)  # start pair last
         final = np.array([s in self.final for s in range(len(self.spec.state_names))])
         shape = (len(self.a.configs), n_pairs + 1, n_truth, 2)
@@ -370,8 +378,13 @@ class _ProductBuilder:
         moving = self.state_moves[state].astype(np.int64)
         n_pairs = self.model.n_pairs
         # axes: frontier, truth successor, user choice, arrival choice, next pair
-        t2 = t_next[t][:, :, None, None, None]
-        pt = t_prob[t][:, :, None, None, None]
+        if self.awaits is not None:
+            waiting = self.awaits[state, self.truth.action[t]][:, None]
+            t2 = np.where(waiting, self.t_wait[t], t_next[t])[:, :, None, None, None]
+            pt = np.where(waiting, self.p_wait[t], t_prob[t])[:, :, None, None, None]
+        else:
+            t2 = t_next[t][:, :, None, None, None]
+            pt = t_prob[t][:, :, None, None, None]
         u = users[state][:, None, :, None, None]
         pu = user_p[state][:, None, :, None, None]
         g2 = arrive[goal, g, moving][:, None, None, :, None]
@@ -400,6 +413,18 @@ class _ProductBuilder:
         dst = np.ravel_multi_index((c2, pk, t2k, g_after), shape)
         return src, dst, pick(prob), bits, cls, ended
 
+    def _awaited(self) -> Any:
+        """``awaits[state, action]``: the state has a transition whose guard compares the input
+        ``action`` with that action (the supervisor waits for it)."""
+        spec, m = self.spec, self.model
+        out = np.zeros((len(spec.state_names), len(m.actions)), dtype=bool)
+        for tr in spec.transitions:
+            named = _actions_compared(tr.when) & set(m.actions)
+            for source in tr.sources:
+                for name in named:
+                    out[spec.state_names.index(source), m.actions.index(name)] = True
+        return out
+
     def _users(self, state: int) -> list[tuple[int, float]]:
         task, spec = self.model.task, self.spec
         names = spec.state_names
@@ -422,6 +447,20 @@ class _ProductBuilder:
         if q >= 1:
             return [(1, 1.0)]
         return [(1, q), (0, 1.0 - q)]
+
+
+def _actions_compared(node: ex.Expr) -> set[str]:
+    """The values that ``action`` is compared with (``==`` or ``in``) in ``node``."""
+    out: set[str] = set()
+    for n in ex.walk(node):
+        if isinstance(n, ex.Compare) and len(n.ops) == 1 and n.ops[0] == "==":
+            a, b = n.operands
+            for x, y in ((a, b), (b, a)):
+                if isinstance(x, ex.Name) and x.id == "action" and isinstance(y, ex.Name):
+                    out.add(y.id)
+        elif isinstance(n, ex.In) and isinstance(n.item, ex.Name) and n.item.id == "action":
+            out |= {o.id for o in n.options if isinstance(o, ex.Name)}
+    return out
 
 
 class _Atoms:

@@ -65,12 +65,20 @@ def until_probability(
             x = b + on @ x
         return float(x[start])
     maybe = _can_reach(on, b > 0)
+    # probability 1: no path along ``on`` to a state that can fail (a transition that is
+    # neither the goal nor allowed, or a step into a state with probability 0)
+    fails = np.zeros(chain.n, dtype=bool)
+    bad = ~goal & (~stay | ~maybe[chain.target]) & (chain.probability > 0)
+    fails[chain.source[bad]] = True
+    one = maybe & ~_can_reach(on, fails | ~maybe)
     x = np.zeros(chain.n)
-    idx = np.nonzero(maybe)[0]
+    x[one] = 1.0
+    idx = np.nonzero(maybe & ~one)[0]
     if idx.size:
         sub = on[idx][:, idx]
+        rhs = b[idx] + np.asarray(on[idx][:, np.nonzero(one)[0]].sum(axis=1)).ravel()
         system = sp.identity(idx.size, format="csc") - sub.tocsc()
-        x[idx] = _solve(system, b[idx])
+        x[idx] = _solve(system, rhs)
     return float(min(1.0, max(0.0, x[start])))
 
 
@@ -93,7 +101,11 @@ def expected_reward(
     certain = ~_can_reach(on, never)  # no path (before the target) to a state that misses it
     if not certain[start]:
         return float("inf")
-    idx = np.nonzero(certain)[0]
+    # no reward before the target is reachable: exactly 0
+    earns = _can_reach(on, b > 0)
+    if not earns[start]:
+        return 0.0
+    idx = np.nonzero(certain & earns)[0]
     sub = on[idx][:, idx]
     system = sp.identity(idx.size, format="csc") - sub.tocsc()
     x = _solve(system, b[idx])
