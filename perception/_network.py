@@ -33,6 +33,7 @@ __all__ = [
     "build_model",
     "count_macs",
     "count_params",
+    "estimate_from_logits",
     "load_model",
     "model_from_payload",
     "offline_logits",
@@ -556,9 +557,14 @@ class StreamingSegmenter:
         except Exception as exc:  # a failing step must not stop the stream
             return Estimate.invalid(float(t), f"network step failed: {exc}")
         self._last_t = float(t)
-        z = z - z.max()
-        p = np.exp(z)
-        return Estimate.from_probs(float(t), p / p.sum())
+        return estimate_from_logits(float(t), z)
+
+
+def estimate_from_logits(t: float, logits: npt.NDArray[np.float64]) -> Estimate:
+    """The estimate of already temperature-scaled logits (a stable softmax)."""
+    z = logits - logits.max()
+    p = np.exp(z)
+    return Estimate.from_probs(t, p / p.sum())
 
 
 def write_payload(payload: dict[str, Any], path: str | Path) -> None:

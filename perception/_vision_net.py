@@ -29,6 +29,7 @@ from perception._network import (
     StreamingSegmenter,
     TiFC,
     build_model,
+    estimate_from_logits,
     model_from_payload,
     read_payload,
     write_payload,
@@ -352,9 +353,7 @@ class VisionSegmenter:
         except Exception as exc:  # a failing step must not stop the stream
             return Estimate.invalid(float(t), f"network step failed: {exc}")
         self._last_t = float(t)
-        z = z - z.max()
-        p = np.exp(z)
-        return Estimate.from_probs(float(t), p / p.sum())
+        return estimate_from_logits(float(t), z)
 
 
 def save_vision_model(model: VisionModel, path: str | Path) -> None:
