@@ -97,3 +97,24 @@ def test_bad_dataset_lines_say_where(tmp_path: Path, line: str, why: str) -> Non
     path.write_text(line + "\n")
     with pytest.raises(PerceptionError, match=why):
         read_trials(path)
+
+
+def test_perception_trains_on_a_recorded_file(episode: Episode, tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    from click.testing import CliRunner
+
+    from perception.commands import group
+
+    other = run_episode(load(SPEC), Surgeon.draw(user=2))
+    data = tmp_path / "d.jsonl"
+    write_dataset([episode, other], data, source="test")
+    model = tmp_path / "m.pt"
+    res = CliRunner().invoke(group, ["train", "--epochs", "1", "--data", str(data),
+                                     "--out", str(model), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert model.is_file() and "saved tifc" in res.output
+    one = tmp_path / "one.jsonl"
+    write_dataset([episode], one, source="test")
+    res = CliRunner().invoke(group, ["train", "--epochs", "1", "--data", str(one),
+                                     "--out", str(model), "--no-progress"])
+    assert res.exit_code != 0 and "need at least 2" in str(res.exception or res.output)
