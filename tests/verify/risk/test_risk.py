@@ -201,3 +201,27 @@ def test_the_command_line(tmp_path: Path) -> None:
     # bad input: exit 2
     (tmp_path / "bad.json").write_text("{}")
     assert entry(["risk", str(spec), "--error-model", str(tmp_path / "bad.json")]) == 2
+
+
+def test_the_bundled_spec_with_the_shipped_error_model() -> None:
+    """The shipped model resolves the bundled spec's alpha comparisons, every risk has a
+    value, and a simulation of the same chain agrees with each."""
+    from automaton import load
+
+    spec = load("specs/pick_and_place.yaml")
+    model = load_error_model("models/tifc_error_model.json")
+    result = risk_analysis(spec, model, smc_runs=4000, seed=0)
+    assert {r.name for r in result.risks} == {
+        "misread_motion",
+        "grasp_while_not_handed_over",
+        "end_without_ui",
+        "ui_requests_per_task",
+        "task_ticks",
+    }
+    for r in result.risks:
+        assert np.isfinite(r.value) and r.value >= 0
+        if r.kind == "probability":
+            assert r.value <= 1
+        assert r.smc is not None
+        lo, hi = r.smc.interval
+        assert lo - 1e-9 <= r.value <= hi + 1e-9, (r.name, r.value, r.smc)
