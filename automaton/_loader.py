@@ -228,23 +228,13 @@ class _Builder:
 
     def divisions(self, tree: ex.Expr) -> None:
         """A division by a constant that is zero (after ``--set``) is an error in the spec."""
-        stack = [tree]
-        while stack:
-            node = stack.pop()
-            if isinstance(node, ex.BinOp):
-                if node.op == "/" and constant_value(node.right, self.parameter_values) == 0:
-                    raise ex.ExprError("division by zero", node.offset)
-                stack.extend((node.left, node.right))
-            elif isinstance(node, ex.Not | ex.Neg):
-                stack.append(node.operand)
-            elif isinstance(node, ex.BoolOp | ex.Compare):
-                stack.extend(node.operands)
-            elif isinstance(node, ex.Implies):
-                stack.extend((node.left, node.right))
-            elif isinstance(node, ex.In):
-                stack.extend((node.item, *node.options))
-            elif isinstance(node, ex.Call):
-                stack.extend(node.args)
+        for node in ex.walk(tree):
+            if (
+                isinstance(node, ex.BinOp)
+                and node.op == "/"
+                and constant_value(node.right, self.parameter_values) == 0
+            ):
+                raise ex.ExprError("division by zero", node.offset)
 
     # ---------------------------------------------------------------- sections
 

@@ -103,21 +103,11 @@ def required_on_invalid_ticks(node: ex.Expr, spec: Spec) -> bool:
 
 def prev_names(node: ex.Expr) -> set[str]:
     """Names read through ``prev`` in ``node``."""
-    found: set[str] = set()
-    stack: list[Any] = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ex.Call) and n.func == "prev":
-            arg = n.args[0]
-            if isinstance(arg, ex.Name):
-                found.add(arg.id)
-        for value in getattr(n, "__dataclass_fields__", {}):
-            child = getattr(n, value)
-            if isinstance(child, tuple):
-                stack.extend(c for c in child if hasattr(c, "__dataclass_fields__"))
-            elif hasattr(child, "__dataclass_fields__"):
-                stack.append(child)
-    return found
+    return {
+        n.args[0].id
+        for n in ex.walk(node)
+        if isinstance(n, ex.Call) and n.func == "prev" and isinstance(n.args[0], ex.Name)
+    }
 
 
 def substitute_outputs(node: ex.Expr, values: dict[str, ex.Expr]) -> ex.Expr:
