@@ -274,12 +274,16 @@ def invalid_sample(
 
 def _corruption(ctx: _Context, kinds: tuple[str, ...]) -> st.SearchStrategy[Corruption]:
     """A corruption of one of ``kinds``, drawn apart from the sample (so it shrinks on its
-    own, towards the first kind and its simplest corruption)."""
-    options = {k: st.sampled_from(corruptions(ctx.spec, k)) for k in kinds}
+    own): the kind, then the field, then the value, each towards the first."""
+    fields: dict[str, dict[str, list[Corruption]]] = {}
+    for k in kinds:
+        for c in corruptions(ctx.spec, k):
+            fields.setdefault(k, {}).setdefault(c.key, []).append(c)
 
     @st.composite
     def draw_one(draw: st.DrawFn) -> Corruption:
-        one: Corruption = draw(options[draw(st.sampled_from(kinds))])
+        by_field = fields[draw(st.sampled_from(kinds))]
+        one: Corruption = draw(st.sampled_from(by_field[draw(st.sampled_from(list(by_field)))]))
         return one
 
     return draw_one()

@@ -424,7 +424,7 @@ def test_monitors_agree_with_rtamt_on_mutants_where_properties_fail() -> None:
     """On the spec's mutants the properties do fail: both views see the same violations."""
     from verify.check.mutation import mutants
 
-    drawn = _drawn_traces(40)
+    drawn = _drawn_traces(60)
     violated: dict[str, int] = {}
     for i, mutant in enumerate(mutants(BUNDLED)):
         if i % 3:
