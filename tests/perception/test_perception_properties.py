@@ -25,8 +25,6 @@ labels = st.lists(st.integers(0, 4), min_size=1, max_size=60)
 
 @given(labels)
 def test_perfect_prediction_scores_100(y: list[int]) -> None:
-    if len(y) < 2 or y[-1] != y[-2]:
-        y = [*y, y[-1]]  # MS-TCN quirk: a final one-frame segment has IoU 0/0 -> not a hit
     s = segment_scores([y], [y])
     assert s.accuracy == 100.0 and s.edit == 100.0
     assert all(v == pytest.approx(100.0) for v in s.f1.values())
@@ -35,7 +33,7 @@ def test_perfect_prediction_scores_100(y: list[int]) -> None:
 @given(labels)
 def test_segments_are_maximal_runs(y: list[int]) -> None:
     labs, starts, ends = segments(y)
-    assert starts[0] == 0 and ends[-1] == len(y) - 1
+    assert starts[0] == 0 and ends[-1] == len(y)  # ends are exclusive (MS-TCN's fixed eval.py)
     assert all(a != b for a, b in itertools.pairwise(labs))
     assert all(y[s] == lab for s, lab in zip(starts, labs, strict=True))
 
@@ -61,8 +59,10 @@ def test_ece_bounded_and_auroc_flips(conf: list[float], seed: int) -> None:
         assert auroc(conf, ~ok) == pytest.approx(1.0 - a)
 
 
-def test_ms_tcn_quirk_final_one_frame_segment_is_never_a_hit() -> None:
-    assert f_score([0, 0, 1], [0, 0, 1], 0.1) == (1.0, 1.0, 1.0)
+def test_a_final_one_frame_segment_is_a_hit() -> None:
+    # MS-TCN's eval.py before its 2020 fix ended the last segment one frame early, so a perfect
+    # prediction [0, 0, 1] scored (tp 1, fp 1, fn 1); the fixed version, followed here, (2, 0, 0)
+    assert f_score([0, 0, 1], [0, 0, 1], 0.1) == (2.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize(

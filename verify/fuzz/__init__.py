@@ -16,14 +16,13 @@ from verify.fuzz.monitor import (
     monitorable,
     monitors,
 )
+from verify.fuzz.shape import TaskShape, task_shape
 from verify.fuzz.strategies import (
     CONFIDENCE_MODELS,
     INVALID_KINDS,
     Sample,
-    TaskShape,
     confidence,
     invalid_sample,
-    task_shape,
     task_traces,
     traces,
 )
