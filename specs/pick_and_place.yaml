@@ -244,7 +244,7 @@ properties:
     description: >-
       the band timer runs only while T_l < alpha < T_h (strict: alpha = T_l is a failure,
       alpha = T_h a trusted reading) and restarts on any tick outside it
-    invariant: not (T_l < alpha and alpha < T_h) -> band == 0
+    invariant: band > 0 -> T_l < alpha and alpha < T_h
   - name: err_exits_only_through_ack
     requirement: SR7
     description: the arm leaves ERR only on the surgeon's acknowledgement, and then to UI

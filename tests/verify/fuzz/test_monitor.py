@@ -89,7 +89,7 @@ def test_bundled_spec_holds_on_its_nominal_trace() -> None:
 
     run = monitor_trace(spec, list(read_trace("specs/traces/nominal.jsonl")))
     assert run.violations == ()
-    assert len(run.monitored) == 17  # every property but leads_to and reachable
+    assert len(run.monitored) == 20  # every property but leads_to and reachable
     assert run.ticks[-1].state == "End"
 
 
