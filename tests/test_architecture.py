@@ -176,3 +176,36 @@ def test_the_private_rule_itself(
         assert mine == []
     else:
         assert len(mine) == 1 and expected in mine[0]
+
+
+MAX_MODULE_LINES = 900
+MAX_FUNCTION_LINES = 80
+# Known exceptions, each capped at its length today so it cannot grow: numeric set-up code of
+# the MPC that has not been split yet, and the loader (its keys are one method each).
+KNOWN_LONG = {
+    "automaton/_loader.py": 920,
+    "mpc/_controller.py:__init__": 104,
+    "mpc/_controller.py:_solve_qp": 99,
+    "mpc/_controller.py:step": 96,
+    "mpc/_waypoints.py:waypoint_arrays": 87,
+    "verify/fuzz/falsify.py:falsify": 81,
+}
+
+
+def _lengths() -> Iterator[tuple[str, int, int]]:
+    """(place, length, limit) of every module and function."""
+    for path in MODULES.values():
+        rel = str(path.relative_to(ROOT))
+        text = path.read_text(encoding="utf-8")
+        yield rel, len(text.splitlines()), KNOWN_LONG.get(rel, MAX_MODULE_LINES)
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                assert node.end_lineno is not None
+                place = f"{rel}:{node.name}"
+                length = node.end_lineno - node.lineno + 1
+                yield place, length, KNOWN_LONG.get(place, MAX_FUNCTION_LINES)
+
+
+def test_no_module_or_function_too_long() -> None:
+    over = [f"{place}: {n} lines (at most {limit})" for place, n, limit in _lengths() if n > limit]
+    assert not over, "too long:\n" + "\n".join(over)
