@@ -106,6 +106,15 @@ class _QPPattern:
     ) -> None:
         from mpc._solvers import SparseQP
 
+        blocks = self._blocks(cfg, n_obs, obs_first, pair_first)
+        self._assemble(cfg, blocks, SparseQP)
+        self._cost(cfg)
+
+    def _blocks(
+        self, cfg: MPCConfig, n_obs: int, obs_first: npt.NDArray[np.int64],
+        pair_first: npt.NDArray[np.int64],
+    ) -> dict[str, Any]:
+        """The column layout of the QP and, per row block, the columns of every row."""
         na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
         m = cfg.speed_generators
         ia, ib = _arm_pairs(na)
@@ -158,6 +167,11 @@ class _QPPattern:
                     np.concatenate([x(pair_k + shift, ib[pair_p]), s_c], axis=1),
                 ], axis=1)
                 self.index["pair_" + side] = pair_k * npair + pair_p
+        return blocks
+
+    def _assemble(self, cfg: MPCConfig, blocks: dict[str, Any], qp_type: Any) -> None:
+        """The constraint matrix's pattern, its value views per block, and the row bounds."""
+        nx, d, big_n = self.nx, cfg.dim, cfg.horizon
         rows: list[Any] = []
         cols: list[Any] = []
         spans: list[tuple[int, int, tuple[int, ...]]] = []
@@ -170,7 +184,7 @@ class _QPPattern:
             spans.append((start, count, c.shape))
             start += count
         self.m = start
-        self.qp = SparseQP(self.n, self.m, np.concatenate(rows), np.concatenate(cols))
+        self.qp = qp_type(self.n, self.m, np.concatenate(rows), np.concatenate(cols))
         self.values = np.zeros(sum(int(np.prod(s)) for _, _, s in spans))
         self.lba = np.zeros(self.m)
         self.uba = np.full(self.m, np.inf)
@@ -194,6 +208,9 @@ class _QPPattern:
                 v[:, :, d] = 1.0
                 v[:, 0, d + 1], v[:, 1, d + 1] = -1.0, 1.0
                 self.bounds[name][:] = self.half
+
+    def _cost(self, cfg: MPCConfig) -> None:
+        big_n, nx, stride = cfg.horizon, self.nx, self.stride
         # cost ½ Σ_{k≥1} 2|x_k − g|² + ρ Σ s_k, a tiny regularisation of everything else
         h = np.full((big_n + 1, stride), 1e-6)
         h[1:, :nx] = 2.0

@@ -179,17 +179,26 @@ def test_the_private_rule_itself(
 
 
 MAX_MODULE_LINES = 900
-MAX_FUNCTION_LINES = 80
-# Known exceptions, each capped at its length today so it cannot grow: numeric set-up code of
-# the MPC that has not been split yet, and the loader (its keys are one method each).
+MAX_FUNCTION_LINES = 80  # of code: a function's docstring is documentation and does not count
+# Known exceptions, each capped at its length today so it cannot grow: two numeric functions
+# of the MPC not split yet, and the loader (its keys are one method each).
 KNOWN_LONG = {
     "automaton/_loader.py": 920,
-    "mpc/_controller.py:__init__": 104,
     "mpc/_controller.py:_solve_qp": 99,
-    "mpc/_controller.py:step": 96,
-    "mpc/_waypoints.py:waypoint_arrays": 87,
-    "verify/fuzz/falsify.py:falsify": 81,
+    "mpc/_waypoints.py:waypoint_arrays": 86,
 }
+
+
+def _docstring_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    first = node.body[0] if node.body else None
+    if (
+        isinstance(first, ast.Expr)
+        and isinstance(first.value, ast.Constant)
+        and isinstance(first.value.value, str)
+        and first.end_lineno is not None
+    ):
+        return first.end_lineno - first.lineno + 1
+    return 0
 
 
 def _lengths() -> Iterator[tuple[str, int, int]]:
@@ -202,7 +211,7 @@ def _lengths() -> Iterator[tuple[str, int, int]]:
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 assert node.end_lineno is not None
                 place = f"{rel}:{node.name}"
-                length = node.end_lineno - node.lineno + 1
+                length = node.end_lineno - node.lineno + 1 - _docstring_lines(node)
                 yield place, length, KNOWN_LONG.get(place, MAX_FUNCTION_LINES)
 
 
