@@ -9,11 +9,12 @@ package          owns                                                        may
 ``fuzz``         trace strategies and generation, campaigns, monitors,       logic, check
                  falsification
 ``proxy``        the 2D pymunk scene, the closed loop with the MPC, pictures  mpc, perception
+``risk``         error models, the product DTMC, exact solver, PRISM export  logic, check
 ``report``       the safety report (HTML, JSON, JUnit, SARIF, PDF)           all above
 ``cli``          the ``taskvet`` command, one module a command               all above
 ===============  ==========================================================  ===============
 
 Data flow one way: YAML → model (``automaton``) → supervisor → abstraction → verdicts →
-fuzz / replay → report. ``verify.pytest_plugin`` is the pytest entry point. Nothing outside
+fuzz / replay / risk → report. ``verify.pytest_plugin`` is the pytest entry point. Nothing outside
 ``verify`` imports it.
 """
