@@ -10,6 +10,8 @@ import click
 
 from verify.cli.options import load_spec, set_option, write_json
 
+_BUNDLED = "specs/pick_and_place.yaml"
+
 
 class _RiskGroup(click.Group):
     """``risk fit ...`` runs the fit; ``risk SPEC ...`` the analysis."""
@@ -143,7 +145,8 @@ def _write_traces(result: Any, spec: Any, failing: list[Any], out: Path) -> None
 
 @risk.command(name="fit")
 @click.argument("model_path", metavar="MODEL", type=click.Path(dir_okay=False, exists=True))
-@click.option("--spec", "spec", required=True, type=click.Path(dir_okay=False),
+@click.option("--spec", "spec", default=_BUNDLED, show_default=True,
+              type=click.Path(dir_okay=False),
               help="The spec whose alpha classes (and risks) the model must resolve.")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Where to write the error model (JSON).")
