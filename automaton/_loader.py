@@ -6,7 +6,6 @@ The loader never stops at the first problem: it records each one as a located
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import math
 import re
@@ -16,24 +15,21 @@ from pathlib import Path
 from types import MappingProxyType
 
 from . import expr as ex
-from ._risk import risk_control, risk_matrix
+from ._hints import did_you_mean, show
+from ._safety import hazards, requirements, risk_matrix
 from ._scope import constant_value, make_scope, type_of
 from ._source import Node, SourceMap, parse_yaml
 from .errors import Problem, SpecError
 from .model import (
-    SEVERITIES,
     BoolDomain,
     Domain,
     EnumDomain,
-    Hazard,
     Hold,
     Input,
     Output,
     OutputValue,
     Parameter,
     RealDomain,
-    Requirement,
-    Severity,
     Spec,
     State,
     Timer,
@@ -108,23 +104,6 @@ def load_text(
     return spec
 
 
-def _suggest(word: str, options: list[str] | tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
-def _show(node: Node) -> str:
-    if node.kind != "scalar":
-        return f"a {node.kind}"
-    if node.value is None:
-        return "null"
-    if isinstance(node.value, bool):
-        return f"the boolean {node.text}"
-    if isinstance(node.value, str):
-        return f"the string {node.value!r}"
-    return f"{node.text}"
-
-
 class _Builder:
     def __init__(self, source: SourceMap, problems: list[Problem], overrides: dict[str, str]):
         self.source = source
@@ -145,7 +124,7 @@ class _Builder:
         if node.kind != "mapping":
             if node.value is None:
                 return {}
-            self.err(node, f"{what} must be a mapping, got {_show(node)}")
+            self.err(node, f"{what} must be a mapping, got {show(node)}")
             return None
         value: dict[str, Node] = node.value
         return value
@@ -155,7 +134,7 @@ class _Builder:
             if key not in allowed:
                 self.err(
                     child,
-                    f"unknown key {key!r} in {what}{_suggest(key, allowed)} "
+                    f"unknown key {key!r} in {what}{did_you_mean(key, allowed)} "
                     f"(allowed: {', '.join(allowed)})",
                 )
 
@@ -163,7 +142,7 @@ class _Builder:
         if node is None:
             return None
         if node.kind != "scalar" or not isinstance(node.value, str):
-            self.err(node, f"{what} must be a string, got {_show(node)}")
+            self.err(node, f"{what} must be a string, got {show(node)}")
             return None
         if required and not node.value.strip():
             self.err(node, f"{what} must not be empty")
@@ -180,7 +159,7 @@ class _Builder:
             and _DECIMAL.match(node.text.strip().replace("_", ""))
         ):
             return Fraction(node.text.strip().replace("_", ""))
-        self.err(node, f"{what} must be a number written as a decimal, got {_show(node)}")
+        self.err(node, f"{what} must be a number written as a decimal, got {show(node)}")
         return None
 
     def identifier(self, key: str, node: Node, what: str) -> bool:
@@ -204,7 +183,7 @@ class _Builder:
         if node is None:
             return None
         if node.kind != "scalar" or node.value is None:
-            self.err(node, f"{what} must be an expression, got {_show(node)}")
+            self.err(node, f"{what} must be an expression, got {show(node)}")
             return None
         value = node.value
         if isinstance(value, bool):
@@ -214,7 +193,7 @@ class _Builder:
         elif isinstance(value, str):
             text = value
         else:
-            self.err(node, f"{what} must be an expression, got {_show(node)}")
+            self.err(node, f"{what} must be an expression, got {show(node)}")
             return None
         try:
             tree = ex.parse(text)
@@ -252,7 +231,7 @@ class _Builder:
         elif version.value != FORMAT_VERSION or isinstance(version.value, bool):
             self.err(
                 version,
-                f"unsupported format version {_show(version)}; this taskvet reads 'taskvet: 1'",
+                f"unsupported format version {show(version)}; this taskvet reads 'taskvet: 1'",
             )
 
         name = self.string(top.get("name"), "name", required=True)
@@ -286,8 +265,9 @@ class _Builder:
         properties = self.listing(top.get("properties"), "properties")
         assumptions = self.listing(top.get("assumptions"), "assumptions")
         risks = self.listing(top.get("risks"), "risks")
-        hazards = self.hazards(top.get("hazards"))
-        requirements = self.requirements(top.get("requirements"), top.get("hazards"), hazards)
+        hazard_map = hazards(self, top.get("hazards"))
+        requirement_map = requirements(self, top.get("requirements"), top.get("hazards"),
+                                       hazard_map)
         risk = risk_matrix(self, top.get("risk"))
         self.unused_overrides(parameters)
 
@@ -308,110 +288,19 @@ class _Builder:
             properties=tuple(n.plain_value() for n in properties),
             assumptions=tuple(n.plain_value() for n in assumptions),
             risks=tuple(n.plain_value() for n in risks),
-            hazards=MappingProxyType(hazards),
-            requirements=MappingProxyType(requirements),
+            hazards=MappingProxyType(hazard_map),
+            requirements=MappingProxyType(requirement_map),
             risk=risk,
             file=self.source.file,
             sha256=sha256,
             source=self.source,
         )
 
-    def hazards(self, node: Node | None) -> dict[str, Hazard]:
-        """``hazards: {H1: {description, harm, severity}}``; severity from :data:`SEVERITIES`."""
-        out: dict[str, Hazard] = {}
-        for key, child in (self.mapping(node, "hazards") or {}).items():
-            what = f"hazard {key}"
-            if not self.identifier(key, child, "hazard"):
-                continue
-            fields = self.mapping(child, what)
-            if fields is None:
-                continue
-            self.keys(child, ("description", "harm", "severity"), what)
-            texts = {}
-            for name in ("description", "harm"):
-                if name not in fields:
-                    self.err(child, f"{what} needs '{name}:' (a sentence)")
-                texts[name] = self.string(fields.get(name), f"{what} {name}", required=True)
-            severity = self.severity(fields.get("severity"), child, what)
-            description, harm = texts["description"], texts["harm"]
-            if description is not None and harm is not None and severity is not None:
-                out[key] = Hazard(description, harm, severity)
-        return out
-
-    def severity(self, node: Node | None, parent: Node, what: str) -> Severity | None:
-        scale = ", ".join(SEVERITIES)
-        if node is None:
-            self.err(parent, f"{what} needs 'severity:' (one of {scale})")
-            return None
-        for level in SEVERITIES:
-            if node.kind == "scalar" and node.value == level:
-                return level
-        word = node.value if isinstance(node.value, str) else ""
-        self.err(
-            node,
-            f"{what} severity must be one of {scale}, got {_show(node)}"
-            f"{_suggest(word, SEVERITIES) if word else ''}",
-        )
-        return None
-
-    def requirements(
-        self, node: Node | None, hazards_node: Node | None, hazards: Mapping[str, Hazard]
-    ) -> dict[str, Requirement]:
-        """``requirements: {R1: {text, hazards: [H1, ...], control}}``; every hazard named must
-        exist; ``control`` is the type of risk control (see :data:`RISK_CONTROLS`)."""
-        out: dict[str, Requirement] = {}
-        known = [k for k, _ in hazards_node.items()] if hazards_node is not None else []
-        for key, child in (self.mapping(node, "requirements") or {}).items():
-            what = f"requirement {key}"
-            if not self.identifier(key, child, "requirement"):
-                continue
-            fields = self.mapping(child, what)
-            if fields is None:
-                continue
-            self.keys(child, ("text", "hazards", "control"), what)
-            control = risk_control(self, fields.get("control"), what)
-            if "text" not in fields:
-                self.err(child, f"{what} needs 'text:' (what must hold)")
-            text = self.string(fields.get("text"), f"{what} text", required=True)
-            names: list[str] = []
-            ok = True
-            hazards_node = fields.get("hazards")
-            if hazards_node is None:
-                self.err(child, f"{what} needs 'hazards: [H1, ...]' (the hazards it mitigates)")
-                ok = False
-            else:
-                items = self.listing(hazards_node, f"{what} hazards")
-                if not items:
-                    if hazards_node.kind == "list" or hazards_node.value is None:
-                        self.err(hazards_node, f"{what} must name at least one hazard")
-                    ok = False
-                for item in items:
-                    name = item.value
-                    if not isinstance(name, str):
-                        self.err(item, f"{what}: a hazard is named by a string, got {_show(item)}")
-                        ok = False
-                    elif name not in known:
-                        listed = ", ".join(known) or "none"
-                        self.err(
-                            item,
-                            f"{what} names unknown hazard {name!r}{_suggest(name, known)} "
-                            f"(hazards: {listed})",
-                        )
-                        ok = False
-                    elif name in names:
-                        self.err(item, f"{what} names hazard {name!r} twice")
-                        ok = False
-                    else:
-                        names.append(name)
-            if text is not None and ok and all(n in hazards for n in names):
-                out[key] = Requirement(text, tuple(names), control)
-        return out
-
     def listing(self, node: Node | None, what: str) -> list[Node]:
         if node is None or node.value is None:
             return []
         if node.kind != "list":
-            self.err(node, f"{what} must be a list, got {_show(node)}")
+            self.err(node, f"{what} must be a list, got {show(node)}")
             return []
         items: list[Node] = node.value
         return items
@@ -462,7 +351,7 @@ class _Builder:
                 known = ", ".join(parameters) or "none"
                 self.err(
                     "$.parameters",
-                    f"--set {key}={value} names no parameter{_suggest(key, list(parameters))} "
+                    f"--set {key}={value} names no parameter{did_you_mean(key, list(parameters))} "
                     f"(parameters: {known})",
                 )
 
@@ -507,7 +396,7 @@ class _Builder:
                 if extra in spec:
                     self.err(spec[extra], f"{what}: a bool has no {extra}")
         else:
-            self.err(type_node, f"{what}: unknown type {_show(type_node)} (use enum, real or bool)")
+            self.err(type_node, f"{what}: unknown type {show(type_node)} (use enum, real or bool)")
             return None
         default: Value | None = None
         if "default" in spec:
@@ -536,7 +425,7 @@ class _Builder:
                 self.err(item, f"{what}: YAML read {item.text!r} as a boolean; quote it")
                 continue
             if not isinstance(value, str) or not _IDENT.match(value) or value in ex.KEYWORDS:
-                self.err(item, f"{what}: an enum value must be a plain name, got {_show(item)}")
+                self.err(item, f"{what}: an enum value must be a plain name, got {show(item)}")
                 continue
             if value in values:
                 self.err(item, f"{what}: duplicate value {value!r}")
@@ -549,11 +438,11 @@ class _Builder:
         if isinstance(domain, EnumDomain):
             if isinstance(value, str) and value in domain.values:
                 return value
-            self.err(node, f"{what} must be one of {', '.join(domain.values)}, got {_show(node)}")
+            self.err(node, f"{what} must be one of {', '.join(domain.values)}, got {show(node)}")
         elif isinstance(domain, BoolDomain):
             if isinstance(value, bool):
                 return value
-            self.err(node, f"{what} must be true or false, got {_show(node)}")
+            self.err(node, f"{what} must be true or false, got {show(node)}")
         else:
             number = self.number(node, what)
             if number is not None:
@@ -709,7 +598,7 @@ class _Builder:
             if key not in outputs:
                 self.err(
                     child,
-                    f"state {state} sets unknown output {key!r}{_suggest(key, list(outputs))}",
+                    f"state {state} sets unknown output {key!r}{did_you_mean(key, list(outputs))}",
                 )
                 continue
             got = self.output_value(child, outputs[key], scope, f"state {state} output {key}")
@@ -775,7 +664,7 @@ class _Builder:
         if name is None:
             return None
         if name not in names:
-            self.err(node, f"on_invalid names unknown state {name!r}{_suggest(name, names)}")
+            self.err(node, f"on_invalid names unknown state {name!r}{did_you_mean(name, names)}")
             return None
         state = states.get(name)
         if state is not None:
@@ -811,7 +700,7 @@ class _Builder:
             else:
                 target = self.string(to, "to")
                 if target is not None and target not in states:
-                    self.err(to, f"unknown target state {target!r}{_suggest(target, states)}")
+                    self.err(to, f"unknown target state {target!r}{did_you_mean(target, states)}")
                     target = None
             when = spec.get("when")
             guard = None
@@ -885,11 +774,12 @@ class _Builder:
         ok = True
         for item in items:
             if item.kind != "scalar" or not isinstance(item.value, str):
-                self.err(item, f"{what} must name states, got {_show(item)}")
+                self.err(item, f"{what} must name states, got {show(item)}")
                 ok = False
             elif item.value not in states:
                 self.err(
-                    item, f"{what} names unknown state {item.value!r}{_suggest(item.value, states)}"
+                    item,
+                    f"{what} names unknown state {item.value!r}{did_you_mean(item.value, states)}",
                 )
                 ok = False
             elif item.value in names:
@@ -909,8 +799,8 @@ class _Builder:
             if not isinstance(item.value, str) or item.value not in timers:
                 self.err(
                     item,
-                    f"reset names unknown timer {_show(item)}"
-                    f"{_suggest(str(item.value), list(timers))}",
+                    f"reset names unknown timer {show(item)}"
+                    f"{did_you_mean(str(item.value), list(timers))}",
                 )
                 ok = False
             elif item.value not in names:

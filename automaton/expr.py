@@ -27,13 +27,13 @@ passed to Python's ``eval``.
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Literal, NamedTuple, TypeAlias
 
+from ._hints import did_you_mean
 from .errors import TaskvetError
 
 __all__ = [
@@ -576,9 +576,7 @@ def _unknown_or_bare(sym: _Sym, scope: Mapping[str, VarInfo], want: Type) -> str
             known.update(info.type.values)
     if sym.name in known:
         return f"{sym.name!r} is a value, not {describe(want)}; compare it, e.g. 'x == {sym.name}'"
-    close = difflib.get_close_matches(sym.name, sorted(scope), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"unknown name {sym.name!r}{hint}"
+    return f"unknown name {sym.name!r}{did_you_mean(sym.name, sorted(scope))}"
 
 
 class _Checker:

@@ -106,6 +106,7 @@ class _QPPattern:
     ) -> None:
         from mpc._solvers import SparseQP
 
+        self.n_obs = n_obs
         blocks = self._blocks(cfg, n_obs, obs_first, pair_first)
         self._assemble(cfg, blocks, SparseQP)
         self._cost(cfg)
@@ -561,18 +562,14 @@ class MPC:
         lin: FloatArray,
     ) -> tuple[FloatArray, float, bool, str]:
         cfg = self.config
-        oa, ob, va, vb, rad = arrays
-        nh = oa.shape[0]
-        na, d, big_n = cfg.n_arms, cfg.dim, cfg.horizon
-        tro = self._trocars / self._scale
+        oa, ob, va, vb, _ = arrays
+        big_n = cfg.horizon
         if cfg.swept:
             tips_lin = 0.5 * (lin[:-1] + lin[1:])
             t_lin = self._t_mid
         else:
             tips_lin = lin[1:]
             t_lin = self._t_end
-        d_s = cfg.d_s / self._scale
-        ia, ib = self._pair_index
         # closest points of every shaft pair at the linearisation (one batched closed form);
         # arm pairs at interval 0 use the actual shafts: x_0 is certified too
         # (and, as a last row, at the current shafts for the reachability bound)
@@ -582,79 +579,110 @@ class MPC:
         if cfg.swept:
             pair_lin[0] = lin[0]
         dist, x1, x2 = self._shafts_closest(
-            tro, np.concatenate([tips_lin, p0[None]]), np.concatenate([oa_t, oa[None]]),
-            np.concatenate([ob_t, ob[None]]), np.concatenate([pair_lin, p0[None]]),
+            self._trocars / self._scale, np.concatenate([tips_lin, p0[None]]),
+            np.concatenate([oa_t, oa[None]]), np.concatenate([ob_t, ob[None]]),
+            np.concatenate([pair_lin, p0[None]]),
         )
-        obs_first, pair_first = self._first_rows(dist[big_n], alphas, arrays)
-        dist, x1, x2 = dist[:big_n], x1[:big_n], x2[:big_n]
-        key = (nh, obs_first.tobytes(), pair_first.tobytes())
-        pat = self._patterns.get(key)
-        if pat is None:
-            if len(self._patterns) >= _PATTERN_CACHE:
-                self._patterns.pop(next(iter(self._patterns)))  # the oldest
-            pat = self._patterns[key] = _QPPattern(cfg, nh, obs_first, pair_first)
-        nx, stride = pat.nx, pat.stride
-        views, bounds = pat.views, pat.bounds
-        pat.q[1:, :nx] = -2.0 * g.ravel()
+        pat = self._pattern(oa.shape[0], *self._first_rows(dist[big_n], alphas, arrays))
+        pat.q[1:, : pat.nx] = -2.0 * g.ravel()
         # gaps: the zonotope of each move, rotated so that its far vertex follows the plan
         rot = _rotations(self._vertex, lin[1:] - lin[:-1])  # (N, na, d, d)
-        np.matmul(rot, self._generators, out=views["gap"][..., 1:-1])
+        np.matmul(rot, self._generators, out=pat.views["gap"][..., 1:-1])
+        ia, ib = self._pair_index
         alt = np.concatenate([
-            (tips_lin[:, :, None] - 0.5 * (oa_t + ob_t)[:, None]).reshape(big_n, na * nh, d),
+            (tips_lin[:, :, None] - 0.5 * (oa_t + ob_t)[:, None]).reshape(
+                big_n, cfg.n_arms * oa.shape[0], cfg.dim),
             pair_lin[:, ia] - pair_lin[:, ib],
         ], axis=1)
-        normals = _unit_normals(x1, x2, dist, alt)  # (N, na·nh + P, d)
-        if nh:
-            n = normals[:, : na * nh].reshape(big_n, na, nh, d)
-            # the plane through the obstacle's support over the interval (it moves linearly)
-            times = self._t_ends if cfg.swept else self._t_end[:, None]  # (N, T)
-            ends = np.concatenate([oa + times[:, :, None, None] * va,
-                                   ob + times[:, :, None, None] * vb], axis=1)  # (N, 2T, nh, d)
-            c = np.max(np.einsum("kahd,kphd->kahp", n, ends), axis=3)
-            need = self._surfaces(rad, self._scale)[: na * nh].reshape(na, nh) + d_s
-            bound = (c + need).ravel()
-            n_rows = n.reshape(-1, d)
-            for name in ("obs_end", "obs_start"):
-                if name in views:
-                    idx = pat.index[name]
-                    views[name][:, :d] = n_rows[idx]
-                    bounds[name][:] = bound[idx]
-        if pat.has_pairs:
-            n = normals[:, na * nh:]  # (N, P, d)
-            n_rows = n.reshape(-1, d)
-            # separating plane n·y = c with a free offset c per interval and pair: tip a on
-            # n·y ≥ c + R/2, tip b on n·y ≤ c − R/2 (the offset settles where the two arms'
-            # costs balance; the trocar ends are left to the exact check of the first move,
-            # a fixed trocar on the plane would freeze the shaft's rotation about it)
-            for name in ("pair_end", "pair_start"):
-                if name in views:
-                    idx = pat.index[name]
-                    views[name][:, 0, :d] = n_rows[idx]
-                    views[name][:, 1, :d] = -n_rows[idx]
-            if "pair_start" in views:  # stage 0: never ask more than the shafts already have
-                npair = len(ia)
-                idx = pat.index["pair_start"]
-                first = idx < npair
-                p = idx[first]
-                gap0 = 0.5 * np.einsum("pd,pd->p", n[0, p], p0[ia[p]] - p0[ib[p]])
-                bounds["pair_start"][first] = np.minimum(pat.half, gap0)[:, None]
+        normals = _unit_normals(x1[:big_n], x2[:big_n], dist[:big_n], alt)  # (N, na·nh + P, d)
+        self._set_obstacle_rows(pat, normals, arrays)
+        self._set_pair_rows(pat, normals, p0)
         lbx, ubx = pat.lbx, pat.ubx
-        lbx[0, :nx] = ubx[0, :nx] = p0.ravel()
-        lbx[:big_n, nx:pat.s_col] = -alphas[:, None]
-        ubx[:big_n, nx:pat.s_col] = alphas[:, None]
+        lbx[0, : pat.nx] = ubx[0, : pat.nx] = p0.ravel()
+        lbx[:big_n, pat.nx:pat.s_col] = -alphas[:, None]
+        ubx[:big_n, pat.nx:pat.s_col] = alphas[:, None]
         z, ok, msg = pat.qp.solve(
             pat.h, pat.q.ravel()[: pat.n], pat.values, pat.lba, pat.uba,
             lbx.ravel()[: pat.n], ubx.ravel()[: pat.n],
         )
         if not ok or not np.all(np.isfinite(z)):
             return lin, 0.0, False, msg
+        return self._unpack(z, pat, p0), float(np.max(z[pat.s_col: big_n * pat.stride:
+                                                          pat.stride])), True, msg
+
+    def _pattern(
+        self, nh: int, obs_first: npt.NDArray[np.int64], pair_first: npt.NDArray[np.int64],
+    ) -> _QPPattern:
+        """The QP's sparsity pattern for these row sets, from the cache when it was built."""
+        key = (nh, obs_first.tobytes(), pair_first.tobytes())
+        pat = self._patterns.get(key)
+        if pat is None:
+            if len(self._patterns) >= _PATTERN_CACHE:
+                self._patterns.pop(next(iter(self._patterns)))  # the oldest
+            pat = self._patterns[key] = _QPPattern(self.config, nh, obs_first, pair_first)
+        return pat
+
+    def _set_obstacle_rows(
+        self, pat: _QPPattern, normals: FloatArray, arrays: tuple[FloatArray, ...],
+    ) -> None:
+        """Arm–obstacle rows: the plane through the obstacle's support over the interval."""
+        cfg = self.config
+        oa, ob, va, vb, rad = arrays
+        na, nh, d, big_n = cfg.n_arms, oa.shape[0], cfg.dim, cfg.horizon
+        if not nh:
+            return
+        n = normals[:, : na * nh].reshape(big_n, na, nh, d)
+        # the obstacle moves linearly, so its support over the interval is at an end
+        times = self._t_ends if cfg.swept else self._t_end[:, None]  # (N, T)
+        ends = np.concatenate([oa + times[:, :, None, None] * va,
+                               ob + times[:, :, None, None] * vb], axis=1)  # (N, 2T, nh, d)
+        c = np.max(np.einsum("kahd,kphd->kahp", n, ends), axis=3)
+        need = self._surfaces(rad, self._scale)[: na * nh].reshape(na, nh) + cfg.d_s / self._scale
+        bound = (c + need).ravel()
+        n_rows = n.reshape(-1, d)
+        for name in ("obs_end", "obs_start"):
+            if name in pat.views:
+                idx = pat.index[name]
+                pat.views[name][:, :d] = n_rows[idx]
+                pat.bounds[name][:] = bound[idx]
+
+    def _set_pair_rows(self, pat: _QPPattern, normals: FloatArray, p0: FloatArray) -> None:
+        """Arm–arm rows: a separating plane per interval and pair.
+
+        The plane n·y = c has a free offset c per interval and pair: tip a on n·y ≥ c + R/2,
+        tip b on n·y ≤ c − R/2 (the offset settles where the two arms' costs balance; the
+        trocar ends are left to the exact check of the first move, a fixed trocar on the plane
+        would freeze the shaft's rotation about it).
+        """
+        if not pat.has_pairs:
+            return
+        cfg = self.config
+        d = cfg.dim
+        n = normals[:, cfg.n_arms * pat.n_obs:]  # (N, P, d)
+        n_rows = n.reshape(-1, d)
+        for name in ("pair_end", "pair_start"):
+            if name in pat.views:
+                idx = pat.index[name]
+                pat.views[name][:, 0, :d] = n_rows[idx]
+                pat.views[name][:, 1, :d] = -n_rows[idx]
+        if "pair_start" in pat.views:  # stage 0: never ask more than the shafts already have
+            ia, ib = self._pair_index
+            idx = pat.index["pair_start"]
+            first = idx < len(ia)
+            p = idx[first]
+            gap0 = 0.5 * np.einsum("pd,pd->p", n[0, p], p0[ia[p]] - p0[ib[p]])
+            pat.bounds["pair_start"][first] = np.minimum(pat.half, gap0)[:, None]
+
+    def _unpack(self, z: FloatArray, pat: _QPPattern, p0: FloatArray) -> FloatArray:
+        """The plan (N + 1, arms, dim) from the QP's solution vector, starting at ``p0``."""
+        cfg = self.config
+        big_n, nx, stride = cfg.horizon, pat.nx, pat.stride
         flat = np.empty((big_n + 1, nx))
         flat[:big_n] = z[: big_n * stride].reshape(big_n, stride)[:, :nx]
         flat[big_n] = z[big_n * stride:]
-        plan = flat.reshape(big_n + 1, na, d)
+        plan = flat.reshape(big_n + 1, cfg.n_arms, cfg.dim)
         plan[0] = p0
-        slack = z[pat.s_col: big_n * stride: stride]
-        return plan, float(np.max(slack)), True, msg
+        return plan
 
     def _solve_ipopt(
         self, p0: FloatArray, g: FloatArray, alpha: float, arrays: tuple[FloatArray, ...],

@@ -5,8 +5,10 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from mpc._arrays import FloatArray
 from mpc._geometry import capsule_distance
@@ -143,79 +145,23 @@ def waypoint_arrays(
     ends_b: FloatArray, radii: FloatArray, *, d_s: float, margin: float, samples: int,
 ) -> FloatArray:
     """:func:`plan_waypoint` on validated arrays (obstacle ends (n, dim), radii (n,))."""
-    dim = trocar.shape[0]
     if radii.size == 0:
         return g.copy()
-    e1, e2 = tip - trocar, g - trocar
-    if dim == 3:
-        # (scalar cross product: np.cross costs more than the rest of the set-up here)
-        x1, y1, z1 = e1.tolist()
-        x2, y2, z2 = e2.tolist()
-        cross = np.array([y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2])
-        area = math.sqrt(float(cross @ cross))
-        normal = cross / area if area > 1e-12 else np.zeros(3)
-    else:
-        area = abs(float(e1[0] * e2[1] - e1[1] * e2[0]))
-        normal = np.zeros(2)
-    scale = max(math.sqrt(float(e1 @ e1)), math.sqrt(float(e2 @ e2)), 1e-12)
-    degenerate = area < 1e-9 * scale * scale
+    plane = _MotionPlane.through(trocar, tip, g)
+    dd = _batched_distances(plane, ends_a, ends_b)
+    near = dd[0] - plane.ball - radii <= r_tool + d_s
+    d_tool = dd[1] - radii - r_tool
+    candidates = np.flatnonzero(near)
+    clear_of_plane = _plane_clearances(plane, ends_a, ends_b, radii, candidates, edges=dd[4:])
     local: list[FloatArray] = []
     weights: list[float] = []
-    # cheap pre-test: the triangle lies in the ball around its centroid
-    corners = np.stack([trocar, tip, g])
-    centre = corners.mean(axis=0)
-    ball = float(np.sqrt(np.max(np.sum((corners - centre) ** 2, axis=1))))
-    # one batched closed-form call: centroid–obstacle (pre-test), tool–obstacle (weights of
-    # eq. 4.12), each obstacle end to the tool (line 5), the triangle's edges to each axis
-    n_obs = ends_a.shape[0]
-    shape = (7, n_obs, dim)
-    p1 = np.broadcast_to(centre, shape).copy()
-    q1 = p1.copy()
-    p2 = np.empty(shape)
-    q2 = np.empty(shape)
-    p2[0], q2[0] = ends_a, ends_b
-    p1[1], q1[1], p2[1], q2[1] = trocar, tip, ends_a, ends_b
-    p1[2], q1[2], p2[2], q2[2] = ends_a, ends_a, trocar, tip
-    p1[3], q1[3], p2[3], q2[3] = ends_b, ends_b, trocar, tip
-    p1[4:], q1[4:] = corners[:, None], corners[[1, 2, 0], None]
-    p2[4:], q2[4:] = ends_a, ends_b
-    dd, _, _ = segment_closest(p1, q1, p2, q2)
-    near = dd[0] - ball - radii <= r_tool + d_s
-    d_tool = dd[1] - radii - r_tool
-    d_a, d_b = dd[2], dd[3]
-    candidates = np.flatnonzero(near)
-    if candidates.size and not degenerate:
-        gaps = triangle_gaps(ends_a[candidates], ends_b[candidates], radii[candidates],
-                             trocar, tip, g, edges=dd[4:, candidates])
     for j, i in enumerate(candidates):
-        o1, o2 = ends_a[i], ends_b[i]
-        if degenerate:
-            obs = Capsule(tuple(o1.tolist()), tuple(o2.tolist()), float(radii[i]))
-            line = Capsule(tuple(trocar.tolist()), tuple(g.tolist()), 0.0)
-            clear_of_plane = max(capsule_distance(obs, line).distance, 0.0)
-        else:
-            clear_of_plane = float(gaps[j])
-        if clear_of_plane > r_tool + d_s:
+        if clear_of_plane[j] > r_tool + d_s:
             continue  # Algorithm 1, line 8: the motion plane is free of this obstacle
-        end = o1 if d_a[i] <= d_b[i] else o2
+        end = ends_a[i] if dd[2][i] <= dd[3][i] else ends_b[i]
         rho = r_tool + float(radii[i]) + d_s + margin
-        cand = end + rho * _unit_samples(dim, samples)  # line 5
-        if dim == 3 and not degenerate:  # line 9: project on M along the obstacle axis
-            axis = o2 - o1
-            along = float(axis @ normal)
-            off = (cand - trocar) @ normal
-            if abs(along) > 1e-9 * max(float(np.linalg.norm(axis)), 1e-12):
-                cand = cand - (off / along)[:, None] * axis[None, :]
-            else:
-                cand = cand - off[:, None] * normal[None, :]
-        # line 6: the escape point closest to the trocar; among the projected points, those
-        # that kept their clearance come first (an oblique obstacle can bring a projection
-        # back inside it)
-        dist_obs, _, _ = segment_closest(cand, cand, o1, o2)
-        to_trocar = np.linalg.norm(cand - trocar, axis=1)
-        clear = dist_obs >= rho - margin - 1e-12
-        z = cand[int(np.argmin(np.where(clear, to_trocar, to_trocar + 1e3 * scale)))]
-        local.append(z)
+        local.append(_escape_point(plane, end, ends_a[i], ends_b[i], rho=rho, margin=margin,
+                                   samples=samples))
         weights.append(1.0 / max(float(d_tool[i]), 1e-6))
     if not local:
         return g.copy()
@@ -225,3 +171,103 @@ def waypoint_arrays(
     if np.any(d_w < radii + r_tool):
         return trocar.copy()  # centroid inside an obstacle: retract to the trocar
     return np.asarray(w, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class _MotionPlane:
+    """The triangle trocar–tip–goal that the tool sweeps, and what the planner needs of it."""
+
+    trocar: FloatArray
+    tip: FloatArray
+    goal: FloatArray
+    normal: FloatArray  # unit normal in 3-D; zeros in 2-D (the plane is the whole space)
+    scale: float  # the longer of the two edges from the trocar
+    degenerate: bool  # trocar, tip and goal (nearly) on one line
+    corners: FloatArray  # (3, dim)
+    centre: FloatArray
+    ball: float  # radius of the ball around the centroid that holds the triangle
+
+    @classmethod
+    def through(cls, trocar: FloatArray, tip: FloatArray, goal: FloatArray) -> _MotionPlane:
+        e1, e2 = tip - trocar, goal - trocar
+        if trocar.shape[0] == 3:
+            # (scalar cross product: np.cross costs more than the rest of the set-up here)
+            x1, y1, z1 = e1.tolist()
+            x2, y2, z2 = e2.tolist()
+            cross = np.array([y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2])
+            area = math.sqrt(float(cross @ cross))
+            normal = cross / area if area > 1e-12 else np.zeros(3)
+        else:
+            area = abs(float(e1[0] * e2[1] - e1[1] * e2[0]))
+            normal = np.zeros(2)
+        scale = max(math.sqrt(float(e1 @ e1)), math.sqrt(float(e2 @ e2)), 1e-12)
+        corners = np.stack([trocar, tip, goal])
+        centre = corners.mean(axis=0)
+        ball = float(np.sqrt(np.max(np.sum((corners - centre) ** 2, axis=1))))
+        return cls(trocar=trocar, tip=tip, goal=goal, normal=normal, scale=scale,
+                   degenerate=area < 1e-9 * scale * scale, corners=corners, centre=centre,
+                   ball=ball)
+
+
+def _batched_distances(plane: _MotionPlane, ends_a: FloatArray, ends_b: FloatArray) -> FloatArray:
+    """Seven rows of distances per obstacle, from one batched closed-form call.
+
+    Rows: centroid–obstacle (the pre-test), tool–obstacle (the weights of eq. 4.12), each
+    obstacle end to the tool (line 5), and the triangle's three edges to each axis.
+    """
+    shape = (7, ends_a.shape[0], plane.trocar.shape[0])
+    p1 = np.broadcast_to(plane.centre, shape).copy()
+    q1 = p1.copy()
+    p2 = np.empty(shape)
+    q2 = np.empty(shape)
+    p2[0], q2[0] = ends_a, ends_b
+    p1[1], q1[1], p2[1], q2[1] = plane.trocar, plane.tip, ends_a, ends_b
+    p1[2], q1[2], p2[2], q2[2] = ends_a, ends_a, plane.trocar, plane.tip
+    p1[3], q1[3], p2[3], q2[3] = ends_b, ends_b, plane.trocar, plane.tip
+    p1[4:], q1[4:] = plane.corners[:, None], plane.corners[[1, 2, 0], None]
+    p2[4:], q2[4:] = ends_a, ends_b
+    dd, _, _ = segment_closest(p1, q1, p2, q2)
+    return np.asarray(dd, dtype=np.float64)
+
+
+def _plane_clearances(
+    plane: _MotionPlane, ends_a: FloatArray, ends_b: FloatArray, radii: FloatArray,
+    candidates: npt.NDArray[np.intp], *, edges: FloatArray,
+) -> list[float]:
+    """Distance from each candidate obstacle to the swept triangle (to the tool's line when
+    the triangle is degenerate)."""
+    if not candidates.size:
+        return []
+    if not plane.degenerate:
+        gaps = triangle_gaps(ends_a[candidates], ends_b[candidates], radii[candidates],
+                             plane.trocar, plane.tip, plane.goal, edges=edges[:, candidates])
+        return [float(x) for x in gaps]
+    line = Capsule(tuple(plane.trocar.tolist()), tuple(plane.goal.tolist()), 0.0)
+    return [max(capsule_distance(Capsule(tuple(ends_a[i].tolist()), tuple(ends_b[i].tolist()),
+                                         float(radii[i])), line).distance, 0.0)
+            for i in candidates]
+
+
+def _escape_point(
+    plane: _MotionPlane, end: FloatArray, o1: FloatArray, o2: FloatArray, *, rho: float,
+    margin: float, samples: int,
+) -> FloatArray:
+    """Algorithm 1, lines 5–6 and 9: the escape point around obstacle end ``end``."""
+    dim = plane.trocar.shape[0]
+    cand = end + rho * _unit_samples(dim, samples)  # line 5
+    if dim == 3 and not plane.degenerate:  # line 9: project on M along the obstacle axis
+        axis = o2 - o1
+        along = float(axis @ plane.normal)
+        off = (cand - plane.trocar) @ plane.normal
+        if abs(along) > 1e-9 * max(float(np.linalg.norm(axis)), 1e-12):
+            cand = cand - (off / along)[:, None] * axis[None, :]
+        else:
+            cand = cand - off[:, None] * plane.normal[None, :]
+    # line 6: the escape point closest to the trocar; among the projected points, those
+    # that kept their clearance come first (an oblique obstacle can bring a projection
+    # back inside it)
+    dist_obs, _, _ = segment_closest(cand, cand, o1, o2)
+    to_trocar = np.linalg.norm(cand - plane.trocar, axis=1)
+    clear = dist_obs >= rho - margin - 1e-12
+    best = int(np.argmin(np.where(clear, to_trocar, to_trocar + 1e3 * plane.scale)))
+    return np.asarray(cand[best])

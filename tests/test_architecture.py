@@ -180,13 +180,8 @@ def test_the_private_rule_itself(
 
 MAX_MODULE_LINES = 900
 MAX_FUNCTION_LINES = 80  # of code: a function's docstring is documentation and does not count
-# Known exceptions, each capped at its length today so it cannot grow: two numeric functions
-# of the MPC not split yet, and the loader (its keys are one method each).
-KNOWN_LONG = {
-    "automaton/_loader.py": 920,
-    "mpc/_controller.py:_solve_qp": 99,
-    "mpc/_waypoints.py:waypoint_arrays": 86,
-}
+# Known exceptions, each capped at its length so it cannot grow (none today).
+KNOWN_LONG: dict[str, int] = {}
 
 
 def _docstring_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:

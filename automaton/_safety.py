@@ -1,4 +1,9 @@
-"""The ``risk:`` section of a spec (the risk matrix) and a requirement's ``control:``.
+"""The safety sections of a spec: ``hazards:``, ``requirements:`` and ``risk:``.
+
+    hazards:
+      H1: {description: ..., harm: ..., severity: serious}
+    requirements:
+      R1: {text: ..., hazards: [H1], control: protective measure}
 
     risk:
       probabilities: [improbable, remote, occasional, probable, frequent]  # least first
@@ -12,11 +17,20 @@ Read by the loader's builder, whose helpers report every problem at FILE:LINE:CO
 
 from __future__ import annotations
 
-import difflib
+from collections.abc import Mapping
 from typing import Protocol
 
+from ._hints import closest, did_you_mean, show
 from ._source import Node
-from .model import RISK_CONTROLS, SEVERITIES, RiskControl, RiskMatrix
+from .model import (
+    RISK_CONTROLS,
+    SEVERITIES,
+    Hazard,
+    Requirement,
+    RiskControl,
+    RiskMatrix,
+    Severity,
+)
 
 
 class _Builder(Protocol):
@@ -24,18 +38,12 @@ class _Builder(Protocol):
     def mapping(self, node: Node | None, what: str) -> dict[str, Node] | None: ...
     def keys(self, node: Node, allowed: tuple[str, ...], what: str) -> None: ...
     def listing(self, node: Node | None, what: str) -> list[Node]: ...
-
-
-def _closest(word: str, options: tuple[str, ...] | list[str]) -> str | None:
-    close = difflib.get_close_matches(word, list(options), n=1)
-    if close:
-        return close[0]
-    stem = word[:5].lower()
-    return next((o for o in options if len(stem) == 5 and o.lower().startswith(stem)), None)
+    def string(self, node: Node | None, what: str, *, required: bool = False) -> str | None: ...
+    def identifier(self, key: str, node: Node, what: str) -> bool: ...
 
 
 def _near(word: str, options: tuple[str, ...] | list[str]) -> str:
-    close = _closest(word, options)
+    close = closest(word, options)
     return f" (did you mean {close!r}?)" if close else ""
 
 
@@ -81,7 +89,7 @@ def risk_matrix(b: _Builder, node: Node | None) -> RiskMatrix | None:
         meant: set[str] = set()  # a misspelt severity is one mistake, not also a missing row
         for severity, row in given.items():
             if severity not in SEVERITIES:
-                meant.add(_closest(severity, SEVERITIES) or "")
+                meant.add(closest(severity, SEVERITIES) or "")
                 b.err(row, f"risk matrix: {severity!r} is not a severity"
                       f"{_near(severity, SEVERITIES)} (severities: {', '.join(SEVERITIES)})")
                 continue
@@ -120,3 +128,95 @@ def risk_control(b: _Builder, node: Node | None, what: str) -> RiskControl | Non
     b.err(node, f"{what} control must be one of {', '.join(RISK_CONTROLS)}, got {node.value!r}"
           f"{_near(word, RISK_CONTROLS) if word else ''}")
     return None
+
+
+def hazards(b: _Builder, node: Node | None) -> dict[str, Hazard]:
+    """``hazards: {H1: {description, harm, severity}}``; severity from :data:`SEVERITIES`."""
+    out: dict[str, Hazard] = {}
+    for key, child in (b.mapping(node, "hazards") or {}).items():
+        what = f"hazard {key}"
+        if not b.identifier(key, child, "hazard"):
+            continue
+        fields = b.mapping(child, what)
+        if fields is None:
+            continue
+        b.keys(child, ("description", "harm", "severity"), what)
+        texts = {}
+        for name in ("description", "harm"):
+            if name not in fields:
+                b.err(child, f"{what} needs '{name}:' (a sentence)")
+            texts[name] = b.string(fields.get(name), f"{what} {name}", required=True)
+        severity = _severity(b, fields.get("severity"), child, what)
+        description, harm = texts["description"], texts["harm"]
+        if description is not None and harm is not None and severity is not None:
+            out[key] = Hazard(description, harm, severity)
+    return out
+
+def _severity(b: _Builder, node: Node | None, parent: Node, what: str) -> Severity | None:
+    scale = ", ".join(SEVERITIES)
+    if node is None:
+        b.err(parent, f"{what} needs 'severity:' (one of {scale})")
+        return None
+    for level in SEVERITIES:
+        if node.kind == "scalar" and node.value == level:
+            return level
+    word = node.value if isinstance(node.value, str) else ""
+    b.err(
+        node,
+        f"{what} severity must be one of {scale}, got {show(node)}"
+        f"{did_you_mean(word, SEVERITIES) if word else ''}",
+    )
+    return None
+
+def requirements(
+    b: _Builder, node: Node | None, hazards_node: Node | None, hazards: Mapping[str, Hazard]
+) -> dict[str, Requirement]:
+    """``requirements: {R1: {text, hazards: [H1, ...], control}}``; every hazard named must
+    exist; ``control`` is the type of risk control (see :data:`RISK_CONTROLS`)."""
+    out: dict[str, Requirement] = {}
+    known = [k for k, _ in hazards_node.items()] if hazards_node is not None else []
+    for key, child in (b.mapping(node, "requirements") or {}).items():
+        what = f"requirement {key}"
+        if not b.identifier(key, child, "requirement"):
+            continue
+        fields = b.mapping(child, what)
+        if fields is None:
+            continue
+        b.keys(child, ("text", "hazards", "control"), what)
+        control = risk_control(b, fields.get("control"), what)
+        if "text" not in fields:
+            b.err(child, f"{what} needs 'text:' (what must hold)")
+        text = b.string(fields.get("text"), f"{what} text", required=True)
+        names: list[str] = []
+        ok = True
+        hazards_node = fields.get("hazards")
+        if hazards_node is None:
+            b.err(child, f"{what} needs 'hazards: [H1, ...]' (the hazards it mitigates)")
+            ok = False
+        else:
+            items = b.listing(hazards_node, f"{what} hazards")
+            if not items:
+                if hazards_node.kind == "list" or hazards_node.value is None:
+                    b.err(hazards_node, f"{what} must name at least one hazard")
+                ok = False
+            for item in items:
+                name = item.value
+                if not isinstance(name, str):
+                    b.err(item, f"{what}: a hazard is named by a string, got {show(item)}")
+                    ok = False
+                elif name not in known:
+                    listed = ", ".join(known) or "none"
+                    b.err(
+                        item,
+                        f"{what} names unknown hazard {name!r}{did_you_mean(name, known)} "
+                        f"(hazards: {listed})",
+                    )
+                    ok = False
+                elif name in names:
+                    b.err(item, f"{what} names hazard {name!r} twice")
+                    ok = False
+                else:
+                    names.append(name)
+        if text is not None and ok and all(n in hazards for n in names):
+            out[key] = Requirement(text, tuple(names), control)
+    return out
