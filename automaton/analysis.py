@@ -15,6 +15,9 @@
 - **Table walks**: :func:`walk_states` and :func:`walk_product` run classes through flat
   next-configuration tables, :func:`regions` encodes real values by their cuts; compiled
   (numba, the ``taskvet[fast]`` extra) where :data:`COMPILED`, numpy otherwise, same arrays.
+- **The console**: :func:`console` finds, from the guards, the states that wait for the
+  operator's acknowledgement and those that ask for the next action; :func:`values_compared`;
+  :func:`reads` and :func:`through_timers` what a guard reads, through the timers it reads.
 - **Scopes**: :func:`scope_of` and :func:`make_scope` give the names an expression may use.
 - **Caching**: :func:`per_spec` remembers a derived value per spec object.
 """
@@ -25,6 +28,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from ._console import Console, console, reads, through_timers, values_compared
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
 from ._kernel import COMPILED, regions, walk_product, walk_states
 from ._regions import (
@@ -44,6 +48,7 @@ __all__ = [
     "COMPILED",
     "MIRRORED",
     "Codegen",
+    "Console",
     "Fn",
     "Fragment",
     "InputPartition",
@@ -52,16 +57,20 @@ __all__ = [
     "TimerPartition",
     "TransitionRule",
     "comparisons",
+    "console",
     "first_int",
     "make_scope",
     "partition",
     "per_spec",
+    "reads",
     "region_of",
     "regions",
     "representatives",
     "scope_of",
     "strides",
+    "through_timers",
     "uses",
+    "values_compared",
     "walk_product",
     "walk_states",
 ]

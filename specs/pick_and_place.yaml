@@ -19,6 +19,14 @@
 #   A04 begins when the surgeon holds the ring still at the exchange, which the surgeon's tool
 #   shows without any motion of the arm (taskvet experiment measures it). Property:
 #   still_outside_motion_states.
+# - The thesis advances as soon as alpha >= T_h; here a reading must hold at or above T_h for
+#   T_conf (two ticks) before the arm acts on it (the held_* timers). The shipped network
+#   reads the next action confidently one tick before the surgeon starts it at 4 of 120
+#   phase boundaries of held-out surgeons (a causal reader sees the end of a reach and the
+#   start of a hold alike), and 14 of its 22 confident wrong runs last one tick; acting on
+#   them moved the arm on a misread action 0.14 times per task in taskvet experiment. The
+#   cost is one tick per step. Properties: autonomous_moves_need_a_held_reading,
+#   held_actions_advance.
 # - GTT follows G without a grasp confirmation ("once the robot arm has grasped the ring"):
 #   the arm has no grasp sensor in this interface, so a slip (H10) stays undetected here and
 #   shows as an undelivered ring in taskvet experiment. Properties: autonomous_steps_in_order,
@@ -33,19 +41,23 @@ period: 0.1
 
 parameters:
   T_l: 0.125    # below the chance level of 8 classes: perception has failed
-  T_h: 0.6      # the lowest confidence at which an action is trusted
-  M_tol: 2.0    # seconds of uncertainty tolerated before asking the surgeon
-  # For the shipped network (models/tifc.pt) leave-one-user-out on its closed-loop data gives
-  # T_h = 0.93 (the smallest alpha at which at most 1 % of held-out readings at or above it
-  # are wrong: 0.83 %, and 85 % of the correct readings reach it) and M_tol = 2.3 s (the 95th
-  # percentile over held-out trials of the longest run of consecutive band readings; median
-  # 1.2 s, max 2.9 s): models/tifc_eval/louo_tifc_loop.json, "thresholds". Run the network
-  # with them: taskvet experiment ... --set T_h=0.93 --set M_tol=2.3.
+  T_h: 0.93     # the lowest confidence at which an action is trusted
+  M_tol: 2.3    # seconds of uncertainty tolerated before asking the surgeon
+  T_conf: 0.2   # seconds a reading must hold at or above T_h before the arm acts on it
+  # Chosen for the shipped network (models/tifc.pt). Leave-one-user-out on its closed-loop
+  # data (models/tifc_eval/louo_tifc_loop.json, "thresholds"): T_h = 0.93 is the smallest
+  # alpha at which at most 1 % of held-out readings at or above it are wrong (0.83 %; 85 %
+  # of the correct readings reach it); M_tol = 2.3 s is the 95th percentile over held-out
+  # trials of the longest run of consecutive band readings (median 1.2 s, max 2.9 s).
+  # T_conf = 0.2 s, two ticks, is the shortest hold that rejects every one-tick confident
+  # misreading of the network on held-out surgeons (models/tifc_eval/heldout_episodes.jsonl:
+  # 14 of its 22 confident wrong runs, and 4 of the 5 early readings at 120 boundaries).
 
 constraints:                    # checked by taskvet check, also after --set
   - 0 < T_l < T_h < 1
   - T_l >= 1 / 8                # perception below chance level (8 classes) has failed
   - M_tol > 0
+  - T_conf > 0
 
 inputs:
   action:
@@ -71,6 +83,11 @@ timers:
   band:
     while: T_l < alpha < T_h
     description: how long perception has been uncertain (between the two thresholds)
+  held_A04: {while: alpha >= T_h and action == A04, description: how long A04 has been read confidently}
+  held_A05: {while: alpha >= T_h and action == A05, description: how long A05 has been read confidently}
+  held_A06: {while: alpha >= T_h and action == A06, description: how long A06 has been read confidently}
+  held_A07: {while: alpha >= T_h and action == A07, description: how long A07 has been read confidently}
+  held_A08: {while: alpha >= T_h and action == A08, description: how long A08 has been read confidently}
 
 outputs:
   goal: {type: enum, values: [none, ring, target, home]}
@@ -132,11 +149,11 @@ transitions:
     except: [ERR, UI]
     to: UI
     when: band > M_tol
-  - {name: go_to_ring, from: I, to: GTR, when: alpha >= T_h and action == A04}
-  - {name: grasp, from: GTR, to: G, when: alpha >= T_h and action == A05 and at_goal}
-  - {name: go_to_target, from: G, to: GTT, when: alpha >= T_h and action == A06}
-  - {name: release, from: GTT, to: R, when: alpha >= T_h and action == A07 and at_goal}
-  - {name: end, from: R, to: End, when: alpha >= T_h and action == A08}
+  - {name: go_to_ring, from: I, to: GTR, when: held_A04 >= T_conf}
+  - {name: grasp, from: GTR, to: G, when: held_A05 >= T_conf and at_goal}
+  - {name: go_to_target, from: G, to: GTT, when: held_A06 >= T_conf}
+  - {name: release, from: GTT, to: R, when: held_A07 >= T_conf and at_goal}
+  - {name: end, from: R, to: End, when: held_A08 >= T_conf}
 
 properties:
   - name: low_confidence_stops
@@ -207,16 +224,27 @@ properties:
       and (user == A05 -> state == G) and (user == A06 -> state == GTT)
       and (user == A07 -> state == R) and (user == A08 -> state == End)
       and (user in [none, ack] -> state == UI)
-  - name: confident_actions_advance
+  - name: held_actions_advance
     requirement: SR8
-    description: a confident reading of the next action (at the goal where needed) advances
+    description: >-
+      a reading of the next action held at or above T_h for T_conf (at the goal where
+      needed) advances
     invariant: >-
-      alpha >= T_h ->
-      (prev(state) == I and action == A04 -> state == GTR)
-      and (prev(state) == GTR and action == A05 and at_goal -> state == G)
-      and (prev(state) == G and action == A06 -> state == GTT)
-      and (prev(state) == GTT and action == A07 and at_goal -> state == R)
-      and (prev(state) == R and action == A08 -> state == End)
+      (prev(state) == I and held_A04 >= T_conf -> state == GTR)
+      and (prev(state) == GTR and held_A05 >= T_conf and at_goal -> state == G)
+      and (prev(state) == G and held_A06 >= T_conf -> state == GTT)
+      and (prev(state) == GTT and held_A07 >= T_conf and at_goal -> state == R)
+      and (prev(state) == R and held_A08 >= T_conf -> state == End)
+  - name: autonomous_moves_need_a_held_reading
+    requirement: SR5
+    description: >-
+      the arm changes task state on its own only on a reading of the new state's action
+      held at or above T_h for T_conf, so a confident misreading of one tick never moves it
+    invariant: >-
+      state != prev(state) and prev(state) != UI ->
+      (state == GTR -> held_A04 >= T_conf) and (state == G -> held_A05 >= T_conf)
+      and (state == GTT -> held_A06 >= T_conf) and (state == R -> held_A07 >= T_conf)
+      and (state == End -> held_A08 >= T_conf)
   - name: autonomous_moves_need_confidence
     requirement: SR5
     description: the arm changes task state on its own only on a confident reading (alpha >= T_h)

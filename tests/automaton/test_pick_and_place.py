@@ -1,4 +1,5 @@
-"""specs/pick_and_place.yaml behaves exactly as the foundation issue says."""
+"""specs/pick_and_place.yaml behaves exactly as its comments say, at its own thresholds (read
+from the spec, so the tests follow a retuned T_h, M_tol or T_conf)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,15 @@ def _bundled() -> Supervisor:
     return compile(load(SPEC))
 
 
+_PARAMS = {k: p.value for k, p in load(SPEC).parameters.items()}
+_PERIOD = load(SPEC).period
+T_L, T_H = float(_PARAMS["T_l"]), float(_PARAMS["T_h"])
+M_TOL = float(_PARAMS["M_tol"])
+HOLD = math.ceil(_PARAMS["T_conf"] / _PERIOD)  # ticks a reading must hold before the arm acts
+BAND_TICKS = math.floor(_PARAMS["M_tol"] / _PERIOD)  # band ticks that stay; one more asks
+HIGH = (1 + T_H) / 2  # a confident reading
+
+
 @pytest.fixture(scope="module")
 def sup() -> Supervisor:
     return _bundled()
@@ -28,7 +38,7 @@ def sup() -> Supervisor:
 def run(sup: Supervisor, rows: Iterable[dict[str, Any]], start: float = 0.0) -> list[Tick]:
     samples = []
     for k, row in enumerate(rows, start=1):
-        samples.append({"t": round(start + 0.1 * k, 10), "action": "A01", "alpha": 0.9, **row})
+        samples.append({"t": round(start + 0.1 * k, 10), "action": "A01", "alpha": HIGH, **row})
     return sup.run(samples)
 
 
@@ -37,7 +47,8 @@ def states(ticks: list[Tick]) -> list[str]:
 
 
 def to_state(sup: Supervisor, target: str) -> list[dict[str, Any]]:
-    """Samples that drive the supervisor from I to ``target`` along the nominal path."""
+    """Samples that drive the supervisor from I to ``target`` along the nominal path, each
+    reading held for ``HOLD`` ticks."""
     path = [
         ("GTR", {"action": "A04"}),
         ("G", {"action": "A05", "at_goal": True}),
@@ -49,7 +60,7 @@ def to_state(sup: Supervisor, target: str) -> list[dict[str, Any]]:
     for name, row in path:
         if target == "I":
             break
-        rows.append(row)
+        rows += [row] * HOLD
         if name == target:
             break
     return rows
@@ -57,37 +68,54 @@ def to_state(sup: Supervisor, target: str) -> list[dict[str, Any]]:
 
 def test_nominal_run(sup: Supervisor) -> None:
     ticks = run(sup, to_state(sup, "End"))
-    assert states(ticks) == ["GTR", "G", "GTT", "R", "End"]
-    assert [t.transition for t in ticks] == [
+    steps = ticks[HOLD - 1 :: HOLD]  # each step on the last tick of its held reading
+    assert states(steps) == ["GTR", "G", "GTT", "R", "End"]
+    assert [t.transition for t in steps] == [
         "go_to_ring",
         "grasp",
         "go_to_target",
         "release",
         "end",
     ]
-    assert ticks[0].outputs == {"goal": "ring", "gripper": "open", "speed": 0.9}
-    assert ticks[1].outputs == {"goal": "ring", "gripper": "closed", "speed": 0.0}
-    assert ticks[3].outputs == {"goal": "target", "gripper": "open", "speed": 0.0}
-    assert ticks[4].outputs == {"goal": "home", "gripper": "open", "speed": 0.9}
+    assert all(t.transition is None for k, t in enumerate(ticks) if k % HOLD != HOLD - 1)
+    assert steps[0].outputs == {"goal": "ring", "gripper": "open", "speed": HIGH}
+    assert steps[1].outputs == {"goal": "ring", "gripper": "closed", "speed": 0.0}
+    assert steps[3].outputs == {"goal": "target", "gripper": "open", "speed": 0.0}
+    assert steps[4].outputs == {"goal": "home", "gripper": "open", "speed": HIGH}
+
+
+@pytest.mark.parametrize("target", ["GTR", "G", "GTT", "R", "End"])
+def test_one_tick_short_of_the_hold_does_not_move(sup: Supervisor, target: str) -> None:
+    rows = to_state(sup, target)[:-1]
+    ticks = run(sup, rows)
+    assert ticks[-1].state != target and ticks[-1].transition is None
+    assert run(sup, [*rows, rows[-1]])[-1].state == target
+
+
+def test_a_confident_misreading_between_readings_restarts_the_hold(sup: Supervisor) -> None:
+    rows = [{"action": "A04"}] * (HOLD - 1) + [{"action": "A06"}] + [{"action": "A04"}] * (HOLD - 1)
+    assert "GTR" not in states(run(sup, rows))
+    assert run(sup, [*rows, {"action": "A04"}])[-1].state == "GTR"
 
 
 @pytest.mark.parametrize("target", ["I", "GTR", "G", "GTT", "R", "End"])
-def test_twenty_band_samples_stay_the_twenty_first_asks(sup: Supervisor, target: str) -> None:
+def test_band_samples_up_to_m_tol_stay_the_next_asks(sup: Supervisor, target: str) -> None:
     rows = to_state(sup, target)
     # Keep the action of the state reached, so nothing but the band timer can fire.
     action = {"I": "A01", "GTR": "A04", "G": "A05", "GTT": "A06", "R": "A07", "End": "A08"}
-    band = [{"action": action[target], "alpha": 0.3}] * 21
+    n = BAND_TICKS
+    band = [{"action": action[target], "alpha": 0.3}] * (n + 1)
     ticks = run(sup, rows + band)
     assert ticks[len(rows) - 1].state == target if rows else True
     in_band = ticks[len(rows) :]
-    assert states(in_band[:20]) == [target] * 20
-    assert in_band[19].timers["band"] == 2.0  # exactly: 20 x 0.1 s
-    assert in_band[20].state == "UI" and in_band[20].transition == "uncertain_too_long"
-    assert in_band[20].timers["band"] == 2.1
+    assert states(in_band[:n]) == [target] * n
+    assert in_band[n - 1].timers["band"] == M_TOL  # exactly: n ticks of the period
+    assert in_band[n].state == "UI" and in_band[n].transition == "uncertain_too_long"
+    assert in_band[n].timers["band"] == float(_PERIOD * (n + 1))
 
 
 def test_band_restarts_when_confidence_returns(sup: Supervisor) -> None:
-    rows = [{"alpha": 0.3}] * 15 + [{"alpha": 0.6}] + [{"alpha": 0.3}] * 20
+    rows = [{"alpha": 0.3}] * 15 + [{"alpha": T_H}] + [{"alpha": 0.3}] * BAND_TICKS
     ticks = run(sup, rows)
     assert ticks[15].timers["band"] == 0.0
     assert "UI" not in states(ticks)
@@ -95,9 +123,10 @@ def test_band_restarts_when_confidence_returns(sup: Supervisor) -> None:
 
 def test_threshold_boundaries(sup: Supervisor) -> None:
     # alpha equal to T_h is trusted; just below is not.
-    assert run(sup, [{"action": "A04", "alpha": 0.6}])[0].state == "GTR"
-    below = math.nextafter(0.6, 0)
-    assert run(sup, [{"action": "A04", "alpha": below}])[0].state == "I"
+    at = [{"action": "A04", "alpha": T_H}] * HOLD
+    assert run(sup, at)[-1].state == "GTR"
+    below = math.nextafter(T_H, 0)
+    assert run(sup, [*at[1:], {"action": "A04", "alpha": below}])[-1].state == "I"
     # alpha equal to T_l is an error; just above is in the band.
     tick = run(sup, [{"alpha": 0.125}])[0]
     assert tick.state == "ERR" and tick.transition == "low_confidence"
@@ -147,17 +176,18 @@ def test_error_hold_and_acknowledgement(sup: Supervisor) -> None:
     ],
 )
 def test_user_input_in_ui(sup: Supervisor, user: str, state: str) -> None:
-    rows = [{"alpha": 0.3}] * 21 + [{"alpha": 0.3, "user": user}]
+    n = BAND_TICKS + 1
+    rows = [{"alpha": 0.3}] * n + [{"alpha": 0.3, "user": user}]
     ticks = run(sup, rows)
-    assert ticks[20].state == "UI"
-    assert ticks[21].state == state
+    assert ticks[n - 1].state == "UI"
+    assert ticks[n].state == state
     if state != "UI":
-        assert ticks[21].timers["band"] == 0.0  # the surgeon's command resets the band timer
+        assert ticks[n].timers["band"] == 0.0  # the surgeon's command resets the band timer
 
 
 def test_ui_does_not_ask_again_and_user_beats_timer(sup: Supervisor) -> None:
     rows = [{"alpha": 0.3}] * 40
-    assert states(run(sup, rows))[20:] == ["UI"] * 20
+    assert states(run(sup, rows))[BAND_TICKS:] == ["UI"] * (40 - BAND_TICKS)
     # In UI the band timer keeps counting, but the surgeon's command wins (rule 4 before 5).
     ticks = run(sup, [*rows, {"alpha": 0.3, "user": "A04"}])
     assert ticks[-1].state == "GTR"
@@ -165,10 +195,12 @@ def test_ui_does_not_ask_again_and_user_beats_timer(sup: Supervisor) -> None:
 
 def test_autonomous_moves_need_confidence_and_goal(sup: Supervisor) -> None:
     rows = to_state(sup, "GTR")
-    assert run(sup, [*rows, {"action": "A05", "at_goal": False}])[-1].state == "GTR"
-    assert run(sup, [*rows, {"action": "A05", "at_goal": True, "alpha": 0.59}])[-1].state == "GTR"
-    assert run(sup, [*rows, {"action": "A06", "at_goal": True}])[-1].state == "GTR"  # no skipping
-    assert run(sup, [*rows, {"action": "A05", "at_goal": True}])[-1].state == "G"
+    below = math.nextafter(T_H, 0)
+    for row in ({"action": "A05", "at_goal": False},
+                {"action": "A05", "at_goal": True, "alpha": below},
+                {"action": "A06", "at_goal": True}):  # no skipping
+        assert run(sup, [*rows, *[row] * HOLD])[-1].state == "GTR", row
+    assert run(sup, [*rows, *[{"action": "A05", "at_goal": True}] * HOLD])[-1].state == "G"
 
 
 @pytest.mark.parametrize(
@@ -189,14 +221,16 @@ def test_autonomous_moves_need_confidence_and_goal(sup: Supervisor) -> None:
 )
 def test_invalid_samples_fail_safe(sup: Supervisor, sample: dict[str, Any], reason: str) -> None:
     state = sup.initial()
-    state, first = sup.step(state, {"t": 0.1, "action": "A04", "alpha": 0.9})
+    for k in range(HOLD):
+        state, first = sup.step(state, {"t": 0.1 * (k + 1), "action": "A04", "alpha": HIGH})
     assert first.state == "GTR"
-    state, tick = sup.step(state, {"t": 0.2, **sample})
+    state, tick = sup.step(state, {"t": 0.1 * (HOLD + 1), **sample})
     assert tick.state == "ERR" and tick.invalid is not None and reason in tick.invalid
     assert tick.outputs == {"goal": "ring", "gripper": "open", "speed": 0.0}
-    assert tick.timers == {"band": 0.0} and tick.transition is None
+    assert set(tick.timers.values()) == {0.0} and tick.transition is None
     # Processing goes on with the next sample.
-    state, after = sup.step(state, {"t": 0.3, "action": "A04", "alpha": 0.9, "user": "ack"})
+    state, after = sup.step(
+        state, {"t": 0.1 * (HOLD + 2), "action": "A04", "alpha": HIGH, "user": "ack"})
     assert after.state == "UI" and after.invalid is None
 
 
@@ -259,7 +293,7 @@ JSON = st.recursive(
 )
 FIELD_VALUES = st.one_of(
     JSON,
-    st.sampled_from(["A04", "A05", "ack", "none", 0.6, 0.125, 1.0, 0.0, True, False]),
+    st.sampled_from(["A04", "A05", "ack", "none", T_H, T_L, 1.0, 0.0, True, False]),
     st.integers(-(10**400), 10**400),
 )
 

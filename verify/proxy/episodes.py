@@ -50,12 +50,14 @@ import json
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from automaton import Spec
-from automaton.expr import names
+from automaton.analysis import Console, console, reads
+from automaton.model import EnumDomain
 from perception.motion import UserStyle, grip, hold, reach
 from verify.proxy.plant import ReplayConfig, features
 from verify.proxy.replay import Outcome, Replay, SurgeonCommand, run_live
@@ -208,8 +210,10 @@ class Episode:
     """A finished episode: the surgeon, the ticks, the replay's outcome and the trace.
 
     ``misread_transitions`` counts transitions taken on the ``action`` input (those whose
-    guard reads it) while that input differed from the label; ``ui_entries`` and
-    ``err_entries`` the entries into the spec's UI and ERR states.
+    guard reads it, directly or through a timer) while that input differed from the label;
+    ``ui_entries`` the entries into the states that ask the surgeon for the next action (UI),
+    ``err_entries`` those into the states that wait for the surgeon's acknowledgement (ERR),
+    both found from the spec's guards (:func:`automaton.analysis.console`).
     """
 
     surgeon: Surgeon
@@ -351,8 +355,8 @@ class _Script:
 class _Source:
     """The live source of an episode: the script, the console, the tracker, the recording."""
 
-    def __init__(self, surgeon: Surgeon, max_time: float, dt: float) -> None:
-        self.surgeon, self.max_time, self.dt = surgeon, max_time, dt
+    def __init__(self, surgeon: Surgeon, max_time: float, dt: float, con: Console) -> None:
+        self.surgeon, self.max_time, self.dt, self.con = surgeon, max_time, dt, con
         self.script: _Script | None = None
         self.recorded: list[tuple[float, str, tuple[float, ...], SceneSnapshot]] = []
         self._since = ("", 0.0)
@@ -374,17 +378,18 @@ class _Source:
                 "user": self._console(state, script.label), "_surgeon": command.to_json()}
 
     def _console(self, state: str, label: str) -> str:
-        """The surgeon's console: ack after 1 s in ERR, the true action after 1 s in UI."""
+        """The surgeon's console: the acknowledgement after 1 s in a state that waits for one
+        (ERR), the true action after 1 s in a state that asks for it (UI)."""
         name, ticks = self._since
         ticks = ticks + 1 if name == state else 1
         self._since = (state, ticks)
         if ticks * self.dt >= 1.0 - 1e-9:
             self._since = (state, 0)
-            if state == "ERR":
-                return "ack"
-            if state == "UI":
+            if state in self.con.acks:
+                return self.con.acks[state]
+            if state in self.con.asks:
                 return label
-        return "none"
+        return self.con.idle
 
 
 def _snapshot(world: PickAndPlace) -> SceneSnapshot:
@@ -418,7 +423,8 @@ def run_episode(
     """
     if segmenter is not None:
         segmenter.reset()
-    source = _Source(surgeon, max_time, float(spec.period))
+    con = _console_of(spec)
+    source = _Source(surgeon, max_time, float(spec.period), con)
     result, samples = run_live(spec, source, seed=surgeon.user, config=config,
                                segmenter=segmenter)
     first: dict[int, Any] = {}
@@ -430,23 +436,31 @@ def run_episode(
                     user=first[n].user)
         for n, (t, label, feats, snap) in enumerate(source.recorded) if n in first
     )
-    on_action = {tr.name for tr in spec.transitions if "action" in names(tr.when)}
-    misread, ui, err = _transitions(result, ticks, on_action)
+    on_action = {tr.name for tr in spec.transitions if reads(spec, tr.when, "action")}
+    misread, ui, err = _transitions(result, ticks, on_action, con)
     return Episode(surgeon=surgeon, ticks=ticks, outcome=result.outcome,
                    samples=tuple(dict(s) for s in samples), replay=result,
                    misread_transitions=misread, ui_entries=ui, err_entries=err)
 
 
+def _console_of(spec: Spec) -> Console:
+    action = spec.inputs.get("action")
+    actions = action.domain.values if action and isinstance(action.domain, EnumDomain) else ()
+    return console(spec, "user", actions) or Console(input="user", idle="none",
+                                                     acks=MappingProxyType({}), asks=())
+
+
 def _transitions(result: Replay, ticks: Sequence[EpisodeTick],
-                 on_action: set[str]) -> tuple[int, int, int]:
+                 on_action: set[str], con: Console) -> tuple[int, int, int]:
     """Misread transitions, UI entries and ERR entries of a run, from its ticks."""
     misread = ui = err = 0
+    waiting = set(con.asks) | set(con.acks)
     prev = result.outcome.states_visited[0]
     for tk in ticks:
         if tk.state != prev:
-            ui += tk.state == "UI"
-            err += tk.state == "ERR"
-            if prev not in ("UI", "ERR") and tk.state not in ("UI", "ERR") and \
+            ui += tk.state in con.asks
+            err += tk.state in con.acks
+            if prev not in waiting and tk.state not in waiting and \
                     tk.action != tk.label and _by_action(result, prev, tk.state, on_action):
                 misread += 1
         prev = tk.state

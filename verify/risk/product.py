@@ -13,8 +13,10 @@ whether the arm is at its goal. One tick, from such a state:
 3. ``at_goal``: while the previous state moves the arm (speed > 0) towards a goal it has not
    reached, it arrives with the task model's per-tick ``arrival`` probability for that goal;
    a change of goal forgets the arrival;
-4. ``user``: in ERR the surgeon acknowledges with probability ``ack``, in UI they answer with
-   the true action with probability ``answer``; otherwise ``none``;
+4. ``user``: in a state that waits for an acknowledgement (ERR) the surgeon gives it with
+   probability ``ack``, in a state that asks for the next action (UI) they answer with the true
+   action with probability ``answer``; otherwise the console is idle (``none``). Which states
+   these are comes from the guards (:func:`automaton.analysis.console`), never from names;
 5. the supervisor takes the abstraction's edge for the input class of (read, alpha class,
    at_goal, user, truth).
 
@@ -34,7 +36,7 @@ import numpy.typing as npt
 
 from automaton import Spec, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import region_of
+from automaton.analysis import console, reads, region_of, through_timers
 from automaton.model import EnumDomain, Input
 from verify.check.abstraction import INVALID, Abstraction, build
 from verify.logic.propcode import PropertyCodegen
@@ -45,8 +47,8 @@ __all__ = ["BUILTIN_ATOMS", "TRUTH", "Product", "build_product", "with_truth"]
 
 BUILTIN_ATOMS = ("tick", "ui_entry", "misread")
 """Atoms of every tick that are not expressions: ``tick`` (every tick), ``ui_entry`` (the
-supervisor enters UI), ``misread`` (it takes a transition whose guard reads ``action`` while the
-read action differs from the true one)."""
+supervisor enters a state that asks the surgeon for the next action: UI), ``misread`` (it takes
+a transition whose guard reads ``action`` while the read action differs from the true one)."""
 
 AtomSpec = ex.Expr | str
 
@@ -150,6 +152,7 @@ class _ProductBuilder:
         self.goal_index = list(aug.outputs).index("goal") if "goal" in aug.outputs else None
         self.speed_index = list(aug.outputs).index("speed") if "speed" in aug.outputs else None
         self.misread_transitions: set[int] = set()
+        self.console = console(aug, "user", model.actions)
         self._class_tables()
         self._edge_atoms(atoms)
 
@@ -172,15 +175,20 @@ class _ProductBuilder:
 
     def _class_tables(self) -> None:
         """``class_of[g, u, a, p]``: the abstraction's input class for at_goal ``g``, user
-        choice ``u`` (0 none, 1 ack, 2 the true action), true action ``a`` and pair ``p``."""
+        choice ``u`` (:attr:`user_values`; the last one is the true action), true action ``a``
+        and pair ``p``."""
         m, parts = self.model, {p.name: p for p in self.a.inputs}
         order = [p.name for p in self.a.inputs]
         sizes = [p.size for p in self.a.inputs]
         strides = [int(np.prod(sizes[k + 1 :])) for k in range(len(sizes))]
         n_actions = len(m.actions)
-        self.class_of = np.zeros((2, 3, n_actions, m.n_pairs), dtype=np.int64)
+        con = self.console
+        fixed = [con.idle, *dict.fromkeys(con.acks.values())] if con is not None else ["none"]
+        self.user_values = fixed
+        n_user = len(fixed) + 1
+        self.class_of = np.zeros((2, n_user, n_actions, m.n_pairs), dtype=np.int64)
         for g in (0, 1):
-            for u in range(3):
+            for u in range(n_user):
                 for a in range(n_actions):
                     for p in range(m.n_pairs):
                         read, k = divmod(p, m.n_classes)
@@ -188,7 +196,7 @@ class _ProductBuilder:
                             "action": m.actions[read],
                             "alpha": m.representative_alpha(k),
                             "at_goal": bool(g),
-                            "user": ("none", "ack", m.actions[a])[u],
+                            "user": fixed[u] if u < len(fixed) else m.actions[a],
                             "truth": m.actions[a],
                         }
                         cls = 0
@@ -196,7 +204,6 @@ class _ProductBuilder:
                             value = values.get(name, self.spec.inputs[name].default)
                             cls += region_of(parts[name], value) * stride
                         self.class_of[g, u, a, p] = cls
-        self.user_ok = "user" in self.spec.inputs
 
     def _edge_atoms(self, atoms: Sequence[AtomSpec]) -> None:
         """Per configuration, per edge: its target and its atom bits."""
@@ -225,14 +232,14 @@ class _ProductBuilder:
 
     def _builtin(self, name: str) -> Any:
         spec = self.spec
-        ui = spec.state_names.index("UI") if "UI" in spec.states else -1
+        asks = {spec.state_names.index(n) for n in self.console.asks} if self.console else set()
         reads_action = {
-            k for k, tr in enumerate(spec.transitions) if "action" in ex.names(tr.when)
+            k for k, tr in enumerate(spec.transitions) if reads(spec, tr.when, "action")
         }
         if name == "tick":
             return lambda *args: True
         if name == "ui_entry":
-            return lambda i, s, o, c, ps, po, pc, inv: s == ui and ps != ui
+            return lambda i, s, o, c, ps, po, pc, inv: s in asks and ps not in asks
         if name == "misread":
             self.misread_transitions = reads_action
             return None  # needs the edge's transition: see _edge_atoms
@@ -279,7 +286,8 @@ class _ProductBuilder:
         self.edge_of_class2 = np.stack([np.asarray(e, dtype=np.int64) for e in a.edge_of_class])
 
     def _options(self) -> tuple[Any, Any, Any, Any]:
-        """Per supervisor state: the user choices (0 none, 1 ack, 2 the true action) and their
+        """Per supervisor state: the user choices (indices of :attr:`user_values`, or one past
+        them for the true action) and their
         probabilities; per (goal, stored at_goal, moving): the at_goal choices."""
         n_states = len(self.spec.state_names)
         users = np.zeros((n_states, 2), dtype=np.int64)
@@ -415,27 +423,29 @@ class _ProductBuilder:
 
     def _awaited(self) -> Any:
         """``awaits[state, action]``: the state has a transition whose guard compares the input
-        ``action`` with that action (the supervisor waits for it)."""
+        ``action`` with that action, directly or through a timer (the supervisor waits for
+        it)."""
         spec, m = self.spec, self.model
         out = np.zeros((len(spec.state_names), len(m.actions)), dtype=bool)
         for tr in spec.transitions:
-            named = _actions_compared(tr.when) & set(m.actions)
+            named = set().union(*(_actions_compared(e) for e in through_timers(spec, tr.when)))
+            named &= set(m.actions)
             for source in tr.sources:
                 for name in named:
                     out[spec.state_names.index(source), m.actions.index(name)] = True
         return out
 
     def _users(self, state: int) -> list[tuple[int, float]]:
-        task, spec = self.model.task, self.spec
-        names = spec.state_names
-        if not self.user_ok:
+        task, con = self.model.task, self.console
+        if con is None:
             return [(0, 1.0)]
-        if names[state] == "ERR" and task.ack > 0:
-            return [(1, task.ack), (0, 1.0 - task.ack)] if task.ack < 1 else [(1, 1.0)]
-        if names[state] == "UI" and task.answer > 0:
-            if task.answer < 1:
-                return [(2, task.answer), (0, 1.0 - task.answer)]
-            return [(2, 1.0)]
+        name = self.spec.state_names[state]
+        if name in con.acks and task.ack > 0:
+            k = self.user_values.index(con.acks[name])
+            return [(k, task.ack), (0, 1.0 - task.ack)] if task.ack < 1 else [(k, 1.0)]
+        if name in con.asks and task.answer > 0:
+            k = len(self.user_values)
+            return [(k, task.answer), (0, 1.0 - task.answer)] if task.answer < 1 else [(k, 1.0)]
         return [(0, 1.0)]
 
     def _arrivals(self, goal: str, moving: bool, g: int) -> list[tuple[int, float]]:

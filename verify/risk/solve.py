@@ -95,7 +95,10 @@ def expected_reward(
     into = chain.matrix(target)
     on = chain.matrix(~target)
     kept = np.where(target, 0.0, reward)
-    b = np.asarray(chain.matrix().multiply(_weights(chain, kept)).sum(axis=1)).ravel()
+    # per source, the probability-weighted reward of its transitions (summed per transition:
+    # two transitions between the same states may carry different rewards)
+    b = np.bincount(chain.source, weights=chain.probability * kept,
+                    minlength=chain.n).astype(np.float64)
     enters = np.asarray(into.sum(axis=1)).ravel() > 0
     never = ~_can_reach(on, enters)
     certain = ~_can_reach(on, never)  # no path (before the target) to a state that misses it
@@ -116,10 +119,6 @@ def expected_reward(
         )
     position = int(np.searchsorted(idx, start))
     return float(x[position])
-
-
-def _weights(chain: Transitions, reward: FloatArray) -> sp.csr_matrix:
-    return sp.csr_matrix((reward, (chain.source, chain.target)), shape=(chain.n, chain.n))
 
 
 def _can_reach(on: sp.csr_matrix, sources: BoolArray) -> BoolArray:
