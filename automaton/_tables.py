@@ -8,6 +8,7 @@ counts, saturated where no comparison tells them apart.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -35,13 +36,22 @@ def representatives(inputs: tuple[InputPartition, ...]) -> list[dict[str, Any]]:
 
 
 class RuleTables:
-    """The rule's targets, resets and transitions per (state, timer region, input class)."""
+    """The rule's targets, resets and transitions per (state, timer region, input class).
+
+    With ``like`` (the tables of another rule over the same partitions and timers, such as a
+    mutant's original), only the states in ``fresh`` are evaluated: every other state's rows
+    are copied from ``like``, its transitions renumbered by name. That is exact when the two
+    rules try the same transitions, in the same order, from each state outside ``fresh``.
+    """
 
     def __init__(
         self,
         rule: TransitionRule,
         inputs: tuple[InputPartition, ...],
         timers: tuple[TimerPartition, ...],
+        *,
+        like: RuleTables | None = None,
+        fresh: Collection[int] = (),
     ) -> None:
         self.rule = rule
         self.inputs = inputs
@@ -56,11 +66,21 @@ class RuleTables:
         self.region_strides = strides(sizes)
         n_regions = int(np.prod(sizes, dtype=np.int64)) if timers else 1
         names = {name: k for k, name in enumerate(rule.transition_names)}
-
-        self.held = np.zeros((n_states, n_classes, n_timers), dtype=bool)
-        self.target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
-        self.reset = np.zeros((n_states, n_regions, n_classes, n_timers), dtype=bool)
-        self.transition = np.full((n_states, n_regions, n_classes), -1, dtype=np.int64)
+        self.held: np.ndarray
+        self.target: np.ndarray
+        self.reset: np.ndarray
+        self.transition: np.ndarray
+        if like is not None:
+            self.held = like.held
+            self.target = like.target.copy()
+            self.reset = like.reset.copy()
+            renumber = np.array([names.get(n, -1) for n in like.rule.transition_names] + [-1])
+            self.transition = renumber[like.transition]  # -1 stays -1 (the last entry)
+        else:
+            self.held = np.zeros((n_states, n_classes, n_timers), dtype=bool)
+            self.target = np.zeros((n_states, n_regions, n_classes), dtype=np.int64)
+            self.reset = np.zeros((n_states, n_regions, n_classes, n_timers), dtype=bool)
+            self.transition = np.full((n_states, n_regions, n_classes), -1, dtype=np.int64)
         zero = [0] * n_timers
         region_counts = [
             [
@@ -69,9 +89,12 @@ class RuleTables:
             ]
             for r in range(n_regions)
         ]
-        for s in range(n_states):
+        for s in range(n_states) if like is None else sorted(fresh):
+            self.target[s] = 0
+            self.reset[s] = False
+            self.transition[s] = -1
             for c, rep in enumerate(self.reps):
-                if n_timers:
+                if n_timers and like is None:
                     self.held[s, c, :] = rule.holding(s, rep, zero)
                 for r, counts in enumerate(region_counts):
                     target, resets, name = rule.select(s, rep, counts)

@@ -48,12 +48,49 @@ def guards(draw: st.DrawFn, timers: list[str], states: list[str], depth: int = 2
     return f"({left}) {op} ({right})"
 
 
+def _properties(draw: st.DrawFn, states: list[str], timers: list[str]) -> list[str]:
+    """Property lines of every kind over the spec's atoms (a few hold, most fail)."""
+    atoms = [
+        *[f"state == {s}" for s in states],
+        *[f"prev(state) == {s}" for s in states],
+        "x <= p",
+        "x > 0.5",
+        "e == u",
+        "flag",
+        "out == 0",
+        "mode == m1",
+        "prev(mode) == m0",
+        *[a.format(t=t) for t in timers for a in TIMER_ATOMS[:2]],
+    ]
+    atom = st.sampled_from(atoms)
+    lines = ["properties:"]
+    for k in range(draw(st.integers(1, 5))):
+        kind = draw(
+            st.sampled_from(["invariant", "reachable", "response", "precedence", "leads_to", "ltl"])
+        )
+        a, b = draw(atom), draw(atom)
+        body = {
+            "invariant": f'"{a} -> {b}"',
+            "reachable": f'"{a} and {b}"',
+            "response": f'{{if: "{a}", then: "{b}", within: {draw(st.integers(0, 3))} ticks}}',
+            "precedence": f'{{before: "{a}", then: "{b}"}}',
+            "leads_to": f'{{if: "{a}", then: "{b}"}}',
+            "ltl": f'"G ({a} -> F {b})"',
+        }[kind]
+        lines.append(f"  - {{name: p{k}, {kind}: {body}}}")
+    if draw(st.booleans()):
+        lines.append("assumptions:")
+        lines.append(f'  - {{name: fair, ltl: "G F {draw(atom)}"}}')
+    return lines
+
+
 @st.composite
-def specs(draw: st.DrawFn, abstractable: bool = False) -> Spec:
+def specs(draw: st.DrawFn, abstractable: bool = False, properties: bool = False) -> Spec:
     """A random valid spec over inputs x, y (real), e (enum), flag (bool).
 
     ``abstractable`` keeps the real output from being held where it is computed from inputs,
-    which the exact abstraction cannot remember.
+    which the exact abstraction cannot remember; ``properties`` adds a few properties of every
+    kind (and sometimes a fairness assumption).
     """
     n_states = draw(st.integers(2, 5))
     states = [f"S{k}" for k in range(n_states)]
@@ -115,6 +152,8 @@ def specs(draw: st.DrawFn, abstractable: bool = False) -> Spec:
         reset = draw(st.lists(st.sampled_from(timers), unique=True)) if timers else []
         reset_text = f", reset: [{', '.join(reset)}]" if reset else ""
         lines.append(f'  - {{from: {src}, to: {to}, when: "{when}"{reset_text}}}')
+    if properties:
+        lines += _properties(draw, states, timers)
     return loads("\n".join(lines) + "\n", "random.yaml")
 
 

@@ -22,6 +22,7 @@ there, so a configuration has one edge per distinct behaviour.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from automaton import Supervisor, UnsupportedSpecError
+from automaton import Spec, Supervisor, UnsupportedSpecError
 from automaton import expr as ex
 from automaton.analysis import (
     Codegen,
@@ -84,6 +85,10 @@ class Abstraction:
     # Per state: for every class (and INVALID, last), the index of its edge in a configuration
     # of that state (edges follow the state's class groups, then the invalid edge).
     edge_of_class: list[np.ndarray] = field(default_factory=list)
+    # What another build may reuse (see ``build(like=...)``); and per configuration, the one of
+    # ``like`` whose edges it copied (-1: computed here), when this one was built like another.
+    work: Any = field(default=None, repr=False, compare=False)
+    origin: list[int] | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_edges(self) -> int:
@@ -106,9 +111,48 @@ class Abstraction:
         return steps[::-1]
 
 
-def build(sup: Supervisor, properties: Sequence[Any] = ()) -> Abstraction:
-    """The reachable configurations and their edges, for ``sup`` and the atoms of ``properties``."""
-    return _Builder(sup, properties).explore()
+def build(
+    sup: Supervisor, properties: Sequence[Any] = (), *, like: Abstraction | None = None
+) -> Abstraction:
+    """The reachable configurations and their edges, for ``sup`` and the atoms of ``properties``.
+
+    ``like`` is the abstraction of a spec that may differ from ``sup``'s in its transitions
+    (a mutant's original): where the two compare the same things, its partitions are reused,
+    and so are the rule's rows, the class groups and the edges of every state whose
+    transitions (tried in order) are the same. The result is the same as without ``like``.
+    """
+    return _Builder(sup, properties, like).explore()
+
+
+class _Work(NamedTuple):
+    """A build's intermediate results, for builds of specs that differ in transitions only."""
+
+    spec: Spec
+    properties: tuple[Any, ...]
+    substituted: list[ex.Expr]
+    held: set[int]
+    key: frozenset[str]  # the guards' comparisons
+    inputs: tuple[InputPartition, ...]
+    timers: tuple[TimerPartition, ...]
+    rules: RuleTables
+    out_table: list[list[tuple[Any, ...]]]
+    atoms: tuple[list[tuple[bool, ...]], list[list[int]]]
+    groups: list[list[int]]
+    members: list[list[int]]
+    configs: dict[Config, int]  # each configuration's index
+
+
+def _tried(spec: Spec, state: str) -> list[tuple[str, str, str, tuple[str, ...]]]:
+    """The transitions a state tries, in order: all the rule reads of them there."""
+    return [
+        (t.name, ex.unparse(t.when), t.target, tuple(t.reset))
+        for t in spec.transitions
+        if state in t.sources
+    ]
+
+
+def _differ_in_transitions_only(spec: Spec, other: Spec) -> bool:
+    return dataclasses.replace(other, transitions=spec.transitions) == spec
 
 
 _HELD: Any = object()
@@ -118,29 +162,72 @@ _HELD: Any = object()
 class _Builder:
     """Partitions, tables and class groups of one supervisor, then the breadth-first search."""
 
-    def __init__(self, sup: Supervisor, properties: Sequence[Any]) -> None:
+    def __init__(
+        self, sup: Supervisor, properties: Sequence[Any], like: Abstraction | None
+    ) -> None:
         self.sup = sup
         self.spec = spec = sup.spec
+        self.properties = tuple(properties)
         self.prop_exprs = [e for p in properties for e in property_expressions(p)]
-        self.substituted = self._substituted()
+        self.n_states = len(sup.state_names)
+        self.n_out = len(sup.output_names)
+        base: _Work | None = like.work if like is not None else None
+        if base is not None and not (
+            base.properties == self.properties and _differ_in_transitions_only(spec, base.spec)
+        ):
+            base = None
+        if base is not None:  # the same states, outputs, timers and properties
+            self.substituted, self.held = base.substituted, base.held
+        else:
+            self.substituted = self._substituted()
+            self._refuse_outputs_reading_timers()
+            self.held = self._held()
         exprs: list[ex.Expr] = [t.when for t in spec.transitions]
         exprs += [t.while_ for t in spec.timers.values()]
         # Atoms of properties that still name an output (held values) compare it with constants.
         exprs += [e for e in self.substituted if not (ex.names(e) & set(spec.outputs))]
-        self._refuse_outputs_reading_timers()
-        self.inputs, self.timers = partition(spec, exprs)
-        self.rules = RuleTables(sup.rule, self.inputs, self.timers)
-        self.reps = self.rules.reps
-        self.n_states = len(sup.state_names)
-        self.n_out = len(sup.output_names)
-        self.held = self._held()
-        self.out_table = [
-            [
-                sup.rule.outputs(s, rep, (0,) * len(self.timers), (_HELD,) * self.n_out)
-                for rep in self.reps
+        # What partitions a spec like ``like`` anew: its guards' comparisons.
+        self.key = frozenset(
+            f"{ex.unparse(a)} {op} {ex.unparse(b)}"
+            for t in spec.transitions
+            for a, op, b in comparisons(t.when)
+        )
+        self.base = self._reusable(base, exprs)
+        self.like = like if self.base is not None else None
+        # The states whose rule differs from the original's: only these are evaluated anew.
+        self.fresh = set(range(self.n_states))
+        if self.base is not None:
+            theirs = self.base.spec
+            self.fresh = {
+                s for s, n in enumerate(spec.state_names) if _tried(spec, n) != _tried(theirs, n)
+            }
+            self.rules = RuleTables(
+                sup.rule, self.inputs, self.timers, like=self.base.rules, fresh=self.fresh
+            )
+            self.out_table = self.base.out_table
+        else:
+            self.rules = RuleTables(sup.rule, self.inputs, self.timers)
+            self.out_table = [
+                [
+                    sup.rule.outputs(s, rep, (0,) * len(self.timers), (_HELD,) * self.n_out)
+                    for rep in self.rules.reps
+                ]
+                for s in range(self.n_states)
             ]
-            for s in range(self.n_states)
-        ]
+        self.reps = self.rules.reps
+        # Per state and class: whether some output is held there (filled from the memory).
+        self.holding = [[any(v is _HELD for v in raw) for raw in row] for row in self.out_table]
+        self._memories: dict[tuple[Value, ...], tuple[Value | None, ...]] = {}
+
+    def _reusable(self, base: _Work | None, exprs: list[ex.Expr]) -> _Work | None:
+        """``base`` where it applies here (the same partitions), and the partitions."""
+        if base is not None and base.key == self.key:
+            self.inputs, self.timers = base.inputs, base.timers
+            return base
+        self.inputs, self.timers = partition(self.spec, exprs)
+        if base is not None and (self.inputs, self.timers) == (base.inputs, base.timers):
+            return base  # other comparisons, the same cuts
+        return None
 
     def _substituted(self) -> list[ex.Expr]:
         """Every property expression with each state's constant outputs put in."""
@@ -223,35 +310,56 @@ class _Builder:
         values = [tuple(bool(f(rep, (), 0)) for f in atom_fns) for rep in self.reps]
         return values, per_state
 
-    def _class_groups(self) -> tuple[list[list[int]], list[list[int]]]:
+    def _class_groups(
+        self, atoms: tuple[list[tuple[bool, ...]], list[list[int]]]
+    ) -> tuple[list[list[int]], list[list[int]]]:
         """Per state, the classes that stand for the others (grouped by everything that can
-        tell them apart there), and each class's representative."""
-        rules, out_table = self.rules, self.out_table
-        atom_values, per_state_atoms = self._input_atoms()
+        tell them apart there: the rule's rows, the outputs of every target, the atoms), and
+        each class's representative, the first class of its group."""
+        rules, n_classes = self.rules, len(self.reps)
+        atom_values, per_state_atoms = atoms
+        ids: dict[tuple[Any, ...], int] = {}
+        out_ids = np.array(
+            [
+                [ids.setdefault(tuple(row[c]), len(ids)) for c in range(n_classes)]
+                for row in self.out_table
+            ],
+            dtype=np.int64,
+        )
+        atom_array = np.array(atom_values, dtype=np.int64)  # (classes, atoms)
+        n_timers, n_regions = len(self.timers), rules.target.shape[1]
         groups: list[list[int]] = []
         members: list[list[int]] = []
         for s in range(self.n_states):
-            seen: dict[Any, int] = {}
-            rep_of: list[int] = []
-            relevant = per_state_atoms[s]
-            for c in range(len(self.reps)):
-                target_row = tuple(rules.target[s, :, c].tolist())
-                signature = (
-                    tuple(rules.held[s, c].tolist()),
-                    target_row,
-                    tuple(map(tuple, rules.reset[s, :, c].tolist())),
-                    tuple(rules.transition[s, :, c].tolist()),
-                    tuple(tuple(out_table[t][c]) for t in sorted(set(target_row))),
-                    tuple(atom_values[c][k] for k in relevant),
-                )
-                rep_of.append(seen.setdefault(signature, c))
+            if self.base is not None and s not in self.fresh:
+                groups.append(self.base.groups[s])
+                members.append(self.base.members[s])
+                continue
+            target = rules.target[s].T  # (classes, timer regions)
+            # The outputs of each state the class can enter there (-1 for the others).
+            entered = np.zeros((n_classes, self.n_states), dtype=bool)
+            entered[np.arange(n_classes)[:, None], target] = True
+            signature = np.concatenate(
+                [
+                    rules.held[s].reshape(n_classes, n_timers),
+                    target,
+                    rules.reset[s].transpose(1, 0, 2).reshape(n_classes, n_regions * n_timers),
+                    rules.transition[s].T,
+                    np.where(entered, out_ids.T, -1),
+                    atom_array[:, per_state_atoms[s]],
+                ],
+                axis=1,
+                dtype=np.int64,
+            )
+            seen: dict[bytes, int] = {}
+            members.append([seen.setdefault(row.tobytes(), c) for c, row in enumerate(signature)])
             groups.append(sorted(seen.values()))
-            members.append(rep_of)
         return groups, members
 
     def explore(self) -> Abstraction:
         sup, held = self.sup, self.held
-        groups, members = self._class_groups()
+        atoms = self.base.atoms if self.base is not None else self._input_atoms()
+        groups, members = self._class_groups(atoms)
         initial = sup.initial()
         start = Config(
             initial.state,
@@ -265,45 +373,120 @@ class _Builder:
             a.edge_of_class.append(
                 np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
             )
+        a.work = _Work(
+            spec=self.spec,
+            properties=self.properties,
+            substituted=self.substituted,
+            held=self.held,
+            key=self.key,
+            inputs=self.inputs,
+            timers=self.timers,
+            rules=self.rules,
+            out_table=self.out_table,
+            atoms=atoms,
+            groups=groups,
+            members=members,
+            configs=self.index,
+        )
+        copy = self._copier(a) if self.like is not None else None
+        origin: list[int] = []
         queue = deque([0])
         while queue:
             i = queue.popleft()
-            a.edges.append(self._edges(a, i, groups[a.configs[i].state], queue))
+            copied = copy(i, queue) if copy is not None else None
+            if copied is None:
+                copied = self._edges(a, i, groups[a.configs[i].state], queue), -1
+            a.edges.append(copied[0])
+            origin.append(copied[1])
+        if self.like is not None:
+            a.origin = origin
         return a
+
+    def _copier(self, a: Abstraction) -> Callable[[int, deque[int]], tuple[list[Edge], int] | None]:
+        """Copies the edges of a configuration from ``like`` where its state's rule is the
+        same there: (edges, the configuration of ``like``), or None."""
+        like = self.like
+        assert like is not None and self.base is not None
+        theirs = self.base.configs
+        names = {t.name: t.index for t in self.spec.transitions}
+        renumber = [names.get(t.name, -1) for t in like.sup.spec.transitions] + [-1]
+
+        def copy(i: int, queue: deque[int]) -> tuple[list[Edge], int] | None:
+            cfg = a.configs[i]
+            j = theirs.get(cfg) if cfg.state not in self.fresh else None
+            if j is None:
+                return None
+            edges: list[Edge] = []
+            for e in like.edges[j]:
+                nxt = like.configs[e.target]
+                k = self.index.get(nxt)
+                if k is None:
+                    k = self.index[nxt] = len(a.configs)
+                    a.configs.append(nxt)
+                    a.parent.append((i, len(edges)))
+                    queue.append(k)
+                tr = renumber[e.transition]
+                # The same edge where the numbering agrees (before the first new configuration).
+                edges.append(
+                    e if k == e.target and tr == e.transition else Edge(e.cls, k, tr, e.outputs)
+                )
+            return edges, j
+
+        return copy
 
     def _edges(self, a: Abstraction, i: int, classes: list[int], queue: deque[int]) -> list[Edge]:
         """The edges out of configuration ``i``, one per class group and one invalid; new
         configurations are appended to ``a`` and ``queue``."""
         cfg = a.configs[i]
         n_timers = len(self.timers)
-        bad = self.sup.state_names.index(self.spec.on_invalid)
         before = np.array([cfg.counts], dtype=np.int64).reshape(1, n_timers)
         targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before)
+        chosen = np.array(classes, dtype=np.intp)
+        rows = zip(
+            classes,
+            targets[0, chosen].tolist(),
+            new_counts[0, chosen].tolist(),
+            transitions[0, chosen].tolist(),
+            strict=True,
+        )
         edges: list[Edge] = []
-        for c in [*classes, INVALID]:
-            if c == INVALID:
-                target, after, tr = bad, (0,) * n_timers, -1
-                memory_in = tuple(_HELD if v is None else v for v in cfg.memory)
-                raw = self.sup.rule.outputs(bad, self.reps[0], after, memory_in)
-            else:
-                target = int(targets[0, c])
-                after = tuple(int(x) for x in new_counts[0, c])
-                tr = int(transitions[0, c])
-                raw = self.out_table[target][c]
-            outputs: tuple[Value, ...] = tuple(
-                cfg.memory[k] if raw[k] is _HELD else raw[k]  # type: ignore[misc]
-                for k in range(self.n_out)
-            )
-            memory = tuple(v if k in self.held else None for k, v in enumerate(outputs))
-            nxt = Config(target, after, memory)
-            j = self.index.get(nxt)
-            if j is None:
-                j = self.index[nxt] = len(a.configs)
-                a.configs.append(nxt)
-                a.parent.append((i, len(edges)))
-                queue.append(j)
-            edges.append(Edge(c, j, tr, outputs))
+        for c, target, counts, taken in rows:
+            raw = self.out_table[target][c]
+            outputs = self._filled(raw, cfg.memory) if self.holding[target][c] else raw
+            nxt = Config(target, tuple(counts), self._remembered(outputs))
+            edges.append(Edge(c, self._successor(a, nxt, i, len(edges), queue), taken, outputs))
+        bad = self.sup.rule.invalid_state
+        after = (0,) * n_timers
+        memory_in = tuple(_HELD if v is None else v for v in cfg.memory)
+        outputs = self._filled(
+            self.sup.rule.outputs(bad, self.reps[0], after, memory_in), cfg.memory
+        )
+        nxt = Config(bad, after, self._remembered(outputs))
+        edges.append(Edge(INVALID, self._successor(a, nxt, i, len(edges), queue), -1, outputs))
         return edges
+
+    def _successor(self, a: Abstraction, nxt: Config, i: int, k: int, queue: deque[int]) -> int:
+        """The index of ``nxt``, entered by edge ``k`` of ``i``; appended if it is new."""
+        j = self.index.get(nxt)
+        if j is None:
+            j = self.index[nxt] = len(a.configs)
+            a.configs.append(nxt)
+            a.parent.append((i, k))
+            queue.append(j)
+        return j
+
+    def _filled(self, raw: tuple[Any, ...], memory: tuple[Value | None, ...]) -> tuple[Value, ...]:
+        """Outputs with every held one taken from the configuration's memory."""
+        return tuple(memory[k] if v is _HELD else v for k, v in enumerate(raw))  # type: ignore[misc]
+
+    def _remembered(self, outputs: tuple[Value, ...]) -> tuple[Value | None, ...]:
+        """The memory a configuration keeps of ``outputs`` (edges share few distinct ones)."""
+        got = self._memories.get(outputs)
+        if got is None:
+            got = self._memories[outputs] = tuple(
+                v if k in self.held else None for k, v in enumerate(outputs)
+            )
+        return got
 
 
 def _name_function(gen: Codegen, name: str) -> Fn:

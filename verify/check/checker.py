@@ -120,9 +120,19 @@ def _counterexample(
     return Counterexample(samples, steps, loop_start)
 
 
-def _edges(a: Abstraction) -> list[tuple[int, Edge]]:
+def _edges(a: Abstraction) -> Iterator[tuple[int, Edge]]:
     """Every edge, configurations in breadth-first order (so the first hit is the shallowest)."""
-    return [(i, e) for i, edges in enumerate(a.edges) for e in edges]
+    for i, edges in enumerate(a.edges):
+        for e in edges:
+            yield i, e
+
+
+def _first(a: Abstraction, values: list[list[bool]]) -> tuple[int, Edge] | None:
+    """The first edge (breadth-first) where a column of :meth:`Evaluator.values` is true."""
+    for i, row in enumerate(values):
+        if any(row):
+            return i, a.edges[i][next(k for k, v in enumerate(row) if v)]
+    return None
 
 
 def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
@@ -144,29 +154,30 @@ def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 
 
 def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
-    f = ev.part(p.parts[""])
-    for i, edge in _edges(a):
-        if f(i, edge):
-            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
-            return Result(
-                p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line
-            )
+    hit = _first(a, ev.values(p.parts[""]))
+    if hit is not None:
+        i, edge = hit
+        cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+        return Result(
+            p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line
+        )
     return Result(p.name, p.kind, "fails", "no run reaches it", line=p.line)
 
 
 def _product(
     a: Abstraction,
     start: Any,
-    step: Callable[[Any, int, Edge], tuple[Any, bool]],
+    step: Callable[[Any, int, int], tuple[Any, bool]],
 ) -> EdgePath | None:
-    """Breadth-first over (configuration, monitor); the shortest path to a violation."""
+    """Breadth-first over (configuration, monitor); the shortest path to a violation.
+    ``step(memory, configuration, edge index)`` gives the next memory and whether it broke."""
     seen: dict[tuple[int, Any], tuple[tuple[int, Any], int, Edge] | None] = {(0, start): None}
     queue = deque([(0, start)])
     while queue:
         node = queue.popleft()
         i, m = node
-        for edge in a.edges[i]:
-            m2, bad = step(m, i, edge)
+        for k, edge in enumerate(a.edges[i]):
+            m2, bad = step(m, i, k)
             if bad:
                 path = [(i, edge)]
                 back = seen[node]
@@ -182,20 +193,20 @@ def _product(
     return None
 
 
-def _triggered(a: Abstraction, f: Callable[[int, Edge], bool]) -> bool:
-    return any(f(i, e) for i, e in _edges(a))
+def _triggered(values: list[list[bool]]) -> bool:
+    return any(any(row) for row in values)
 
 
 def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
-    trigger, goal = ev.part(p.parts["if"]), ev.part(p.parts["then"])
+    trigger, goal = ev.values(p.parts["if"]), ev.values(p.parts["then"])
     within = p.within if p.within is not None else 0
-    if not _triggered(a, trigger):
+    if not _triggered(trigger):
         return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", line=p.line)
 
-    def step(m: int | None, i: int, edge: Edge) -> tuple[int | None, bool]:
-        if goal(i, edge):
+    def step(m: int | None, i: int, k: int) -> tuple[int | None, bool]:
+        if goal[i][k]:
             return None, False
-        m2 = (0 if trigger(i, edge) else None) if m is None else m + 1
+        m2 = (0 if trigger[i][k] else None) if m is None else m + 1
         return m2, m2 is not None and m2 >= within
 
     path = _product(a, None, step)
@@ -213,14 +224,14 @@ def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 
 
 def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
-    before, then = ev.part(p.parts["before"]), ev.part(p.parts["then"])
-    if not _triggered(a, then):
+    before, then = ev.values(p.parts["before"]), ev.values(p.parts["then"])
+    if not _triggered(then):
         return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
 
-    def step(seen: bool, i: int, edge: Edge) -> tuple[bool, bool]:
-        if then(i, edge) and not seen:
+    def step(seen: bool, i: int, k: int) -> tuple[bool, bool]:
+        if then[i][k] and not seen:
             return seen, True
-        return seen or before(i, edge), False
+        return seen or before[i][k], False
 
     path = _product(a, False, step)
     if path is None:
@@ -316,7 +327,11 @@ def _output_ranges(a: Abstraction) -> Result:
         for k, (name, o) in enumerate(spec.outputs.items())
         if isinstance(o.domain, RealDomain)
     ]
+    seen: set[tuple[Any, ...]] = set()  # edges share few distinct outputs
     for i, edge in _edges(a):
+        if edge.outputs in seen:
+            continue
+        seen.add(edge.outputs)
         for k, name, d in bounds:
             v = edge.outputs[k]
             if isinstance(v, float) and not d.min <= v <= d.max:
@@ -380,7 +395,7 @@ def _temporal(
 ) -> Result:
     """leads_to and ltl: no run satisfies the assumptions and violates the formula."""
     names = tuple(x.name for x in assumptions)
-    if p.kind == "leads_to" and not _triggered(a, ev.part(p.parts["if"])):
+    if p.kind == "leads_to" and not _triggered(ev.values(p.parts["if"])):
         return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", None, names, p.line)
     if _holds_on_every_prefix(a, p, ev):
         # A safety formula that no finite run violates holds on every run, whatever the
@@ -454,17 +469,22 @@ _CHECKERS = {
 }
 
 
-def abstraction_of(spec: Spec, sup: Supervisor | None = None) -> Abstraction:
-    """The abstraction ``check`` uses: guards, outputs, properties and assumptions."""
-    return build(sup or compile(spec), [*parse_properties(spec), *parse_assumptions(spec)])
+def abstraction_of(
+    spec: Spec, sup: Supervisor | None = None, *, like: Abstraction | None = None
+) -> Abstraction:
+    """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``:
+    see :func:`~verify.check.abstraction.build`)."""
+    properties = [*parse_properties(spec), *parse_assumptions(spec)]
+    return build(sup or compile(spec), properties, like=like)
 
 
-def results(spec: Spec, a: Abstraction) -> Iterator[Result]:
+def results(spec: Spec, a: Abstraction, *, like: Evaluator | None = None) -> Iterator[Result]:
     """Every result on ``a`` (see :func:`abstraction_of`), lazily, cheapest first: built-ins,
-    then safety properties, then temporal ones."""
+    then safety properties, then temporal ones. ``like`` is the evaluator of the abstraction
+    ``a`` was built like, whose values ``a``'s copied configurations share."""
     properties = parse_properties(spec)
     assumptions = parse_assumptions(spec)
-    ev = Evaluator(a)
+    ev = Evaluator(a, like=like)
     yield _parameter_constraints(spec)
     yield _unreachable_states(a)
     yield _dead_transitions(a)

@@ -15,14 +15,22 @@ __all__ = ["Evaluator"]
 
 
 class Evaluator:
-    """Property parts as functions of an edge of the abstraction."""
+    """Property parts as functions of an edge of the abstraction.
 
-    def __init__(self, a: Abstraction) -> None:
+    ``like`` is the evaluator of the abstraction ``a`` was built like (``build(like=...)``):
+    a configuration whose edges ``a`` copied from it takes its values from there too (the same
+    edges, the same property functions), computed there once for every build like it.
+    """
+
+    def __init__(self, a: Abstraction, like: Evaluator | None = None) -> None:
         self.a = a
         self.gen = PropertyCodegen(a.sup.spec)
         self.inputs = set(a.sup.spec.inputs)
         self._args: list[list[tuple[Any, ...]]] | None = None
         self._columns: dict[str, list[list[bool]]] = {}
+        self.like = like if a.origin is not None else None
+        self._matched: dict[int, list[tuple[int, int]]] = {}
+        self._positions: dict[int, list[int]] = {}
 
     def edge_arguments(self, i: int, e: Edge) -> tuple[Any, ...]:
         """The property functions' arguments for the tick of edge ``e`` out of configuration
@@ -56,7 +64,50 @@ class Evaluator:
         got = self._columns.get(key)
         if got is None:
             fn = self.gen.property_function(node)
-            got = self._columns[key] = [[fn(*x) for x in row] for row in self.arguments()]
+            if self.like is None or self.a.origin is None:
+                got = [[fn(*x) for x in row] for row in self.arguments()]
+            else:
+                theirs = self.like.values(node)
+                arguments = self.edge_arguments
+                got = []
+                for i, j in enumerate(self.a.origin):
+                    if j >= 0:  # every edge copied
+                        got.append(theirs[j])
+                        continue
+                    pairs = zip(self.a.edges[i], self._matches(i), strict=True)
+                    got.append(
+                        [fn(*arguments(i, e)) if k < 0 else theirs[k][m] for e, (k, m) in pairs]
+                    )
+            self._columns[key] = got
+        return got
+
+    def _matches(self, i: int) -> list[tuple[int, int]]:
+        """Per edge of configuration ``i`` (computed anew, not copied from ``like``): the edge
+        of ``like`` with the same arguments, (configuration, edge), or (-1, -1)."""
+        got = self._matched.get(i)
+        if got is not None:
+            return got
+        assert self.like is not None
+        a, theirs = self.a, self.like.a
+        cfg = a.configs[i]
+        j = theirs.work.configs.get(cfg) if theirs.work is not None else None
+        if j is None:
+            got = [(-1, -1)] * len(a.edges[i])
+        else:
+            position = self._positions.get(cfg.state)
+            if position is None:
+                position = self._positions[cfg.state] = theirs.edge_of_class[cfg.state].tolist()
+            got = []
+            for e in a.edges[i]:
+                m = position[e.cls]  # INVALID (-1) is the last entry
+                t = theirs.edges[j][m]
+                same = (
+                    t.cls == e.cls
+                    and t.outputs == e.outputs
+                    and theirs.configs[t.target] == a.configs[e.target]
+                )
+                got.append((j, m) if same else (-1, -1))
+        self._matched[i] = got
         return got
 
     def atom_values(self, atom: Atom, i: int) -> list[bool]:

@@ -233,8 +233,7 @@ class _LassoSearch:
             banned = self._open_pairs(inside)
             if banned:
                 smaller = {
-                    n: [e for e in sub[n] if e[0] in members and not e[3] & banned]
-                    for n in members
+                    n: [e for e in sub[n] if e[0] in members and not e[3] & banned] for n in members
                 }
                 work.extend((part, smaller) for part in _components(smaller))
                 continue

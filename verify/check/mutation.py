@@ -28,6 +28,7 @@ from automaton import expr as ex
 from automaton.model import Transition
 from verify.check.abstraction import Abstraction
 from verify.check.checker import Report, abstraction_of, check, results
+from verify.check.evaluator import Evaluator
 
 __all__ = ["Mutant", "MutationRun", "mutants", "mutation_run"]
 
@@ -205,14 +206,18 @@ def mutation_run(
     *,
     progress: Callable[[int, int], None] | None = None,
     workers: int = 1,
+    share: bool = True,
 ) -> MutationRun:
     """Check every mutant; killed when a result that holds on ``spec`` does not hold on it.
 
     ``progress(done, total)`` is called after each mutant. ``workers`` > 1 judges mutants in
     a process pool; the result is the same (mutants are independent and merged in order).
+    Each mutant is built from the spec's abstraction (``share``): its partitions, and the
+    rule's rows, class groups, edges and property values of every state the mutation leaves
+    alone; ``share=False`` builds every mutant from scratch (the same run, slower).
     """
     base = _verdicts(baseline or check(spec))
-    reference = _behaviour(abstraction_of(spec))
+    original = _Original(spec, share)
     every = list(mutants(spec))
     verdicts: list[tuple[str, str | None]] = []
 
@@ -223,14 +228,14 @@ def mutation_run(
     tick()
     if workers <= 1:
         for m in every:
-            verdicts.append(_judge(m, base, reference))
+            verdicts.append(_judge(m, base, original))
             tick()
     else:
         pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=get_context("spawn"),
             initializer=_remember,
-            initargs=(base, reference),
+            initargs=(base, spec, share),
         )
         with pool:
             for verdict in pool.map(_judge_remembered, every, chunksize=2):
@@ -248,17 +253,28 @@ def mutation_run(
     )
 
 
-def _judge(m: Mutant, base: dict[str, str], reference: tuple[Any, ...]) -> tuple[str, str | None]:
+class _Original:
+    """The spec's abstraction, its behaviour, and (with ``share``) the evaluator whose
+    property values the mutants' copied configurations take."""
+
+    def __init__(self, spec: Spec, share: bool) -> None:
+        a = abstraction_of(spec)
+        self.behaviour = _behaviour(a)
+        self.a = a if share else None
+        self.ev = Evaluator(a) if share else None
+
+
+def _judge(m: Mutant, base: dict[str, str], original: _Original) -> tuple[str, str | None]:
     """``equivalent``, ``killed`` (with the first result that broke, cheapest first) or
     ``survivor``."""
     try:
-        a = abstraction_of(m.spec)
-        if _behaviour(a) == reference:  # the same graph: no property can tell them apart
+        a = abstraction_of(m.spec, like=original.a)
+        if _equivalent(a, original.behaviour):  # the same graph: no property tells them apart
             return "equivalent", None
         broken = next(
             (
                 r.name
-                for r in results(m.spec, a)
+                for r in results(m.spec, a, like=original.ev)
                 if base.get(r.name) == "holds" and r.status != "holds"
             ),
             None,
@@ -268,22 +284,30 @@ def _judge(m: Mutant, base: dict[str, str], reference: tuple[Any, ...]) -> tuple
     return ("killed", broken) if broken is not None else ("survivor", None)
 
 
-_REMEMBERED: list[Any] = []  # in a pool worker: the spec's verdicts and behaviour
+_REMEMBERED: list[Any] = []  # in a pool worker: the spec's verdicts and its abstraction
 
 
-def _remember(base: dict[str, str], reference: tuple[Any, ...]) -> None:
-    _REMEMBERED[:] = [base, reference]
+def _remember(base: dict[str, str], spec: Spec, share: bool) -> None:
+    _REMEMBERED[:] = [base, _Original(spec, share)]
 
 
 def _judge_remembered(m: Mutant) -> tuple[str, str | None]:
     return _judge(m, _REMEMBERED[0], _REMEMBERED[1])
 
 
+def _equivalent(a: Abstraction, reference: tuple[Any, ...]) -> bool:
+    """``_behaviour(a) == reference``, the configurations compared first (cheap, and they
+    differ for most mutants)."""
+    if a.configs != reference[0]:
+        return False
+    return _behaviour(a) == reference
+
+
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:
     """The abstraction as data independent of transition order: configurations and edges."""
     names = [t.name for t in a.sup.spec.transitions]
     return (
-        tuple(a.configs),
+        list(a.configs),
         tuple(tuple(p.cuts) for p in a.inputs),
         tuple(tuple(t.cuts) for t in a.timers),
         tuple(

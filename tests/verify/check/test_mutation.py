@@ -7,8 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from automaton import compile, load, loads
+from hypothesis import HealthCheck, given, settings
+
+from automaton import Spec, UnsupportedSpecError, compile, load, loads
 from tests.paths import ROOT, SPEC
+from tests.specgen import specs
+from verify.check.abstraction import Abstraction
+from verify.check.checker import abstraction_of, results
+from verify.check.evaluator import Evaluator
 from verify.check.mutation import mutants, mutation_run
 
 TINY = """\
@@ -108,3 +114,65 @@ def test_workers_and_progress_give_the_same_run() -> None:
     assert pooled.to_json() == alone.to_json()
     total = alone.total
     assert seen == [(k, total) for k in range(total + 1)]
+
+
+def _same_abstraction(shared: Abstraction, scratch: Abstraction) -> None:
+    assert shared.configs == scratch.configs
+    assert shared.edges == scratch.edges
+    assert shared.parent == scratch.parent
+    assert [p.cuts for p in shared.inputs] == [p.cuts for p in scratch.inputs]
+    assert all(
+        (x == y).all() for x, y in zip(shared.edge_of_class, scratch.edge_of_class, strict=True)
+    )
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(specs(abstractable=True, properties=True))
+def test_mutants_built_from_the_spec_are_the_mutants_built_from_scratch(spec: Spec) -> None:
+    """Sharing the spec's partitions, rows, edges and property values changes nothing: every
+    mutant's abstraction is the one built from scratch, and the run (scores, survivors, the
+    result that killed each mutant) is the same."""
+    try:
+        original = abstraction_of(spec)
+    except UnsupportedSpecError:
+        return
+    shared_some = False
+    for m in mutants(spec):
+        try:
+            scratch = abstraction_of(m.spec)
+        except UnsupportedSpecError:
+            continue
+        shared = abstraction_of(m.spec, like=original)
+        shared_some |= shared.origin is not None
+        _same_abstraction(shared, scratch)
+    assert mutation_run(spec).to_json() == mutation_run(spec, share=False).to_json()
+    if any(m.name.startswith("retarget") for m in mutants(spec)):
+        assert shared_some  # a retargeted transition changes no partition
+
+
+def test_results_with_shared_values_are_the_results_from_scratch() -> None:
+    """Every result of every mutant of the tiny spec (verdict, message, counterexample) is the
+    same with the property values taken from the spec's evaluator."""
+    spec = loads(TINY, "tiny.yaml")
+    original = abstraction_of(spec)
+    values = Evaluator(original)
+    for m in mutants(spec):
+        shared = abstraction_of(m.spec, like=original)
+        scratch = abstraction_of(m.spec)
+        assert list(results(m.spec, shared, like=values)) == list(results(m.spec, scratch))
+
+
+def test_bundled_mutants_share_the_spec_s_work() -> None:
+    """On the bundled spec every mutant but those that move a cut reuses the partitions, and
+    most configurations' edges are copied from the spec's abstraction."""
+    spec = load(SPEC)
+    original = abstraction_of(spec)
+    copied = total = 0
+    for m in list(mutants(spec))[::10]:
+        a = abstraction_of(m.spec, like=original)
+        if m.name.startswith("nudge"):
+            continue
+        assert a.origin is not None, m.name
+        copied += sum(j >= 0 for j in a.origin)
+        total += len(a.origin)
+    assert copied > total / 2
