@@ -51,12 +51,20 @@ def _steps_table(steps: Sequence[dict[str, Any]], loop_start: int | None = None)
     is_flag=True,
     help="Also check mutants of the spec's logic and report which the properties kill.",
 )
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Processes that check mutants (the same result for any number).",
+)
 @set_option
 def check(
     spec: str,
     json_out: str | None,
     cex_dir: str | None,
     with_mutants: bool,
+    workers: int,
     sets: tuple[str, ...],
 ) -> None:
     """Prove SPEC's properties and built-in checks over all input sequences.
@@ -75,7 +83,7 @@ def check(
     if with_mutants:
         from verify.check.mutation import mutation_run
 
-        mutation = mutation_run(model, report)
+        mutation = mutation_run(model, report, workers=workers)
     rows = [[r.name, r.kind, r.status, r.message] for r in report.results]
     if json_out != "-":
         click.echo(_table(rows, ["result", "kind", "status", "detail"]))
