@@ -28,6 +28,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.trees import child_words, extract  # noqa: E402
+
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
 
@@ -60,15 +64,7 @@ print(seconds, len(run.killed), len(run.equivalent), digest[:16])
 
 
 def _mutation_cpu(tree: Path, mode: str) -> tuple[float, str]:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run(
-        [sys.executable, "-c", _CHILD, mode, str(SPEC)],
-        cwd=tree,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
+    out = child_words(tree, _CHILD, mode, str(SPEC))
     return float(out[0]), " ".join(out[1:])
 
 
@@ -79,13 +75,7 @@ def mutation(baseline: str | None, repeat: int) -> None:
     }
     with tempfile.TemporaryDirectory() as tmp:
         if baseline is not None:
-            tree = Path(tmp) / "baseline"
-            tree.mkdir()
-            archive = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", baseline], capture_output=True, check=True
-            ).stdout
-            subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-            runs[f"commit {baseline}"] = (tree, "baseline")
+            runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "baseline")
         print("2. mutation analysis of the bundled spec (mutation_run), one core, CPU time")
         print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         best = {name: math.inf for name in runs}

@@ -32,7 +32,6 @@ import argparse
 import math
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from automaton import compile, load, loads  # noqa: E402
+from bench.trees import child_words, extract  # noqa: E402
 from verify.check.mutation import mutation_run  # noqa: E402
 from verify.fuzz import tracegen as tg  # noqa: E402
 from verify.fuzz.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
@@ -77,15 +77,7 @@ print(time.process_time() - t0, c.traces)
 
 
 def _campaign_cpu(tree: Path, n: int, mode: str) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(n), mode, str(SPEC)],
-        cwd=tree,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
+    out = child_words(tree, _CHILD, str(n), mode, str(SPEC))
     assert int(out[1]) == n
     return float(out[0])
 
@@ -97,13 +89,7 @@ def campaigns(n: int, baseline: str | None, repeat: int) -> None:
     }
     with tempfile.TemporaryDirectory() as tmp:
         if baseline is not None:
-            tree = Path(tmp) / "baseline"
-            tree.mkdir()
-            archive = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", baseline], capture_output=True, check=True
-            ).stdout
-            subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-            runs[f"commit {baseline}"] = (tree, "compiled")
+            runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "compiled")
         print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
         print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         best = {name: math.inf for name in runs}

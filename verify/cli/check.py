@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from verify.cli.options import format_value, load_spec, set_option, write_json
+from verify.cli.options import format_value, load_spec, set_option, workers_option, write_json
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -51,13 +51,7 @@ def _steps_table(steps: Sequence[dict[str, Any]], loop_start: int | None = None)
     is_flag=True,
     help="Also check mutants of the spec's logic and report which the properties kill.",
 )
-@click.option(
-    "--workers",
-    type=click.IntRange(min=1),
-    default=1,
-    show_default=True,
-    help="Processes that check mutants (the same result for any number).",
-)
+@workers_option("Processes that check mutants (the same result for any number).")
 @set_option
 def check(
     spec: str,

@@ -16,7 +16,13 @@ from typing import Any
 import click
 
 from automaton import read_trace
-from verify.cli.options import load_spec, set_option, trace_hint, write_json
+from verify.cli.options import (
+    load_spec,
+    set_option,
+    trace_hint,
+    workers_option,
+    write_json,
+)
 
 
 @click.command()
@@ -35,13 +41,7 @@ from verify.cli.options import load_spec, set_option, trace_hint, write_json
 @click.option(
     "--ticks", type=click.IntRange(min=1), default=200, show_default=True, help="Ticks per trace."
 )
-@click.option(
-    "--workers",
-    type=click.IntRange(min=1),
-    default=1,
-    show_default=True,
-    help="Local worker processes.",
-)
+@workers_option("Local worker processes.")
 @click.option(
     "--dask",
     "dask_address",

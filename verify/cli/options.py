@@ -44,6 +44,13 @@ def set_option(fn: F) -> F:
     )(fn)
 
 
+def workers_option(help: str) -> Callable[[F], F]:
+    """``--workers N``: local worker processes, 1 by default."""
+    return click.option(
+        "--workers", type=click.IntRange(min=1), default=1, show_default=True, help=help
+    )
+
+
 def write_json(data: Any, target: str) -> None:
     """``--json FILE|-``: indented JSON to stdout (``-``) or to FILE, its folder created."""
     text = json.dumps(data, indent=2) + "\n"
