@@ -11,6 +11,9 @@
    (numba not used), and with ``--baseline REV`` the code of commit REV (extracted with
    ``git archive``), interleaved, best of ``--repeat``; with the load before and after.
 
+0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
+   run_batch cross-check, and the whole batch with and without the step cross-check.
+
 1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
    the tables alone (the abstraction's prediction with every monitor), a whole campaign
    (generation, tables, run_batch cross-check, step cross-check of 2 traces a batch and of
@@ -46,7 +49,16 @@ from automaton import compile, load, loads  # noqa: E402
 from bench.trees import child_words, extract  # noqa: E402
 from verify.check.mutation import mutation_run  # noqa: E402
 from verify.fuzz import tracegen as tg  # noqa: E402
-from verify.fuzz.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
+from verify.fuzz.campaign import (  # noqa: E402
+    BATCH,
+    CHECK_EVERY,
+    CROSSED,
+    _draw,
+    _job,
+    _prepared,
+    _run_batch,
+    fuzz,
+)
 from verify.fuzz.falsify import falsify, random_search  # noqa: E402
 from verify.fuzz.monitor import monitors, step_all  # noqa: E402
 from verify.fuzz.product import Product  # noqa: E402
@@ -153,6 +165,36 @@ def throughput(n: int) -> None:
     print("   bar: 100,000 traces/s/core with all monitors")
 
 
+def stages(repeat: int = 5) -> None:
+    """Where one batch of a campaign spends its time, stage by stage (CPU, best of runs)."""
+    spec = load(SPEC)
+    job = _job(spec, 200, 3)
+    _, product, _ = _prepared(job)
+    batch = _draw(job, 0, BATCH)
+    invalid = batch.invalid != 0
+    cls = product.classes(batch.arrays, invalid)
+    rows = np.arange(CROSSED)
+    crossed = {k: v[rows] for k, v in batch.arrays.items()}
+    sup = product.sup
+    sup.run_batch(crossed, valid=~invalid[rows])  # compiled loops loaded
+    parts = {
+        "draw the traces (tracegen.generate)": lambda: _draw(job, 0, BATCH),
+        "classes of the samples": lambda: product.classes(batch.arrays, invalid),
+        "product walk (tables)": lambda: product.walk(cls),
+        f"run_batch cross-check ({CROSSED} traces)": lambda: sup.run_batch(
+            crossed, valid=~invalid[rows]
+        ),
+        "the whole batch (_run_batch, no step check)": lambda: _run_batch(job, 1, BATCH),
+        "the whole batch with the step check": lambda: _run_batch(job, 0, BATCH),
+    }
+    print(f"0b. one batch of {BATCH:,} traces x 200 ticks, CPU ms (best of {repeat})")
+    print(f"   load: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    for name, fn in parts.items():
+        ms = min(cpu(fn) for _ in range(repeat)) * 1000
+        print(f"   {name:44s} {ms:8.1f} ms")
+    print(f"   (the step check runs on every {CHECK_EVERY}th batch)")
+
+
 BUGS = {
     "the low-confidence stop fires only below T_l - 1e-7": (
         "    when: alpha <= T_l\n",
@@ -234,11 +276,16 @@ def main() -> None:
     ap.add_argument("--baseline", metavar="REV", help="also time the campaign of commit REV")
     ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
     ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
+    ap.add_argument("--only-stages", action="store_true", help="section 0b only")
     args = ap.parse_args()
     np.seterr(all="ignore")
+    if args.only_stages:
+        stages()
+        return
     campaigns(20_000 if args.quick else 100_000, args.baseline, args.repeat)
     if args.only_campaign:
         return
+    stages()
     throughput(20_000 if args.quick else 200_000)
     falsification(2 if args.quick else 5, 200_000 if args.quick else 5_000_000)
     if not args.skip_mutants:
