@@ -18,7 +18,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import statistics
 import subprocess
@@ -30,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.trees import child_words, extract  # noqa: E402
+from bench.trees import child_words, extract, interleaved  # noqa: E402
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
@@ -77,23 +76,15 @@ def mutation(baseline: str | None, repeat: int) -> None:
         if baseline is not None:
             runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "baseline")
         print("2. mutation analysis of the bundled spec (mutation_run), one core, CPU time")
-        print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-        best = {name: math.inf for name in runs}
-        results: dict[str, str] = {}
-        for _ in range(repeat):
-            for name, (tree, mode) in runs.items():
-                seconds, result = _mutation_cpu(tree, mode)
-                best[name] = min(best[name], seconds)
-                results[name] = result
-        print(f"   load after:  {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    first = best["shared (default)"]
-    for name, seconds in best.items():
-        killed, equivalent, digest = results[name].split()
+        best = interleaved(runs, repeat, _mutation_cpu)
+    first = best["shared (default)"][0]
+    for name, (seconds, result) in best.items():
+        killed, equivalent, digest = result.split()
         print(
             f"   {name:28s} {seconds:7.1f} s CPU  {killed} killed, {equivalent} equivalent, "
             f"JSON {digest}  (shared is {seconds / first:.2f}x faster)"
         )
-    same = len(set(results.values())) == 1
+    same = len({result for _, result in best.values()}) == 1
     print(f"   same results: {'yes' if same else 'NO'}; bar: 4x the baseline")
 
 

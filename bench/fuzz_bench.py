@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from automaton import compile, load, loads  # noqa: E402
-from bench.trees import child_words, extract  # noqa: E402
+from bench.trees import child_words, extract, interleaved  # noqa: E402
 from verify.check.mutation import mutation_run  # noqa: E402
 from verify.fuzz import tracegen as tg  # noqa: E402
 from verify.fuzz.campaign import (  # noqa: E402
@@ -103,14 +103,9 @@ def campaigns(n: int, baseline: str | None, repeat: int) -> None:
         if baseline is not None:
             runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "compiled")
         print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
-        print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-        best = {name: math.inf for name in runs}
-        for _ in range(repeat):
-            for name, (tree, mode) in runs.items():
-                best[name] = min(best[name], _campaign_cpu(tree, n, mode))
-        print(f"   load after:  {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    first = best["this tree, compiled walks"]
-    for name, seconds in best.items():
+        best = interleaved(runs, repeat, lambda tree, mode: (_campaign_cpu(tree, n, mode), ""))
+    first = best["this tree, compiled walks"][0]
+    for name, (seconds, _) in best.items():
         print(
             f"   {name:28s} {seconds:7.2f} s CPU  {n / seconds:10,.0f} traces/s  "
             f"(compiled is {seconds / first:.2f}x faster)"

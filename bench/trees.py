@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -32,3 +34,24 @@ def child_words(tree: Path, code: str, *args: str) -> list[str]:
         text=True,
         check=True,
     ).stdout.split()
+
+
+def load_text() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def interleaved(
+    runs: dict[str, tuple[Path, str]],
+    repeat: int,
+    measure: Callable[[Path, str], tuple[float, str]],
+) -> dict[str, tuple[float, str]]:
+    """Every run ``repeat`` times, interleaved (so the load falls on each alike): the best
+    seconds and the last result of each; the load printed before and after."""
+    print(f"   load before: {load_text()}")
+    best = {name: (math.inf, "") for name in runs}
+    for _ in range(repeat):
+        for name, (tree, mode) in runs.items():
+            seconds, result = measure(tree, mode)
+            best[name] = (min(best[name][0], seconds), result)
+    print(f"   load after:  {load_text()}")
+    return best
