@@ -11,6 +11,9 @@
    (numba not used), and with ``--baseline REV`` the code of commit REV (extracted with
    ``git archive``), interleaved, best of ``--repeat``; with the load before and after.
 
+0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
+   run_batch cross-check, and the whole batch with and without the step cross-check.
+
 1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
    the tables alone (the abstraction's prediction with every monitor), a whole campaign
    (generation, tables, run_batch cross-check, step cross-check of 2 traces a batch and of
@@ -32,7 +35,6 @@ import argparse
 import math
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,9 +46,19 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from automaton import compile, load, loads  # noqa: E402
+from bench.trees import child_words, extract, interleaved  # noqa: E402
 from verify.check.mutation import mutation_run  # noqa: E402
 from verify.fuzz import tracegen as tg  # noqa: E402
-from verify.fuzz.campaign import BATCH, _job, _run_batch, fuzz  # noqa: E402
+from verify.fuzz.campaign import (  # noqa: E402
+    BATCH,
+    CHECK_EVERY,
+    CROSSED,
+    _draw,
+    _job,
+    _prepared,
+    _run_batch,
+    fuzz,
+)
 from verify.fuzz.falsify import falsify, random_search  # noqa: E402
 from verify.fuzz.monitor import monitors, step_all  # noqa: E402
 from verify.fuzz.product import Product  # noqa: E402
@@ -77,15 +89,7 @@ print(time.process_time() - t0, c.traces)
 
 
 def _campaign_cpu(tree: Path, n: int, mode: str) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(n), mode, str(SPEC)],
-        cwd=tree,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
+    out = child_words(tree, _CHILD, str(n), mode, str(SPEC))
     assert int(out[1]) == n
     return float(out[0])
 
@@ -97,22 +101,11 @@ def campaigns(n: int, baseline: str | None, repeat: int) -> None:
     }
     with tempfile.TemporaryDirectory() as tmp:
         if baseline is not None:
-            tree = Path(tmp) / "baseline"
-            tree.mkdir()
-            archive = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", baseline], capture_output=True, check=True
-            ).stdout
-            subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-            runs[f"commit {baseline}"] = (tree, "compiled")
+            runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "compiled")
         print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
-        print(f"   load before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-        best = {name: math.inf for name in runs}
-        for _ in range(repeat):
-            for name, (tree, mode) in runs.items():
-                best[name] = min(best[name], _campaign_cpu(tree, n, mode))
-        print(f"   load after:  {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    first = best["this tree, compiled walks"]
-    for name, seconds in best.items():
+        best = interleaved(runs, repeat, lambda tree, mode: (_campaign_cpu(tree, n, mode), ""))
+    first = best["this tree, compiled walks"][0]
+    for name, (seconds, _) in best.items():
         print(
             f"   {name:28s} {seconds:7.2f} s CPU  {n / seconds:10,.0f} traces/s  "
             f"(compiled is {seconds / first:.2f}x faster)"
@@ -165,6 +158,36 @@ def throughput(n: int) -> None:
     print(f"   baseline: loop over step + monitors: {1 / t_loop:11,.0f} traces/s")
     print(f"   baseline: loop over step alone:      {1 / t_bare:11,.0f} traces/s")
     print("   bar: 100,000 traces/s/core with all monitors")
+
+
+def stages(repeat: int = 5) -> None:
+    """Where one batch of a campaign spends its time, stage by stage (CPU, best of runs)."""
+    spec = load(SPEC)
+    job = _job(spec, 200, 3)
+    _, product, _ = _prepared(job)
+    batch = _draw(job, 0, BATCH)
+    invalid = batch.invalid != 0
+    cls = product.classes(batch.arrays, invalid)
+    rows = np.arange(CROSSED)
+    crossed = {k: v[rows] for k, v in batch.arrays.items()}
+    sup = product.sup
+    sup.run_batch(crossed, valid=~invalid[rows])  # compiled loops loaded
+    parts = {
+        "draw the traces (tracegen.generate)": lambda: _draw(job, 0, BATCH),
+        "classes of the samples": lambda: product.classes(batch.arrays, invalid),
+        "product walk (tables)": lambda: product.walk(cls),
+        f"run_batch cross-check ({CROSSED} traces)": lambda: sup.run_batch(
+            crossed, valid=~invalid[rows]
+        ),
+        "the whole batch (_run_batch, no step check)": lambda: _run_batch(job, 1, BATCH),
+        "the whole batch with the step check": lambda: _run_batch(job, 0, BATCH),
+    }
+    print(f"0b. one batch of {BATCH:,} traces x 200 ticks, CPU ms (best of {repeat})")
+    print(f"   load: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    for name, fn in parts.items():
+        ms = min(cpu(fn) for _ in range(repeat)) * 1000
+        print(f"   {name:44s} {ms:8.1f} ms")
+    print(f"   (the step check runs on every {CHECK_EVERY}th batch)")
 
 
 BUGS = {
@@ -248,11 +271,16 @@ def main() -> None:
     ap.add_argument("--baseline", metavar="REV", help="also time the campaign of commit REV")
     ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
     ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
+    ap.add_argument("--only-stages", action="store_true", help="section 0b only")
     args = ap.parse_args()
     np.seterr(all="ignore")
+    if args.only_stages:
+        stages()
+        return
     campaigns(20_000 if args.quick else 100_000, args.baseline, args.repeat)
     if args.only_campaign:
         return
+    stages()
     throughput(20_000 if args.quick else 200_000)
     falsification(2 if args.quick else 5, 200_000 if args.quick else 5_000_000)
     if not args.skip_mutants:
