@@ -29,7 +29,7 @@ True
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -507,20 +507,45 @@ def render_episode(episode: Episode, camera_seed: int, *, user: int, index: int,
 
 def render_episodes(
     spec_path: str = "specs/pick_and_place.yaml", n_users: int = 4, trials_per_user: int = 3,
-    *, camera_seed: int = 0, size: int = 96,
+    *, camera_seed: int = 0, size: int = 96, model: str | None = None, first_trial: int = 0,
+    max_stall: float | None = 8.0, overrides: Mapping[str, str] | None = None,
+    max_time: float = 60.0,
 ) -> tuple[VisionTrial, ...]:
     """Closed-loop episodes of the training surgeons (:data:`verify.proxy.episodes.TRAINING`),
-    the script in the loop, filmed: the one-world vision data set."""
-    from automaton import load
-    from verify.proxy.episodes import TRAINING, Surgeon, run_episode
+    filmed: the one-world vision data set.
 
-    spec = load(spec_path)
+    Without ``model`` the script's true actions drive the supervisor; with it, that network
+    (kinematic or vision, :func:`in_the_loop`) does, so the data hold the situations its own
+    readings create (a further round of data aggregation, trials ``first_trial`` onwards).
+    Each trial is cut ``max_stall`` seconds into its first stall
+    (:func:`verify.proxy.episodes.stall_cut`; None keeps all); ``overrides`` are the spec's
+    ``--set`` parameters.
+    """
+    from dataclasses import replace
+
+    from automaton import load
+    from verify.proxy.episodes import TRAINING, Surgeon, run_episode, stall_cut
+
+    spec = load(spec_path, overrides)
+    seg = None
+    if model is not None:
+        import perception
+
+        seg = in_the_loop(perception.load_segmenter(model))
+        perception.set_threads(1)
+    sets = "".join(f", {k}={v}" for k, v in sorted((overrides or {}).items()))
+    driver = f"{model} in the loop" if model is not None else "the script in the loop"
     out = []
     for u in range(n_users):
-        for i in range(trials_per_user):
-            ep = run_episode(spec, Surgeon.draw(user=u, trial=i, population=TRAINING))
-            src = (f"verify.proxy.episodes.run_episode({spec_path}, Surgeon.draw(user={u}, "
-                   f"trial={i}, population=TRAINING))")
+        for i in range(first_trial, first_trial + trials_per_user):
+            ep = run_episode(spec, Surgeon.draw(user=u, trial=i, population=TRAINING),
+                             segmenter=seg, max_time=max_time)
+            if max_stall is not None:
+                keep = stall_cut([tk.label for tk in ep.ticks],
+                                 round(max_stall / float(spec.period)))
+                ep = replace(ep, ticks=ep.ticks[:keep])
+            src = (f"verify.proxy.episodes.run_episode({spec_path}{sets}, Surgeon.draw(user={u}, "
+                   f"trial={i}, population=TRAINING)), {driver}")
             out.append(render_episode(ep, camera_seed, user=u, index=i, size=size, source=src))
     return tuple(out)
 
@@ -541,10 +566,15 @@ def render_benchmark(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m verify.proxy.camera OUT.npz [--source episodes|benchmark --users U
-    --trials N --camera-seed C --size PX --seed S --spec SPEC]``: render a vision data set."""
+    --trials N --camera-seed C --size PX --seed S --spec SPEC]``: render a vision data set.
+
+    Episodes only: ``--model M`` puts network M in the loop, ``--first-trial K`` starts at
+    each user's trial K, ``--max-stall S`` cuts a trial S seconds into its first stall,
+    ``--set NAME=VALUE`` overrides a spec parameter, ``--after DATA.npz`` writes that data
+    set's trials first (aggregation: one file for the next round's training)."""
     import argparse
 
-    from perception.vision import save_dataset
+    from perception.vision import load_dataset, save_dataset
 
     ap = argparse.ArgumentParser(prog="python -m verify.proxy.camera", description=main.__doc__)
     ap.add_argument("out")
@@ -556,13 +586,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--camera-seed", type=int, default=0)
     ap.add_argument("--size", type=int, default=96)
+    ap.add_argument("--model", default=None, help="the network in the loop (episodes)")
+    ap.add_argument("--first-trial", type=int, default=0)
+    ap.add_argument("--max-stall", type=float, default=8.0)
+    ap.add_argument("--max-time", type=float, default=60.0)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--after", default=None, metavar="DATA.npz",
+                    help="a data set whose trials come first in OUT")
     ns = ap.parse_args(argv)
+    bad = [x for x in ns.set if "=" not in x]
+    if bad:
+        ap.error(f"--set {bad[0]!r}: write NAME=VALUE")
     if ns.source == "episodes":
-        data = render_episodes(ns.spec, ns.users, ns.trials, camera_seed=ns.camera_seed,
-                               size=ns.size)
+        data = render_episodes(
+            ns.spec, ns.users, ns.trials, camera_seed=ns.camera_seed, size=ns.size,
+            model=ns.model, first_trial=ns.first_trial, max_stall=ns.max_stall,
+            overrides=dict(x.split("=", 1) for x in ns.set), max_time=ns.max_time)
     else:
         data = render_benchmark(ns.seed, ns.users, ns.trials, camera_seed=ns.camera_seed,
                                 size=ns.size)
+    if ns.after is not None:
+        data = (*load_dataset(ns.after), *data)
     save_dataset(data, ns.out)
     print(f"wrote {len(data)} trials, {sum(len(t.labels) for t in data)} frames to {ns.out}")
     return 0

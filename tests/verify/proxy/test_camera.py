@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -129,3 +131,34 @@ def test_a_closed_loop_episode_is_filmed_with_its_labels() -> None:
     assert vt.source == "episode; camera seed [2, 0, 0], 32 px"
     # the frames follow the scene: the surgeon's tool moves, so consecutive frames differ
     assert np.abs(np.diff(vt.frames.astype(int), axis=0)).sum(axis=(1, 2, 3)).max() > 1000
+
+
+def test_the_data_set_of_a_further_round_has_the_network_in_the_loop(tmp_path: Path) -> None:
+    from perception.vision import load_dataset
+    from verify.proxy.camera import main
+    from verify.proxy.episodes import Surgeon, run_episode, stall_cut
+
+    pytest.importorskip("torch")
+    base, out = tmp_path / "r0.npz", tmp_path / "agg.npz"
+    common = ["--users", "1", "--trials", "1", "--size", "32", "--max-time", "4"]
+    assert main([str(base), *common]) == 0
+    assert main([str(out), *common, "--first-trial", "2", "--model", "models/tifc.pt",
+                 "--max-stall", "1.0", "--set", "T_h=0.93", "--after", str(base)]) == 0
+    first, new = load_dataset(out)
+    assert first.source == load_dataset(base)[0].source and "script in the loop" in first.source
+    assert (new.user, new.index) == (0, 2) and "models/tifc.pt in the loop" in new.source
+    assert "T_h=0.93" in new.source
+    # the same episode, run here with the network: the file holds it up to its stall cut
+    import perception
+    from automaton import load
+
+    spec = load("specs/pick_and_place.yaml", {"T_h": "0.93"})
+    ep = run_episode(spec, Surgeon.draw(user=0, trial=2),
+                     segmenter=perception.load_segmenter("models/tifc.pt"), max_time=4.0)
+    labels = [tk.label for tk in ep.ticks]
+    keep = stall_cut(labels, 10)
+    assert [perception.ACTIONS[k] for k in new.labels] == labels[:keep]
+    assert np.allclose(new.kinematics, np.asarray([tk.features for tk in ep.ticks[:keep]]),
+                       atol=1e-6)
+    with pytest.raises(SystemExit):
+        main([str(out), "--set", "T_h"])
