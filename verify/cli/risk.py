@@ -158,7 +158,9 @@ def _write_traces(result: Any, spec: Any, failing: list[Any], out: Path) -> None
               help="Seed of the held-out users' trials (default: one no training uses).")
 @click.option("--data", "data", type=click.Path(dir_okay=False, exists=True),
               help="Recorded held-out trials (JSON Lines, e.g. taskvet episodes --population "
-              "experiment); default: fresh users of the synthetic generator.")
+              "experiment; for a vision network a filmed data set .npz, python -m "
+              "verify.proxy.camera --population experiment); default: fresh users of the "
+              "synthetic generator.")
 @click.option("--prior", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Pseudo-counts of the Dirichlet prior per row.")
 @set_option

@@ -505,14 +505,20 @@ def render_episode(episode: Episode, camera_seed: int, *, user: int, index: int,
     )
 
 
+#: The surgeon populations by name, at the index of their number in
+#: :mod:`verify.proxy.episodes` (``TRAINING``, ``EXPERIMENT``).
+_POPULATIONS = ("training", "experiment")
+
+
 def render_episodes(
     spec_path: str = "specs/pick_and_place.yaml", n_users: int = 4, trials_per_user: int = 3,
     *, camera_seed: int = 0, size: int = 96, model: str | None = None, first_trial: int = 0,
     max_stall: float | None = 8.0, overrides: Mapping[str, str] | None = None,
-    max_time: float = 60.0,
+    max_time: float = 60.0, population: int = 0,
 ) -> tuple[VisionTrial, ...]:
-    """Closed-loop episodes of the training surgeons (:data:`verify.proxy.episodes.TRAINING`),
-    filmed: the one-world vision data set.
+    """Closed-loop episodes of the training surgeons (``population`` 0,
+    :data:`verify.proxy.episodes.TRAINING`; 1 the experiment's, held out), filmed: the
+    one-world vision data set.
 
     Without ``model`` the script's true actions drive the supervisor; with it, that network
     (kinematic or vision, :func:`in_the_loop`) does, so the data hold the situations its own
@@ -524,7 +530,7 @@ def render_episodes(
     from dataclasses import replace
 
     from automaton import load
-    from verify.proxy.episodes import TRAINING, Surgeon, run_episode, stall_cut
+    from verify.proxy.episodes import Surgeon, run_episode, stall_cut
 
     spec = load(spec_path, overrides)
     seg = None
@@ -538,14 +544,14 @@ def render_episodes(
     out = []
     for u in range(n_users):
         for i in range(first_trial, first_trial + trials_per_user):
-            ep = run_episode(spec, Surgeon.draw(user=u, trial=i, population=TRAINING),
+            ep = run_episode(spec, Surgeon.draw(user=u, trial=i, population=population),
                              segmenter=seg, max_time=max_time)
             if max_stall is not None:
                 keep = stall_cut([tk.label for tk in ep.ticks],
                                  round(max_stall / float(spec.period)))
                 ep = replace(ep, ticks=ep.ticks[:keep])
             src = (f"verify.proxy.episodes.run_episode({spec_path}{sets}, Surgeon.draw(user={u}, "
-                   f"trial={i}, population=TRAINING)), {driver}")
+                   f"trial={i}, population={_POPULATIONS[population].upper()})), {driver}")
             out.append(render_episode(ep, camera_seed, user=u, index=i, size=size, source=src))
     return tuple(out)
 
@@ -591,6 +597,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--max-stall", type=float, default=8.0)
     ap.add_argument("--max-time", type=float, default=60.0)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--population", choices=_POPULATIONS, default=_POPULATIONS[0],
+                    help="the surgeons (episodes): the training ones or the held-out ones")
     ap.add_argument("--after", default=None, metavar="DATA.npz",
                     help="a data set whose trials come first in OUT")
     ns = ap.parse_args(argv)
@@ -601,7 +609,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         data = render_episodes(
             ns.spec, ns.users, ns.trials, camera_seed=ns.camera_seed, size=ns.size,
             model=ns.model, first_trial=ns.first_trial, max_stall=ns.max_stall,
-            overrides=dict(x.split("=", 1) for x in ns.set), max_time=ns.max_time)
+            overrides=dict(x.split("=", 1) for x in ns.set), max_time=ns.max_time,
+            population=_POPULATIONS.index(ns.population))
     else:
         data = render_benchmark(ns.seed, ns.users, ns.trials, camera_seed=ns.camera_seed,
                                 size=ns.size)

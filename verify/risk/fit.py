@@ -9,11 +9,17 @@ from the same trials' labels.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 from automaton import Spec
-from verify.risk.errormodel import ErrorModel, Stream, fit_error_model, fit_task_model
+from verify.risk.errormodel import (
+    ErrorModel,
+    ErrorModelError,
+    Stream,
+    fit_error_model,
+    fit_task_model,
+)
 from verify.risk.product import alpha_cuts
 from verify.risk.risks import parse_risks
 
@@ -27,24 +33,26 @@ def network_streams(
     model_path: str, *, seed: int, users: int, trials: int, data: str | None = None
 ) -> tuple[list[Stream], dict[str, Any]]:
     """The network's reading of every frame of the recorded trials in ``data`` (JSON Lines,
-    e.g. the proxy's closed-loop episodes of held-out surgeons), or of ``users`` x ``trials``
-    fresh trials of the synthetic generator."""
+    e.g. the proxy's closed-loop episodes of held-out surgeons; or, for a vision network, a
+    filmed data set ``.npz`` of ``python -m verify.proxy.camera``), or of ``users`` x
+    ``trials`` fresh trials of the synthetic generator."""
     import perception
-    from perception.synthetic import generate_benchmark, read_trials
 
     segmenter = perception.load_segmenter(model_path)
+    vision = hasattr(getattr(segmenter, "cfg", None), "image_size")
+    filmed = data is not None and data.endswith(".npz")
+    if vision and not filmed:
+        raise ErrorModelError(
+            f"{model_path} is a vision network: give --data a filmed data set (.npz, "
+            "python -m verify.proxy.camera OUT.npz --population experiment --model MODEL)"
+        )
     actions = list(perception.ACTIONS)
     streams = []
     invalid = 0
-    recorded = (
-        read_trials(data)
-        if data is not None
-        else generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
-    )
-    for trial in recorded:
+    for trial, frames in _recorded(data, seed=seed, users=users, trials=trials, vision=vision):
         segmenter.reset()
         reads, alphas = [], []
-        for k, frame in enumerate(trial.features):
+        for k, frame in enumerate(frames):
             est = segmenter.update(frame, k / trial.fps)
             if not est.valid or est.action is None or est.alpha is None:
                 invalid += 1
@@ -55,7 +63,7 @@ def network_streams(
             alphas.append(float(est.alpha))
         truth = tuple(int(x) for x in trial.labels)
         streams.append(Stream(trial.user, trial.index, truth, tuple(reads), tuple(alphas)))
-    frames = sum(len(s.truth) for s in streams)
+    frames_n = sum(len(s.truth) for s in streams)
     provenance: dict[str, Any] = (
         {"file": data, "sha256": _digest(data), "trials": len(streams)}
         if data is not None
@@ -68,11 +76,36 @@ def network_streams(
     )
     provenance |= {
         "users_seen": sorted({s.user for s in streams}),
-        "frames": frames,
+        "frames": frames_n,
         "invalid_frames": invalid,
         "network": "streamed causally, calibrated, one frame at a time, as deployed",
     }
     return streams, provenance
+
+
+def _recorded(
+    data: str | None, *, seed: int, users: int, trials: int, vision: bool
+) -> Iterator[tuple[Any, Sequence[Any]]]:
+    """Each recorded trial with the frames its network reads: kinematic rows, or
+    ``Observation(image, kinematics)`` for a vision network over a filmed data set."""
+    from perception.synthetic import generate_benchmark, read_trials
+    from perception.vision import Observation, load_dataset
+
+    if data is not None and data.endswith(".npz"):
+        for vt in load_dataset(data):
+            if vision:
+                yield vt, [Observation(im, kin) for im, kin in
+                           zip(vt.frames, vt.kinematics, strict=True)]
+            else:
+                yield vt, list(vt.kinematics)
+        return
+    recorded = (
+        read_trials(data)
+        if data is not None
+        else generate_benchmark(seed=seed, n_users=users, trials_per_user=trials)
+    )
+    for trial in recorded:
+        yield trial, list(trial.features)
 
 
 def _digest(path: str) -> str:
