@@ -2,6 +2,7 @@
 
     taskvet experiment SPEC --model MODEL --runs N --seed S [--workers K | --dask ADDR]
                        [--json F|-] [--out DIR] [--no-baseline] [--max-time T] [--set K=V]
+                       [--lookahead-model AHEAD]
     taskvet episodes SPEC --users U --trials T [--first-trial F] [--population P]
                      [--model MODEL] [--max-stall S] --out FILE [--workers K | --dask ADDR]
 
@@ -85,10 +86,14 @@ def _lines(summary: dict[str, Any], name: str) -> list[str]:
               help="Also run the same surgeons with the script's true actions as perception.")
 @click.option("--max-time", type=click.FloatRange(min=1.0), default=60.0, show_default=True,
               help="Seconds after which a run stops.")
+@click.option("--lookahead-model", type=click.Path(dir_okay=False), default=None,
+              help="A network trained on labels ahead (taskvet perception train --lookahead "
+              "S): the MPC plans with its predicted confidence instead of holding alpha.")
 @set_option
 def experiment(
     spec: str, model: str, runs: int, seed: int, workers: int, dask_address: str | None,
-    json_out: str | None, out_dir: str, baseline: bool, max_time: float, sets: tuple[str, ...],
+    json_out: str | None, out_dir: str, baseline: bool, max_time: float,
+    lookahead_model: str | None, sets: tuple[str, ...],
 ) -> None:
     """Run RUNS seeded surgeons through SPEC's closed loop with MODEL as perception.
 
@@ -107,6 +112,7 @@ def experiment(
             loaded, model, runs=runs, seed=seed, workers=workers, dask=dask_address,
             out_dir=out_dir, baseline=baseline, max_time=max_time,
             progress=lambda done, _total: bar.update(task, completed=done),
+            lookahead_model=lookahead_model,
         )
     data = result.to_json()
     if json_out is not None:
@@ -121,6 +127,8 @@ def experiment(
             for line in _lines(s["baseline"], "script (true actions, alpha 1)"):
                 click.echo(line)
         sets_text = "".join(f" --set {shlex.quote(x)}" for x in sets)
+        if lookahead_model is not None:
+            sets_text += f" --lookahead-model {shlex.quote(lookahead_model)}"
         for r in data["runs"]:
             if r["trace"] is not None:
                 click.echo(f"failed: seed {r['seed']}: taskvet replay {shlex.quote(spec)} "

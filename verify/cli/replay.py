@@ -1,7 +1,7 @@
 """``taskvet replay``: a trace in the 2D pymunk proxy, closed loop, with pictures.
 
     taskvet replay SPEC TRACE [--gif F] [--mp4 F] [--plot F] [--json F|-] [--seed S]
-                   [--model MODEL] [--set K=V]
+                   [--model MODEL [--lookahead-model AHEAD]] [--set K=V]
 
 Exit 0 when every physical safety condition held (clearance at and between samples, speed
 limit, no collision), 1 when one did not, 2 on spec, trace or usage errors.
@@ -83,10 +83,14 @@ def _echo(r: Any, *, trace: str, seed: int) -> None:
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="A perception network that reads the scene and replaces the trace's "
               "action and alpha (needs taskvet[perception]).")
+@click.option("--lookahead-model", type=click.Path(dir_okay=False), default=None,
+              help="With --model: a network trained on labels ahead, whose predicted "
+              "confidence the MPC plans with (as taskvet experiment --lookahead-model).")
 @set_option
 def replay(
     spec: str, trace: str, gif: str | None, mp4: str | None, plot: str | None,
-    json_out: str | None, seed: int, model_path: str | None, sets: tuple[str, ...],
+    json_out: str | None, seed: int, model_path: str | None, lookahead_model: str | None,
+    sets: tuple[str, ...],
 ) -> None:
     """Replay TRACE in the 2D proxy: SPEC's supervisor, the MPC and pymunk in closed loop.
 
@@ -104,12 +108,16 @@ def replay(
     for path, suffixes in ((gif, (".gif",)), (mp4, (".mp4",)), (plot, (".png", ".svg"))):
         if path is not None and Path(path).suffix.lower() not in suffixes:
             raise click.UsageError(f"{path}: expected a file ending in {' or '.join(suffixes)}")
+    if lookahead_model is not None and model_path is None:
+        raise click.UsageError("--lookahead-model needs --model (the current network)")
     segmenter = None
     if model_path is not None:
         import perception
         from verify.proxy.camera import in_the_loop
+        from verify.proxy.lookahead import load_ahead
 
-        segmenter = in_the_loop(perception.load_segmenter(model_path))
+        segmenter = (in_the_loop(perception.load_segmenter(model_path))
+                     if lookahead_model is None else load_ahead(model_path, lookahead_model))
         perception.set_threads(1)
     r = run_replay(model, samples, seed=seed, segmenter=segmenter)
     o = r.outcome

@@ -183,14 +183,20 @@ class Experiment:
     runs: tuple[RunRecord, ...]
     baseline: tuple[RunRecord, ...] | None
     seconds: float
+    lookahead_model: str | None = None
+    lookahead_sha256: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON contract (only ``seconds`` depends on the machine)."""
+        """The JSON contract (only ``seconds`` depends on the machine); ``lookahead_model`` and
+        ``lookahead_sha256`` follow ``model_sha256`` when the MPC had a look-ahead network."""
         out = summary(self.runs, self.seed)
         out["baseline"] = None if self.baseline is None else summary(self.baseline, self.seed)
+        ahead = ({} if self.lookahead_model is None else
+                 {"lookahead_model": self.lookahead_model,
+                  "lookahead_sha256": self.lookahead_sha256})
         return {
             "spec": self.spec.name, "sha256": self.spec.sha256, "model": self.model,
-            "model_sha256": self.model_sha256, "seed": self.seed,
+            "model_sha256": self.model_sha256, **ahead, "seed": self.seed,
             "seconds": round(self.seconds, 3), "summary": out,
             "runs": [r.to_json() for r in self.runs],
         }
@@ -203,25 +209,30 @@ class _Job:
     baseline: bool
     out_dir: str | None
     max_time: float
+    ahead: str | None = None
 
 
-_SEGMENTERS: dict[str, Any] = {}
+_SEGMENTERS: dict[tuple[str, str | None], Any] = {}
 
 
-def _segmenter(model: str) -> Any:
-    """The process's segmenter of ``model`` (loaded once per process, one torch thread)."""
-    if model not in _SEGMENTERS:
+def _segmenter(model: str, ahead: str | None = None) -> Any:
+    """The process's segmenter of ``model`` (with look-ahead network ``ahead``, if given),
+    loaded once per process, one torch thread."""
+    if (model, ahead) not in _SEGMENTERS:
         import perception
         from verify.proxy.camera import in_the_loop
+        from verify.proxy.lookahead import load_ahead
 
-        _SEGMENTERS[model] = in_the_loop(perception.load_segmenter(model))
+        _SEGMENTERS[model, ahead] = (in_the_loop(perception.load_segmenter(model))
+                                     if ahead is None else load_ahead(model, ahead))
         perception.set_threads(1)
-    return _SEGMENTERS[model]
+    return _SEGMENTERS[model, ahead]
 
 
 def _run_seed(job: _Job, seed: int) -> tuple[RunRecord, RunRecord | None]:
     surgeon = Surgeon.draw(user=seed, population=EXPERIMENT)
-    ep = run_episode(job.spec, surgeon, segmenter=_segmenter(job.model), max_time=job.max_time)
+    ep = run_episode(job.spec, surgeon, segmenter=_segmenter(job.model, job.ahead),
+                     max_time=job.max_time)
     trace = None
     if not (ep.delivered and ep.outcome.safe) and job.out_dir is not None:
         path = Path(job.out_dir) / f"run-{seed}.jsonl"
@@ -244,11 +255,14 @@ def run_experiment(
     spec: Spec, model: str, *, runs: int, seed: int = 0, workers: int = 1,
     dask: str | None = None, out_dir: str | Path | None = None, baseline: bool = True,
     max_time: float = 60.0, progress: Callable[[int, int], None] | None = None,
+    lookahead_model: str | None = None,
 ) -> Experiment:
     """Run seeds ``seed .. seed + runs - 1`` through the closed loop with ``model`` (a saved
     perception network) as perception, and with the script's true actions beside it when
     ``baseline``. ``workers`` > 1 uses a process pool, ``dask`` a Dask scheduler's address;
-    the result does not depend on either. ``progress(done, total)`` is called per run."""
+    the result does not depend on either. ``progress(done, total)`` is called per run.
+    ``lookahead_model`` (a network trained on labels ahead) gives the MPC the predicted
+    confidence over its horizon (:mod:`verify.proxy.lookahead`)."""
     if runs < 1:
         raise ExperimentError(f"runs {runs}: give at least 1")
     if workers < 1:
@@ -256,8 +270,13 @@ def run_experiment(
     if not Path(model).is_file():
         raise ExperimentError(f"{model}: no such model file (a network saved by "
                               f"'taskvet perception train')")
+    if lookahead_model is not None:
+        if not Path(lookahead_model).is_file():
+            raise ExperimentError(f"{lookahead_model}: no such look-ahead model file")
+        _segmenter(str(model), str(lookahead_model))  # a bad pair fails here, before any run
     job = _Job(spec=spec, model=str(model), baseline=baseline,
-               out_dir=None if out_dir is None else str(out_dir), max_time=max_time)
+               out_dir=None if out_dir is None else str(out_dir), max_time=max_time,
+               ahead=None if lookahead_model is None else str(lookahead_model))
     seeds = list(range(seed, seed + runs))
     t0 = time.perf_counter()
     results: dict[int, tuple[RunRecord, RunRecord | None]] = {}
@@ -271,9 +290,13 @@ def run_experiment(
     ordered = [results[s] for s in seeds]
     base = tuple(b for _, b in ordered if b is not None) if baseline else None
     digest = hashlib.sha256(Path(model).read_bytes()).hexdigest()
+    ahead_digest = (None if lookahead_model is None else
+                    hashlib.sha256(Path(lookahead_model).read_bytes()).hexdigest())
     return Experiment(spec=spec, model_sha256=digest, model=str(model), seed=seed,
                       runs=tuple(r for r, _ in ordered), baseline=base,
-                      seconds=time.perf_counter() - t0)
+                      seconds=time.perf_counter() - t0,
+                      lookahead_model=None if lookahead_model is None else str(lookahead_model),
+                      lookahead_sha256=ahead_digest)
 
 
 def _map(fn: Callable[[Any, int], Any], job: Any, items: list[int], *, workers: int,

@@ -119,9 +119,13 @@ class Plant:
         self.collision = False
         self.timings = {"mpc": 0.0, "physics": 0.0}
 
-    def step(self, goal: str, speed: float, surgeon_velocity: FloatArray) -> Control:
+    def step(self, goal: str, speed: float, surgeon_velocity: FloatArray,
+             speed_ahead: Sequence[float] | None = None) -> Control:
         """Command the assistant toward ``goal`` at speed scale ``speed`` (0 stops it), move
-        the surgeon's tool at ``surgeon_velocity``, and advance one control step."""
+        the surgeon's tool at ``surgeon_velocity``, and advance one control step.
+
+        ``speed_ahead`` (one value per interval of the horizon) is the predicted speed scale
+        the MPC plans with instead of holding ``speed`` (:mod:`verify.proxy.lookahead`)."""
         from mpc import Capsule, Obstacle
 
         clock = time.perf_counter
@@ -139,7 +143,8 @@ class Plant:
                 velocity_a=(0.0, 0.0), velocity_b=_pt(surgeon_velocity),
             )
             res = self._ctrl.step([tip[0], tip[1], self._theta], [goal_pos[0], goal_pos[1], 0.0],
-                                  alpha=min(1.0, speed), obstacles=[obstacle])
+                                  alpha=min(1.0, speed), obstacles=[obstacle],
+                                  alpha_ahead=speed_ahead)
             v_cmd = np.array(res.u[0, :2])
             self._theta += self.dt * float(res.u[0, 2])
             waypoint = np.array(res.waypoints[0])

@@ -595,7 +595,9 @@ class _Loop:
             v_ms = np.asarray(inputs.command.velocity, dtype=np.float64)
         else:
             v_ms = self.surgeon.velocity(inputs.surgeon_action, inputs.ms_goal)
-        c = plant.step(goal, speed, v_ms)
+        ahead = getattr(self.segmenter, "speed_ahead", None)  # a look-ahead network
+        c = plant.step(goal, speed, v_ms,
+                       None if ahead is None else ahead(speed, self.cfg.horizon, plant.dt))
         c0 = time.perf_counter()
         tally = self.tally
         tally.at_rest = tally.at_rest + plant.dt if math.hypot(*c.v_actual) < 1e-5 else 0.0
