@@ -1,6 +1,7 @@
 """The 2D proxy of the task: the pymunk scene, the closed loop of supervisor and MPC over a
 trace (``replay``) or with a scripted surgeon (``episodes``: perception's data and the
-experiment), and its pictures.
+experiment), its endoscope (``camera``: frames for the vision networks), the MPC's look-ahead
+confidence (``lookahead``), and its pictures.
 
 It imports ``automaton``, ``mpc`` and ``perception``; pymunk is imported in ``scene`` only,
 lazily, so importing this package stays light.
