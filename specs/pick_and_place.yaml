@@ -258,6 +258,12 @@ properties:
   - name: end_reachable
     description: the task can be completed
     reachable: state == End
+  - name: autonomous_end_reachable
+    requirement: SR9
+    description: >-
+      the task can be completed without the surgeon: some run reaches End with no tick in ERR
+      or UI before it, so every step is the supervisor's own (on confident readings)
+    reachable: {target: state == End, avoiding: "state in [ERR, UI]"}
 assumptions:
   - name: perception_recovers
     ltl: F G alpha > T_l

@@ -145,13 +145,39 @@ def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 
 def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     f = ev.part(p.parts[""])
-    for i, edge in _edges(a):
-        if f(i, edge):
-            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
-            return Result(
-                p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line
-            )
-    return Result(p.name, p.kind, "fails", "no run reaches it", line=p.line)
+    if "avoiding" in p.parts:
+        path = _reach_avoiding(a, f, ev.part(p.parts["avoiding"]))
+    else:
+        hit = next(((i, edge) for i, edge in _edges(a) if f(i, edge)), None)
+        path = None if hit is None else [*a.path_to(hit[0]), hit]
+    if path is None:
+        avoiding = " without passing through 'avoiding'" if "avoiding" in p.parts else ""
+        return Result(p.name, p.kind, "fails", f"no run reaches it{avoiding}", line=p.line)
+    cex = _counterexample(a, path)
+    return Result(p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line)
+
+
+def _reach_avoiding(
+    a: Abstraction, target: Callable[[int, Edge], bool], avoid: Callable[[int, Edge], bool]
+) -> EdgePath | None:
+    """The shortest path to a tick satisfying ``target`` on which no earlier tick satisfied
+    ``avoid`` (breadth-first over the configurations, cut at every avoided tick)."""
+    parent: dict[int, tuple[int, Edge] | None] = {0: None}
+    queue = deque([0])
+    while queue:
+        i = queue.popleft()
+        for edge in a.edges[i]:
+            if target(i, edge):
+                path = [(i, edge)]
+                back = parent[i]
+                while back is not None:
+                    path.append(back)
+                    back = parent[back[0]]
+                return path[::-1]
+            if not avoid(i, edge) and edge.target not in parent:
+                parent[edge.target] = (i, edge)
+                queue.append(edge.target)
+    return None
 
 
 def _product(

@@ -9,6 +9,8 @@ Each entry has a ``name``, one kind key, and optionally ``requirement`` and ``de
         invariant: alpha <= T_l -> state == ERR and speed == 0
       - name: end_reachable
         reachable: state == End
+      - name: autonomous_end_reachable   # no tick before End in ERR or UI
+        reachable: {target: state == End, avoiding: "state in [ERR, UI]"}
       - name: error_on_the_same_tick
         response: {if: alpha <= T_l, then: state == ERR, within: 0 ticks}
       - name: release_before_autonomous_end
@@ -68,7 +70,8 @@ _WITHIN = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(ticks?|s)\s*\Z")
 @dataclass(frozen=True, slots=True)
 class Property:
     """One property: ``parts`` maps ``""`` (invariant, reachable) or ``if``/``then``/``before``
-    to its expression."""
+    to its expression; a reachable property may add ``avoiding`` (no earlier tick may
+    satisfy it)."""
 
     name: str
     kind: Kind
@@ -266,7 +269,7 @@ class _PropertyReader:
                 ok = False
                 continue
             parts[key], texts[key] = parsed
-        if not ok or len(parts) != len(keys):
+        if not ok or any(key not in parts for key in keys):
             return None
         if kind == "response" and within is None:
             return None
@@ -289,6 +292,8 @@ class _PropertyReader:
     ) -> tuple[list[tuple[str, Any, str]], int | None] | None:
         """The (part, value, where) of each part of the property, and its ``within``."""
         keys = _PARTS[kind]
+        if kind == "reachable" and isinstance(body, dict):
+            return self._constrained_reachable(path, name, body), None
         if keys == ("",):
             return [("", body, f"{path}.{kind}")], None
         if not isinstance(body, dict):
@@ -316,6 +321,24 @@ class _PropertyReader:
                 if problem:
                     self.err(f"{path}.{kind}.within", problem)
         return items, within
+
+    def _constrained_reachable(
+        self, path: str, name: str, body: dict[str, Any]
+    ) -> list[tuple[str, Any, str]]:
+        """``reachable: {target, avoiding}``: the target's part is ``""`` as in the short form."""
+        where = f"{path}.reachable"
+        for key in body:
+            if key not in ("target", "avoiding"):
+                self.err(
+                    f"{where}.{key}",
+                    f"unknown key {key!r} in reachable (expected target, avoiding)",
+                )
+        items = [("", body["target"], f"{where}.target")] if "target" in body else []
+        if not items:
+            self.err(where, f"reachable of {name} needs 'target' (the condition to reach)")
+        if "avoiding" in body:
+            items.append(("avoiding", body["avoiding"], f"{where}.avoiding"))
+        return items
 
     def _expression(self, kind: str, value: Any, where: str) -> tuple[ex.Expr, str] | None:
         text = "true" if value is True else "false" if value is False else str(value)

@@ -154,14 +154,27 @@ class PromelaWriter:
     def reachable(self, prop: Property, block: tuple[str, ...]) -> None:
         base = block[0]
         part = self.m.part(prop.parts[""])
-        if self.m.expose:
+        avoid = prop.parts.get("avoiding")
+        if avoid is not None:
+            # A sticky bit: some earlier tick satisfied 'avoiding', so the target no longer counts.
+            self.declarations.append(
+                f"bit gone_{base} = 0;  /* reachable {prop.name}: an avoided tick has passed */"
+            )
+            part = conj([part, f"!gone_{base}"])
+        if self.m.expose and avoid is None:  # the sticky bit needs the tick's own order
             self.claims.append(f"ltl {base} {{ [] !(ticked && {part}) }}")
-            return
-        self.declarations.append(
-            f"bit at_{base} = 0;  /* reachable {prop.name} holds on the tick */"
-        )
-        self.monitors.append(f"if :: ({part}) -> at_{base} = 1 :: else -> at_{base} = 0 fi;")
-        self.claims.append(f"ltl {base} {{ [] !at_{base} }}")
+        else:
+            self.declarations.append(
+                f"bit at_{base} = 0;  /* reachable {prop.name} holds on the tick */"
+            )
+            self.monitors.append(
+                f"if :: ({part}) -> at_{base} = 1 :: else -> at_{base} = 0 fi;"
+            )
+            self.claims.append(f"ltl {base} {{ [] !at_{base} }}")
+        if avoid is not None:
+            self.monitors.append(
+                f"if :: ({self.m.part(avoid)}) -> gone_{base} = 1 :: else fi;"
+            )
 
     def response(self, prop: Property, block: tuple[str, ...]) -> None:
         base = block[0]

@@ -109,6 +109,60 @@ def test_end_unreachable_is_reported() -> None:
     assert status["traps"][0] == "fails"
 
 
+def test_reachable_avoiding_finds_the_autonomous_completion() -> None:
+    report = check(load(SPEC))
+    by_name = {r.name: r for r in report.results}
+    anyway, alone = by_name["end_reachable"], by_name["autonomous_end_reachable"]
+    assert anyway.counterexample is not None and alone.counterexample is not None
+    assert "UI" in [s["state"] for s in anyway.counterexample.steps]  # the surgeon's A08
+    states = [s["state"] for s in alone.counterexample.steps]
+    assert alone.status == "holds" and states == ["GTR", "G", "GTT", "R", "End"]
+    assert_replays(report)
+
+
+def test_reachable_avoiding_fails_when_every_way_passes_through_it() -> None:
+    # without the autonomous end, End is only the surgeon's command in UI
+    text = TEXT.replace("{name: end, from: R, to: End,", "{name: end, from: R, to: R,")
+    status = {r.name: r for r in run_check(text).results}
+    assert status["end_reachable"].status == "holds"
+    alone = status["autonomous_end_reachable"]
+    assert alone.status == "fails" and alone.counterexample is None
+    assert "without passing through 'avoiding'" in alone.message
+
+
+def test_reachable_avoiding_counts_only_earlier_ticks() -> None:
+    # the target tick itself may satisfy 'avoiding'; a tick before it may not
+    text = TEXT.replace(
+        "  - name: end_reachable\n",
+        "  - name: ui_without_err\n"
+        "    reachable: {target: state == UI, avoiding: state == UI or state == ERR}\n"
+        "  - name: end_reachable\n",
+    )
+    r = next(r for r in run_check(text).results if r.name == "ui_without_err")
+    assert r.status == "holds" and r.counterexample is not None
+    states = [s["state"] for s in r.counterexample.steps]
+    assert states[-1] == "UI" and "ERR" not in states and states.count("UI") == 1
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("{avoiding: state == UI}", "reachable of x needs 'target'"),
+        ("{target: state == End, around: state == UI}", "unknown key 'around' in reachable"),
+        ("{target: state == End, avoiding: state == Nowhere}", "Nowhere"),
+    ],
+)
+def test_reachable_avoiding_mistakes_are_spec_errors(body: str, message: str) -> None:
+    text = TEXT.replace(
+        "  - name: end_reachable\n",
+        f"  - name: x\n    reachable: {body}\n  - name: end_reachable\n",
+    )
+    with pytest.raises(SpecError) as err:
+        run_check(text)
+    assert message in str(err.value) and "mutant.yaml:" in str(err.value)
+    assert len(err.value.problems) == 1
+
+
 def test_dead_transitions_are_explained() -> None:
     text = TEXT.replace(
         "  - {name: go_to_ring,",

@@ -64,9 +64,10 @@ def test_bundled_spec_same_verdicts(tmp_path: Path) -> None:
     spec = load(SPEC)
     verdicts = spin_verdicts(spec, tmp_path, cflags=CFLAGS)
     assert all(v.status == "holds" for v in verdicts)
-    assert assert_agree(spec, verdicts) == 1  # the witness of end_reachable
-    reach = next(v for v in verdicts if v.name == "end_reachable")
-    assert reach.ticks == 3  # invalid -> ERR, ack -> UI, A08 -> End
+    assert assert_agree(spec, verdicts) == 2  # the witnesses of the two reachable properties
+    ticks = {v.name: v.ticks for v in verdicts if v.kind == "reachable"}
+    assert ticks["end_reachable"] == 3  # invalid -> ERR, ack -> UI, A08 -> End
+    assert ticks["autonomous_end_reachable"] == 5  # GTR, G, GTT, R, End: no ERR, no UI
 
 
 MUTANTS = [
