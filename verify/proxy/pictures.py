@@ -43,15 +43,79 @@ def _frame_stride(n: int, most: int = 300) -> int:
     return max(1, math.ceil(n / most))
 
 
+_BACKGROUND = (250, 250, 247)
+_ASSIST_OPEN, _ASSIST_CLOSED = (250, 170, 70), (200, 95, 10)
+_SURGEON = (120, 120, 120)
+_EDGE = (25, 25, 25)
+_HEADER = 24
+#: The legend under the scene: rows of (icon, label) pairs, and a closing line of text.
+_LEGEND_ROWS = (
+    (("assistant", "assistant's tool"), ("home", "assistant's home")),
+    (("surgeon", "surgeon's tool"), ("waypoint", "MPC waypoint")),
+    (("ring", "ring"), ("exchange", "exchange area")),
+    (("target", "targets"), ("trocar", "trocars")),
+)
+_LEGEND_NOTE = "darker tool: gripper closed; red bar: < d_s"
+_LEGEND_ROW = 14
+
+
+def _pale(rgb: tuple[int, int, int], keep: float = 0.45) -> tuple[int, int, int]:
+    """``rgb`` mixed with the background: a target's fill, so a ring of its colour shows on it."""
+    r, g, b = (round(keep * c + (1 - keep) * p) for c, p in zip(rgb, _BACKGROUND, strict=True))
+    return r, g, b
+
+
+def _ring(d: Any, q: tuple[float, float], rr: float, rgb: tuple[int, int, int]) -> None:
+    """The ring as a band of its colour between two dark edges, visible on any target."""
+    d.ellipse([q[0] - rr - 1, q[1] - rr - 1, q[0] + rr + 1, q[1] + rr + 1], outline=_EDGE,
+              width=5)
+    d.ellipse([q[0] - rr, q[1] - rr, q[0] + rr, q[1] + rr], outline=rgb, width=3)
+
+
+def _legend_icon(d: Any, kind: str, x: float, y: float, ring_rgb: tuple[int, int, int]) -> None:
+    """One legend icon, about 16 x 10 px, its left edge at ``x`` and centred on ``y``."""
+    if kind in ("assistant", "surgeon"):
+        fill = _ASSIST_OPEN if kind == "assistant" else _SURGEON
+        d.line([(x + 2, y), (x + 14, y)], fill=fill, width=5)
+    elif kind == "home":
+        d.rectangle([x + 4, y - 4, x + 12, y + 4], outline=(80, 80, 80))
+    elif kind == "waypoint":
+        d.line([x + 4, y - 4, x + 12, y + 4], fill=(0, 0, 0), width=1)
+        d.line([x + 4, y + 4, x + 12, y - 4], fill=(0, 0, 0), width=1)
+    elif kind == "ring":
+        _ring(d, (x + 8, y), 4, ring_rgb)
+    elif kind == "exchange":
+        d.ellipse([x + 3, y - 5, x + 13, y + 5], outline=(150, 150, 150), width=1)
+    elif kind == "target":
+        for k, rgb in enumerate(_TARGET_RGB.values()):
+            d.ellipse([x + 5 * k, y - 3, x + 5 * k + 6, y + 3], fill=_pale(rgb), outline=rgb)
+    else:  # trocar
+        d.ellipse([x + 5, y - 3, x + 11, y + 3], outline=(0, 0, 0), width=2)
+
+
+def _legend(d: Any, top: float, width: int, ring_rgb: tuple[int, int, int]) -> None:
+    d.line([(0, top), (width, top)], fill=(200, 200, 200), width=1)
+    column = width / 2
+    for k, row in enumerate(_LEGEND_ROWS):
+        y = top + 4 + _LEGEND_ROW * k + _LEGEND_ROW / 2
+        for j, (icon, label) in enumerate(row):
+            x = 6 + column * j
+            _legend_icon(d, icon, x, y, ring_rgb)
+            d.text((x + 20, y - 6), label, fill=(30, 30, 30))
+    d.text((6, top + 4 + _LEGEND_ROW * len(_LEGEND_ROWS)), _LEGEND_NOTE, fill=(30, 30, 30))
+
+
 def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
     from PIL import Image, ImageDraw
 
     lay = r.config.layout
     x0, x1, y0, y1 = -0.07, 0.07, -0.06, 0.11
-    w, h = round((x1 - x0) * scale), round((y1 - y0) * scale) + 24
+    w, scene_h = round((x1 - x0) * scale), round((y1 - y0) * scale)
+    legend_h = 8 + _LEGEND_ROW * (len(_LEGEND_ROWS) + 1)
+    h = _HEADER + scene_h + legend_h
 
     def px(p: tuple[float, float] | Any) -> tuple[float, float]:
-        return ((float(p[0]) - x0) * scale, (y1 - float(p[1])) * scale + 24)
+        return ((float(p[0]) - x0) * scale, (y1 - float(p[1])) * scale + _HEADER)
 
     def capsule(d: Any, a: Any, b: Any, *, radius: float, fill: tuple[int, int, int]) -> None:
         pa, pb = px(a), px(b)
@@ -65,32 +129,34 @@ def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
         rr = radius * scale
         d.ellipse([q[0] - rr, q[1] - rr, q[0] + rr, q[1] + rr], **kw)
 
+    ring_rgb = _TARGET_RGB.get(lay.ring_colour, (200, 0, 0))
     frames = []
     stride = _frame_stride(len(r.records))
     for s in r.records[::stride]:
-        im = Image.new("RGB", (w, h), (250, 250, 247))
+        im = Image.new("RGB", (w, h), _BACKGROUND)
         d = ImageDraw.Draw(im)
         close = min(s.clearance, s.clearance_between) < r.outcome.d_s
-        d.rectangle([0, 0, w, 23], fill=(170, 20, 20) if close else (40, 40, 40))
+        d.rectangle([0, 0, w, _HEADER - 1], fill=(170, 20, 20) if close else (40, 40, 40))
         d.text((6, 5), f"t={s.t:5.1f}s  {s.state:<4} alpha={s.alpha:.2f}  {s.action}  "
                f"clearance {1000 * s.clearance:.1f} mm", fill=(255, 255, 255))
         disc(d, lay.exchange, lay.exchange_radius, outline=(150, 150, 150), width=1)
         for name, pos in lay.targets:
-            disc(d, pos, lay.target_radius, fill=_TARGET_RGB.get(name, (120, 120, 120)))
+            rgb = _TARGET_RGB.get(name, (120, 120, 120))
+            disc(d, pos, lay.target_radius, fill=_pale(rgb), outline=rgb, width=2)
+        capsule(d, lay.surgeon_trocar, s.surgeon_tip, radius=lay.surgeon_radius, fill=_SURGEON)
+        capsule(d, lay.assist_trocar, s.tip, radius=lay.tool_radius,
+                fill=_ASSIST_CLOSED if s.gripper == "closed" else _ASSIST_OPEN)
+        # the fixed marks over the tools, which would otherwise hide them (home at rest)
         q = px(lay.assist_home)
         d.rectangle([q[0] - 4, q[1] - 4, q[0] + 4, q[1] + 4], outline=(80, 80, 80))
         for tro in (lay.assist_trocar, lay.surgeon_trocar):
             disc(d, tro, 0.0025, outline=(0, 0, 0), width=2)
-        capsule(d, lay.surgeon_trocar, s.surgeon_tip, radius=lay.surgeon_radius,
-                fill=(120, 120, 120))
-        capsule(d, lay.assist_trocar, s.tip, radius=lay.tool_radius,
-                fill=(230, 120, 20) if s.gripper == "closed" else (250, 170, 70))
-        ring_rgb = _TARGET_RGB.get(lay.ring_colour, (200, 0, 0))
-        disc(d, s.ring, lay.ring_radius, outline=ring_rgb, width=3)
+        _ring(d, px(s.ring), lay.ring_radius * scale, ring_rgb)
         if s.speed > 0:
             q = px(s.waypoint)
             d.line([q[0] - 4, q[1] - 4, q[0] + 4, q[1] + 4], fill=(0, 0, 0), width=1)
             d.line([q[0] - 4, q[1] + 4, q[0] + 4, q[1] - 4], fill=(0, 0, 0), width=1)
+        _legend(d, _HEADER + scene_h, w, ring_rgb)
         frames.append(im)
     return frames
 
@@ -99,8 +165,9 @@ def write_animation(r: Replay, path: str | Path) -> None:
     """Write the replay as an animation: ``.gif`` (PIL) or ``.mp4`` (ffmpeg).
 
     Each frame shows both tools as capsules of their true radius through their trocars, the
-    ring, the targets, the exchange area, home, the MPC's waypoint, the state, alpha and the
-    clearance (the header turns red below d_s).
+    ring (its colour between dark edges, so it shows on the target of its colour), the targets
+    (pale fills), the exchange area, home, the MPC's waypoint, the state, alpha and the
+    clearance (the header turns red below d_s), and a legend of all of them under the scene.
     At most 300 frames (every k-th control step). The same replay gives the same bytes (the
     MP4 is encoded single-threaded with ``-bitexact``).
     """

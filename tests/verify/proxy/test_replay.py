@@ -11,6 +11,7 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pymunk")
@@ -378,3 +379,47 @@ def test_mp4_through_ffmpeg_repeats(nominal: Replay, tmp_path: Path) -> None:
     )
     if probe.returncode == 0:
         assert int(probe.stdout.strip()) == len(nominal.records)
+
+
+def _gif_frames(path: Path) -> list[Any]:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        out = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            out.append(np.asarray(im.convert("RGB")).astype(int))
+        return out
+
+
+def test_animation_has_a_legend_and_the_delivered_ring_shows_on_its_target(
+    nominal: Replay, tmp_path: Path
+) -> None:
+    from verify.proxy.pictures import write_animation
+
+    assert nominal.outcome.ring_delivered and nominal.outcome.ring_target == "red"
+    write_animation(nominal, tmp_path / "a.gif")
+    frames = _gif_frames(tmp_path / "a.gif")
+    first, last = frames[0], frames[-1]
+    # the legend strip under the scene: the two tools' colours and dark text
+    legend = first[-70:].reshape(-1, 3)
+    for rgb in ((250, 170, 70), (120, 120, 120)):
+        assert (legend == rgb).all(axis=1).any(), rgb
+    assert (legend < 80).all(axis=1).sum() > 300  # the labels' text
+    # the ring's dark edge (25, 25, 25) borders the red target's pale fill once delivered,
+    # and nowhere at the start (the ring lies away from the targets)
+    red, paper = (214, 39, 40), (250, 250, 247)
+    pale_red = tuple(round(0.45 * c + 0.55 * b) for c, b in zip(red, paper, strict=True))
+
+    def edge_on_target(frame: Any) -> int:
+        edge = (frame == (25, 25, 25)).all(axis=2)
+        fill = (frame == pale_red).all(axis=2)
+        near = np.zeros_like(fill)
+        near[1:] |= fill[:-1]
+        near[:-1] |= fill[1:]
+        near[:, 1:] |= fill[:, :-1]
+        near[:, :-1] |= fill[:, 1:]
+        return int((edge & near).sum())
+
+    assert edge_on_target(first) == 0
+    assert edge_on_target(last) > 20
