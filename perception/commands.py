@@ -18,42 +18,15 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
 import click
 
+from automaton.progress import progress_display
 from perception._types import ACTIONS, Estimate, PerceptionError, require_torch
 
 __all__ = ["group"]
-
-
-@contextmanager
-def _progress(enabled: bool) -> Iterator[Any]:
-    """A rich progress bar keyed by task description; yields ``callback(desc, done, total)``."""
-    if not enabled:
-        yield None
-        return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-    tasks: dict[str, Any] = {}
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=None,
-        transient=False,
-    ) as bar:
-
-        def cb(desc: str, done: int, total: int) -> None:
-            if desc not in tasks:
-                tasks[desc] = bar.add_task(desc, total=total)
-            bar.update(tasks[desc], completed=done)
-
-        yield cb
 
 
 _common = [
@@ -171,7 +144,7 @@ def _eval_vision(network: str, data: Path | None, *, out_dir: Path, settings: An
     from perception._vision_experiment import ablation_table, louo_vision
 
     names, trials = _vision_data(network, data)
-    with _progress(progress) as cb:
+    with progress_display(progress) as cb:
         report = louo_vision(trials, names, settings, cb)
     report["data"] = str(data)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -193,7 +166,7 @@ def _train_vision(network: str, data: Path | None, *, out: Path,
         raise click.BadParameter("train takes one network", param_hint="--network")
     users = sorted({t.user for t in trials})
     cal = users[-1] if calibration_user is None else calibration_user
-    with _progress(progress) as cb:
+    with progress_display(progress) as cb:
         model = train_vision(trials, names[0], settings, cal, cb)
     _vision_net.save_vision_model(model, out)
     n = sum(p.numel() for p in model.parameters())
@@ -253,7 +226,7 @@ def train(
                               f"trains, one calibrates)")
     cal = ids[-1] if calibration_user is None else calibration_user
     settings = Settings(kind=kind, epochs=epochs, kernel=kernel, seed=seed)
-    with _progress(progress) as cb:
+    with progress_display(progress) as cb:
         model = train_deployable(trial_set, settings, cal, cb)
     _network.save_model(model, out)
     click.echo(
@@ -334,7 +307,7 @@ def eval_(
     settings = Settings(
         kind=kind, epochs=epochs, kernel=kernel, seed=seed, forms=chosen, n_boot=n_boot
     )
-    with _progress(progress) as cb:
+    with progress_display(progress) as cb:
         report, _ = louo(trial_set, settings, cb)
     report["lookahead_s"] = ahead.lookahead_s
     files = write_report(report, out_dir)

@@ -2,44 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import click
 
+from automaton.progress import progress_display
 from verify.cli.options import load_spec, set_option
 
 PHASES = ("check", "mutants", "fuzz", "replay", "perception", "write")
-
-
-@contextmanager
-def _progress(enabled: bool) -> Iterator[Any]:
-    """A rich progress display on stderr, one bar per phase; yields ``cb(phase, done, total)``."""
-    if not enabled:
-        yield lambda phase, done, total: None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-    console = Console(stderr=True)
-    tasks: dict[str, Any] = {}
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=False,
-    ) as bar:
-
-        def cb(phase: str, done: float, total: float) -> None:
-            if phase not in tasks:
-                tasks[phase] = bar.add_task(phase, total=max(total, 1))
-            bar.update(tasks[phase], completed=done, total=max(total, 1))
-
-        yield cb
 
 
 def _read_sign_off(path: str | None) -> dict[str, Any]:
@@ -93,6 +64,12 @@ def _pairs(items: tuple[str, ...]) -> dict[str, str]:
     "--perception", "perception_model", type=click.Path(dir_okay=False), default=None,
     metavar="MODEL", help="A perception model (models/tifc.pt) for the perception section.",
 )
+@click.option(
+    "--perception-data", "perception_data", type=click.Path(dir_okay=False), default=None,
+    metavar="TRIALS", help="Recorded held-out trials to measure the model on (JSON Lines of "
+    "taskvet episodes, e.g. models/tifc_eval/heldout_episodes.jsonl); default: the synthetic "
+    "benchmark.",
+)
 @click.option("--pdf", is_flag=True, help="Also write report.pdf (needs taskvet[report-pdf]).")
 @click.option(
     "--no-mutants", "no_mutants", is_flag=True,
@@ -119,6 +96,7 @@ def report(
     fuzz_budget: int | None,
     seed: int,
     perception_model: str | None,
+    perception_data: str | None,
     pdf: bool,
     no_mutants: bool,
     sign_off: str | None,
@@ -141,6 +119,12 @@ def report(
     model = load_spec(spec, sets)
     if perception_model is not None and not Path(perception_model).exists():
         raise click.BadParameter(f"no such file: {perception_model}", param_hint="--perception")
+    if perception_data is not None:
+        if perception_model is None:
+            raise click.BadParameter("needs --perception MODEL", param_hint="--perception-data")
+        if not Path(perception_data).exists():
+            raise click.BadParameter(f"no such file: {perception_data}",
+                                     param_hint="--perception-data")
     if pdf:
         from verify.report import require_pdf
 
@@ -150,6 +134,8 @@ def report(
                "--seed", str(seed)]
     if perception_model is not None:
         command += ["--perception", perception_model]
+    if perception_data is not None:
+        command += ["--perception-data", perception_data]
     if pdf:
         command.append("--pdf")
     if no_mutants:
@@ -164,9 +150,10 @@ def report(
         command += ["--probability", item]
     for item in sets:
         command += ["--set", item]
-    with _progress(progress) as cb:
+    with progress_display(progress) as cb:
         options = ReportOptions(
             command=command, seed=seed, fuzz_budget=budget, perception=perception_model,
+            perception_data=perception_data,
             mutants=not no_mutants, sets=sets, document_id=document_id, revision=revision,
             sign_off=_read_sign_off(sign_off), probabilities=_pairs(probabilities),
         )

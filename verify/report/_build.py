@@ -172,6 +172,10 @@ class ReportOptions:
         Traces of the fuzz campaign (0: no campaign).
     perception : path, optional
         A perception model (``models/tifc.pt``) for the perception section.
+    perception_data : path, optional
+        Recorded held-out trials (JSON Lines, as ``taskvet episodes`` writes them) to measure
+        the model on, e.g. ``models/tifc_eval/heldout_episodes.jsonl`` for ``models/tifc.pt``;
+        without it, the held-out synthetic benchmark.
     mutants : bool
         Run the mutation analysis (the slow part).
     nominal : path, True or None
@@ -197,6 +201,7 @@ class ReportOptions:
     seed: int = 0
     fuzz_budget: int = DEFAULT_FUZZ_BUDGET
     perception: str | Path | None = None
+    perception_data: str | Path | None = None
     mutants: bool = True
     nominal: str | Path | bool | None = True
     sets: Sequence[str] = ()
@@ -222,6 +227,8 @@ class ReportOptions:
                str(self.fuzz_budget), "--seed", str(self.seed)]
         if self.perception is not None:
             cmd += ["--perception", str(self.perception)]
+        if self.perception_data is not None:
+            cmd += ["--perception-data", str(self.perception_data)]
         for pair in self.sets:
             cmd += ["--set", pair]
         return cmd
@@ -289,8 +296,10 @@ class _Report:
         )
         self.replay = self._timed("replay", col.replays, self._replay_jobs(samples, source))
         model = self.opts.perception
+        data = self.opts.perception_data
         self.perception = self._timed("perception", col.perception,
-                                      Path(model) if model is not None else None)
+                                      Path(model) if model is not None else None,
+                                      Path(data) if data is not None else None)
 
     def _replay_jobs(
         self, samples: list[Any] | None, source: str

@@ -402,13 +402,13 @@ class Collector:
 
     # ------------------------------------------------------------------------- perception
 
-    def perception(self, model: Path | None) -> dict[str, Any]:
+    def perception(self, model: Path | None, trials: Path | None = None) -> dict[str, Any]:
         if model is None:
             return _not_run("no --perception MODEL was given")
         from ._perception import evaluate
 
         self.progress("perception", 0, 1)
-        data = evaluate(model, seed=self.seed, progress=self.progress)
+        data = evaluate(model, seed=self.seed, progress=self.progress, data=trials)
         self.progress("perception", 1, 1)
         return data
 

@@ -22,6 +22,8 @@ from verify.report import build_report, write_report
 BUG_OLD = "    when: alpha <= T_l\n  - name: ack_error"
 BUG_NEW = "    when: alpha < T_l\n  - name: ack_error"
 FUZZ_BUDGET = 300
+#: The shipped network's held-out trials: closed-loop episodes of surgeons it never saw.
+HELD_OUT = ROOT / "models" / "tifc_eval" / "heldout_episodes.jsonl"
 
 
 def make_buggy_spec(folder: Path) -> Path:
@@ -84,6 +86,8 @@ def buggy(
 
 @pytest.fixture(scope="session")
 def bundled(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    """(out dir, report data) of the bundled spec, with the shipped perception model."""
+    """(out dir, report data) of the bundled spec, with the shipped perception model measured
+    on the held-out closed-loop episodes it ships with (the world it was trained in)."""
     out = tmp_path_factory.mktemp("bundled") / "report"
-    return out, build(SPEC, out, perception=ROOT / "models" / "tifc.pt")
+    return out, build(SPEC, out, perception=ROOT / "models" / "tifc.pt",
+                      perception_data=HELD_OUT)

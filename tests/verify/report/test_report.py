@@ -63,7 +63,7 @@ def test_bundled_report_traces_hazards_to_evidence(bundled: tuple[Path, dict[str
     assert data["perception"]["status"] == "run"
     p = data["perception"]
     assert p["alpha"]["correct"] > p["alpha"]["wrong"]
-    assert sum(map(sum, p["confusion"])) == p["benchmark"]["frames"]
+    assert sum(map(sum, p["confusion"])) == p["data"]["frames"]
     assert data["mutation"] == {"status": "not run",
                                 "reason": "mutation analysis was turned off by the caller"}
     assert {"section": "mutation", "reason": data["mutation"]["reason"]} in data["not_run"]

@@ -87,6 +87,12 @@ def test_spec_and_usage_errors_exit_2(tmp_path: Path) -> None:
     assert res.returncode == 2 and "--out" in res.stderr
     res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--perception", "nope.pt")
     assert res.returncode == 2 and "nope.pt" in res.stderr
+    res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--perception-data",
+                  "trials.jsonl")
+    assert res.returncode == 2 and "needs --perception MODEL" in res.stderr
+    res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--perception",
+                  str(TINY), "--perception-data", "nope.jsonl")
+    assert res.returncode == 2 and "nope.jsonl" in res.stderr
     res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--fuzz-budget", "-1")
     assert res.returncode == 2
 
