@@ -144,25 +144,6 @@ def test_reachable_avoiding_counts_only_earlier_ticks() -> None:
     assert states[-1] == "UI" and "ERR" not in states and states.count("UI") == 1
 
 
-@pytest.mark.parametrize(
-    ("body", "message"),
-    [
-        ("{avoiding: state == UI}", "reachable of x needs 'target'"),
-        ("{target: state == End, around: state == UI}", "unknown key 'around' in reachable"),
-        ("{target: state == End, avoiding: state == Nowhere}", "Nowhere"),
-    ],
-)
-def test_reachable_avoiding_mistakes_are_spec_errors(body: str, message: str) -> None:
-    text = TEXT.replace(
-        "  - name: end_reachable\n",
-        f"  - name: x\n    reachable: {body}\n  - name: end_reachable\n",
-    )
-    with pytest.raises(SpecError) as err:
-        run_check(text)
-    assert message in str(err.value) and "mutant.yaml:" in str(err.value)
-    assert len(err.value.problems) == 1
-
-
 def test_dead_transitions_are_explained() -> None:
     text = TEXT.replace(
         "  - {name: go_to_ring,",
@@ -226,6 +207,11 @@ def test_bounded_response_in_seconds() -> None:
         ("precedence: {before: alpha > 0.5}", "needs 'then'"),
         ("reachable: state == End\n    invariant: speed <= 1", "exactly one kind"),
         ("reachable: state == End\n    requirement: R9", "unknown requirement 'R9'"),
+        ("reachable: {avoiding: state == UI}", "reachable of broken needs 'target'"),
+        ("reachable: {target: state == End, around: state == UI}",
+         "unknown key 'around' in reachable"),
+        ("reachable: {target: state == End, avoiding: state == Nowhere}",
+         "'Nowhere' is not a value of state"),
     ],
 )
 def test_property_errors_are_located(prop: str, message: str) -> None:
@@ -242,6 +228,8 @@ def test_property_errors_are_located(prop: str, message: str) -> None:
     line = text.splitlines().index("  - name: broken") + 1
     assert all(m.startswith("mutant.yaml:") for m in msgs)
     assert any(int(m.split(":")[1]) >= line for m in msgs)
+    if prop.startswith("reachable: {"):
+        assert len(msgs) == 1  # one problem per mistake
 
 
 def taskvet(*args: str) -> subprocess.CompletedProcess[str]:
