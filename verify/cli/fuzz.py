@@ -222,7 +222,7 @@ def monitor(spec: str, trace: str, json_out: str | None, sets: tuple[str, ...]) 
         for v in run.violations:
             click.echo(f"{trace}:{v.line}: {v.property} violated at tick {v.tick} (t={v.t})")
         click.echo(_verdict(trace, run, len(invalid)))
-        if not judged and trace_hint(trace):
+        if (not judged or (invalid and invalid[0][0] == 0)) and trace_hint(trace):
             click.echo(f"hint: {trace_hint(trace)}", err=True)
     if json_out is not None:
         write_json(data, json_out)

@@ -43,10 +43,12 @@ def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
     state = sup.initial()
     out = sys.stdout
     samples = invalid = 0
+    first_invalid = False
     for line, sample in enumerate(read_trace(trace), start=1):
         state, tick = sup.step(state, sample)
         samples += 1
         invalid += tick.invalid is not None
+        first_invalid |= line == 1 and tick.invalid is not None
         if as_json:
             record = tick.to_json()
             record["line"] = line
@@ -55,5 +57,5 @@ def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
             out.write(_human(tick, line) + "\n")
     if not as_json:  # the count goes to stderr: stdout keeps one line per sample
         click.echo(f"{trace}: {samples} samples, {invalid} invalid", err=True)
-        if samples and invalid == samples and trace_hint(trace):
+        if first_invalid and trace_hint(trace):  # e.g. a JSON array, one element a line
             click.echo(f"hint: {trace_hint(trace)}", err=True)

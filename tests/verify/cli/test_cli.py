@@ -213,6 +213,16 @@ def test_run_ends_with_a_count_and_says_what_the_file_looks_like(tmp_path: Path)
     assert res.returncode == 0
     assert res.stderr.splitlines()[0] == f"{array}: 1 samples, 1 invalid"
     assert "looks like a JSON array" in res.stderr
+    # an array written one element a line: its lines but the first and last are samples
+    rows = NOMINAL.read_text().splitlines()
+    lined = tmp_path / "lined.json"
+    lined.write_text("[\n" + ",\n".join(rows) + "\n]\n")
+    res = taskvet("run", str(SPEC), str(lined))
+    count = f"{lined}: {len(rows) + 2} samples, {len(rows) + 1} invalid"
+    assert res.stderr.splitlines()[0] == count
+    assert "looks like a JSON array" in res.stderr
+    res = taskvet("monitor", str(SPEC), str(lined))
+    assert "looks like a JSON array" in res.stderr
     ok = taskvet("run", str(SPEC), str(NOMINAL))
     n = len(NOMINAL.read_text().splitlines())
     assert ok.stderr.strip() == f"{NOMINAL}: {n} samples, 0 invalid"
