@@ -154,14 +154,41 @@ def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 
 
 def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
-    hit = _first(a, ev.values(p.parts[""]))
-    if hit is not None:
-        i, edge = hit
-        cex = _counterexample(a, [*a.path_to(i), (i, edge)])
-        return Result(
-            p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line
-        )
-    return Result(p.name, p.kind, "fails", "no run reaches it", line=p.line)
+    values = ev.values(p.parts[""])
+    if "avoiding" in p.parts:
+        path = _reach_avoiding(a, values, ev.values(p.parts["avoiding"]))
+    else:
+        hit = _first(a, values)
+        path = None if hit is None else [*a.path_to(hit[0]), hit]
+    if path is None:
+        avoiding = " without passing through 'avoiding'" if "avoiding" in p.parts else ""
+        return Result(p.name, p.kind, "fails", f"no run reaches it{avoiding}", line=p.line)
+    cex = _counterexample(a, path)
+    return Result(p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line)
+
+
+def _reach_avoiding(
+    a: Abstraction, target: list[list[bool]], avoid: list[list[bool]]
+) -> EdgePath | None:
+    """The shortest path to a tick satisfying ``target`` on which no earlier tick satisfied
+    ``avoid`` (breadth-first over the configurations, cut at every avoided tick); both are
+    columns of :meth:`Evaluator.values`."""
+    parent: dict[int, tuple[int, Edge] | None] = {0: None}
+    queue = deque([0])
+    while queue:
+        i = queue.popleft()
+        for k, edge in enumerate(a.edges[i]):
+            if target[i][k]:
+                path = [(i, edge)]
+                back = parent[i]
+                while back is not None:
+                    path.append(back)
+                    back = parent[back[0]]
+                return path[::-1]
+            if not avoid[i][k] and edge.target not in parent:
+                parent[edge.target] = (i, edge)
+                queue.append(edge.target)
+    return None
 
 
 def _product(

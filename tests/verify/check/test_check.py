@@ -109,6 +109,41 @@ def test_end_unreachable_is_reported() -> None:
     assert status["traps"][0] == "fails"
 
 
+def test_reachable_avoiding_finds_the_autonomous_completion() -> None:
+    report = check(load(SPEC))
+    by_name = {r.name: r for r in report.results}
+    anyway, alone = by_name["end_reachable"], by_name["autonomous_end_reachable"]
+    assert anyway.counterexample is not None and alone.counterexample is not None
+    assert "UI" in [s["state"] for s in anyway.counterexample.steps]  # the surgeon's A08
+    states = [s["state"] for s in alone.counterexample.steps]
+    assert alone.status == "holds" and states == ["GTR", "G", "GTT", "R", "End"]
+    assert_replays(report)
+
+
+def test_reachable_avoiding_fails_when_every_way_passes_through_it() -> None:
+    # without the autonomous end, End is only the surgeon's command in UI
+    text = TEXT.replace("{name: end, from: R, to: End,", "{name: end, from: R, to: R,")
+    status = {r.name: r for r in run_check(text).results}
+    assert status["end_reachable"].status == "holds"
+    alone = status["autonomous_end_reachable"]
+    assert alone.status == "fails" and alone.counterexample is None
+    assert "without passing through 'avoiding'" in alone.message
+
+
+def test_reachable_avoiding_counts_only_earlier_ticks() -> None:
+    # the target tick itself may satisfy 'avoiding'; a tick before it may not
+    text = TEXT.replace(
+        "  - name: end_reachable\n",
+        "  - name: ui_without_err\n"
+        "    reachable: {target: state == UI, avoiding: state == UI or state == ERR}\n"
+        "  - name: end_reachable\n",
+    )
+    r = next(r for r in run_check(text).results if r.name == "ui_without_err")
+    assert r.status == "holds" and r.counterexample is not None
+    states = [s["state"] for s in r.counterexample.steps]
+    assert states[-1] == "UI" and "ERR" not in states and states.count("UI") == 1
+
+
 def test_dead_transitions_are_explained() -> None:
     text = TEXT.replace(
         "  - {name: go_to_ring,",
@@ -172,6 +207,11 @@ def test_bounded_response_in_seconds() -> None:
         ("precedence: {before: alpha > 0.5}", "needs 'then'"),
         ("reachable: state == End\n    invariant: speed <= 1", "exactly one kind"),
         ("reachable: state == End\n    requirement: R9", "unknown requirement 'R9'"),
+        ("reachable: {avoiding: state == UI}", "reachable of broken needs 'target'"),
+        ("reachable: {target: state == End, around: state == UI}",
+         "unknown key 'around' in reachable"),
+        ("reachable: {target: state == End, avoiding: state == Nowhere}",
+         "'Nowhere' is not a value of state"),
     ],
 )
 def test_property_errors_are_located(prop: str, message: str) -> None:
@@ -188,6 +228,8 @@ def test_property_errors_are_located(prop: str, message: str) -> None:
     line = text.splitlines().index("  - name: broken") + 1
     assert all(m.startswith("mutant.yaml:") for m in msgs)
     assert any(int(m.split(":")[1]) >= line for m in msgs)
+    if prop.startswith("reachable: {"):
+        assert len(msgs) == 1  # one problem per mistake
 
 
 def taskvet(*args: str) -> subprocess.CompletedProcess[str]:
