@@ -10,11 +10,13 @@ package          owns                                                        may
                  falsification
 ``proxy``        the 2D pymunk scene, the closed loop with the MPC, pictures  mpc, perception
 ``risk``         error models, the product DTMC, exact solver, PRISM export  logic, check
+``tune``         exact verdict regions over parameter boxes; the trade-off    logic, check,
+                 of risk and task time that picks the thresholds             risk
 ``report``       the safety report (HTML, JSON, JUnit, SARIF, PDF)           all above
 ``cli``          the ``taskvet`` command, one module a command               all above
 ===============  ==========================================================  ===============
 
 Data flow one way: YAML → model (``automaton``) → supervisor → abstraction → verdicts →
-fuzz / replay / risk → report. ``verify.pytest_plugin`` is the pytest entry point. Nothing outside
-``verify`` imports it.
+fuzz / replay / risk → tune → report. ``verify.pytest_plugin`` is the pytest entry point.
+Nothing outside ``verify`` imports it.
 """

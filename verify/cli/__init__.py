@@ -12,6 +12,7 @@
     taskvet episodes SPEC              closed-loop perception data from the proxy
     taskvet risk SPEC --error-model F  the spec's risks on the perception error model
     taskvet risk fit MODEL --spec S    the error model of a network, from held-out users
+    taskvet tune SPEC [--param N=L:H]  exact verdict regions of the properties over parameters
     taskvet report SPEC --out DIR      the safety report (HTML, JSON, JUnit, SARIF, PDF)
     taskvet perception ...             train, evaluate and stream the perception network
                                        (with the perception extra)
@@ -44,6 +45,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("verify.cli.fuzz", "fuzz"),
     ("verify.cli.fuzz", "monitor"),
     ("verify.cli.risk", "risk"),
+    ("verify.cli.tune", "tune"),
     ("verify.cli.report", "report"),
 )
 

@@ -1,0 +1,199 @@
+"""Tune's regions against brute force: ``taskvet check`` at random points and at every
+boundary, exactly on it and one double (or one tick, or a rational nudge) either side."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from fractions import Fraction
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from automaton import Spec, UnsupportedSpecError, load
+from tests.paths import SPEC
+from tests.specgen import specs
+from verify.check.checker import abstraction_of, check
+from verify.tune.axes import Edge, decimal, ordinal
+from verify.tune.regions import Tuning, tune_regions
+from verify.tune.relations import relations, spec_at
+
+Box = dict[str, tuple[Fraction, Fraction]]
+
+
+def _around(v: Fraction, period: Fraction) -> Iterator[Fraction]:
+    """``v``, the doubles next to its nearest double, one tick either side, and values a
+    hair off it that round to the same double."""
+    yield v
+    d = float(v)
+    for x in (math.nextafter(d, -math.inf), d, math.nextafter(d, math.inf)):
+        yield Fraction(x)
+    yield v - period
+    yield v + period
+    yield v + Fraction(1, 10**30)
+    yield v - Fraction(1, 10**30)
+
+
+def _points(tuning: Tuning, extra: list[Mapping[str, Fraction]]) -> Iterator[dict[str, Fraction]]:
+    """Every region's representative, and each parameter moved to each boundary near it."""
+    box, period = tuning.box, tuning.spec.period
+    for result in tuning.results:
+        for region in result.regions:
+            base = dict(region.point)
+            yield base
+            for p, (lo, hi) in region.box.items():
+                for bound in (lo, hi):
+                    edge = bound.edge
+                    edge_value = bound.value if edge is None else edge.position(base)[0]
+                    for v in _around(edge_value, period):
+                        if box[p][0] <= v <= box[p][1]:
+                            yield {**base, p: v}
+    for point in extra:
+        yield dict(point)
+
+
+def _brute(spec: Spec, tuning: Tuning, points: list[dict[str, Fraction]]) -> None:
+    seen: dict[tuple[Fraction, ...], None] = {}
+    for point in points:
+        key = tuple(point[p] for p in tuning.box)
+        if key in seen:
+            continue
+        seen[key] = None
+        report = check(spec_at(spec, point))
+        for r in report.results:
+            got = tuning.result(r.name).status_at(point)
+            where = ", ".join(f"{p}={decimal(v)}" for p, v in point.items())
+            assert got == r.status, f"{r.name} at {where}: regions say {got}, check {r.status}"
+
+
+def _tunable(spec: Spec, box: Box) -> Box | None:
+    for names in (("p", "q", "r"), ("q", "r"), ("p", "q"), ("q",), ("r",), ("p",)):
+        sub = {n: box[n] for n in names}
+        try:
+            relations(spec, sub)
+        except UnsupportedSpecError:
+            continue
+        return sub
+    return None
+
+
+RANDOM_BOX: Box = {
+    "p": (Fraction("0"), Fraction("0.6")),
+    "q": (Fraction("0.25"), Fraction("0.9")),
+    "r": (Fraction("0"), Fraction("1.2")),
+}
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(spec=specs(abstractable=True), data=st.data())
+def test_random_specs_agree_with_check_at_every_boundary(spec: Spec, data: st.DataObject) -> None:
+    try:
+        abstraction_of(spec)
+    except UnsupportedSpecError:
+        return
+    box = _tunable(spec, RANDOM_BOX)
+    if box is None:
+        return
+    tuning = tune_regions(spec, box)
+    fractions = st.fractions(min_value=0, max_value=1, max_denominator=1000)
+    extra = []
+    for _ in range(5):
+        t = {p: data.draw(fractions) for p in box}
+        extra.append({p: lo + (hi - lo) * t[p] for p, (lo, hi) in box.items()})
+    _brute(spec, tuning, list(_points(tuning, extra)))
+
+
+def test_the_bundled_spec_agrees_with_check_where_the_thresholds_meet() -> None:
+    # A short M_tol keeps each cold check small; the thresholds are what this test moves.
+    spec = spec_at(load(SPEC), {"M_tol": Fraction("0.3")})
+    box: Box = {"T_l": (Fraction("0.25"), Fraction("0.35")),
+                "T_h": (Fraction("0.3"), Fraction("0.4"))}
+    tuning = tune_regions(spec, box)
+    statuses = {r.status for res in tuning.results for r in res.regions}
+    assert "fails" in statuses  # T_h at or below T_l breaks properties: there is something to find
+    near = {tuple(p.values()): p for p in _points(tuning, [])
+            if abs(p["T_h"] - p["T_l"]) < Fraction(1, 10**6)}
+    points = [near[k] for k in sorted(near)]
+    assert len(points) > 10
+    _brute(spec, tuning, points[:: max(1, len(points) // 25)])
+
+
+def test_each_result_partitions_the_box_and_a_result_that_ignores_a_parameter_spans_it() -> None:
+    spec = load(SPEC)
+    box: Box = {"T_h": (Fraction("0.3"), Fraction("0.99")),
+                "M_tol": (Fraction("0"), Fraction("0.2"))}
+    tuning = tune_regions(spec, box)
+    grid = [{"T_h": Fraction(k, 40), "M_tol": Fraction(m, 100)}
+            for k in range(12, 40) for m in range(0, 21)]
+    for result in tuning.results:
+        for point in grid:
+            result.status_at(point)  # exactly one region contains it
+    # The constraints read M_tol (M_tol > 0) but not T_h in this box (T_l is below it).
+    constraints = tuning.result("parameter_constraints")
+    assert {r.status for r in constraints.regions} == {"holds", "fails"}
+    for region in constraints.regions:
+        lo, hi = region.box["T_h"]
+        assert (lo.edge, hi.edge, lo.value, hi.value) == (None, None, box["T_h"][0], box["T_h"][1])
+    fails = [r for r in constraints.regions if r.status == "fails"]
+    assert [r.to_json()["box"]["M_tol"] for r in fails] == [
+        {"lo": "0", "hi": "0", "lo_closed": True, "hi_closed": True}
+    ]
+
+
+def test_a_failing_region_has_a_counterexample_that_replays_at_its_point() -> None:
+    spec = load(SPEC)
+    box: Box = {"T_l": (Fraction("0.3"), Fraction("0.5")), "T_h": (Fraction("0.3"),
+                                                                  Fraction("0.6"))}
+    tuning = tune_regions(spec, box)
+    found = 0
+    for result in tuning.results:
+        for region in result.regions:
+            cex = region.counterexample
+            if cex is None:
+                continue
+            found += 1
+            assert region.status != "holds"
+            at = check(spec_at(spec, region.point)).results
+            same = next(r for r in at if r.name == result.name)
+            assert same.status == region.status and same.counterexample is not None
+            assert [s["state"] for s in cex["steps"]] == [
+                s["state"] for s in same.counterexample.steps
+            ]
+            assert cex["parameters"] == {p: decimal(v) for p, v in region.point.items()}
+    assert found
+
+
+@given(st.fractions(min_value=-3, max_value=3, max_denominator=10**20),
+       st.sampled_from(["0.1", "0.3", "0.5", "-0.25", "1e-300"]), st.integers(-3, 3))
+def test_a_double_edge_splits_exactly_where_the_nearest_double_changes(
+    v: Fraction, ref: str, k: int
+) -> None:
+    edge = Edge(ref, k)
+    m, below = edge.position({})
+    assert edge.is_above(v, {}) == (ordinal(float(v)) >= ordinal(float(Fraction(ref))) + k)
+    assert edge.is_above(m, {}) == (not below)
+    assert edge.is_above(v, {}) == (v > m or (v == m and not below))
+
+
+@pytest.mark.parametrize("v", ["0", "0.125", "-2.5", "1e-30", "123.456"])
+def test_decimals_are_exact(v: str) -> None:
+    assert Fraction(decimal(Fraction(v))) == Fraction(v)
+
+
+@settings(max_examples=30, deadline=None)
+@given(spec=specs(abstractable=True), data=st.data())
+def test_the_cut_model_is_the_abstraction_partition(spec: Spec, data: st.DataObject) -> None:
+    box = _tunable(spec, RANDOM_BOX)
+    if box is None:
+        return
+    rel = relations(spec, box)
+    point = {p: data.draw(st.sampled_from([lo, hi, (lo + hi) / 2, Fraction("0.5")]))
+             for p, (lo, hi) in box.items()}
+    try:
+        a = abstraction_of(spec_at(spec, point))
+    except UnsupportedSpecError:
+        return
+    for part in a.inputs:
+        if part.name in rel.real:
+            assert rel.cuts_at(part.name, point) == part.cuts
