@@ -33,6 +33,8 @@ __all__ = [
     "TimerPartition",
     "comparisons",
     "first_int",
+    "from_ordinal",
+    "ordinal",
     "partition",
     "region_of",
 ]
@@ -258,6 +260,10 @@ def _from_ordinal(o: int) -> float:
     bits = o if o >= 0 else (-o) | (1 << 63)
     value: float = struct.unpack("<d", struct.pack("<Q", bits))[0]
     return value
+
+
+ordinal = _ordinal  # a double's position among all doubles (-0.0 and 0.0 share 0)
+from_ordinal = _from_ordinal
 
 
 def _first_double(pred: Any, lo: float, hi: float) -> float | None:

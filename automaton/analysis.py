@@ -8,7 +8,8 @@
 - **Finite partitions**: :func:`partition` splits every real input into the regions that the
   given expressions cannot tell apart, and every timer's count into regions (with a saturation
   count); :func:`comparisons` lists the comparisons of an expression, :func:`region_of` the
-  region of a value, :func:`first_int` the first count where a monotone condition holds.
+  region of a value, :func:`first_int` the first count where a monotone condition holds,
+  :func:`ordinal` and :func:`from_ordinal` a double's position among all doubles and back.
 - **The rule over classes**: :class:`TransitionRule` (``Supervisor.rule``) applies steps 2–4 of
   a tick on chosen inputs and counts; :class:`RuleTables` tabulates it over partitions;
   :func:`strides` and :func:`representatives` index the classes in mixed radix.
@@ -32,6 +33,8 @@ from ._regions import (
     TimerPartition,
     comparisons,
     first_int,
+    from_ordinal,
+    ordinal,
     partition,
     region_of,
 )
@@ -53,7 +56,9 @@ __all__ = [
     "TransitionRule",
     "comparisons",
     "first_int",
+    "from_ordinal",
     "make_scope",
+    "ordinal",
     "partition",
     "per_spec",
     "region_of",

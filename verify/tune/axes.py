@@ -16,10 +16,11 @@ that parameter's value, and the cells are cylindrical over the parameters before
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
+
+from automaton.analysis import from_ordinal, ordinal
 
 __all__ = [
     "Bound",
@@ -28,20 +29,7 @@ __all__ = [
     "cells_between",
     "decimal",
     "nearest_double_ordinal",
-    "ordinal",
 ]
-
-
-def ordinal(x: float) -> int:
-    """The position of a double among all doubles (``-0.0`` and ``0.0`` share 0)."""
-    i: int = struct.unpack("<q", struct.pack("<d", x))[0]
-    return i if i >= 0 else -(i & 0x7FFFFFFFFFFFFFFF)
-
-
-def from_ordinal(o: int) -> float:
-    bits = o if o >= 0 else (-o) | (1 << 63)
-    value: float = struct.unpack("<d", struct.pack("<Q", bits))[0]
-    return value
 
 
 def nearest_double_ordinal(v: Fraction) -> int:

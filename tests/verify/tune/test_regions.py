@@ -12,10 +12,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from automaton import Spec, UnsupportedSpecError, load
+from automaton.analysis import ordinal
 from tests.paths import SPEC
 from tests.specgen import specs
 from verify.check.checker import abstraction_of, check
-from verify.tune.axes import Edge, decimal, ordinal
+from verify.tune.axes import Edge, decimal
 from verify.tune.regions import Tuning, tune_regions
 from verify.tune.relations import relations, spec_at
 
