@@ -120,7 +120,7 @@ class Bound:
         if e.doubles is None:
             return e.ref
         sign = "+" if e.doubles >= 0 else "-"
-        return f"double({e.ref}){sign}{abs(e.doubles)}"
+        return f"dbl({e.ref}){sign}{abs(e.doubles)}"
 
     def admits(self, v: Fraction, point: Mapping[str, Fraction], lower: bool) -> bool:
         if self.edge is None:

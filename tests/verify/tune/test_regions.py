@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from automaton import Spec, UnsupportedSpecError, load
+from automaton import Spec, UnsupportedSpecError, load, loads
 from automaton.analysis import ordinal
 from tests.paths import SPEC
 from tests.specgen import specs
@@ -103,6 +103,68 @@ def test_random_specs_agree_with_check_at_every_boundary(spec: Spec, data: st.Da
         t = {p: data.draw(fractions) for p in box}
         extra.append({p: lo + (hi - lo) * t[p] for p, (lo, hi) in box.items()})
     _brute(spec, tuning, list(_points(tuning, extra)))
+
+
+_ATOMS = ["x <= p", "x < q", "x >= q", "p < x < q", "x == p", "x > 0.5", "x != q", "e == u",
+          "flag", "tm0 > r", "tm0 >= 0.3", "r <= tm0", "tm0 == 0.5", "p < q", "q <= 0.5"]
+
+
+@st.composite
+def tunable_specs(draw: st.DrawFn) -> Spec:
+    """Random specs whose guards and properties compare p, q and r as tune supports them, so
+    verdicts change inside the box."""
+    n = draw(st.integers(2, 4))
+    states = [f"S{k}" for k in range(n)]
+
+    def guard(atoms_from: list[str] = _ATOMS) -> str:
+        atoms = draw(st.lists(st.sampled_from(atoms_from), min_size=1, max_size=2))
+        op = draw(st.sampled_from([" and ", " or "]))
+        return op.join(f"({a})" for a in atoms)
+
+    lines = [
+        "taskvet: 1", "name: tunable",
+        f"period: {draw(st.sampled_from(['0.1', '0.25']))}",
+        "parameters: {p: 0.25, q: 0.6, r: 0.5}",
+        "inputs:", "  x: {type: real, min: 0, max: 1}",
+        "  e: {type: enum, values: [u, v]}", "  flag: {type: bool, default: false}",
+        f'timers: {{tm0: {{while: "{guard([a for a in _ATOMS if "tm0" not in a])}"}}}}',
+        "outputs: {mode: {type: enum, values: [m0, m1]}}", "states:",
+    ]
+    for k, name in enumerate(states):
+        initial = "initial: true, " if k == 0 else ""
+        lines.append(f"  {name}: {{{initial}outputs: {{mode: m{k % 2}}}}}")
+    lines += [f"on_invalid: {states[0]}", "transitions:"]
+    for _ in range(draw(st.integers(1, 6))):
+        src, dst = draw(st.sampled_from(states)), draw(st.sampled_from(states))
+        reset = ", reset: [tm0]" if draw(st.booleans()) else ""
+        lines.append(f'  - {{from: {src}, to: {dst}, when: "{guard()}"{reset}}}')
+    lines.append("properties:")
+    for k in range(draw(st.integers(1, 4))):
+        s = draw(st.sampled_from(states))
+        kind = draw(st.sampled_from(["inv1", "inv2", "response", "reachable", "precedence"]))
+        if kind == "inv1":
+            body = f'invariant: "{guard()} -> state == {s}"'
+        elif kind == "inv2":
+            body = f'invariant: "state == {s} -> {guard()}"'
+        elif kind == "response":
+            body = f'response: {{if: "{guard()}", then: "state == {s}", within: 1 ticks}}'
+        elif kind == "reachable":
+            body = f'reachable: "state == {s} and {guard()}"'
+        else:
+            body = f'precedence: {{before: "{guard()}", then: "state == {s}"}}'
+        lines.append(f"  - {{name: prop{k}, {body}}}")
+    lines.append('constraints: ["p < q"]')
+    return loads("\n".join(lines) + "\n", "tunable.yaml")
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(spec=tunable_specs())
+def test_specs_with_properties_agree_with_check_at_every_boundary(spec: Spec) -> None:
+    box = {"p": (Fraction("0.1"), Fraction("0.7")), "q": (Fraction("0.3"), Fraction("0.8")),
+           "r": (Fraction("0"), Fraction("0.5"))}
+    tuning = tune_regions(spec, box)
+    points = list(_points(tuning, []))
+    _brute(spec, tuning, points[:: max(1, len(points) // 30)])
 
 
 def test_the_bundled_spec_agrees_with_check_where_the_thresholds_meet() -> None:
