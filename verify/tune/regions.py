@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -117,10 +117,12 @@ class Tuning:
         }
 
 
-def tune_regions(spec: Spec, box: Box) -> Tuning:
-    """The exact regions of every result of ``taskvet check`` over ``box``."""
+def tune_regions(spec: Spec, box: Box, *, checker: Callable[[Spec], Report] = check) -> Tuning:
+    """The exact regions of every result of ``taskvet check`` over ``box``; ``checker`` is
+    called once per distinct abstraction (``taskvet check`` itself unless a test or a bench
+    counts cells without checking them)."""
     t0 = time.perf_counter()
-    tuner = _Tuner(spec, box)
+    tuner = _Tuner(spec, box, checker)
     nodes, cells = tuner.subtree(0, {})
     results = []
     for k, (name, kind) in enumerate(tuner.names):
@@ -153,8 +155,9 @@ def _flatten(node: tuple[_Piece, ...], order: Sequence[str], path: Path
 
 
 class _Tuner:
-    def __init__(self, spec: Spec, box: Box) -> None:
+    def __init__(self, spec: Spec, box: Box, checker: Callable[[Spec], Report]) -> None:
         self.spec = spec
+        self.checker = checker
         self.box = box
         self.rel: Relations = relations(spec, box)
         self.order = ordered(box, self.rel.groups)
@@ -173,7 +176,7 @@ class _Tuner:
         sig = self.rel.signature(point, abstraction_only=True)
         got = self.checks.get(sig)
         if got is None:
-            got = self.checks[sig] = (check(spec_at(self.spec, point)), dict(point))
+            got = self.checks[sig] = (self.checker(spec_at(self.spec, point)), dict(point))
         return got[0]
 
     def _constraints_hold(self, point: Mapping[str, Fraction]) -> bool:
