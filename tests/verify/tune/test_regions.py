@@ -260,3 +260,29 @@ def test_the_cut_model_is_the_abstraction_partition(spec: Spec, data: st.DataObj
     for part in a.inputs:
         if part.name in rel.real:
             assert rel.cuts_at(part.name, point) == part.cuts
+
+
+def test_the_default_box_comes_from_the_constraints_and_names_what_they_leave_open() -> None:
+    from verify.tune.box import default_box
+
+    spec = loads(
+        "taskvet: 1\nname: b\nperiod: 0.1\nparameters: {a: 0.2, b: 0.5, c: 1}\n"
+        "constraints: ['0 < a < b < 1', 'a >= 1 / 8', 'c > 0']\n"
+        "inputs: {x: {type: real, min: 0, max: 1}}\nstates: {S: {initial: true}}\n"
+        "on_invalid: S\ntransitions: []\n",
+        "b.yaml",
+    )
+    box, notes = default_box(spec)
+    assert box == {"a": (Fraction(1, 8), Fraction(1)), "b": (Fraction(1, 8), Fraction(1))}
+    assert len(notes) == 1 and "c keeps its value 1" in notes[0] and "--param c=LO:HI" in notes[0]
+
+
+def test_a_parameter_in_arithmetic_is_refused_naming_the_comparison() -> None:
+    spec = loads(
+        "taskvet: 1\nname: b\nperiod: 0.1\nparameters: {p: 0.2}\n"
+        "inputs: {x: {type: real, min: 0, max: 1}}\nstates: {S: {initial: true}, T: {}}\n"
+        "on_invalid: S\ntransitions: [{from: S, to: T, when: 'x / 4 + p > 0.3'}]\n",
+        "b.yaml",
+    )
+    with pytest.raises(UnsupportedSpecError, match=r"x / 4 \+ p > 0.3"):
+        relations(spec, {"p": (Fraction(0), Fraction(1))})
