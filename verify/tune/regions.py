@@ -24,6 +24,7 @@ from automaton import Spec, compile
 from automaton.analysis import Codegen
 from verify.check.checker import Counterexample, Report, check
 from verify.tune.axes import Bound, Cell, cells_between, decimal
+from verify.tune.box import BoxError
 from verify.tune.relations import Relations, ordered, relations, spec_at
 
 __all__ = ["Region", "ResultRegions", "Tuning", "tune_regions"]
@@ -121,6 +122,13 @@ def tune_regions(spec: Spec, box: Box, *, checker: Callable[[Spec], Report] = ch
     """The exact regions of every result of ``taskvet check`` over ``box``; ``checker`` is
     called once per distinct abstraction (``taskvet check`` itself unless a test or a bench
     counts cells without checking them)."""
+    if not box:
+        raise BoxError("no parameter to tune: give at least one NAME=LO:HI")
+    for name, (lo, hi) in box.items():
+        if name not in spec.parameters:
+            raise BoxError(f"{spec.file} has no parameter {name!r}")
+        if lo > hi:
+            raise BoxError(f"{name}: the box's LO {decimal(lo)} is above its HI {decimal(hi)}")
     t0 = time.perf_counter()
     tuner = _Tuner(spec, box, checker)
     nodes, cells = tuner.subtree(0, {})
