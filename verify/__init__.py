@@ -10,7 +10,7 @@ package          owns                                                        may
                  falsification
 ``proxy``        the 2D pymunk scene, the closed loop with the MPC, pictures  mpc, perception
 ``risk``         error models, the product DTMC, exact solver, PRISM export  logic, check
-``tune``         exact verdict regions over parameter boxes; the trade-off    logic, check,
+``tune``         exact verdict regions over parameter boxes; the trade-off   logic, check,
                  of risk and task time that picks the thresholds             risk
 ``report``       the safety report (HTML, JSON, JUnit, SARIF, PDF)           all above
 ``cli``          the ``taskvet`` command, one module a command               all above
