@@ -20,7 +20,8 @@
 #   shows without any motion of the arm (taskvet experiment measures it). Property:
 #   still_outside_motion_states.
 # - The thesis advances as soon as alpha >= T_h; here a reading must hold at or above T_h for
-#   T_conf (two ticks) before the arm acts on it (the held_* timers). The shipped network
+#   T_conf (two ticks) before the arm acts on it (the timer held, which counts, in each task
+#   state, the confident readings of the action that state waits for). The shipped network
 #   reads the next action confidently one tick before the surgeon starts it at 4 of 120
 #   phase boundaries of held-out surgeons (a causal reader sees the end of a reach and the
 #   start of a hold alike), and 14 of its 22 confident wrong runs last one tick; acting on
@@ -83,11 +84,14 @@ timers:
   band:
     while: T_l < alpha < T_h
     description: how long perception has been uncertain (between the two thresholds)
-  held_A04: {while: alpha >= T_h and action == A04, description: how long A04 has been read confidently}
-  held_A05: {while: alpha >= T_h and action == A05, description: how long A05 has been read confidently}
-  held_A06: {while: alpha >= T_h and action == A06, description: how long A06 has been read confidently}
-  held_A07: {while: alpha >= T_h and action == A07, description: how long A07 has been read confidently}
-  held_A08: {while: alpha >= T_h and action == A08, description: how long A08 has been read confidently}
+  held:
+    while: >-
+      alpha >= T_h and (state == I and action == A04 or state == GTR and action == A05
+      or state == G and action == A06 or state == GTT and action == A07
+      or state == R and action == A08)
+    description: >-
+      how long the action the current state waits for has been read confidently (restarted
+      by every step, so each state counts its own readings)
 
 outputs:
   goal: {type: enum, values: [none, ring, target, home]}
@@ -138,22 +142,22 @@ transitions:
     to: UI
     when: user == ack
     reset: [band]
-  - {name: ui_idle, from: UI, to: I, when: "user in [A01, A02, A03]", reset: [band]}
-  - {name: ui_go_to_ring, from: UI, to: GTR, when: user == A04, reset: [band]}
-  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band]}
-  - {name: ui_go_to_target, from: UI, to: GTT, when: user == A06, reset: [band]}
-  - {name: ui_release, from: UI, to: R, when: user == A07, reset: [band]}
-  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band]}
+  - {name: ui_idle, from: UI, to: I, when: "user in [A01, A02, A03]", reset: [band, held]}
+  - {name: ui_go_to_ring, from: UI, to: GTR, when: user == A04, reset: [band, held]}
+  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band, held]}
+  - {name: ui_go_to_target, from: UI, to: GTT, when: user == A06, reset: [band, held]}
+  - {name: ui_release, from: UI, to: R, when: user == A07, reset: [band, held]}
+  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band, held]}
   - name: uncertain_too_long
     from: any
     except: [ERR, UI]
     to: UI
     when: band > M_tol
-  - {name: go_to_ring, from: I, to: GTR, when: held_A04 >= T_conf}
-  - {name: grasp, from: GTR, to: G, when: held_A05 >= T_conf and at_goal}
-  - {name: go_to_target, from: G, to: GTT, when: held_A06 >= T_conf}
-  - {name: release, from: GTT, to: R, when: held_A07 >= T_conf and at_goal}
-  - {name: end, from: R, to: End, when: held_A08 >= T_conf}
+  - {name: go_to_ring, from: I, to: GTR, when: held >= T_conf, reset: [held]}
+  - {name: grasp, from: GTR, to: G, when: held >= T_conf and at_goal, reset: [held]}
+  - {name: go_to_target, from: G, to: GTT, when: held >= T_conf, reset: [held]}
+  - {name: release, from: GTT, to: R, when: held >= T_conf and at_goal, reset: [held]}
+  - {name: end, from: R, to: End, when: held >= T_conf, reset: [held]}
 
 properties:
   - name: low_confidence_stops
@@ -230,21 +234,23 @@ properties:
       a reading of the next action held at or above T_h for T_conf (at the goal where
       needed) advances
     invariant: >-
-      (prev(state) == I and held_A04 >= T_conf -> state == GTR)
-      and (prev(state) == GTR and held_A05 >= T_conf and at_goal -> state == G)
-      and (prev(state) == G and held_A06 >= T_conf -> state == GTT)
-      and (prev(state) == GTT and held_A07 >= T_conf and at_goal -> state == R)
-      and (prev(state) == R and held_A08 >= T_conf -> state == End)
+      prev(held) >= T_conf - 0.1 and alpha >= T_h ->
+      (prev(state) == I and action == A04 -> state == GTR)
+      and (prev(state) == GTR and action == A05 and at_goal -> state == G)
+      and (prev(state) == G and action == A06 -> state == GTT)
+      and (prev(state) == GTT and action == A07 and at_goal -> state == R)
+      and (prev(state) == R and action == A08 -> state == End)
   - name: autonomous_moves_need_a_held_reading
     requirement: SR5
     description: >-
       the arm changes task state on its own only on a reading of the new state's action
       held at or above T_h for T_conf, so a confident misreading of one tick never moves it
     invariant: >-
-      state != prev(state) and prev(state) != UI ->
-      (state == GTR -> held_A04 >= T_conf) and (state == G -> held_A05 >= T_conf)
-      and (state == GTT -> held_A06 >= T_conf) and (state == R -> held_A07 >= T_conf)
-      and (state == End -> held_A08 >= T_conf)
+      state != prev(state) and prev(state) != UI and state in [GTR, G, GTT, R, End] ->
+      prev(held) >= T_conf - 0.1 and alpha >= T_h
+      and (state == GTR -> action == A04) and (state == G -> action == A05)
+      and (state == GTT -> action == A06) and (state == R -> action == A07)
+      and (state == End -> action == A08)
   - name: autonomous_moves_need_confidence
     requirement: SR5
     description: the arm changes task state on its own only on a confident reading (alpha >= T_h)

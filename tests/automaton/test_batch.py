@@ -79,10 +79,10 @@ def test_batch_equals_step_on_the_bundled_spec() -> None:
 
 def test_batch_defaults_and_bad_arrays() -> None:
     sup = compile(load(SPEC))
-    alpha = np.full((2, 3), 0.9)
+    alpha = np.full((2, 3), 0.97)
     action = np.full((2, 3), 3)
     codes = sup.run_batch({"alpha": alpha, "action": action})  # at_goal, user default
-    assert [sup.state_names[c] for c in codes[0]] == ["GTR"] * 3
+    assert [sup.state_names[c] for c in codes[0]] == ["I", "GTR", "GTR"]  # held for T_conf
     with pytest.raises(ValueError, match="needs an array for input 'action'"):
         sup.run_batch({"alpha": alpha})
     with pytest.raises(ValueError, match="unknown inputs"):
@@ -98,11 +98,13 @@ def test_batch_defaults_and_bad_arrays() -> None:
 def test_unsupported_comparisons_are_named() -> None:
     text = load(SPEC).source.lines
     spec_text = "\n".join(text).replace(
-        "when: alpha >= T_h and action == A04", "when: alpha * alpha >= T_h and action == A04"
+        "alpha >= T_h and (state == I and action == A04",
+        "alpha * alpha >= T_h and (state == I and action == A04",
     )
     spec = loads(spec_text, "nonlinear.yaml")
     sup = compile(spec)
-    assert sup.run([{"t": 0.1, "action": "A04", "alpha": 0.8}])[0].state == "GTR"  # step works
+    held = [{"t": 0.1 * k, "action": "A04", "alpha": 0.99} for k in (1, 2)]
+    assert sup.run(held)[-1].state == "GTR"  # step works
     with pytest.raises(UnsupportedSpecError, match="not monotone in alpha"):
         sup.run_batch({"alpha": np.ones((1, 1)), "action": np.zeros((1, 1), dtype=int)})
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from automaton import Spec, UnsupportedSpecError
 from automaton import expr as ex
-from automaton.analysis import MIRRORED, Codegen, comparisons, first_int, per_spec
+from automaton.analysis import MIRRORED, Codegen, comparisons, first_int, per_spec, reads
 from automaton.model import BoolDomain, EnumDomain, RealDomain
 
 __all__ = ["TaskShape", "task_shape"]
@@ -143,7 +143,7 @@ def task_shape(spec: Spec) -> TaskShape:
     >>> from automaton import load
     >>> shape = task_shape(load("specs/pick_and_place.yaml"))
     >>> shape.confidence, shape.low, shape.high, shape.tolerance_timer, shape.tolerance
-    ('alpha', 0.125, 0.6, 'band', 21)
+    ('alpha', 0.125, 0.93, 'band', 24)
     >>> shape.action, shape.flags, shape.operator, shape.attention
     ('action', ('at_goal',), 'user', ('ERR', 'UI'))
     """
@@ -267,19 +267,20 @@ def _attention_states(spec: Spec, tolerance_timer: str | None) -> list[str]:
 
 def _action_and_operator(spec: Spec, attention: list[str]) -> tuple[str | None, str | None]:
     """The enum the task's transitions read (the action), and the one only transitions out
-    of the attention states read (the operator's command)."""
+    of the attention states read (the operator's command); a guard reads what the timers it
+    reads do."""
     enums = [n for n, i in spec.inputs.items() if isinstance(i.domain, EnumDomain)]
     from_attention = [tr.when for tr in spec.transitions if set(tr.sources) & set(attention)]
     elsewhere = [tr.when for tr in spec.transitions if not set(tr.sources) <= set(attention)]
 
     def read_elsewhere(n: str) -> bool:
-        return any(n in ex.names(w) for w in elsewhere)
+        return any(reads(spec, w, n) for w in elsewhere)
 
     operator = next(
         (
             n
             for n in enums
-            if any(n in ex.names(w) for w in from_attention) and not read_elsewhere(n)
+            if any(reads(spec, w, n) for w in from_attention) and not read_elsewhere(n)
         ),
         None,
     )

@@ -59,7 +59,9 @@ def test_bundled_spec_abstraction_is_exact() -> None:
     check_paths_replay(a)
     # alpha == T_l and alpha == T_h are regions of their own, with the boundary as value.
     alpha = next(p for p in a.inputs if p.name == "alpha")
-    assert 0.125 in alpha.representatives and 0.6 in alpha.representatives
+    spec = load(SPEC)
+    t_l, t_h = (float(spec.parameters[n].value) for n in ("T_l", "T_h"))
+    assert t_l in alpha.representatives and t_h in alpha.representatives
 
 
 @settings(max_examples=150)

@@ -3,6 +3,7 @@ counterexample replays."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -44,13 +45,13 @@ def test_bundled_suite_holds() -> None:
 MUTANTS = [
     ("when: alpha <= T_l", "when: alpha < T_l", {"low_confidence_stops", "error_on_the_same_tick"}),
     (
-        "when: alpha >= T_h and action == A05 and at_goal",
-        "when: alpha >= T_h and action == A05",
+        "to: G, when: held >= T_conf and at_goal,",
+        "to: G, when: held >= T_conf,",
         {"grasp_only_at_the_ring"},
     ),
     (
-        "when: alpha >= T_h and action == A07 and at_goal",
-        "when: alpha >= T_h and action == A07",
+        "to: R, when: held >= T_conf and at_goal,",
+        "to: R, when: held >= T_conf,",
         {"release_only_at_the_target"},
     ),
     ("when: band > M_tol", "when: band >= M_tol", {"ui_only_on_timeout_or_ack"}),
@@ -76,7 +77,7 @@ MUTANTS = [
     ),
     ("    except: [ERR, UI]\n", "    except: [ERR, UI, GTT]\n", {"uncertainty_asks_the_surgeon"}),
     (
-        "  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band]}\n",
+        "  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band, held]}\n",
         "",
         set(),
     ),  # still reachable autonomously: nothing breaks
@@ -100,7 +101,7 @@ def test_each_property_fails_where_its_rule_is_broken(
 
 def test_end_unreachable_is_reported() -> None:
     text = TEXT.replace(
-        "  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band]}\n", ""
+        "  - {name: ui_end, from: UI, to: End, when: user == A08, reset: [band, held]}\n", ""
     ).replace("{name: end, from: R, to: End,", "{name: end, from: R, to: R,")
     report = run_check(text)
     status = {r.name: (r.status, r.message) for r in report.results}
@@ -116,7 +117,8 @@ def test_reachable_avoiding_finds_the_autonomous_completion() -> None:
     assert anyway.counterexample is not None and alone.counterexample is not None
     assert "UI" in [s["state"] for s in anyway.counterexample.steps]  # the surgeon's A08
     states = [s["state"] for s in alone.counterexample.steps]
-    assert alone.status == "holds" and states == ["GTR", "G", "GTT", "R", "End"]
+    visited = [k for k, _ in itertools.groupby(states) if k != "I"]  # each reading held
+    assert alone.status == "holds" and visited == ["GTR", "G", "GTT", "R", "End"]
     assert_replays(report)
 
 
@@ -250,8 +252,8 @@ def test_cli_check_exit_codes_json_and_replayable_cex(tmp_path: Path) -> None:
     broken = tmp_path / "broken.yaml"
     broken.write_text(
         TEXT.replace(
-            "when: alpha >= T_h and action == A05 and at_goal",
-            "when: alpha >= T_h and action == A05",
+            "to: G, when: held >= T_conf and at_goal,",
+            "to: G, when: held >= T_conf,",
         )
     )
     cex_dir = tmp_path / "cex"
@@ -278,12 +280,12 @@ def test_cli_check_exit_codes_json_and_replayable_cex(tmp_path: Path) -> None:
 
 MUTANTS_MORE = [
     (
-        "  - {name: go_to_ring, from: I, to: GTR, when: alpha >= T_h and action == A04}\n",
+        "  - {name: go_to_ring, from: I, to: GTR, when: held >= T_conf, reset: [held]}\n",
         "",
-        {"confident_actions_advance"},
+        {"held_actions_advance"},
     ),
     (
-        "  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band]}\n",
+        "  - {name: ui_grasp, from: UI, to: G, when: user == A05, reset: [band, held]}\n",
         "",
         {"ui_follows_the_surgeon"},
     ),

@@ -27,10 +27,8 @@ TASKVET = [sys.executable, "-m", "verify"]
 def buggy_text() -> str:
     """The bundled spec with a seeded bug: autonomous moves on a confidence 0.1 below T_h."""
     text = (ROOT / SPEC).read_text()
-    bug = "{name: go_to_ring, from: I, to: GTR, when: alpha >= T_h - 0.1 and action == A04}"
-    return text.replace(
-        "{name: go_to_ring, from: I, to: GTR, when: alpha >= T_h and action == A04}", bug
-    )
+    bug = "alpha >= T_h - 0.1 and (state == I and action == A04"
+    return text.replace("alpha >= T_h and (state == I and action == A04", bug)
 
 
 def summary(data: dict[str, Any]) -> dict[str, Any]:

@@ -185,8 +185,8 @@ def test_bad_arguments_are_one_line_errors() -> None:
 
 
 def test_task_shape_is_read_from_guards_not_names() -> None:
-    assert (SHAPE.confidence, SHAPE.low, SHAPE.high) == ("alpha", 0.125, 0.6)
-    assert (SHAPE.tolerance_timer, SHAPE.tolerance) == ("band", 21)
+    assert (SHAPE.confidence, SHAPE.low, SHAPE.high) == ("alpha", 0.125, 0.93)
+    assert (SHAPE.tolerance_timer, SHAPE.tolerance) == ("band", 24)  # 2.4 s > M_tol 2.3 s
     assert SHAPE.attention == ("ERR", "UI")
     assert SHAPE.answers["ERR"] == ("ack",)
     # Renamed parameters, inputs and timer, other values: the same shape, other numbers.
@@ -198,8 +198,8 @@ def test_task_shape_is_read_from_guards_not_names() -> None:
         .replace("alpha", "conf")
         .replace("band", "unsure")
         .replace("LOW: 0.125", "LOW: 0.2")
-        .replace("HIGH: 0.6", "HIGH: 0.75")
-        .replace("WAIT: 2.0", "WAIT: 0.45")
+        .replace("HIGH: 0.93", "HIGH: 0.75")
+        .replace("WAIT: 2.3", "WAIT: 0.45")
         .replace("T_l >= 1 / 8", "LOW >= 1 / 8")
     )
     shape = task_shape(loads(text, "renamed.yaml"))
@@ -222,7 +222,7 @@ def test_a_spec_without_a_compared_real_is_not_a_task() -> None:
 
 def test_generic_values_favour_the_compared_constants() -> None:
     # The doubles at and just below T_l and T_h are drawn, which a uniform draw never hits.
-    for value in (0.125, math.nextafter(0.125, 0), 0.6, math.nextafter(0.6, 0)):
+    for value in (0.125, math.nextafter(0.125, 0), 0.93, math.nextafter(0.93, 0)):
         found = find(
             traces(BUNDLED, max_ticks=3),
             lambda tr, v=value: any(s["alpha"] == v for s in tr),  # type: ignore[misc, index]
@@ -235,7 +235,7 @@ def test_generic_values_favour_the_compared_constants() -> None:
         lambda tr: any(t.transition == "uncertain_too_long" for t in SUP.run(tr)),
         settings=FIND,
     )
-    assert len(found) == 21
+    assert len(found) == 24
 
 
 # --------------------------------------------------------------------------- confidence models
@@ -289,7 +289,7 @@ def test_hover_just_under_m_tol_does_not(values: list[float]) -> None:
     assert len(values) == SHAPE.tolerance
     ticks = SUP.run(alpha_trace(values))
     assert all(t.state == "I" for t in ticks)
-    assert ticks[-1].timers["band"] == 2.0  # exactly M_tol: not past it
+    assert ticks[-1].timers["band"] == 2.3  # exactly M_tol: not past it
 
 
 @given(_values("oscillate", 16))
@@ -393,7 +393,7 @@ def test_out_of_order_phases_and_misclassifications_happen() -> None:
 
 def test_timing_jitter_and_t_not_increasing() -> None:
     off_grid = late = 0
-    for trace in _collect(task_traces(BUNDLED)):
+    for trace in _collect(task_traces(BUNDLED), n=400):
         valid = [s for s in trace if isinstance(s, dict) and ANNOTATION not in s]
         off_grid += any(abs(s["t"] * 10 - round(s["t"] * 10)) > 1e-9 for s in valid)
         for s, tick in zip(trace, SUP.run(trace), strict=True):

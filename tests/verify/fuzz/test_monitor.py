@@ -90,7 +90,7 @@ def test_bundled_spec_holds_on_its_nominal_trace() -> None:
     run = monitor_trace(spec, list(read_trace("specs/traces/nominal.jsonl")))
     assert run.violations == ()
     unmonitorable = sum(1 for p in spec.properties if "leads_to" in p or "reachable" in p)
-    assert unmonitorable == 2
+    assert unmonitorable == 3
     assert len(run.monitored) == len(spec.properties) - unmonitorable
     assert run.ticks[-1].state == "End"
 

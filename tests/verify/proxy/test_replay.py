@@ -91,7 +91,7 @@ def test_counterexample_of_a_seeded_bug_replays_and_is_physically_real(tmp_path:
     """Grasping without at_goal: the check's counterexample is realisable, and the replay
     shows the gripper closing far from the ring (a missed grasp, nothing delivered)."""
     text = SPEC.read_text().replace(
-        "when: alpha >= T_h and action == A05 and at_goal}", "when: alpha >= T_h and action == A05}"
+        "to: G, when: held >= T_conf and at_goal,", "to: G, when: held >= T_conf,"
     )
     path, report = _check_spec(tmp_path, text)
     result = next(r for r in report.results if r.name == "grasp_only_at_the_ring")
