@@ -26,7 +26,7 @@ def taskvet(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess
 def test_validate_ok() -> None:
     res = taskvet("validate", str(SPEC))
     assert res.returncode == 0, res.stderr
-    assert "ok (8 states, 14 transitions, 4 inputs, 1 timers)" in res.stdout
+    assert "ok (8 states, 14 transitions, 4 inputs, 2 timers)" in res.stdout
 
 
 def test_validate_reports_all_problems_without_traceback(tmp_path: Path) -> None:
@@ -58,7 +58,7 @@ def test_run_human_and_json() -> None:
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
     assert len(lines) == len(NOMINAL.read_text().splitlines())
-    assert "GTR" in lines[3] and "[go_to_ring]" in lines[3] and "speed=0.95" in lines[3]
+    assert "GTR" in lines[4] and "[go_to_ring]" in lines[4] and "speed=0.97" in lines[4]
     res = taskvet("run", str(SPEC), str(NOMINAL), "--json")
     records = [json.loads(line) for line in res.stdout.splitlines()]
     assert [r["state"] for r in records][-1] == "End"
@@ -71,12 +71,13 @@ def test_run_invalid_lines_from_stdin() -> None:
     trace = (
         "\n".join(
             [
-                '{"t": 0.1, "action": "A04", "alpha": 0.9}',
+                '{"t": 0.05, "action": "A04", "alpha": 0.99}',
+                '{"t": 0.1, "action": "A04", "alpha": 0.99}',
                 "not json",
                 '{"t": 0.3, "action": "A04", "alpha": NaN}',
                 "[1, 2]",
-                '{"t": 0.2, "action": "A04", "alpha": 0.9}',
-                '{"t": 0.5, "action": "A04", "alpha": 0.9, "user": "ack"}',
+                '{"t": 0.2, "action": "A04", "alpha": 0.99}',
+                '{"t": 0.5, "action": "A04", "alpha": 0.99, "user": "ack"}',
             ]
         )
         + "\n"
@@ -84,15 +85,15 @@ def test_run_invalid_lines_from_stdin() -> None:
     res = taskvet("run", str(SPEC), "-", "--json", stdin=trace)
     assert res.returncode == 0, res.stderr
     records = [json.loads(line) for line in res.stdout.splitlines()]
-    assert len(records) == 6  # no sample dropped
-    assert [r["state"] for r in records] == ["GTR", "ERR", "ERR", "ERR", "ERR", "UI"]
-    assert "not valid JSON" in records[1]["invalid"]
-    assert "alpha: nan is not a finite number" in records[2]["invalid"]
-    assert "expected a JSON object, got a list" in records[3]["invalid"]
-    assert "t: 0.2 does not increase" in records[4]["invalid"]
-    assert [r["line"] for r in records] == [1, 2, 3, 4, 5, 6]
+    assert len(records) == 7  # no sample dropped
+    assert [r["state"] for r in records] == ["I", "GTR", "ERR", "ERR", "ERR", "ERR", "UI"]
+    assert "not valid JSON" in records[2]["invalid"]
+    assert "alpha: nan is not a finite number" in records[3]["invalid"]
+    assert "expected a JSON object, got a list" in records[4]["invalid"]
+    assert "t: 0.2 does not increase" in records[5]["invalid"]
+    assert [r["line"] for r in records] == [1, 2, 3, 4, 5, 6, 7]
     human = taskvet("run", str(SPEC), "-", stdin=trace)
-    assert "invalid: line 2: not valid JSON" in human.stdout
+    assert "invalid: line 3: not valid JSON" in human.stdout
 
 
 def test_set_overrides() -> None:

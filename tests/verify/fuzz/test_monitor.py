@@ -143,12 +143,16 @@ def test_margin_measures_the_distance_to_the_threshold() -> None:
     spec = load(SPEC)
     (m,) = monitors(spec, ["autonomous_moves_need_confidence"])
     sup = compile(spec)
+    t_h = float(spec.parameters["T_h"].value)
     state = sup.initial()
-    sample = {"t": 0.1, "action": "A04", "alpha": 0.75}
+    first = {"t": 0.1, "action": "A04", "alpha": 0.99}
+    state, tick = sup.step(state, first)
+    assert m.step(tick, first)
+    sample = {"t": 0.2, "action": "A04", "alpha": 0.95}  # the second tick of the hold moves
     state, tick = sup.step(state, sample)
     assert tick.state == "GTR"
     assert m.step(tick, sample)
-    assert m.margin == pytest.approx(0.75 - 0.6)
+    assert m.margin == pytest.approx(0.95 - t_h)
     m.reset()
     assert m.margin == math.inf
 
@@ -156,12 +160,13 @@ def test_margin_measures_the_distance_to_the_threshold() -> None:
 def test_invalid_samples_and_bad_lines_do_not_break_monitors() -> None:
     spec = load(SPEC)
     samples: list[Any] = [
-        {"t": 0.1, "action": "A04", "alpha": 0.9},
+        {"t": 0.05, "action": "A04", "alpha": 0.99},
+        {"t": 0.1, "action": "A04", "alpha": 0.99},
         BadLine("not JSON"),
-        {"t": 0.3, "action": "A09", "alpha": 0.9},
-        {"t": 0.2, "action": "A04", "alpha": 0.9},
+        {"t": 0.3, "action": "A09", "alpha": 0.99},
+        {"t": 0.2, "action": "A04", "alpha": 0.99},
         {"t": 0.5, "action": "A04", "alpha": float("nan")},
     ]
     run = monitor_trace(spec, samples)
-    assert [t.state for t in run.ticks] == ["GTR", "ERR", "ERR", "ERR", "ERR"]
+    assert [t.state for t in run.ticks] == ["I", "GTR", "ERR", "ERR", "ERR", "ERR"]
     assert run.violations == ()
