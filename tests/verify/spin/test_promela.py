@@ -8,6 +8,7 @@ shortest trail, whose length in ticks is counted in SPIN's own replay.
 from __future__ import annotations
 
 import dataclasses
+import math
 import shutil
 from pathlib import Path
 from typing import Any
@@ -67,7 +68,8 @@ def test_bundled_spec_same_verdicts(tmp_path: Path) -> None:
     assert assert_agree(spec, verdicts) == 2  # the witnesses of the two reachable properties
     ticks = {v.name: v.ticks for v in verdicts if v.kind == "reachable"}
     assert ticks["end_reachable"] == 3  # invalid -> ERR, ack -> UI, A08 -> End
-    assert ticks["autonomous_end_reachable"] == 5  # GTR, G, GTT, R, End: no ERR, no UI
+    hold = math.ceil(spec.parameters["T_conf"].value / spec.period)  # ticks per held reading
+    assert ticks["autonomous_end_reachable"] == 5 * hold  # GTR, G, GTT, R, End: no ERR, no UI
 
 
 MUTANTS = [
