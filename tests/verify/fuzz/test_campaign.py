@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import pty
 import re
@@ -87,10 +88,13 @@ def test_seeded_bug_is_found_shrunk_saved_and_replays(tmp_path: Path) -> None:
     found = {v.property: v for v in c.violations}
     assert "autonomous_moves_need_confidence" in found
     v = found["autonomous_moves_need_confidence"]
-    assert v.ticks == 1 and v.transition == "go_to_ring"  # alpha in [0.5, 0.6) with A04
+    t_h = float(spec.parameters["T_h"].value)
+    hold = math.ceil(spec.parameters["T_conf"].value / spec.period)
+    # shrunk to the hold: A04 read below T_h (within the bug's 0.1) for T_conf, then the step
+    assert v.ticks == hold and v.transition == "go_to_ring"
     assert v.trace is not None and Path(v.trace).exists()
     samples = list(read_trace(v.trace))
-    assert 0.5 <= samples[0]["alpha"] < 0.6 and samples[0]["action"] == "A04"
+    assert t_h - 0.1 <= samples[-1]["alpha"] < t_h and samples[-1]["action"] == "A04"
     run = monitor_trace(spec, samples)
     assert any(x.property == v.property and x.tick == len(samples) - 1 for x in run.violations)
     assert c.disagreements == ()
@@ -195,7 +199,7 @@ def test_cli_fuzz_exit_codes_and_json(tmp_path: Path) -> None:
 
 def test_cli_monitor(tmp_path: Path) -> None:
     ok = run_cli("monitor", str(SPEC), "specs/traces/nominal.jsonl")
-    assert ok.returncode == 0 and "20 properties hold" in ok.stdout
+    assert ok.returncode == 0 and "21 of 21 properties hold" in ok.stdout
     trace = tmp_path / "t.jsonl"
     trace.write_text(
         '{"t": 0.1, "action": "A04", "alpha": 0.9}\n{"t": 0.2, "action": "A04", "alpha": 0.1}\n'
