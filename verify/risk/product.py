@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from automaton import Spec, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import console, reads, region_of, through_timers
+from automaton.analysis import console, reads, region_of, through_timers, values_compared
 from automaton.model import EnumDomain, Input
 from verify.check.abstraction import INVALID, Abstraction, build
 from verify.logic.propcode import PropertyCodegen
@@ -428,7 +428,7 @@ class _ProductBuilder:
         spec, m = self.spec, self.model
         out = np.zeros((len(spec.state_names), len(m.actions)), dtype=bool)
         for tr in spec.transitions:
-            named = set().union(*(_actions_compared(e) for e in through_timers(spec, tr.when)))
+            named = {v for e in through_timers(spec, tr.when) for v in values_compared(e, "action")}
             named &= set(m.actions)
             for source in tr.sources:
                 for name in named:
@@ -457,20 +457,6 @@ class _ProductBuilder:
         if q >= 1:
             return [(1, 1.0)]
         return [(1, q), (0, 1.0 - q)]
-
-
-def _actions_compared(node: ex.Expr) -> set[str]:
-    """The values that ``action`` is compared with (``==`` or ``in``) in ``node``."""
-    out: set[str] = set()
-    for n in ex.walk(node):
-        if isinstance(n, ex.Compare) and len(n.ops) == 1 and n.ops[0] == "==":
-            a, b = n.operands
-            for x, y in ((a, b), (b, a)):
-                if isinstance(x, ex.Name) and x.id == "action" and isinstance(y, ex.Name):
-                    out.add(y.id)
-        elif isinstance(n, ex.In) and isinstance(n.item, ex.Name) and n.item.id == "action":
-            out |= {o.id for o in n.options if isinstance(o, ex.Name)}
-    return out
 
 
 class _Atoms:
