@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import subprocess
 import sys
 from itertools import pairwise
@@ -99,7 +100,10 @@ def test_counterexample_of_a_seeded_bug_replays_and_is_physically_real(tmp_path:
     r = replay(load(path), list(result.counterexample.samples), seed=0)
     o = r.outcome
     assert o.realisable and o.diverged_at is None and o.divergence == ""
-    assert [s["state"] for s in result.counterexample.steps] == ["GTR", "G"]
+    spec = load(path)
+    hold = math.ceil(spec.parameters["T_conf"].value / spec.period)  # ticks per held reading
+    states = [s["state"] for s in result.counterexample.steps]
+    assert states == ["I"] * (hold - 1) + ["GTR"] * hold + ["G"]
     assert o.states_visited == ("I", "GTR", "G")
     assert o.missed_grasps == 1 and not o.ring_delivered and o.safe
 
