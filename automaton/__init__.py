@@ -3,13 +3,14 @@
     >>> from automaton import load, compile
     >>> spec = load("specs/pick_and_place.yaml")
     >>> sup = compile(spec)
-    >>> ticks = sup.run([{"t": 0.1, "action": "A04", "alpha": 0.95}])
-    >>> ticks[0].state
-    'GTR'
+    >>> reach = [{"t": t, "action": "A04", "alpha": 0.95} for t in (0.1, 0.2)]
+    >>> [tick.state for tick in sup.run(reach)]
+    ['I', 'GTR']
 
 ``load`` reads and validates a spec (every problem at once, as a :class:`SpecError`);
-``compile`` makes it executable; :meth:`Supervisor.step` runs one sample,
-:meth:`Supervisor.run` a sequence, :meth:`Supervisor.run_batch` many traces as arrays.
+``compile`` makes it executable (above, the arm leaves home once A04 has held for ``T_conf``);
+:meth:`Supervisor.step` runs one sample, :meth:`Supervisor.run` a sequence,
+:meth:`Supervisor.run_batch` many traces as arrays.
 This package imports nothing else of taskvet and needs only PyYAML (and numpy for batches).
 """
 

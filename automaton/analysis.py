@@ -18,7 +18,8 @@
   (numba, the ``taskvet[fast]`` extra) where :data:`COMPILED`, numpy otherwise, same arrays.
 - **The console**: :func:`console` finds, from the guards, the states that wait for the
   operator's acknowledgement and those that ask for the next action; :func:`values_compared`;
-  :func:`reads` and :func:`through_timers` what a guard reads, through the timers it reads.
+  :func:`reads` and :func:`through_timers` what a guard reads, through the timers it reads;
+  :func:`in_state` the part of an expression that matters in one state.
 - **Scopes**: :func:`scope_of` and :func:`make_scope` give the names an expression may use.
 - **Caching**: :func:`per_spec` remembers a derived value per spec object.
 """
@@ -29,7 +30,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from ._console import Console, console, reads, through_timers, values_compared
+from ._console import Console, console, in_state, reads, through_timers, values_compared
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
 from ._kernel import COMPILED, regions, walk_product, walk_states
 from ._regions import (
@@ -63,6 +64,7 @@ __all__ = [
     "console",
     "first_int",
     "from_ordinal",
+    "in_state",
     "make_scope",
     "ordinal",
     "partition",

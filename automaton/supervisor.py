@@ -16,10 +16,13 @@ One tick of the supervisor, for one sample:
     >>> from automaton import load, compile
     >>> sup = compile(load("specs/pick_and_place.yaml"))
     >>> state = sup.initial()
-    >>> state, tick = sup.step(state, {"t": 0.1, "action": "A04", "alpha": 0.9})
+    >>> state, tick = sup.step(state, {"t": 0.1, "action": "A04", "alpha": 0.95})
+    >>> tick.state, tick.outputs["speed"]
+    ('I', 0.0)
+    >>> state, tick = sup.step(state, {"t": 0.2, "action": "A04", "alpha": 0.95})
     >>> tick.state, tick.outputs["goal"], tick.outputs["speed"]
-    ('GTR', 'ring', 0.9)
-    >>> state, tick = sup.step(state, {"t": 0.2, "action": "A04", "alpha": 1.5})
+    ('GTR', 'ring', 0.95)
+    >>> state, tick = sup.step(state, {"t": 0.3, "action": "A04", "alpha": 1.5})
     >>> tick.state, tick.invalid
     ('ERR', 'alpha: 1.5 is above the maximum 1.0')
 

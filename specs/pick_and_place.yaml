@@ -27,7 +27,7 @@
 #   start of a hold alike), and 14 of its 22 confident wrong runs last one tick; acting on
 #   them moved the arm on a misread action 0.14 times per task in taskvet experiment. The
 #   cost is one tick per step. Properties: autonomous_moves_need_a_held_reading,
-#   held_actions_advance.
+#   autonomous_moves_need_two_readings, held_actions_advance.
 # - GTT follows G without a grasp confirmation ("once the robot arm has grasped the ring"):
 #   the arm has no grasp sensor in this interface, so a slip (H10) stays undetected here and
 #   shows as an undelivered ring in taskvet experiment. Properties: autonomous_steps_in_order,
@@ -251,6 +251,18 @@ properties:
       and (state == GTR -> action == A04) and (state == G -> action == A05)
       and (state == GTT -> action == A06) and (state == R -> action == A07)
       and (state == End -> action == A08)
+  - name: autonomous_moves_need_two_readings
+    requirement: SR5
+    description: >-
+      an autonomous step reads the new state's action at or above T_h on the tick before it
+      too, so a confident misreading of one tick never moves the arm, whatever held counted
+      before the step
+    ltl: >-
+      G ((Y state == I and state == GTR -> Y (alpha >= T_h and action == A04))
+         and (Y state == GTR and state == G -> Y (alpha >= T_h and action == A05))
+         and (Y state == G and state == GTT -> Y (alpha >= T_h and action == A06))
+         and (Y state == GTT and state == R -> Y (alpha >= T_h and action == A07))
+         and (Y state == R and state == End -> Y (alpha >= T_h and action == A08)))
   - name: autonomous_moves_need_confidence
     requirement: SR5
     description: the arm changes task state on its own only on a confident reading (alpha >= T_h)

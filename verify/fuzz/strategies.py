@@ -582,8 +582,8 @@ def confidence(
     >>> from automaton import load
     >>> values = find(confidence(load("specs/pick_and_place.yaml"), "hover_over"),
     ...               lambda values: True, settings=settings(derandomize=True, database=None))
-    >>> len(values), values[:2]   # one tick outside the band, then 21 inside it
-    (22, [1.0, 0.12500000000000003])
+    >>> len(values), values[:2]   # one tick outside the band, then 24 inside it
+    (25, [1.0, 0.12500000000000003])
     """
     if model not in CONFIDENCE_MODELS:
         raise FuzzError(

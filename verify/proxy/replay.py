@@ -27,7 +27,7 @@ last inputs until the arm comes to rest (at most ``settle`` seconds).
 >>> r.outcome.ring_delivered, r.outcome.safe, r.outcome.states_visited
 (True, True, ('I', 'GTR', 'G', 'GTT', 'R', 'End'))
 >>> r.outcome.realisable, r.outcome.diverged_at  # at the ring 0.2 s after leaving home
-(False, 5)
+(False, 6)
 """
 
 from __future__ import annotations

@@ -423,15 +423,18 @@ class _ProductBuilder:
 
     def _awaited(self) -> Any:
         """``awaits[state, action]``: the state has a transition whose guard compares the input
-        ``action`` with that action, directly or through a timer (the supervisor waits for
-        it)."""
+        ``action`` with that action there, directly or through a timer (the supervisor waits
+        for it)."""
         spec, m = self.spec, self.model
         out = np.zeros((len(spec.state_names), len(m.actions)), dtype=bool)
         for tr in spec.transitions:
-            named = {v for e in through_timers(spec, tr.when) for v in values_compared(e, "action")}
-            named &= set(m.actions)
             for source in tr.sources:
-                for name in named:
+                named = {
+                    v
+                    for e in through_timers(spec, tr.when, source)
+                    for v in values_compared(e, "action")
+                }
+                for name in named & set(m.actions):
                     out[spec.state_names.index(source), m.actions.index(name)] = True
         return out
 

@@ -199,7 +199,7 @@ def test_cli_fuzz_exit_codes_and_json(tmp_path: Path) -> None:
 
 def test_cli_monitor(tmp_path: Path) -> None:
     ok = run_cli("monitor", str(SPEC), "specs/traces/nominal.jsonl")
-    assert ok.returncode == 0 and "21 of 21 properties hold" in ok.stdout
+    assert ok.returncode == 0 and "22 of 22 properties hold" in ok.stdout
     trace = tmp_path / "t.jsonl"
     trace.write_text(
         '{"t": 0.1, "action": "A04", "alpha": 0.9}\n{"t": 0.2, "action": "A04", "alpha": 0.1}\n'

@@ -41,8 +41,8 @@ def test_nominal_trace_delivers_the_ring_to_the_right_target(nominal: Replay) ->
     assert o.min_clearance >= o.d_s and o.min_clearance_between >= o.d_s
     assert o.min_clearance_between <= o.min_clearance
     assert 0.99 < o.max_speed_ratio <= 1.0 + 1e-6  # it moves at the limit, never above
-    # the trace claims the ring one tick after leaving home: not tick-exact realisable
-    assert not o.realisable and o.diverged_at == 5
+    # the trace claims the ring 0.2 s after leaving home: not tick-exact realisable
+    assert not o.realisable and o.diverged_at == 6
     assert "at_goal=true" in o.divergence and "proxy gives false" in o.divergence
     assert o.held_ticks > 0
     last = nominal.records[-1]
@@ -110,24 +110,33 @@ def test_counterexample_of_a_seeded_bug_replays_and_is_physically_real(tmp_path:
 
 def test_witness_needing_a_teleport_is_not_realisable(tmp_path: Path) -> None:
     text = SPEC.read_text().replace(
-        "properties:\n", "properties:\n  - {name: grasp_reachable, reachable: state == G}\n", 1
+        "properties:\n",
+        "properties:\n  - {name: grasp_reachable,"
+        " reachable: {target: state == G, avoiding: state == UI}}\n",
+        1,
     )
     path, report = _check_spec(tmp_path, text)
     result = next(r for r in report.results if r.name == "grasp_reachable")
     assert result.counterexample is not None
     samples = list(result.counterexample.samples)
-    assert [s["at_goal"] for s in samples] == [False, True]  # at the ring one tick after home
+    spec = load(path)
+    hold = math.ceil(spec.parameters["T_conf"].value / spec.period)
+    # leave home after one held reading, claim the ring on the next one
+    assert [s["at_goal"] for s in samples] == [False] * (2 * hold - 1) + [True]
     trace = tmp_path / "cex.jsonl"
     trace.write_text(dump_samples(samples))
-    r = replay(load(path), list(read_trace(trace)))
-    assert not r.outcome.realisable and r.outcome.diverged_at == 1
-    assert r.outcome.divergence.startswith("tick 1 (trace line 2): the trace has at_goal=true")
+    r = replay(spec, list(read_trace(trace)))
+    last = len(samples) - 1
+    assert not r.outcome.realisable and r.outcome.diverged_at == last
+    assert r.outcome.divergence.startswith(
+        f"tick {last} (trace line {last + 1}): the trace has at_goal=true"
+    )
 
 
 def test_state_divergence_without_an_at_goal_claim() -> None:
     """No at_goal in the trace (false by default): the physics reaches the ring and the
     supervisor grasps, which the trace alone never does."""
-    samples = [{"t": 0.1 * (k + 1), "action": "A04" if k < 3 else "A05", "alpha": 0.9}
+    samples = [{"t": 0.1 * (k + 1), "action": "A04" if k < 3 else "A05", "alpha": 0.95}
                for k in range(60)]
     r = replay(load(SPEC), samples)
     o = r.outcome
@@ -143,10 +152,12 @@ def test_an_at_goal_claim_that_changes_nothing_is_not_a_divergence() -> None:
             for k in range(5)]
     o = replay(load(SPEC), idle).outcome
     assert o.realisable and o.at_goal_mismatches == 5
-    grasp = [*idle, {"t": 0.6, "action": "A04", "alpha": 0.9, "at_goal": True},
-             {"t": 0.7, "action": "A05", "alpha": 0.9, "at_goal": True}]
+    actions = ["A04", "A04", "A05", "A05"]
+    steps = [(action, round(0.6 + 0.1 * k, 1)) for k, action in enumerate(actions)]
+    grasp = [*idle, *({"t": t, "action": a, "alpha": 0.95, "at_goal": True} for a, t in steps)]
     o = replay(load(SPEC), grasp).outcome
-    assert not o.realisable and o.diverged_at == 6
+    # A04 held two ticks leaves home; the second A05 tick would grasp if at_goal were true
+    assert not o.realisable and o.diverged_at == 8
     assert "would enter G, not GTR" in o.divergence
 
 
@@ -155,9 +166,9 @@ def _interception(stop: bool) -> list[dict[str, Any]]:
     With ``stop`` perception fails meanwhile, so the arm stands still (ERR) and is hit."""
     samples: list[dict[str, Any]] = []
     for k in range(80):
-        s: dict[str, Any] = {"t": round(0.1 * (k + 1), 1), "action": "A04", "alpha": 0.9}
+        s: dict[str, Any] = {"t": round(0.1 * (k + 1), 1), "action": "A04", "alpha": 0.95}
         if k >= 60:
-            s["alpha"] = 0.05 if stop else 0.9
+            s["alpha"] = 0.05 if stop else 0.95
             s["_ms"] = [-0.026, -0.028]
         samples.append(s)
     return samples
@@ -206,7 +217,7 @@ def test_cli_nominal_exit_0_with_pictures_and_json(tmp_path: Path) -> None:
                   str(out / "a.svg"), "--json", str(out / "a.json"))
     assert res.returncode == 0, res.stderr
     assert "ring delivered: yes" in res.stdout and "safe:           yes" in res.stdout
-    assert "realisable:     no - tick 5" in res.stdout
+    assert "realisable:     no - tick 6 (trace line 7)" in res.stdout
     assert "MPC 10 Hz, physics 100 Hz" in res.stdout
     data = json.loads((out / "a.json").read_text())
     assert data["outcome"]["safe"] is True
@@ -300,7 +311,7 @@ def _surgeon_script(phases: list[tuple[str, float]]) -> list[dict[str, Any]]:
     for action, seconds in phases:
         for _ in range(round(seconds * 10)):
             samples.append({"t": round(0.1 * (len(samples) + 1), 1), "action": action,
-                            "alpha": 0.9})
+                            "alpha": 0.95})
     return samples
 
 

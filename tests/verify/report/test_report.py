@@ -288,7 +288,7 @@ def test_a_fuzz_violation_of_a_proved_property_is_a_disagreement_and_is_replayed
             "message": "proved to hold, but a fuzz trace or the nominal trace violates it"
             } in data["anomalies"]
     run = next(r for r in data["replay"]["runs"] if r["name"] == "fuzz-speed_within_confidence")
-    assert run["status"] == "run" and run["samples"] == 10
+    assert run["status"] == "run" and run["samples"] == len(trace.read_text().splitlines())
     assert prop["evidence"]["replay"] is not None
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from automaton import SpecError, loads
+from tests.verify.risk.storm import storm_values
 from verify.risk import ErrorModel, ErrorModelError, TaskModel, load_error_model, risk_analysis
 from verify.risk.analysis import most_likely_path, path_samples
 
@@ -118,15 +119,8 @@ def test_storm_agrees(tmp_path: Path) -> None:
     spec = loads(TWO_STATE, "two.yaml")
     result = risk_analysis(spec, two_state_model(0.2, 0.1))
     model_path, props_path = export_prism(result.product, result.risks, tmp_path / "two")
-    program = stormpy.parse_prism_program(str(model_path))
-    lines = props_path.read_text().splitlines()  # one property a line, as PRISM writes them
-    props = stormpy.parse_properties(";".join(lines), program)
-    model = stormpy.build_model(program, props)
-    env = stormpy.Environment()  # a direct sparse LU solve, not value iteration (1e-6)
-    env.solver().set_linear_equation_solver_type(stormpy.environments.EquationSolverType.EIGEN)
-    for prop, r in zip(props, result.risks, strict=True):
-        checked = stormpy.model_checking(model, prop, environment=env)
-        storm = checked.get_value(model.initial_states[0])
+    values = storm_values(stormpy, model_path, props_path)
+    for storm, r in zip(values, result.risks, strict=True):
         assert storm == pytest.approx(r.value, rel=1e-9), r.name
 
 

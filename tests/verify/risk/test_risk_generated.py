@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from automaton import Spec, loads
+from tests.verify.risk.storm import storm_values
 from verify.risk import ErrorModel, TaskModel, export_prism, risk_analysis
 from verify.risk.product import alpha_cuts
 from verify.risk.risks import parse_risks
@@ -125,14 +126,8 @@ def test_storm_agrees_on_generated_tasks(seed: int, tmp_path: Path) -> None:
     result = risk_analysis(spec, error_model(spec, seed))
     assert result.product.n_states > 1
     model_path, props_path = export_prism(result.product, result.risks, tmp_path / "task")
-    program = stormpy.parse_prism_program(str(model_path))
-    props = stormpy.parse_properties(";".join(props_path.read_text().splitlines()), program)
-    model = stormpy.build_model(program, props)
-    env = stormpy.Environment()  # a direct sparse LU solve (value iteration stops at 1e-6)
-    env.solver().set_linear_equation_solver_type(stormpy.environments.EquationSolverType.EIGEN)
-    for prop, r in zip(props, result.risks, strict=True):
-        storm = stormpy.model_checking(model, prop, environment=env).get_value(
-            model.initial_states[0])
+    for storm, r in zip(storm_values(stormpy, model_path, props_path), result.risks,
+                        strict=True):
         assert np.isfinite(r.value)
         assert storm == pytest.approx(r.value, rel=1e-9, abs=1e-12), (seed, r.name)
 

@@ -81,7 +81,7 @@ MUTANTS = [
     # UI one tick early
     ("when: band > M_tol", "when: band >= M_tol"),
     # grasp without at_goal
-    ("action == A05 and at_goal}", "action == A05}"),
+    ("to: G, when: held >= T_conf and at_goal,", "to: G, when: held >= T_conf,"),
     # End straight from GTT
     ("{name: end, from: R, to: End", "{name: end, from: [R, GTT], to: End"),
 ]
