@@ -4,7 +4,7 @@
 
 Prints the product's size; the wall time of building it (abstraction, error model and task
 model) and of taskvet's exact solves (every risk of the spec); the same numbers from Storm
-(stormpy, its Eigen sparse LU) on the PRISM export: parsing, building and checking; the largest
+(stormpy, sound value iteration) on the PRISM export: parsing, building and checking; the largest
 relative difference between the two; and the load average, since the machine is shared.
 """
 
@@ -45,10 +45,8 @@ def main() -> None:
     print(f"taskvet: build {built - started:.3f} s, solve {solved - built:.3f} s "
           f"({len(risks)} risks)")
 
-    import stormpy
-    import stormpy.environments
-
     from verify.risk.analysis import RiskResult
+    from verify.risk.storm import PRECISION, storm_values
 
     results = tuple(
         RiskResult(r.name, r.kind, values[r.name], "", True, None, r) for r in risks
@@ -56,25 +54,17 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         model_path, props_path = export_prism(product, results, Path(tmp) / "product")
         t0 = time.perf_counter()
-        program = stormpy.parse_prism_program(str(model_path))
-        props = stormpy.parse_properties(";".join(props_path.read_text().splitlines()), program)
-        storm_model = stormpy.build_model(program, props)
+        storm = storm_values(model_path, props_path)
         t1 = time.perf_counter()
-        env = stormpy.Environment()
-        env.solver().set_linear_equation_solver_type(
-            stormpy.environments.EquationSolverType.EIGEN
-        )
-        worst = 0.0
-        for prop, r in zip(props, risks, strict=True):
-            got = stormpy.model_checking(storm_model, prop, environment=env)
-            value = got.get_value(storm_model.initial_states[0])
-            ours = values[r.name]
-            gap = abs(value - ours)
-            worst = max(worst, 0.0 if gap <= 1e-12 else gap / max(abs(ours), abs(value)))
-            print(f"  {r.name:<28} taskvet {ours:.12g}  storm {value:.12g}")
-        t2 = time.perf_counter()
-    print(f"storm: parse and build {t1 - t0:.3f} s ({storm_model.nr_states} states), "
-          f"check {t2 - t1:.3f} s")
+    worst = 0.0
+    for value, r in zip(storm, risks, strict=True):
+        ours = values[r.name]
+        gap = abs(value - ours)
+        worst = max(worst, 0.0 if gap <= 1e-12 else gap / max(abs(ours), abs(value)))
+        print(f"  {r.name:<28} taskvet {ours:.12g}  storm {value:.12g}")
+    print(f"storm: parse, build and check {t1 - t0:.3f} s (sound value iteration, relative "
+          f"precision {PRECISION:g})")
+    print(f"ratio storm / taskvet solve: {(t1 - t0) / max(solved - built, 1e-9):.1f}")
     print(f"largest relative difference {worst:.2e} (differences below 1e-12 count as 0)")
 
 

@@ -23,6 +23,8 @@ from fractions import Fraction
 from multiprocessing import get_context
 from typing import Any
 
+import numpy as np
+
 from automaton import Spec, UnsupportedSpecError
 from automaton import expr as ex
 from automaton.model import Transition
@@ -260,6 +262,7 @@ class _Original:
     def __init__(self, spec: Spec, share: bool) -> None:
         a = abstraction_of(spec)
         self.behaviour = _behaviour(a)
+        self.reference = a
         self.a = a if share else None
         self.ev = Evaluator(a) if share else None
 
@@ -279,6 +282,8 @@ def _judge(m: Mutant, base: dict[str, str], original: _Original) -> tuple[str, s
             ),
             None,
         )
+        if broken is None and _bisimilar(a, original.reference):
+            return "equivalent", None  # it differs only in what the supervisor never shows
     except UnsupportedSpecError:
         return "survivor", None
     return ("killed", broken) if broken is not None else ("survivor", None)
@@ -301,6 +306,47 @@ def _equivalent(a: Abstraction, reference: tuple[Any, ...]) -> bool:
     if a.configs != reference[0]:
         return False
     return _behaviour(a) == reference
+
+
+def _bisimilar(a: Abstraction, b: Abstraction) -> bool:
+    """Whether the initial configurations of ``a`` and ``b`` are bisimilar for what the
+    supervisor shows: its state and outputs on every tick, under every input class (timer
+    counts are internal). Partition refinement over both graphs at once."""
+    if [p.cuts for p in a.inputs] != [p.cuts for p in b.inputs]:
+        return False
+    labels: dict[Any, int] = {}
+    outputs: dict[Any, int] = {}
+    parts = [_observable(x, labels, outputs) for x in (a, b)]
+    offset = len(a.configs)
+    block = np.concatenate([parts[0][0], parts[1][0]])
+    out = np.concatenate([parts[0][1], parts[1][1]])
+    target = np.concatenate([parts[0][2], parts[1][2] + offset])
+    count = len(np.unique(block))
+    while True:
+        signature = np.column_stack([block, out, block[target]])
+        _, refined = np.unique(signature, axis=0, return_inverse=True)
+        refined = refined.ravel()
+        if len(np.unique(refined)) == count:
+            return bool(refined[0] == refined[offset])
+        block, count = refined, len(np.unique(refined))
+
+
+def _observable(
+    a: Abstraction, labels: dict[Any, int], outputs: dict[Any, int]
+) -> tuple[Any, Any, Any]:
+    """Per configuration its label (state, remembered outputs), and per configuration and
+    input class (the invalid sample last) the outputs and target of its tick."""
+    n_classes = len(a.edge_of_class[0])
+    label = np.array(
+        [labels.setdefault((c.state, c.memory), len(labels)) for c in a.configs], dtype=np.int64
+    )
+    out = np.zeros((len(a.configs), n_classes), dtype=np.int64)
+    target = np.zeros((len(a.configs), n_classes), dtype=np.int64)
+    for k, (config, edges) in enumerate(zip(a.configs, a.edges, strict=True)):
+        position = a.edge_of_class[config.state]
+        out[k] = [outputs.setdefault(edges[j].outputs, len(outputs)) for j in position]
+        target[k] = [edges[j].target for j in position]
+    return label, out, target
 
 
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:

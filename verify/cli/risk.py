@@ -87,8 +87,15 @@ def check(
     if json_out != "-":
         _print(result, errors)
     failing = [r for r in result.risks if not r.holds]
-    if failing and trace_dir is not None:
-        _write_traces(result, model, failing, Path(trace_dir))
+    runs = _most_likely_runs(result, model, failing)
+    for entry in data["risks"]:
+        if entry["name"] in runs:
+            entry["most_likely_run"] = runs[entry["name"]]
+    if trace_dir is not None:
+        _write_traces(runs, Path(trace_dir))
+    elif runs and json_out != "-":
+        click.echo("the most likely run to each exceeded risk's event: --trace-dir DIR writes "
+                   "them for taskvet run (they are also in the JSON, most_likely_run)")
     if json_out is not None:
         write_json(data, json_out)
     if failing:
@@ -126,21 +133,26 @@ def _print(result: Any, errors: Any) -> None:
         click.echo(f"assuming {text}")
 
 
-def _write_traces(result: Any, spec: Any, failing: list[Any], out: Path) -> None:
-    from automaton.trace import dump_samples
+def _most_likely_runs(result: Any, spec: Any, failing: list[Any]) -> dict[str, list[Any]]:
+    """Per exceeded probability risk, the samples of the most likely run to its event."""
     from verify.risk.analysis import most_likely_path, path_samples
 
     index = {t: k for k, t in enumerate(result.product.atoms)}
-    out.mkdir(parents=True, exist_ok=True)
+    runs: dict[str, list[Any]] = {}
     for r in failing:
-        if r.risk is None:
-            continue
-        path = most_likely_path(result.product, r.risk, index)
-        if path is None:
-            continue
-        samples = path_samples(result.product, path, float(spec.period))
-        (out / f"{r.name}.jsonl").write_text(dump_samples(samples))
-        click.echo(f"{r.name}: the most likely run to its event is {out / (r.name + '.jsonl')}")
+        path = most_likely_path(result.product, r.risk, index) if r.risk is not None else None
+        if path is not None:
+            runs[r.name] = path_samples(result.product, path, float(spec.period))
+    return runs
+
+
+def _write_traces(runs: dict[str, list[Any]], out: Path) -> None:
+    from automaton.trace import dump_samples
+
+    out.mkdir(parents=True, exist_ok=True)
+    for name, samples in runs.items():
+        (out / f"{name}.jsonl").write_text(dump_samples(samples))
+        click.echo(f"{name}: the most likely run to its event is {out / (name + '.jsonl')}")
 
 
 @risk.command(name="fit")

@@ -71,6 +71,39 @@ def test_tiny_suite_kills_and_misses_what_it_should() -> None:
     assert run.total == len(run.killed) + len(run.survivors) + len(run.equivalent)
 
 
+ENDS = """\
+taskvet: 1
+name: ends
+period: 0.5
+parameters: {W: 1.0}
+inputs:
+  go: {type: bool, default: false}
+timers:
+  held: {while: go}
+outputs:
+  speed: {type: real, min: 0, max: 1}
+states:
+  Idle: {initial: true, outputs: {speed: 0}}
+  Move: {outputs: {speed: 1}}
+  Done: {final: true, outputs: {speed: 0}}
+on_invalid: Idle
+transitions:
+  - {name: start, from: Idle, to: Move, when: held > W, reset: [held]}
+  - {name: finish, from: Move, to: Done, when: held > W, reset: [held]}
+properties:
+  - {name: done_stops, invariant: "state == Done -> speed == 0"}
+"""
+
+
+def test_a_mutant_that_changes_only_hidden_timer_counts_is_equivalent() -> None:
+    """Keeping held on entering Done changes counts nobody reads again (its graph differs,
+    its behaviour does not); keeping it on entering Move shortens the move (a survivor)."""
+    for share in (True, False):
+        run = mutation_run(loads(ENDS, "ends.yaml"), share=share)
+        assert "keep_held_on_finish" in run.equivalent
+        assert "keep_held_on_start" in {m.name for m in run.survivors}
+
+
 def test_bundled_suite_is_adequate() -> None:
     run = mutation_run(load(SPEC))
     assert not run.survivors, [m.name for m in run.survivors]

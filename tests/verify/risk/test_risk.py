@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from automaton import SpecError, loads
-from tests.verify.risk.storm import storm_values
+from verify.risk.storm import storm_values
 from verify.risk import ErrorModel, ErrorModelError, TaskModel, load_error_model, risk_analysis
 from verify.risk.analysis import most_likely_path, path_samples
 
@@ -113,13 +113,13 @@ def test_the_most_likely_misread_run_replays() -> None:
 
 
 def test_storm_agrees(tmp_path: Path) -> None:
-    stormpy = pytest.importorskip("stormpy", reason="stormpy is a test dependency")
+    pytest.importorskip("stormpy", reason="stormpy is a test dependency")
     from verify.risk import export_prism
 
     spec = loads(TWO_STATE, "two.yaml")
     result = risk_analysis(spec, two_state_model(0.2, 0.1))
     model_path, props_path = export_prism(result.product, result.risks, tmp_path / "two")
-    values = storm_values(stormpy, model_path, props_path)
+    values = storm_values(model_path, props_path)
     for storm, r in zip(values, result.risks, strict=True):
         assert storm == pytest.approx(r.value, rel=1e-9), r.name
 
@@ -192,9 +192,31 @@ def test_the_command_line(tmp_path: Path) -> None:
     code = entry(["risk", str(spec), "--error-model", str(model), "--trace-dir", str(traces)])
     assert code == 1
     assert entry(["run", str(spec), str(traces / "misread_go.jsonl")]) == 0
+    # without --trace-dir the JSON carries the same run, for the exceeded risk only
+    assert entry(["risk", str(spec), "--error-model", str(model), "--json", str(out)]) == 1
+    runs = {r["name"]: r.get("most_likely_run") for r in json.loads(out.read_text())["risks"]}
+    written = [json.loads(line) for line in (traces / "misread_go.jsonl").read_text().splitlines()]
+    assert runs["misread_go"] == written
+    assert all(run is None for name, run in runs.items() if name != "misread_go")
     # bad input: exit 2
     (tmp_path / "bad.json").write_text("{}")
     assert entry(["risk", str(spec), "--error-model", str(tmp_path / "bad.json")]) == 2
+
+
+def test_storm_agrees_on_the_bundled_spec(tmp_path: Path) -> None:
+    """The bundled product (thousands of states, near-closed classes where the supervisor
+    waits on a reading the network rarely gives) solved by Storm's sound value iteration."""
+    pytest.importorskip("stormpy", reason="stormpy is a test dependency")
+    from automaton import load
+    from verify.risk import export_prism
+
+    result = risk_analysis(load("specs/pick_and_place.yaml"),
+                           load_error_model("models/tifc_error_model.json"))
+    assert result.product.n_states > 1000
+    model_path, props_path = export_prism(result.product, result.risks, tmp_path / "bundled")
+    values = storm_values(model_path, props_path)
+    for storm, r in zip(values, result.risks, strict=True):
+        assert storm == pytest.approx(r.value, rel=1e-9), r.name
 
 
 def test_the_bundled_spec_with_the_shipped_error_model() -> None:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from automaton import Spec, loads
-from tests.verify.risk.storm import storm_values
+from verify.risk.storm import storm_values
 from verify.risk import ErrorModel, TaskModel, export_prism, risk_analysis
 from verify.risk.product import alpha_cuts
 from verify.risk.risks import parse_risks
@@ -121,12 +121,12 @@ def error_model(spec: Spec, seed: int) -> ErrorModel:
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_storm_agrees_on_generated_tasks(seed: int, tmp_path: Path) -> None:
-    stormpy = pytest.importorskip("stormpy", reason="stormpy is a test dependency")
+    pytest.importorskip("stormpy", reason="stormpy is a test dependency")
     spec = task_spec(seed)
     result = risk_analysis(spec, error_model(spec, seed))
     assert result.product.n_states > 1
     model_path, props_path = export_prism(result.product, result.risks, tmp_path / "task")
-    for storm, r in zip(storm_values(stormpy, model_path, props_path), result.risks,
+    for storm, r in zip(storm_values(model_path, props_path), result.risks,
                         strict=True):
         assert np.isfinite(r.value)
         assert storm == pytest.approx(r.value, rel=1e-9, abs=1e-12), (seed, r.name)
