@@ -36,6 +36,7 @@ from automaton.errors import TaskvetError
 
 from ._build import (
     DEFAULT_FUZZ_BUDGET,
+    DEFAULT_SMC_RUNS,
     FINDING_KINDS,
     SCHEMA_VERSION,
     ReportOptions,
@@ -44,6 +45,7 @@ from ._build import (
 
 __all__ = [
     "DEFAULT_FUZZ_BUDGET",
+    "DEFAULT_SMC_RUNS",
     "FINDING_KINDS",
     "SCHEMA_PATH",
     "SCHEMA_VERSION",
@@ -95,8 +97,9 @@ def consistency(report: Mapping[str, Any]) -> list[str]:
     """The cross-field rule: the summary follows from the results (a schema cannot say it).
 
     The verdict is ``findings`` exactly when an anomaly of a kind in :data:`FINDING_KINDS`
-    is open, and every property that does not hold, every failing built-in check and every
-    fuzz violation is such an anomaly; the counts are those of the lists.
+    is open, and every property that does not hold, every failing built-in check, every fuzz
+    violation and every risk that exceeds its bound is such an anomaly; the counts are those
+    of the lists.
     """
     out = []
     s = report["summary"]
@@ -114,6 +117,10 @@ def consistency(report: Mapping[str, Any]) -> list[str]:
     for b in report["builtin"]:
         if b["status"] != "holds" and ("builtin", b["name"]) not in blocking:
             out.append(f"$.anomalies: built-in check {b['name']!r} fails but is not an anomaly")
+    for r in (report.get("risks") or {}).get("results", []):
+        if not r["holds"] and ("risk", r["name"]) not in blocking:
+            out.append(f"$.anomalies: risk {r['name']!r} exceeds its bound but is not an "
+                       "anomaly")
     counts = {v: sum(1 for p in report["properties"] if p["verdict"] == v)
               for v in ("holds", "fails", "vacuous")}
     if dict(s["properties"]) != counts:

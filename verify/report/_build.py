@@ -24,13 +24,17 @@ from ._collect import (
     read_nominal,
 )
 from ._env import environment, spec_version
+from ._probrisk import DEFAULT_SMC_RUNS, error_model_next_to, risk_anomalies, risk_section
 from ._risk import assess_hazards, risk_summary, sign_off_blocks
+from ._thresholds import thresholds_section
 
 SCHEMA_VERSION = "1.0"
 DEFAULT_FUZZ_BUDGET = 20_000
 _ORDER = {"fails": 0, "vacuous": 1, "holds": 2}
 #: Anomaly kinds that make the verdict "findings" (the others are open items to review).
-FINDING_KINDS = ("property", "builtin", "fuzzing", "disagreement")
+FINDING_KINDS = ("property", "builtin", "fuzzing", "disagreement", "risk")
+__all__ = ["DEFAULT_FUZZ_BUDGET", "DEFAULT_SMC_RUNS", "FINDING_KINDS", "SCHEMA_VERSION",
+           "ReportOptions", "build_report"]
 
 
 def _now() -> str:
@@ -195,6 +199,18 @@ class ReportOptions:
     sign_off : mapping
         ``{prepared_by|reviewed_by|approved_by: {name, role, date}}`` (``--sign-off FILE``);
         a block not given prints as blank lines to sign.
+    error_model : path, optional
+        The perception error model of the Risk section (``taskvet risk fit``); by default the
+        one shipped next to ``perception`` (``NAME_error_model.json``), if there is one.
+    experiment : path, optional
+        A recorded closed-loop experiment (``taskvet experiment --json``) that validates the
+        error model; without one the Risk section says "not validated".
+    risk_smc : int
+        Simulated tasks per risk for the interval beside each exact value (0: none).
+    tune : path, optional
+        A recorded ``taskvet tune --json`` file for the Thresholds section.
+    tune_box : sequence of str
+        ``NAME=LO:HI`` items: compute the Thresholds section over this box instead.
     """
 
     command: Sequence[str] = ()
@@ -211,6 +227,24 @@ class ReportOptions:
     document_id: str | None = None
     revision: str = "draft"
     sign_off: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    error_model: str | Path | None = None
+    experiment: str | Path | None = None
+    risk_smc: int = DEFAULT_SMC_RUNS
+    tune: str | Path | None = None
+    tune_box: Sequence[str] = ()
+
+    def error_model_path(self) -> tuple[Path | None, str]:
+        """The Risk section's error model and where it comes from (or None and why not)."""
+        if self.error_model is not None:
+            return Path(self.error_model), f"given: {self.error_model}"
+        if self.perception is None:
+            return None, "no --perception MODEL or --error-model FILE was given"
+        shipped = error_model_next_to(self.perception)
+        if shipped.is_file():
+            return shipped, f"shipped next to the perception model {self.perception}"
+        return None, (f"no error model next to {self.perception} (looked for {shipped}); fit "
+                      f"one with taskvet risk fit {self.perception} --spec SPEC --out "
+                      f"{shipped}, or give --error-model FILE")
 
     def nominal_path(self, spec: Spec) -> Path | None:
         if self.nominal is True:
@@ -229,6 +263,16 @@ class ReportOptions:
             cmd += ["--perception", str(self.perception)]
         if self.perception_data is not None:
             cmd += ["--perception-data", str(self.perception_data)]
+        if self.error_model is not None:
+            cmd += ["--error-model", str(self.error_model)]
+        if self.experiment is not None:
+            cmd += ["--experiment", str(self.experiment)]
+        if self.risk_smc != DEFAULT_SMC_RUNS:
+            cmd += ["--risk-smc", str(self.risk_smc)]
+        if self.tune is not None:
+            cmd += ["--tune", str(self.tune)]
+        for item in self.tune_box:
+            cmd += ["--tune-param", item]
         for pair in self.sets:
             cmd += ["--set", pair]
         return cmd
@@ -282,6 +326,11 @@ class _Report:
     # ------------------------------------------------------------------------- evidence
 
     def gather(self) -> None:
+        # the sections that read recorded files first: a bad file fails before the long run
+        self.risks = self._timed("risk", self._risks)
+        self.thresholds = self._timed("thresholds", lambda: thresholds_section(
+            self.spec, recorded=self.opts.tune, box_items=self.opts.tune_box,
+            error_model=self.opts.error_model_path()[0]))
         col = self.col
         self.check_report, self.check_data, results_seconds = self._timed("check", col.check)
         self.timings["check"] = {"total": self.timings["check"], "results": results_seconds}
@@ -300,6 +349,19 @@ class _Report:
         self.perception = self._timed("perception", col.perception,
                                       Path(model) if model is not None else None,
                                       Path(data) if data is not None else None)
+
+    def _risks(self) -> dict[str, Any]:
+        from automaton.errors import UnsupportedSpecError
+
+        path, origin = self.opts.error_model_path()
+        try:
+            return risk_section(self.spec, error_model=path, origin=origin,
+                                experiment=self.opts.experiment, smc_runs=self.opts.risk_smc,
+                                seed=self.opts.seed)
+        except UnsupportedSpecError as exc:
+            if self.opts.error_model is not None:
+                raise  # a model the user named must fit the spec
+            return {"status": "not run", "reason": f"the error model {origin}: {exc}"}
 
     def _replay_jobs(
         self, samples: list[Any] | None, source: str
@@ -398,6 +460,7 @@ class _Report:
             anomalies.append({"kind": "fuzzing", "name": str(v.get("property")),
                               "message": f"violated on fuzz trace {v.get('trace')} at tick "
                               f"{v.get('tick')}"})
+        anomalies += risk_anomalies(self.risks)
         for d in self.fuzz.get("disagreements", []):
             anomalies.append({"kind": "fuzzing", "name": "disagreement", "message": str(d)})
         if self.replay.get("status") == "run":
@@ -418,6 +481,8 @@ class _Report:
                     ("perception", self.perception))
         out = [{"section": name, "reason": data["reason"]}
                for name, data in sections if data.get("status") == "not run"]
+        if self.spec.risks and self.risks.get("status") == "not run":
+            out.append({"section": "risk", "reason": self.risks["reason"]})
         if shutil.which("dot") is None:
             out.append({"section": "diagram",
                         "reason": "Graphviz 'dot' is not installed (apt-get install graphviz)"})
@@ -511,6 +576,8 @@ class _Report:
             "monitor": self.monitor,
             "replay": self.replay,
             "perception": self.perception,
+            "risks": self.risks,
+            "thresholds": self.thresholds,
             "assumptions": [{"name": a.name, "ltl": a.text} for a in self.assumptions],
             "limitations": LIMITATIONS,
             "anomalies": anomalies,

@@ -92,6 +92,15 @@ def _timeline(report: Mapping[str, Any], name: str, cex: Mapping[str, Any]) -> s
     )
 
 
+def _upper_bound(text: str) -> float | None:
+    """The number of an upper bound ``"<= 0.05"``, else None."""
+    op, _, number = text.partition(" ")
+    try:
+        return float(number) if op in ("<=", "<") else None
+    except ValueError:
+        return None
+
+
 def render_html(report: Mapping[str, Any], out_dir: Path) -> str:
     """The page's HTML text."""
     import jinja2
@@ -125,6 +134,14 @@ def render_html(report: Mapping[str, Any], out_dir: Path) -> str:
         rel = perception["reliability"]
         plots["reliability"] = _svg.reliability(rel["confidence"], rel["accuracy"], rel["count"])
         plots["confusion"] = _svg.confusion(perception["confusion"], perception["classes"])
+    trade = (report.get("thresholds") or {}).get("tradeoff")
+    roles = trade["objectives"] if trade else {}
+    if trade and "misread" in roles and "time" in roles:
+        bound = _upper_bound(trade["bounds"].get(roles["misread"], ""))
+        plots["front"] = _svg.front(
+            trade["settings"], x_key=roles["time"], y_key=roles["misread"],
+            scale_x=trade["period"], front_points=trade["front"],
+            recommended=trade["recommended"], spec_setting=trade["spec_setting"], bound=bound)
     states = [s["name"] for s in report["automaton"]["states"]]
     colours = {s: _svg.state_colour(states, s) for s in states}
     template = env.get_template("report.html.j2")

@@ -8,7 +8,8 @@ Jenkins xunit plugin's ``junit-10.xsd``.
 
 One testsuite per requirement, holding its properties as testcases (the property is the test
 name) and the requirement, its hazards, the spec's sha256 and the seed as suite properties; the
-properties no requirement claims and the built-in checks have a suite each. A property that
+properties no requirement claims, the built-in checks and the spec's probabilistic risks have a
+suite each (a risk whose bound is exceeded is a ``<failure>``). A property that
 fails or is vacuous is a ``<failure>`` whose text is the counterexample, tick by tick (inputs,
 the transition taken, state, outputs, timers). Open anomalies that are not failing testcases
 (surviving mutants, traceability gaps, missing evidence, ...) are testcases of an ``anomalies``
@@ -26,7 +27,7 @@ from typing import Any
 from ._build import FINDING_KINDS
 
 #: Anomaly kinds that already appear as a failing testcase of their own.
-_AS_TESTCASE = ("property", "builtin", "disagreement")
+_AS_TESTCASE = ("property", "builtin", "disagreement", "risk")
 
 
 def _value(v: Any) -> str:
@@ -118,6 +119,17 @@ def _failure(verdict: str, item: Mapping[str, Any]) -> ET.Element | None:
     return fail
 
 
+def _risk_failure(risk: Mapping[str, Any]) -> ET.Element | None:
+    if risk["holds"]:
+        return None
+    fail = ET.Element("failure", {"message": f"bound exceeded: {risk['value']} (bound "
+                                             f"{risk['bound']})", "type": "risk"})
+    traced = ", ".join(risk["hazards"])
+    fail.text = (f"{risk['name']}: {risk['text']}\nrequirement: {risk['requirement']}"
+                 f"{'; hazards: ' + traced if traced else ''}")
+    return fail
+
+
 def render_junit(report: Mapping[str, Any]) -> str:
     """The JUnit XML text."""
     b = _Suites(report)
@@ -140,6 +152,11 @@ def render_junit(report: Mapping[str, Any]) -> str:
                  for p in untraced])
     b.suite("builtin", [], [(r["name"], seconds.get(r["name"], 0.0), _failure(r["status"], r))
                             for r in report["builtin"]])
+    risks = report.get("risks") or {}
+    if risks.get("status") == "run":
+        em = risks["error_model"]
+        b.suite("risks", [("error_model", em["path"]), ("error_model_sha256", em["sha256"])],
+                [(x["name"], 0.0, _risk_failure(x)) for x in risks["results"]])
     open_items = [a for a in report["anomalies"] if a["kind"] not in _AS_TESTCASE]
     open_items += [{"kind": "missing evidence", "name": n["section"], "message": n["reason"]}
                    for n in report["not_run"]]

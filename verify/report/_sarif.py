@@ -7,7 +7,8 @@ else the working directory of the run), the base in ``originalUriBaseIds``, the 
 directory in ``invocations[0]``; ``automationDetails`` naming the spec.
 
 One result per property that does not hold (``error``; a vacuous one is a ``warning``) and per
-failing built-in check, at the property's ``name:`` in the YAML; the counterexample is a code
+failing built-in check, at the property's ``name:`` in the YAML, and per risk whose bound is
+exceeded (``error``, rule ``risk/<name>``) at the risk's ``name:``; the counterexample is a code
 flow whose steps point at the transition taken on each tick. Open anomalies are results of their
 own rules (``taskvet/<kind>``): a fuzz violation is an ``error``, a surviving mutant, a
 traceability gap or an unsafe nominal replay a ``warning``, evidence not gathered a ``note``.
@@ -38,12 +39,16 @@ _ANOMALY_RULES: dict[str, tuple[str, str, str]] = {
     "replay": ("warning", "The proxy replay is not safe or did not run",
                "Open the replay animation of the run in the report and see where the proxy "
                "left the safe envelope or why it stopped."),
+    "validation": ("warning", "The closed loop contradicts the error model's prediction",
+                   "The rate measured in the recorded closed-loop experiment lies outside what "
+                   "the error model predicts: the risk numbers rest on an error or task model "
+                   "the loop does not confirm. Refit the error model or review its assumptions."),
     "missing evidence": ("note", "Evidence was not gathered",
                          "A section of the report was not run; its reason says what to install "
                          "or which option to give."),
 }
 #: anomaly kinds that are results of the property and built-in rules already
-_OWN_RULE = ("property", "builtin", "disagreement")
+_OWN_RULE = ("property", "builtin", "disagreement", "risk")
 
 
 def _region(line: int, column: int = 1, width: int = 1) -> dict[str, int]:
@@ -139,6 +144,41 @@ class _Log:
             result["properties"]["trace"] = cex.get("trace")
         self.results.append(result)
 
+    def risk_rule(self, risk: Mapping[str, Any], error_model: Mapping[str, Any]) -> None:
+        rule_id = f"risk/{risk['name']}"
+        hazards = risk["hazards"]
+        traced = (f" It speaks to requirement {risk['requirement']} (hazards "
+                  f"{', '.join(hazards)})." if risk["requirement"] else "")
+        index = self.rule({
+            "id": rule_id,
+            "name": risk["name"],
+            "shortDescription": {"text": risk["description"] or risk["name"]},
+            "fullDescription": {"text": f"{risk['kind']} {risk['text']}, bound {risk['bound']}"},
+            "help": {"text": f"{risk['kind']} {risk['text']} must be {risk['bound']}.{traced} "
+                             "Reproduce with `taskvet risk SPEC --error-model F`; "
+                             "`--trace-dir DIR` writes the most likely run to its event."},
+            "defaultConfiguration": {"level": "error"},
+            "properties": {"kind": risk["kind"], "group": "risk",
+                           "requirement": risk["requirement"], "hazards": hazards,
+                           "tags": ["safety", "risk"]},
+        })
+        if risk["holds"]:
+            return
+        self.results.append({
+            "ruleId": rule_id,
+            "ruleIndex": index,
+            "level": "error",
+            "kind": "fail",
+            "message": {"text": f"The risk exceeds its bound: {risk['value']} (bound "
+                        f"{risk['bound']}), with the error model {error_model['path']}"},
+            "locations": [self.location(risk["line"], risk["column"], len(risk["name"]))],
+            "partialFingerprints": _fingerprint(rule_id, self.uri),
+            "properties": {"value": risk["value"], "bound": risk["bound"],
+                           "requirement": risk["requirement"], "hazards": hazards,
+                           "error_model_sha256": error_model["sha256"],
+                           "spec_sha256": self.report["identification"]["spec"]["sha256"]},
+        })
+
     def flow(self, cex: Mapping[str, Any]) -> dict[str, Any]:
         lines = {t["name"]: t["line"] for t in self.report["automaton"]["transitions"]}
         locations = []
@@ -204,6 +244,10 @@ def render_sarif(report: Mapping[str, Any]) -> dict[str, Any]:
         log.check_rule(p, "property")
     for b in report["builtin"]:
         log.check_rule(b, "builtin")
+    risks = report.get("risks") or {}
+    if risks.get("status") == "run":
+        for r in risks["results"]:
+            log.risk_rule(r, risks["error_model"])
     log.anomalies()
     rep = report["reproducibility"]
     spec = report["identification"]["spec"]

@@ -268,3 +268,67 @@ def confusion(matrix: Sequence[Sequence[int]], classes: Sequence[str]) -> str:
     out.append(f'<text x="{pad + n * cell / 2}" y="12" text-anchor="middle">predicted</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
+
+
+def front(settings: Sequence[Mapping[str, Any]], *, x_key: str, y_key: str, scale_x: float,
+          front_points: Sequence[Mapping[str, Any]], recommended: Mapping[str, Any] | None,
+          spec_setting: int | None, bound: float | None) -> str:
+    """The risk/efficiency trade-off: ``y_key`` (a misread-motion probability) against
+    ``x_key`` (expected task ticks, times ``scale_x`` for seconds) at every setting; the Pareto
+    front joined, the recommendation ringed, the spec's own setting a star, the bound dashed."""
+    width, height, pad = 420, 300, 48
+    pts = [(float(s["risks"][x_key]) * scale_x, float(s["risks"][y_key])) for s in settings
+           if x_key in s["risks"] and y_key in s["risks"]]
+    xs = [p[0] for p in pts] or [0.0, 1.0]
+    ys = [p[1] for p in pts] + ([bound] if bound is not None else [])
+    x0, x1 = min(xs), max(xs)
+    y0, y1 = 0.0, max([*ys, 1e-9])
+    margin = 0.5 if x0 == x1 else 0.05 * (x1 - x0)
+    x0, x1 = x0 - margin, x1 + margin
+    y1 *= 1.1
+
+    def sx(v: float) -> str:
+        return _f(pad + (v - x0) / (x1 - x0) * (width - 2 * pad))
+
+    def sy(v: float) -> str:
+        return _f(height - pad - (v - y0) / (y1 - y0) * (height - 2 * pad))
+
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+        f'viewBox="0 0 {width} {height}" role="img" font-family="Helvetica, Arial, sans-serif" '
+        f'font-size="10"><title>risk against task time</title>',
+        f'<rect x="0" y="0" width="{width}" height="{height}" fill="#ffffff"/>',
+        f'<rect x="{pad}" y="{pad}" width="{width - 2 * pad}" height="{height - 2 * pad}" '
+        'fill="none" stroke="#999999"/>',
+    ]
+    if bound is not None:
+        out.append(f'<line x1="{pad}" y1="{sy(bound)}" x2="{width - pad}" y2="{sy(bound)}" '
+                   'stroke="#d62728" stroke-dasharray="4 3"/>')
+        out.append(f'<text x="{width - pad - 2}" y="{_f(float(sy(bound)) - 3)}" '
+                   f'text-anchor="end" fill="#d62728">bound {bound:g}</text>')
+    line = sorted((float(s["risks"][x_key]) * scale_x, float(s["risks"][y_key]))
+                  for s in front_points if x_key in s["risks"] and y_key in s["risks"])
+    if len(line) > 1:
+        out.append('<polyline fill="none" stroke="#000000" stroke-width="1" points="'
+                   + " ".join(f"{sx(a)},{sy(b)}" for a, b in line) + '"/>')
+    for a, b in pts:
+        out.append(f'<circle cx="{sx(a)}" cy="{sy(b)}" r="2.5" fill="#3182bd"/>')
+    if recommended is not None and x_key in recommended["risks"]:
+        a, b = float(recommended["risks"][x_key]) * scale_x, float(recommended["risks"][y_key])
+        out.append(f'<circle cx="{sx(a)}" cy="{sy(b)}" r="6" fill="none" stroke="#d62728" '
+                   'stroke-width="1.5"><title>recommended</title></circle>')
+    if spec_setting is not None and spec_setting < len(pts):
+        a, b = pts[spec_setting]
+        out.append(f'<text x="{sx(a)}" y="{_f(float(sy(b)) + 4)}" text-anchor="middle" '
+                   'font-size="14" fill="#1f77b4">★<title>the spec\'s own values</title></text>')
+    out.append(f'<text x="{width / 2}" y="{height - 12}" text-anchor="middle">expected task '
+               "time (s)</text>")
+    out.append(f'<text x="12" y="{height / 2}" text-anchor="middle" '
+               f'transform="rotate(-90 12 {height / 2})">P({escape(y_key)})</text>')
+    for v, anchor in ((x0, "start"), (x1, "end")):
+        out.append(f'<text x="{sx(v)}" y="{height - pad + 12}" text-anchor="{anchor}">'
+                   f"{v:.4g}</text>")
+    out.append(f'<text x="{pad - 3}" y="{sy(y1)}" text-anchor="end">{y1:.3g}</text>')
+    out.append(f'<text x="{pad - 3}" y="{sy(0.0)}" text-anchor="end">0</text>')
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
