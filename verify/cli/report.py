@@ -10,7 +10,7 @@ import click
 from automaton.progress import progress_display
 from verify.cli.options import load_spec, set_option
 
-PHASES = ("check", "mutants", "fuzz", "replay", "perception", "risk", "thresholds", "write")
+PHASES = ("risk", "thresholds", "check", "mutants", "fuzz", "replay", "perception", "write")
 
 
 def _read_sign_off(path: str | None) -> dict[str, Any]:

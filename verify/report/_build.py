@@ -323,15 +323,28 @@ class _Report:
         self.timings[phase] = round(time.perf_counter() - t0, 6)
         return value
 
+    def _announced(self, phase: str, shown: bool, fn: Any) -> Any:
+        """``fn()`` timed, with a progress bar when the phase has work to do."""
+        if shown:
+            self.col.progress(phase, 0, 1)
+        value = self._timed(phase, fn)
+        if shown:
+            self.col.progress(phase, 1, 1)
+        return value
+
     # ------------------------------------------------------------------------- evidence
 
     def gather(self) -> None:
         # the sections that read recorded files first: a bad file fails before the long run
-        self.risks = self._timed("risk", self._risks)
-        self.thresholds = self._timed("thresholds", lambda: thresholds_section(
-            self.spec, recorded=self.opts.tune, box_items=self.opts.tune_box,
-            error_model=self.opts.error_model_path()[0]))
         col = self.col
+        self.risks = self._announced(
+            "risk", bool(self.spec.risks) and self.opts.error_model_path()[0] is not None,
+            self._risks)
+        self.thresholds = self._announced(
+            "thresholds", self.opts.tune is not None or bool(self.opts.tune_box),
+            lambda: thresholds_section(self.spec, recorded=self.opts.tune,
+                                       box_items=self.opts.tune_box,
+                                       error_model=self.opts.error_model_path()[0]))
         self.check_report, self.check_data, results_seconds = self._timed("check", col.check)
         self.timings["check"] = {"total": self.timings["check"], "results": results_seconds}
         self.mutation = self._timed("mutation", col.mutants, self.check_report,

@@ -194,3 +194,21 @@ def test_a_missing_tuning_and_a_bad_box_exit_2(tmp_path: Path) -> None:
     res = taskvet("report", str(TINY), "--out", str(tmp_path / "o"), "--tune", str(missing),
                   "--tune-param", "T=0:1", "--no-progress")
     assert res.returncode == 2 and "not both" in res.stderr
+
+
+def test_the_sections_render_in_chromium(tmp_path: Path) -> None:
+    """The Thresholds section with its trade-off plot and the Risk section's note, in a real
+    browser: no error, nothing fetched, every SVG drawn."""
+    from tests.verify.report.test_report_chromium import _browse
+
+    recorded = _recorded(tmp_path, TINY, {"T": ("0", "1")})
+    data = json.loads(recorded.read_text())
+    data["tradeoff"] = _tradeoff()
+    recorded.write_text(json.dumps(data))
+    out = tmp_path / "r"
+    write_report(build_report(load(TINY), out, fuzz_budget=0, mutants=False,
+                              tune=str(recorded)), out)
+    result = _browse(out / "index.html", tmp_path)
+    assert result["errors"] == [] and result["requests"] == []
+    assert [m for m in result["console"] if m[0] in ("error", "warning")] == []
+    assert len(result["svgs"]) >= 2 and all(w > 0 and h > 0 for w, h in result["svgs"])
