@@ -370,7 +370,7 @@ class _Report:
         try:
             return risk_section(self.spec, error_model=path, origin=origin,
                                 experiment=self.opts.experiment, smc_runs=self.opts.risk_smc,
-                                seed=self.opts.seed)
+                                seed=self.opts.seed, out_dir=self.out)
         except UnsupportedSpecError as exc:
             if self.opts.error_model is not None:
                 raise  # a model the user named must fit the spec

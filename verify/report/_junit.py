@@ -127,6 +127,9 @@ def _risk_failure(risk: Mapping[str, Any]) -> ET.Element | None:
     traced = ", ".join(risk["hazards"])
     fail.text = (f"{risk['name']}: {risk['text']}\nrequirement: {risk['requirement']}"
                  f"{'; hazards: ' + traced if traced else ''}")
+    if risk.get("trace"):
+        fail.text += (f"\nthe most likely run to its event ({risk['trace']['ticks']} ticks): "
+                      f"{risk['trace']['path']}")
     return fail
 
 

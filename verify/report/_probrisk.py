@@ -22,6 +22,7 @@ from typing import Any
 
 from automaton import Spec
 from automaton.errors import TaskvetError
+from verify.report._collect import ARTIFACTS
 
 #: Simulated tasks per risk by default (the interval beside each exact value).
 DEFAULT_SMC_RUNS = 10_000
@@ -304,8 +305,11 @@ def risk_section(
     experiment: str | Path | None,
     smc_runs: int,
     seed: int,
+    out_dir: str | Path | None = None,
 ) -> dict[str, Any]:
-    """The section as report data (``status`` "run" or "not run" with the reason)."""
+    """The section as report data (``status`` "run" or "not run" with the reason); with
+    ``out_dir``, the most likely run to each exceeded probability's event is written there as
+    ``artifacts/risks/NAME.jsonl``, a trace ``taskvet run`` replays."""
     from verify.risk import load_error_model, risk_analysis
 
     if not spec.risks:
@@ -318,6 +322,7 @@ def risk_section(
     recorded = (None if experiment is None else  # read first: a bad file fails fast
                 read_experiment(experiment, spec, prov["network_sha256"]))
     analysis = risk_analysis(spec, errors, smc_runs=smc_runs, seed=seed)
+    traces = _traces(analysis, spec, out_dir)
     results = []
     for r in analysis.risks:
         risk = r.risk
@@ -333,6 +338,7 @@ def risk_section(
             "line": risk.line if risk is not None else 1,
             "column": node.column if node is not None else 1,
             "validation": _validation(r, recorded),
+            "trace": traces.get(r.name),
         })
     return {
         "status": "run",
@@ -348,6 +354,30 @@ def risk_section(
         "validated": recorded is not None,
         "results": results,
     }
+
+
+def _traces(analysis: Any, spec: Spec, out_dir: str | Path | None) -> dict[str, Any]:
+    from automaton.trace import dump_samples
+    from verify.risk.analysis import most_likely_path, path_samples
+
+    if out_dir is None:
+        return {}
+    index = {t: k for k, t in enumerate(analysis.product.atoms)}
+    out = {}
+    for r in analysis.risks:
+        if r.holds or r.risk is None:
+            continue
+        path = most_likely_path(analysis.product, r.risk, index)
+        if path is None:
+            continue
+        samples = path_samples(analysis.product, path, float(spec.period))
+        rel = f"{ARTIFACTS}/risks/{r.name}.jsonl"
+        target = Path(out_dir) / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(dump_samples(samples), encoding="utf-8")
+        out[r.name] = {"path": rel, "sha256": hashlib.sha256(target.read_bytes()).hexdigest(),
+                       "ticks": len(samples)}
+    return out
 
 
 def risk_anomalies(section: Mapping[str, Any]) -> list[dict[str, str]]:

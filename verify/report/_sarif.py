@@ -176,6 +176,7 @@ class _Log:
             "properties": {"value": risk["value"], "bound": risk["bound"],
                            "requirement": risk["requirement"], "hazards": hazards,
                            "error_model_sha256": error_model["sha256"],
+                           "trace": (risk.get("trace") or {}).get("path"),
                            "spec_sha256": self.report["identification"]["spec"]["sha256"]},
         })
 

@@ -220,6 +220,17 @@ def test_an_exceeded_bound_is_a_finding_in_every_output(tmp_path: Path) -> None:
     line = hit["locations"][0]["physicalLocation"]["region"]["startLine"]
     assert spec.read_text().splitlines()[line - 1].strip() == "- name: misread_motion"
     assert "EXCEEDED" in (out / "index.html").read_text()
+    # the most likely run to a misread move, as a trace the supervisor replays
+    from automaton import compile as build
+    from automaton import read_trace
+
+    trace = motion["trace"]
+    assert trace is not None and hit["properties"]["trace"] == trace["path"]
+    samples = list(read_trace(str(out / trace["path"])))
+    assert len(samples) == trace["ticks"] > 0
+    ticks = build(load(spec)).run(samples)
+    assert ticks[-1].transition is not None  # it ends on the misread transition
+    assert samples[-1]["action"] != samples[-1]["_truth"]
 
 
 @pytest.mark.parametrize(("edit", "field"), [
