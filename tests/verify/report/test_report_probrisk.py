@@ -65,14 +65,37 @@ def test_poisson_interval_is_the_exact_one() -> None:
 
 
 @pytest.fixture(scope="module")
-def bundled_with_risks(tmp_path_factory: pytest.TempPathFactory
-                       ) -> tuple[Path, dict[str, Any]]:
-    """The bundled spec's report with the shipped error model and an experiment whose 200
-    runs have 2 with one misread move each (0.010 per run) and no UI request."""
+def model_values() -> dict[str, float]:
+    """The shipped model's value of each risk of the bundled spec as it is now."""
+    from verify.risk import load_error_model, risk_analysis
+
+    analysis = risk_analysis(load(SPEC), load_error_model(str(ERROR_MODEL)))
+    return {r.name: r.value for r in analysis.risks}
+
+
+def disagreeing(values: dict[str, float]) -> tuple[int, int]:
+    """(runs, runs with one misread move): the most misread runs whose Clopper-Pearson
+    interval still lies below the model's P(misread motion), with no UI request in any run
+    and enough runs that the Poisson interval of 0 UI requests lies below the model's."""
+    runs = max(200, math.ceil(4 / values["ui_requests_per_task"]),
+               math.ceil(4 / values["misread_motion"]))
+    k = 0
+    while clopper_pearson(k + 1, runs)[1] < values["misread_motion"]:
+        k += 1
+    return runs, k
+
+
+@pytest.fixture(scope="module")
+def bundled_with_risks(tmp_path_factory: pytest.TempPathFactory,
+                       model_values: dict[str, float]) -> tuple[Path, dict[str, Any]]:
+    """The bundled spec's report with the shipped error model and an experiment that
+    contradicts it (today: 3 of 200 runs with one misread move, 0.015 per run, Clopper-Pearson
+    0.003-0.043, against the model's 0.046; no UI request against 0.027 per task)."""
     from verify.report import build_report, write_report
 
     folder = tmp_path_factory.mktemp("risk")
-    exp = write(folder, "experiment.json", experiment([(1, 0)] * 2 + [(0, 0)] * 198))
+    runs, k = disagreeing(model_values)
+    exp = write(folder, "experiment.json", experiment([(1, 0)] * k + [(0, 0)] * (runs - k)))
     out = folder / "report"
     with frozen_git():
         data = build_report(load(SPEC), out, fuzz_budget=50, mutants=False,
@@ -114,20 +137,21 @@ def test_every_risk_of_the_bundled_spec_with_verdict_interval_and_trace(
 
 
 def test_a_disagreeing_experiment_is_an_open_anomaly_not_hidden(
-    bundled_with_risks: tuple[Path, dict[str, Any]],
+    bundled_with_risks: tuple[Path, dict[str, Any]], model_values: dict[str, float],
 ) -> None:
     out, data = bundled_with_risks
+    runs, k = disagreeing(model_values)
     section = data["risks"]
     motion = next(r for r in section["results"] if r["name"] == "misread_motion")
     v = motion["validation"]
-    # 2 of 200 runs with a misread move: Clopper-Pearson, which excludes the model's 0.046
-    assert v["status"] == "disagrees" and v["measured"] == 0.01
-    assert v["interval"] == list(clopper_pearson(2, 200))
+    # k of the runs with a misread move: Clopper-Pearson, which excludes the model's value
+    assert v["status"] == "disagrees" and v["measured"] == k / runs
+    assert v["interval"] == list(clopper_pearson(k, runs))
     assert motion["value"] > v["interval"][1]
     ui = next(r for r in section["results"] if r["name"] == "ui_requests_per_task")
-    # no UI request in 200 runs: the Poisson interval [0, 3.69 / 200] excludes 0.027
+    # no UI request in any run: the Poisson interval [0, 3.69 / runs] excludes the model's
     assert ui["validation"]["status"] == "disagrees"
-    assert ui["validation"]["interval"][1] == pytest.approx(poisson_interval(0, 200)[1])
+    assert ui["validation"]["interval"][1] == pytest.approx(poisson_interval(0, runs)[1])
     anomalies = [a for a in data["anomalies"] if a["kind"] == "validation"]
     assert {a["name"] for a in anomalies} == {"misread_motion", "ui_requests_per_task"}
     assert "over-predicts" in anomalies[0]["message"]
@@ -143,10 +167,15 @@ def test_a_disagreeing_experiment_is_an_open_anomaly_not_hidden(
     assert "disagrees" in (out / "index.html").read_text()
 
 
-def test_an_agreeing_experiment_raises_no_anomaly(tmp_path: Path) -> None:
+def test_an_agreeing_experiment_raises_no_anomaly(
+    tmp_path: Path, model_values: dict[str, float]
+) -> None:
     spec = load(SPEC)
-    # 10 of 200 runs with a misread move (0.05, CP [0.024, 0.090]) and 6 UI requests
-    runs = [(1, 0)] * 10 + [(0, 1)] * 6 + [(0, 0)] * 184
+    # as many misread runs and UI requests as the model predicts (today 9 and 5 of 200)
+    k = round(model_values["misread_motion"] * 200)
+    u = round(model_values["ui_requests_per_task"] * 200)
+    assert k + u <= 200
+    runs = [(1, 0)] * k + [(0, 1)] * u + [(0, 0)] * (200 - k - u)
     exp = write(tmp_path, "agree.json", experiment(runs))
     section = risk_section(spec, error_model=ERROR_MODEL, origin="given", experiment=exp,
                            smc_runs=0, seed=0)
