@@ -2,7 +2,9 @@
 
 :func:`build_report` runs every kind of evidence on a spec (the proofs of ``taskvet check`` with
 mutation adequacy, a fuzz campaign, runtime monitors on the nominal trace, the 2D proxy replay of
-the nominal run and of every counterexample, and, given a model, the perception figures) and
+the nominal run and of every counterexample, and, given a model, the perception figures; given
+an error model, the spec's probabilistic risks, validated against a recorded closed-loop
+experiment; given a tuning, where the parameter values sit in their verdict regions) and
 returns ``report.json``'s data; :func:`write_report` renders it:
 
 * ``DIR/report.json``: the single source of truth, valid against :data:`SCHEMA_PATH`

@@ -146,8 +146,11 @@ def render_html(report: Mapping[str, Any], out_dir: Path) -> str:
     colours = {s: _svg.state_colour(states, s) for s in states}
     template = env.get_template("report.html.j2")
     css = (Path(__file__).with_name("templates") / "report.css").read_text(encoding="utf-8")
+    view = dict(report)  # a report.json of before these sections renders as well
+    for key in ("risks", "thresholds"):
+        view.setdefault(key, {"status": "not run", "reason": "not in this report.json"})
     return template.render(
-        r=report,
+        r=view,
         css=css,
         diagram=diagram,
         diagram_note=diagram_note,
