@@ -290,6 +290,9 @@ def _validation(result: Any, exp: Mapping[str, Any] | None) -> dict[str, Any]:
     got.pop("same")
     value = result.value
     agrees = math.isfinite(value) and lo <= value <= hi
+    if not math.isfinite(value):
+        return {"status": "disagrees", **got, "interval": [lo, hi],
+                "reason": "the model gives no finite value (the task may never end in it)"}
     return {"status": "agrees" if agrees else "disagrees", **got, "interval": [lo, hi],
             "reason": "" if agrees else (
                 f"the model's {value:.4g} lies {'above' if value > hi else 'below'} the "
