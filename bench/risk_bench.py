@@ -4,8 +4,9 @@
 
 Prints the product's size; the wall time of building it (abstraction, error model and task
 model) and of taskvet's exact solves (every risk of the spec); the same numbers from Storm
-(stormpy, sound value iteration) on the PRISM export: parsing, building and checking; the largest
-relative difference between the two; and the load average, since the machine is shared.
+(stormpy, its direct elimination solver) on the PRISM export: parsing, building and checking;
+the largest relative difference between the two; and the load average, since the machine is
+shared.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def main() -> None:
           f"({len(risks)} risks)")
 
     from verify.risk.analysis import RiskResult
-    from verify.risk.storm import PRECISION, storm_values
+    from verify.risk.storm import METHOD, storm_values
 
     results = tuple(
         RiskResult(r.name, r.kind, values[r.name], "", True, None, r) for r in risks
@@ -62,8 +63,7 @@ def main() -> None:
         gap = abs(value - ours)
         worst = max(worst, 0.0 if gap <= 1e-12 else gap / max(abs(ours), abs(value)))
         print(f"  {r.name:<28} taskvet {ours:.12g}  storm {value:.12g}")
-    print(f"storm: parse, build and check {t1 - t0:.3f} s (sound value iteration, relative "
-          f"precision {PRECISION:g})")
+    print(f"storm: parse, build and check {t1 - t0:.3f} s ({METHOD})")
     print(f"ratio storm / taskvet solve: {(t1 - t0) / max(solved - built, 1e-9):.1f}")
     print(f"largest relative difference {worst:.2e} (differences below 1e-12 count as 0)")
 

@@ -8,13 +8,14 @@ from typing import Any
 
 from automaton.errors import TaskvetError
 
-__all__ = ["PRECISION", "StormUnavailableError", "storm_values"]
+__all__ = ["METHOD", "StormUnavailableError", "storm_values"]
 
-PRECISION = 1e-13
-"""Relative precision of Storm's sound value iteration. Storm's default solvers (Jacobi, or
-Eigen's GMRES) stop at a 1e-6 change per iteration, which on the bundled product leaves them
-off by up to 3e-4 relative; sound value iteration stops only when the value is provably this
-close."""
+METHOD = "state elimination"
+"""Storm's solver here: its elimination solver, a direct method (the states are eliminated one
+by one). Storm's default iterative solvers stop at a 1e-6 change per iteration and are off by
+up to 3e-4 relative on the bundled product,
+whose slowly mixing classes (the supervisor waiting for a reading the network rarely gives)
+also keep its sound value iteration from converging in useful time."""
 
 
 class StormUnavailableError(TaskvetError, ImportError):
@@ -28,7 +29,7 @@ def storm_values(model_path: Path, props_path: Path) -> list[float]:
     program = stormpy.parse_prism_program(str(model_path))
     props = stormpy.parse_properties(";".join(props_path.read_text().splitlines()), program)
     model = stormpy.build_model(program, props)
-    env = _sound_environment(stormpy)
+    env = _direct_environment(stormpy)
     return [
         float(stormpy.model_checking(model, prop, environment=env).get_value(
             model.initial_states[0]))
@@ -36,15 +37,11 @@ def storm_values(model_path: Path, props_path: Path) -> list[float]:
     ]
 
 
-def _sound_environment(stormpy: Any) -> Any:
+def _direct_environment(stormpy: Any) -> Any:
     env = stormpy.Environment()
-    solver = env.solver()
-    solver.set_linear_equation_solver_type(stormpy.environments.EquationSolverType.NATIVE)
-    native = solver.native()
-    native.method = stormpy.environments.NativeLinearEquationSolverMethod.SOUND_VALUE_ITERATION
-    native.precision = stormpy.Rational(PRECISION)
-    native.relative_termination_criterion = True
-    solver.force_soundness = True
+    env.solver().set_linear_equation_solver_type(
+        stormpy.environments.EquationSolverType.ELIMINATION
+    )
     return env
 
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from automaton import SpecError, loads
-from verify.risk.storm import storm_values
 from verify.risk import ErrorModel, ErrorModelError, TaskModel, load_error_model, risk_analysis
 from verify.risk.analysis import most_likely_path, path_samples
+from verify.risk.storm import storm_values
 
 TWO_STATE = """\
 taskvet: 1
@@ -205,7 +205,7 @@ def test_the_command_line(tmp_path: Path) -> None:
 
 def test_storm_agrees_on_the_bundled_spec(tmp_path: Path) -> None:
     """The bundled product (thousands of states, near-closed classes where the supervisor
-    waits on a reading the network rarely gives) solved by Storm's sound value iteration."""
+    waits on a reading the network rarely gives) solved by Storm's direct elimination."""
     pytest.importorskip("stormpy", reason="stormpy is a test dependency")
     from automaton import load
     from verify.risk import export_prism

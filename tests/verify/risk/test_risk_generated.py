@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from automaton import Spec, loads
-from verify.risk.storm import storm_values
 from verify.risk import ErrorModel, TaskModel, export_prism, risk_analysis
 from verify.risk.product import alpha_cuts
 from verify.risk.risks import parse_risks
+from verify.risk.storm import storm_values
 
 SEEDS = range(20)
 
