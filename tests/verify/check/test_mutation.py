@@ -107,8 +107,14 @@ def test_a_mutant_that_changes_only_hidden_timer_counts_is_equivalent() -> None:
 def test_bundled_suite_is_adequate() -> None:
     run = mutation_run(load(SPEC))
     assert not run.survivors, [m.name for m in run.survivors]
-    # Equivalent: swaps of transitions that can never be enabled together.
-    assert run.equivalent and all(name.startswith("swap_") for name in run.equivalent)
+    # Equivalent: swaps of transitions that can never be enabled together, and resets of held
+    # that change nothing: leaving UI (where held is always 0) and entering End (never read
+    # again).
+    assert run.equivalent and all(
+        name.startswith(("swap_", "keep_held_on_ui_")) or name == "keep_held_on_end"
+        for name in run.equivalent
+    ), run.equivalent
+    assert "keep_held_on_end" in run.equivalent
     assert run.score == 1.0
     assert run.total == len(run.killed) + len(run.equivalent)
 
