@@ -321,14 +321,14 @@ def _bisimilar(a: Abstraction, b: Abstraction) -> bool:
     block = np.concatenate([parts[0][0], parts[1][0]])
     out = np.concatenate([parts[0][1], parts[1][1]])
     target = np.concatenate([parts[0][2], parts[1][2] + offset])
-    count = len(np.unique(block))
+    count = int(block.max()) + 1  # labels are numbered densely from 0
     while True:
         signature = np.column_stack([block, out, block[target]])
         _, refined = np.unique(signature, axis=0, return_inverse=True)
         refined = refined.ravel()
-        if len(np.unique(refined)) == count:
+        if int(refined.max()) + 1 == count:
             return bool(refined[0] == refined[offset])
-        block, count = refined, len(np.unique(refined))
+        block, count = refined, int(refined.max()) + 1
 
 
 def _observable(

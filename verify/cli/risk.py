@@ -63,6 +63,7 @@ def check(
 ) -> None:
     """Compute SPEC's risks with the error model F."""
     from verify.risk import export_prism, load_error_model, risk_analysis
+    from verify.risk.analysis import most_likely_runs
 
     model = load_spec(spec, sets)
     errors = load_error_model(error_model)
@@ -87,7 +88,7 @@ def check(
     if json_out != "-":
         _print(result, errors)
     failing = [r for r in result.risks if not r.holds]
-    runs = _most_likely_runs(result, model, failing)
+    runs = most_likely_runs(result, float(model.period))
     for entry in data["risks"]:
         if entry["name"] in runs:
             entry["most_likely_run"] = runs[entry["name"]]
@@ -131,19 +132,6 @@ def _print(result: Any, errors: Any) -> None:
         click.echo(line)
     for text in _assumptions(errors):
         click.echo(f"assuming {text}")
-
-
-def _most_likely_runs(result: Any, spec: Any, failing: list[Any]) -> dict[str, list[Any]]:
-    """Per exceeded probability risk, the samples of the most likely run to its event."""
-    from verify.risk.analysis import most_likely_path, path_samples
-
-    index = {t: k for k, t in enumerate(result.product.atoms)}
-    runs: dict[str, list[Any]] = {}
-    for r in failing:
-        path = most_likely_path(result.product, r.risk, index) if r.risk is not None else None
-        if path is not None:
-            runs[r.name] = path_samples(result.product, path, float(spec.period))
-    return runs
 
 
 def _write_traces(runs: dict[str, list[Any]], out: Path) -> None:

@@ -361,24 +361,17 @@ def risk_section(
 
 def _traces(analysis: Any, spec: Spec, out_dir: str | Path | None) -> dict[str, Any]:
     from automaton.trace import dump_samples
-    from verify.risk.analysis import most_likely_path, path_samples
+    from verify.risk.analysis import most_likely_runs
 
     if out_dir is None:
         return {}
-    index = {t: k for k, t in enumerate(analysis.product.atoms)}
     out = {}
-    for r in analysis.risks:
-        if r.holds or r.risk is None:
-            continue
-        path = most_likely_path(analysis.product, r.risk, index)
-        if path is None:
-            continue
-        samples = path_samples(analysis.product, path, float(spec.period))
-        rel = f"{ARTIFACTS}/risks/{r.name}.jsonl"
+    for name, samples in most_likely_runs(analysis, float(spec.period)).items():
+        rel = f"{ARTIFACTS}/risks/{name}.jsonl"
         target = Path(out_dir) / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(dump_samples(samples), encoding="utf-8")
-        out[r.name] = {"path": rel, "sha256": hashlib.sha256(target.read_bytes()).hexdigest(),
+        out[name] = {"path": rel, "sha256": hashlib.sha256(target.read_bytes()).hexdigest(),
                        "ticks": len(samples)}
     return out
 

@@ -25,7 +25,14 @@ from verify.risk.product import Product, build_product
 from verify.risk.risks import REWARDS, Risk, parse_risks
 from verify.risk.solve import expected_reward, until_probability
 
-__all__ = ["Estimate", "RiskAnalysis", "RiskResult", "risk_analysis", "simulate"]
+__all__ = [
+    "Estimate",
+    "RiskAnalysis",
+    "RiskResult",
+    "most_likely_runs",
+    "risk_analysis",
+    "simulate",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,6 +245,20 @@ def most_likely_path(product: Product, risk: Risk, index: dict[str, int]) -> lis
         path.append(int(candidates[np.argmin(weight[candidates])]))
         node = parent
     return path[::-1]
+
+
+def most_likely_runs(analysis: RiskAnalysis, period: float) -> dict[str, list[dict[str, Any]]]:
+    """Per exceeded probability risk of ``analysis``, the samples of the most likely run to its
+    event (:func:`most_likely_path`, as :func:`path_samples`)."""
+    index = {t: k for k, t in enumerate(analysis.product.atoms)}
+    runs: dict[str, list[dict[str, Any]]] = {}
+    for r in analysis.risks:
+        if r.holds or r.risk is None:
+            continue
+        path = most_likely_path(analysis.product, r.risk, index)
+        if path is not None:
+            runs[r.name] = path_samples(analysis.product, path, period)
+    return runs
 
 
 def path_samples(product: Product, path: list[int], period: float) -> list[dict[str, Any]]:
