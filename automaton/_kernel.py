@@ -15,6 +15,7 @@ when numba is not installed, and the reference the compiled loops are tested aga
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from typing import Any
 
@@ -23,13 +24,9 @@ import numpy as np
 _LANES = 1024  # traces stepped together by the numpy walk: a (lanes, ticks) tile in cache
 _TICKS = 64
 
-_numba: Any
-try:  # pragma: no cover - depends on the environment
-    import numba as _numba
-except ImportError:  # pragma: no cover
-    _numba = None
-
-COMPILED = _numba is not None
+# numba is imported at the first compiled call, not here: importing it costs most of a second,
+# which every command that loads a spec but never walks a table would pay.
+COMPILED = importlib.util.find_spec("numba") is not None
 """Whether the compiled loops are in use: numba is installed (a benchmark may set it False to
 time the numpy walks; ``compiled=`` chooses per call)."""
 
@@ -178,10 +175,20 @@ def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
 
 
 def _jit(fn: Callable[..., None]) -> Callable[..., None]:
-    if _numba is None:
+    if not COMPILED:
         return fn
-    compiled: Callable[..., None] = _numba.njit(cache=True, nogil=True)(fn)
-    return compiled
+    compiled: list[Callable[..., None]] = []
+
+    def call(*args: Any, **kwargs: Any) -> None:
+        if not compiled:
+            import numba
+
+            compiled.append(numba.njit(cache=True, nogil=True)(fn))
+        compiled[0](*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = fn.__name__
+    call.__doc__ = fn.__doc__
+    return call
 
 
 _product_jit = _jit(_product_loop)
