@@ -3,7 +3,7 @@
     taskvet experiment SPEC --model MODEL --runs N --seed S [--workers K | --dask ADDR]
                        [--json F|-] [--out DIR] [--no-baseline] [--max-time T] [--set K=V]
                        [--lookahead-model AHEAD]
-    taskvet episodes SPEC --users U --trials T [--first-trial F] [--population P]
+    taskvet episodes SPEC --users U --trials T [--first-user N] [--first-trial F] [--population P]
                      [--model MODEL] [--max-stall S] --out FILE [--workers K | --dask ADDR]
 
 ``experiment`` exits 0 when every run was safe, 1 when one was not, 2 on usage errors.
@@ -142,6 +142,8 @@ def experiment(
 @click.option("--users", type=click.IntRange(min=1), default=6, show_default=True)
 @click.option("--trials", type=click.IntRange(min=1), default=8, show_default=True,
               help="Trials per user.")
+@click.option("--first-user", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Index of the first user (surgeons apart from another data set's).")
 @click.option("--first-trial", type=click.IntRange(min=0), default=0, show_default=True,
               help="Index of each user's first trial (new trials for a further round).")
 @click.option("--population", type=click.Choice(sorted(_POPULATIONS)), default="training",
@@ -157,9 +159,9 @@ def experiment(
               help="Seconds of one unchanged label after which a trial is cut.")
 @set_option
 def episodes(
-    spec: str, users: int, trials: int, first_trial: int, population: str, model: str | None,
-    out: str, workers: int, dask_address: str | None, max_time: float, max_stall: float,
-    sets: tuple[str, ...],
+    spec: str, users: int, trials: int, first_user: int, first_trial: int, population: str,
+    model: str | None, out: str, workers: int, dask_address: str | None, max_time: float,
+    max_stall: float, sets: tuple[str, ...],
 ) -> None:
     """Record USERS x TRIALS closed-loop episodes of SPEC as perception training data.
 
@@ -174,9 +176,9 @@ def episodes(
     with _bar("episodes", total) as bar:
         task = bar.add_task("episodes", total=total)
         n = record_dataset(
-            loaded, out, users=users, trials=trials, first_trial=first_trial,
-            population=_POPULATIONS[population], model=model, workers=workers,
-            dask=dask_address, max_time=max_time, max_stall=max_stall,
+            loaded, out, users=users, trials=trials, first_user=first_user,
+            first_trial=first_trial, population=_POPULATIONS[population], model=model,
+            workers=workers, dask=dask_address, max_time=max_time, max_stall=max_stall,
             progress=lambda done, _total: bar.update(task, completed=done),
         )
     click.echo(f"wrote {n} trials to {out}")

@@ -332,6 +332,7 @@ class _DataJob:
     spec: Spec
     model: str | None
     trials: int
+    first_user: int
     first_trial: int
     population: int
     source: str
@@ -341,31 +342,35 @@ class _DataJob:
 
 def _data_line(job: _DataJob, k: int) -> str:
     user, trial = divmod(k, job.trials)
-    surgeon = Surgeon.draw(user=user, trial=job.first_trial + trial, population=job.population)
+    surgeon = Surgeon.draw(user=job.first_user + user, trial=job.first_trial + trial,
+                           population=job.population)
     seg = None if job.model is None else _segmenter(job.model)
     ep = run_episode(job.spec, surgeon, segmenter=seg, max_time=job.max_time)
     return dataset_line(ep, source=job.source, max_stall=job.max_stall)
 
 
 def record_dataset(
-    spec: Spec, path: str | Path, *, users: int, trials: int, first_trial: int = 0,
-    population: int = 0, model: str | None = None, workers: int = 1, dask: str | None = None,
-    max_time: float = 60.0, max_stall: float | None = 8.0,
+    spec: Spec, path: str | Path, *, users: int, trials: int, first_user: int = 0,
+    first_trial: int = 0, population: int = 0, model: str | None = None, workers: int = 1,
+    dask: str | None = None, max_time: float = 60.0, max_stall: float | None = 8.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
-    """Record ``users`` x ``trials`` closed-loop episodes as perception data (one line per
-    trial, users then trials in order, whatever the workers): with ``model`` in the loop (the
-    network's own situations, labelled by the script), else the script as perception. Each
-    trial is cut ``max_stall`` seconds into its first stall (see
+    """Record ``users`` x ``trials`` closed-loop episodes (users from ``first_user`` on) as
+    perception data (one line per trial, users then trials in order, whatever the workers):
+    with ``model`` in the loop (the network's own situations, labelled by the script), else
+    the script as perception. Each trial is cut ``max_stall`` seconds into its first stall (see
     :func:`verify.proxy.episodes.stall_cut`)."""
     if users < 1 or trials < 1:
         raise ExperimentError(f"users {users}, trials {trials}: give at least 1 of each")
     if model is not None and not Path(model).is_file():
         raise ExperimentError(f"{model}: no such model file")
+    users_text = f"users {first_user}..{first_user + users - 1}, " if first_user else ""
     source = (f"closed loop, {'perception ' + str(model) if model else 'script perception'}, "
-              f"population {population}, trials {first_trial}..{first_trial + trials - 1}")
+              f"population {population}, {users_text}"
+              f"trials {first_trial}..{first_trial + trials - 1}")
     job = _DataJob(spec=spec, model=None if model is None else str(model), trials=trials,
-                   first_trial=first_trial, population=population, source=source,
+                   first_user=first_user, first_trial=first_trial, population=population,
+                   source=source,
                    max_time=max_time, max_stall=max_stall)
     lines: dict[int, str] = {}
 

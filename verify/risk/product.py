@@ -48,7 +48,9 @@ __all__ = ["BUILTIN_ATOMS", "TRUTH", "Product", "build_product", "with_truth"]
 BUILTIN_ATOMS = ("tick", "ui_entry", "misread")
 """Atoms of every tick that are not expressions: ``tick`` (every tick), ``ui_entry`` (the
 supervisor enters a state that asks the surgeon for the next action: UI), ``misread`` (it takes
-a transition whose guard reads ``action`` while the read action differs from the true one)."""
+a transition whose guard reads ``action`` while the read action differs from the true one, and
+neither leaves nor enters a state that waits for the surgeon: UI or ERR; stopping to ask on a
+misreading is what the supervisor should do, and the closed loop counts the same)."""
 
 AtomSpec = ex.Expr | str
 
@@ -153,6 +155,11 @@ class _ProductBuilder:
         self.speed_index = list(aug.outputs).index("speed") if "speed" in aug.outputs else None
         self.misread_transitions: set[int] = set()
         self.console = console(aug, "user", model.actions)
+        self.waiting = (
+            {aug.state_names.index(n) for n in (*self.console.asks, *self.console.acks)}
+            if self.console
+            else set()
+        )
         self._class_tables()
         self._edge_atoms(atoms)
 
@@ -221,8 +228,12 @@ class _ProductBuilder:
                 args = (inputs, post.state, e.outputs, post.counts, pre.state, pre.memory,
                         pre.counts, e.cls == INVALID)
                 targets.append(e.target)
-                misread = e.cls != INVALID and e.transition in self.misread_transitions and (
-                    inputs.get("action") != inputs.get(TRUTH)
+                misread = (
+                    e.cls != INVALID
+                    and e.transition in self.misread_transitions
+                    and inputs.get("action") != inputs.get(TRUTH)
+                    and pre.state not in self.waiting
+                    and post.state not in self.waiting
                 )
                 bits.append(
                     sum(1 << r for r, f in enumerate(fns) if (misread if f is None else f(*args)))

@@ -112,3 +112,17 @@ def test_the_command_writes_the_contract(
     assert "taskvet replay" in text
     assert entry(["experiment", str(SPEC), "--model", str(tmp_path / "nope.pt")]) == 2
     assert "nope.pt" in capsys.readouterr().err
+
+
+def test_episodes_start_at_the_first_user_and_trial_given(tmp_path: Path) -> None:
+    """``--first-user`` keeps a data set's surgeons apart from another's (an error model's
+    held-out users from the experiment's)."""
+    out = tmp_path / "d.jsonl"
+    code = entry(["episodes", str(SPEC), "--users", "1", "--trials", "1", "--first-user", "3",
+                  "--first-trial", "2", "--population", "experiment", "--out", str(out)])
+    assert code == 0
+    (row,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert (row["user"], row["trial"], row["population"]) == (3, 2, EXPERIMENT)
+    assert "users 3..3" in row["source"] and "trials 2..2" in row["source"]
+    alone = run_episode(load(SPEC), Surgeon.draw(user=3, trial=2, population=EXPERIMENT))
+    assert row["labels"][: len(alone.ticks)] == [t.label for t in alone.ticks][: len(row["labels"])]

@@ -87,6 +87,49 @@ def test_two_state_chain_against_its_closed_form(q: float, e: float) -> None:
     assert result["ticks_before_go"].value == pytest.approx(stay / (1 - stay), rel=1e-12)
 
 
+ASKS_FIRST = """\
+taskvet: 1
+name: asks_first
+period: 0.1
+parameters: {T_h: 0.5}
+inputs:
+  action: {type: enum, values: [A01, A02]}
+  alpha: {type: real, min: 0, max: 1}
+  user: {type: enum, values: [none, A01, A02], default: none}
+outputs:
+  speed: {type: real, min: 0, max: 1}
+states:
+  Wait: {initial: true, outputs: {speed: 0}}
+  Ask: {outputs: {speed: 0}}
+  Go: {final: true, outputs: {speed: alpha}}
+on_invalid: Wait
+transitions:
+  - {name: stop, from: Wait, to: Ask, when: action == A02 and alpha >= T_h}
+  - {name: answer, from: Ask, to: Go, when: user == A02}
+risks:
+  - name: misread_move
+    probability: F misread
+    bound: "<= 0.5"
+  - name: asks
+    expected: ui_entries
+    until: state == Go
+    bound: "<= 2"
+"""
+
+
+def test_stopping_to_ask_on_a_misreading_is_not_a_misread_move() -> None:
+    """A transition that reads the action but enters a state that waits for the surgeon
+    is the supervisor asking, not moving: ``misread`` counts neither it nor the answer."""
+    import dataclasses
+
+    spec = loads(ASKS_FIRST, "asks.yaml")
+    model = two_state_model(0.1, 0.3)
+    model = dataclasses.replace(model, task=dataclasses.replace(model.task, answer=0.5))
+    result = {r.name: r for r in risk_analysis(spec, model).risks}
+    assert result["misread_move"].value == 0.0
+    assert result["asks"].value == pytest.approx(1.0, rel=1e-12)
+
+
 def test_simulation_agrees_with_the_exact_value() -> None:
     spec = loads(TWO_STATE, "two.yaml")
     result = risk_analysis(spec, two_state_model(0.1, 0.05), smc_runs=20000, seed=7)
