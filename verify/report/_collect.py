@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from automaton import Spec, TaskvetError, compile, read_trace
+from automaton.analysis import console
 from automaton.graph import to_dot
 from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain
 from automaton.trace import dump_samples
@@ -164,8 +165,18 @@ def _line(spec: Spec, path: str) -> int:
     return node.line if node is not None else 1
 
 
+def _asks_operator(spec: Spec) -> set[str]:
+    """The states where the operator says which action comes next (UI), from the guards."""
+    action = spec.inputs.get("action")
+    if action is None or not isinstance(action.domain, EnumDomain) or "user" not in spec.inputs:
+        return set()
+    found = console(spec, "user", action.domain.values)
+    return set(found.asks) if found is not None else set()
+
+
 def automaton_section(spec: Spec) -> dict[str, Any]:
     """States, transitions, inputs, outputs, timers and the DOT text of the diagram."""
+    asks = _asks_operator(spec)
     return {
         "dot": report_dot(spec),
         "dot_full": to_dot(spec),
@@ -192,6 +203,7 @@ def automaton_section(spec: Spec) -> dict[str, Any]:
                 "final": s.final,
                 "description": s.description,
                 "outputs": {o: _output_text(spec, s.name, o) for o in spec.outputs},
+                "asks_operator": s.name in asks,
             }
             for s in spec.states.values()
         ],
