@@ -109,10 +109,8 @@ def _assumptions(errors: Any) -> list[str]:
         "a task starts in the initial state and ends when the supervisor first enters a "
         "final state",
         "the surgeon's script: " + task.source,
-        "perception per tick depends only on the true action and the previous tick's reading "
-        f"(Markov chain fitted from {errors.source.get('data', {}).get('frames', '?')} "
-        "held-out frames, Dirichlet prior of "
-        f"{errors.prior:g} pseudo-count spread over the true action's observed pairs)",
+        errors.perception_assumption()
+        + f" (fitted from {errors.source.get('data', {}).get('frames', '?')} held-out frames)",
     ]
 
 
@@ -163,6 +161,9 @@ def _write_traces(runs: dict[str, list[Any]], out: Path) -> None:
               "synthetic generator.")
 @click.option("--prior", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Pseudo-counts of the Dirichlet prior per row.")
+@click.option("--ending", type=click.IntRange(min=0), default=None, show_default="4",
+              help="The last ticks of each segment with perception rows of their own (the "
+              "network reads the next action before its label changes); 0: none.")
 @set_option
 def fit(
     model_path: str,
@@ -173,12 +174,13 @@ def fit(
     seed: int | None,
     data: str | None,
     prior: float,
+    ending: int | None,
     sets: tuple[str, ...],
 ) -> None:
     """Fit the error model of the network MODEL from its streaming output on held-out users."""
     import torch
 
-    from verify.risk.fit import HELD_OUT_SEED, fit_from_network
+    from verify.risk.fit import ENDING, HELD_OUT_SEED, fit_from_network
 
     torch.set_num_threads(1)
     model = load_spec(spec, sets)
@@ -192,6 +194,7 @@ def fit(
         prior=prior,
         model_digest=digest,
         data=data,
+        ending=ENDING if ending is None else ending,
     )
     errors.save(out)
     frames = errors.source.get("data", {}).get("frames", 0)

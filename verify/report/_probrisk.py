@@ -215,9 +215,7 @@ def _assumptions(spec: Spec, errors: Any, prov: Mapping[str, Any]) -> list[dict[
          "first enters a final state", "provenance": "taskvet risk's task definition"},
         {"assumption": "the surgeon's script: " + (task.source or "as fitted"),
          "provenance": f"the task model of {prov['path']}, fitted from {where}"},
-        {"assumption": "perception per tick depends only on the true action and the previous "
-         "tick's (read action, alpha class); a Dirichlet prior of "
-         f"{errors.prior:g} pseudo-count per row spread over the true action's observed pairs",
+        {"assumption": errors.perception_assumption(),
          "provenance": f"fitted from {data['frames'] or '?'} held-out frames of "
          f"{data['trials'] or '?'} trials of users {', '.join(map(str, data['users'])) or '?'}"
          f" in {where}; network {prov['network'] or '?'} (sha256 "

@@ -8,6 +8,14 @@ alpha (the regions ``taskvet check`` uses), given by the double cut points ``alp
 class ``k`` is ``alpha_cuts[k-1] <= alpha < alpha_cuts[k]``, so the product with the
 supervisor is exact for what the supervisor sees.
 
+A network reads the next action before its label changes (it anticipates, and the label is
+the script's). So that the product keeps this, the last ``ending`` ticks of a segment have rows
+of their own: ``ending_transition[a][tau - 1][q][p]`` is the pair after ``q`` on the tick
+``tau`` ticks before the end of a segment of ``a`` (``tau`` = 1 is its last tick); the task
+model counts those ticks down (:class:`TaskModel`). Without them, a reading of the next action
+would be spread over the whole segment, and the model would count the supervisor acting on it
+as often as the segment is long.
+
 Probabilities are posterior means under a stated prior: each row's counts plus ``prior``
 pseudo-counts spread over the row's true action's marginal pair distribution (an empirical-Bayes
 Dirichlet prior; a pair never read for that true action anywhere in the data keeps
@@ -42,6 +50,7 @@ __all__ = [
     "TaskModel",
     "fit_error_model",
     "load_error_model",
+    "ticks_to_go",
 ]
 
 FORMAT_VERSION = 1
@@ -78,12 +87,17 @@ class TaskModel:
     is drawn from ``next_action[a]``. The last action of the script repeats until the task
     ends.
 
+    With ``ending`` = K > 0 a segment is that phase-type time, then K ticks counted down (the
+    ticks in which perception has rows of its own, :class:`ErrorModel`); the phases are fitted
+    to the dwell minus K, and ``short[a][tau - 1]`` is the probability that a segment of ``a``
+    lasts only ``tau`` <= K ticks (it starts inside the countdown).
+
     ``arrival[goal]`` is the per-tick probability that the arm, moving towards ``goal``, reaches
     it; ``ack`` and ``answer`` the per-tick probabilities that the surgeon acknowledges ERR and
     answers UI with the true action. With ``waits`` the surgeon does not end an action while
     the supervisor waits for it (its state has a transition on that action), as in the proxy's
-    scripted surgeon, who keeps handing the ring over until the arm has taken it. These are
-    assumptions, stated with every result.
+    scripted surgeon, who keeps handing the ring over until the arm has taken it: the last
+    phase before the countdown does not end. These are assumptions, stated with every result.
     """
 
     phases: tuple[int, ...]
@@ -94,6 +108,8 @@ class TaskModel:
     answer: float
     source: str = ""
     waits: bool = True
+    ending: int = 0
+    short: tuple[tuple[float, ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -109,6 +125,13 @@ class ErrorModel:
     task: TaskModel
     source: Mapping[str, Any] = field(default_factory=dict)
     intervals: Mapping[str, Any] = field(default_factory=dict)
+    ending_transition: FloatArray | None = None  # (A, K, P, P): [action, tau - 1, prev, pair]
+    ending_counts: FloatArray | None = None  # (A, K, P, P) raw counts
+
+    @property
+    def ending(self) -> int:
+        """K: the last ticks of a segment with perception rows of their own (0: none)."""
+        return 0 if self.ending_transition is None else int(self.ending_transition.shape[1])
 
     @property
     def n_classes(self) -> int:
@@ -134,8 +157,21 @@ class ErrorModel:
         mid = (lo + hi) / 2
         return mid if lo <= mid < hi else lo
 
+    def perception_assumption(self) -> str:
+        """What the model assumes of the network, in one sentence for every result."""
+        memory = "the true action and the previous tick's (read action, alpha class)"
+        if self.ending:
+            memory = (
+                "the true action, the previous tick's (read action, alpha class) and, in the "
+                f"last {self.ending} ticks of a segment, how many of them remain"
+            )
+        return (
+            f"perception per tick depends only on {memory}; a Dirichlet prior of "
+            f"{self.prior:g} pseudo-count per row spread over the true action's observed pairs"
+        )
+
     def to_json(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "taskvet_error_model": FORMAT_VERSION,
             "actions": list(self.actions),
             "alpha_cuts": list(self.alpha_cuts),
@@ -152,10 +188,24 @@ class ErrorModel:
                 "answer": self.task.answer,
                 "source": self.task.source,
                 "waits": self.task.waits,
+                **(
+                    {"ending": self.task.ending, "short": [list(r) for r in self.task.short]}
+                    if self.task.ending
+                    else {}
+                ),
             },
             "source": dict(self.source),
             "intervals": dict(self.intervals),
         }
+        if self.ending_transition is not None and self.ending_counts is not None:
+            out["ending_transition"] = [
+                [_rows(m) for m in per_tau] for per_tau in self.ending_transition
+            ]
+            out["ending_counts"] = [
+                [[[int(c) for c in row] for row in m] for m in per_tau]
+                for per_tau in self.ending_counts
+            ]
+        return out
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_json(), indent=1, sort_keys=True) + "\n")
@@ -208,6 +258,14 @@ def _from_json(data: Mapping[str, Any], path: Path) -> ErrorModel:
         "transition": (transition.shape, (len(actions), n_pairs, n_pairs)),
         "counts": (counts.shape, (len(actions), n_pairs, n_pairs)),
     }
+    ending_transition = ending_counts = None
+    if "ending_transition" in data:
+        ending_transition = np.asarray(data["ending_transition"], dtype=np.float64)
+        ending_counts = np.asarray(data.get("ending_counts", []), dtype=np.float64)
+        k = ending_transition.shape[1] if ending_transition.ndim == 4 else -1
+        want_ending = (len(actions), k, n_pairs, n_pairs)
+        shapes["ending_transition"] = (ending_transition.shape, want_ending)
+        shapes["ending_counts"] = (ending_counts.shape, want_ending)
     for name, (got, want) in shapes.items():
         if got != want:
             raise ErrorModelError(
@@ -216,7 +274,10 @@ def _from_json(data: Mapping[str, Any], path: Path) -> ErrorModel:
             )
     if list(cuts) != sorted(cuts):
         raise ErrorModelError(f"{path}: $.alpha_cuts must increase, got {list(cuts)}")
-    for name, m in (("initial", initial), ("transition", transition)):
+    rows = [("initial", initial), ("transition", transition)]
+    if ending_transition is not None:
+        rows.append(("ending_transition", ending_transition))
+    for name, m in rows:
         sums = m.sum(axis=-1)
         bad = np.argwhere(np.abs(sums - 1.0) > 1e-9)
         if bad.size:
@@ -225,6 +286,17 @@ def _from_json(data: Mapping[str, Any], path: Path) -> ErrorModel:
                 f"{path}: $.{name}{where} sums to {float(sums[tuple(bad[0])])!r}, not 1"
             )
     task = data["task"]
+    ending = int(task.get("ending", 0))
+    short = tuple(tuple(float(x) for x in r) for r in task.get("short", []))
+    if ending != (0 if ending_transition is None else ending_transition.shape[1]):
+        raise ErrorModelError(
+            f"{path}: $.task.ending is {ending}, but $.ending_transition has rows for "
+            f"{0 if ending_transition is None else ending_transition.shape[1]} ticks"
+        )
+    if ending and (len(short) != len(actions) or any(len(r) != ending for r in short)):
+        raise ErrorModelError(
+            f"{path}: $.task.short must have {len(actions)} rows of {ending} probabilities"
+        )
     return ErrorModel(
         actions=actions,
         alpha_cuts=cuts,
@@ -241,9 +313,13 @@ def _from_json(data: Mapping[str, Any], path: Path) -> ErrorModel:
             answer=float(task["answer"]),
             source=str(task.get("source", "")),
             waits=bool(task.get("waits", True)),
+            ending=ending,
+            short=short,
         ),
         source=dict(data.get("source", {})),
         intervals=dict(data.get("intervals", {})),
+        ending_transition=ending_transition,
+        ending_counts=ending_counts,
     )
 
 
@@ -264,8 +340,12 @@ def fit_error_model(
     source: Mapping[str, Any] | None = None,
     n_boot: int = 200,
     seed: int = 0,
+    ending: int = 0,
 ) -> ErrorModel:
-    """Fit the pair chains from held-out ``streams`` (see the module docstring).
+    """Fit the pair chains from held-out ``streams`` (see the module docstring); with
+    ``ending`` = K, the last K ticks of each segment that ends inside its recording go to the
+    rows of their tick (the segment a recording stops in has no known end: its ticks are the
+    segment's body).
 
     ``intervals`` gets, per true action, the bootstrap 95 % interval over users of the
     per-tick rate of confident misreadings (read != true, alpha in the top class).
@@ -274,25 +354,45 @@ def fit_error_model(
         raise ErrorModelError("no held-out streams to fit the error model from")
     if prior <= 0:
         raise ErrorModelError(f"the prior must be positive, got {prior!r}")
+    if ending < 0 or ending != task.ending:
+        raise ErrorModelError(
+            f"the ending window ({ending} ticks) must be the task model's ({task.ending})"
+        )
     cuts = tuple(float(c) for c in alpha_cuts)
     n_actions, n_classes = len(actions), len(cuts) + 1
     n_pairs = n_actions * n_classes
     init_counts = np.zeros((n_actions, n_pairs))
     counts = np.zeros((n_actions, n_pairs, n_pairs))
+    end_counts = np.zeros((n_actions, ending, n_pairs, n_pairs))
     for s in streams:
         pairs = [
             r * n_classes + bisect.bisect_right(cuts, a)
             for r, a in zip(s.read, s.alpha, strict=True)
         ]
         init_counts[s.truth[0], pairs[0]] += 1
+        to_go = ticks_to_go(s.truth)
         for k in range(1, len(pairs)):
-            counts[s.truth[k], pairs[k - 1], pairs[k]] += 1
-    marginal = counts.sum(axis=1) + init_counts  # (A, P): pairs read for each true action
+            tau = to_go[k]
+            if 0 < tau <= ending:
+                end_counts[s.truth[k], tau - 1, pairs[k - 1], pairs[k]] += 1
+            else:
+                counts[s.truth[k], pairs[k - 1], pairs[k]] += 1
+    # (A, P): pairs read for each true action, over all of its ticks
+    marginal = counts.sum(axis=1) + end_counts.sum(axis=(1, 2)) + init_counts
     marginal_p = marginal / np.maximum(marginal.sum(axis=1, keepdims=True), 1e-300)
-    transition = counts + prior * marginal_p[:, None, :]
-    transition /= transition.sum(axis=2, keepdims=True)
+    transition = _posterior(counts, marginal_p[:, None, :], prior)
     initial = init_counts + prior * marginal_p
     initial /= initial.sum(axis=1, keepdims=True)
+    ending_transition = None
+    if ending:
+        # each countdown tick's prior leans on that tick's own reads where it has any
+        tick_marginal = end_counts.sum(axis=2)  # (A, K, P)
+        tick_p = np.where(
+            tick_marginal.sum(axis=2, keepdims=True) > 0,
+            tick_marginal / np.maximum(tick_marginal.sum(axis=2, keepdims=True), 1e-300),
+            marginal_p[:, None, :],
+        )
+        ending_transition = _posterior(end_counts, tick_p[:, :, None, :], prior)
     return ErrorModel(
         actions=tuple(actions),
         alpha_cuts=cuts,
@@ -303,7 +403,30 @@ def fit_error_model(
         task=task,
         source=dict(source or {}),
         intervals=_bootstrap(streams, n_actions, cuts, n_boot, seed),
+        ending_transition=ending_transition,
+        ending_counts=end_counts if ending else None,
     )
+
+
+def _posterior(counts: FloatArray, prior_p: FloatArray, prior: float) -> FloatArray:
+    """Each row's counts plus ``prior`` pseudo-counts spread as ``prior_p``, normalised."""
+    rows = counts + prior * prior_p
+    out: FloatArray = rows / rows.sum(axis=-1, keepdims=True)
+    return out
+
+
+def ticks_to_go(truth: Sequence[int]) -> list[int]:
+    """Per tick, how many ticks its segment still lasts, itself included (1 on a segment's
+    last tick); 0 in the last segment, whose end the recording does not show."""
+    out = [0] * len(truth)
+    left = 0
+    for k in range(len(truth) - 1, -1, -1):
+        if k + 1 < len(truth) and truth[k + 1] != truth[k]:
+            left = 1
+        elif left:
+            left += 1
+        out[k] = left
+    return out
 
 
 def _bootstrap(
@@ -342,9 +465,11 @@ def fit_task_model(
     answer: float,
     max_phases: int = 3,
     source: str = "",
+    ending: int = 0,
 ) -> TaskModel:
     """Segment statistics of the true-action sequences: dwell mean and variance per action
-    (phases and leave probability by moments, at most ``max_phases`` phases), and the
+    (phases and leave probability by moments, at most ``max_phases`` phases, of the dwell
+    minus the ``ending`` countdown; the share of segments shorter than it), and the
     segment-to-segment transition frequencies."""
     dwell: list[list[int]] = [[] for _ in range(n_actions)]
     follows = np.zeros((n_actions, n_actions))
@@ -358,9 +483,13 @@ def fit_task_model(
             if k < len(seq):
                 follows[seq[k - 1], seq[k]] += 1
             run = 1
-    phases, leave = [], []
+    phases, leave, short = [], [], []
     for a in range(n_actions):
-        d = np.asarray(dwell[a] or [1], dtype=np.float64)
+        all_d = np.asarray(dwell[a] or [ending + 1], dtype=np.float64)
+        short.append(tuple(float(np.mean(all_d == tau)) for tau in range(1, ending + 1)))
+        d = all_d[all_d > ending] - ending
+        if d.size == 0:
+            d = np.ones(1)
         mean, var = float(d.mean()), float(d.var())
         k = int(min(max_phases, max(1, round(mean * mean / (mean + var))))) if mean > 0 else 1
         phases.append(k)
@@ -382,4 +511,6 @@ def fit_task_model(
         ack=ack,
         answer=answer,
         source=source,
+        ending=ending,
+        short=tuple(short) if ending else (),
     )

@@ -23,10 +23,15 @@ from verify.risk.errormodel import (
 from verify.risk.product import alpha_cuts
 from verify.risk.risks import parse_risks
 
-__all__ = ["HELD_OUT_SEED", "fit_from_network", "network_streams"]
+__all__ = ["ENDING", "HELD_OUT_SEED", "fit_from_network", "network_streams"]
 
 HELD_OUT_SEED = 1_000_003
 """The trial generator's seed for held-out users (training uses small seeds)."""
+
+ENDING = 4
+"""Ticks at the end of a segment with perception rows of their own by default: the shipped
+network reads the next action no more than four ticks before its label at 97 % of the
+held-out segment boundaries (models/tifc_eval/heldout_risk.jsonl)."""
 
 
 def network_streams(
@@ -128,6 +133,7 @@ def fit_from_network(
     arrival: Mapping[str, float] | None = None,
     model_digest: str = "",
     data: str | None = None,
+    ending: int = ENDING,
 ) -> ErrorModel:
     import perception
 
@@ -147,6 +153,7 @@ def fit_from_network(
         arrival=arrival,
         ack=ack,
         answer=answer,
+        ending=ending,
         source=(
             "dwell times and segment order from the held-out trials' labels; arrival: the arm "
             "takes as long as the surgeon's segment that waits for it (A04 for the ring, A06 "
@@ -163,7 +170,13 @@ def fit_from_network(
         "data": provenance,
     }
     return fit_error_model(
-        streams, actions=actions, alpha_cuts=cuts, task=task, prior=prior, source=source
+        streams,
+        actions=actions,
+        alpha_cuts=cuts,
+        task=task,
+        prior=prior,
+        source=source,
+        ending=ending,
     )
 
 

@@ -40,7 +40,7 @@ from automaton.analysis import console, reads, region_of, through_timers, values
 from automaton.model import EnumDomain, Input
 from verify.check.abstraction import INVALID, Abstraction, build
 from verify.logic.propcode import PropertyCodegen
-from verify.risk.errormodel import ErrorModel
+from verify.risk.errormodel import ErrorModel, TaskModel
 from verify.risk.solve import Transitions
 
 __all__ = ["BUILTIN_ATOMS", "TRUTH", "Product", "build_product", "with_truth"]
@@ -100,28 +100,62 @@ class Product:
 
 
 class _Truth:
-    """The task model's truth chain over (action, phase) states."""
+    """The task model's truth chain over (action, k) states: k < phases[a] the phases of the
+    segment's body, then one state per tick of the countdown (k = phases[a] + j is ``tau`` =
+    K - j ticks before the end). ``row[t]`` is the perception row of truth state ``t``: the
+    action's body rows, or its countdown tick's."""
 
     def __init__(self, model: ErrorModel) -> None:
         task = model.task
-        self.states = [(a, k) for a in range(len(model.actions)) for k in range(task.phases[a])]
+        n_actions, k_end = len(model.actions), task.ending
+        self.states = [
+            (a, k) for a in range(n_actions) for k in range(task.phases[a] + k_end)
+        ]
         self.index = {s: i for i, s in enumerate(self.states)}
         self.action = np.array([a for a, _ in self.states], dtype=np.int64)
+        # countdown state k is tau = phases + K - k ticks before the end: row A + a K + tau - 1
+        self.row = np.array(
+            [
+                a if k < task.phases[a] else n_actions + a * k_end + task.phases[a] + k_end - k - 1
+                for a, k in self.states
+            ],
+            dtype=np.int64,
+        )
         self.successors: list[list[tuple[int, float]]] = []
         for a, k in self.states:
-            leave = task.leave[a]
             out: dict[int, float] = {}
-            if leave < 1.0:
-                out[self.index[(a, k)]] = 1.0 - leave
-            if k + 1 < task.phases[a]:
-                nxt = self.index[(a, k + 1)]
-                out[nxt] = out.get(nxt, 0.0) + leave
+            if k < task.phases[a]:
+                leave = task.leave[a]
+                if leave < 1.0:
+                    out[self.index[(a, k)]] = 1.0 - leave
+                if k + 1 < task.phases[a] + k_end:
+                    self._add(out, [(self.index[(a, k + 1)], leave)])
+                else:
+                    self._add(out, self._entries(task, a, leave))
+            elif k + 1 < task.phases[a] + k_end:
+                out[self.index[(a, k + 1)]] = 1.0
             else:
-                for b, pb in enumerate(task.next_action[a]):
-                    if pb > 0:
-                        j = self.index[(b, 0)]
-                        out[j] = out.get(j, 0.0) + leave * pb
+                self._add(out, self._entries(task, a, 1.0))
             self.successors.append([(j, p) for j, p in out.items() if p > 0])
+
+    @staticmethod
+    def _add(out: dict[int, float], items: Sequence[tuple[int, float]]) -> None:
+        for j, p in items:
+            out[j] = out.get(j, 0.0) + p
+
+    def _entries(self, task: TaskModel, a: int, mass: float) -> list[tuple[int, float]]:
+        """Where the next segment starts after one of ``a`` ends: its body, or inside its
+        countdown when it lasts no more than the countdown."""
+        entries = []
+        for b, pb in enumerate(task.next_action[a]):
+            if pb <= 0:
+                continue
+            short = task.short[b] if task.ending else ()
+            entries.append((self.index[(b, 0)], mass * pb * (1.0 - sum(short))))
+            for tau, ps in enumerate(short, start=1):
+                k = task.phases[b] + task.ending - tau
+                entries.append((self.index[(b, k)], mass * pb * ps))
+        return entries
 
 
 def build_product(
@@ -329,15 +363,22 @@ class _ProductBuilder:
         for t, succ in enumerate(truth.successors):
             for k, (t2, pt) in enumerate(succ):
                 t_next[t, k], t_prob[t, k] = t2, pt
-        # waiting: the last phase of an action the supervisor waits for does not end
+        # waiting: an action the supervisor waits for does not end; its body's last phase does
+        # not enter the countdown, and a countdown (a short segment starts inside it) stays
+        # on its last tick
         t_wait, p_wait = t_next.copy(), t_prob.copy()
         for t, (a, k) in enumerate(truth.states):
-            if k == m.task.phases[a] - 1:
+            if k in (m.task.phases[a] - 1, m.task.phases[a] + m.task.ending - 1):
                 t_wait[t], p_wait[t] = 0, 0.0
                 t_wait[t, 0], p_wait[t, 0] = t, 1.0
         self.awaits = self._awaited() if m.task.waits else None
         self.t_wait, self.p_wait = t_wait, p_wait
-        rows = np.concatenate([m.transition, m.initial[:, None, :]], axis=1)  # start pair last
+        body = m.transition
+        if m.ending_transition is not None:
+            body = np.concatenate([body, m.ending_transition.reshape(-1, *body.shape[1:])])
+        start = m.initial[np.concatenate([np.arange(len(m.actions)),
+                                          np.repeat(np.arange(len(m.actions)), m.ending)])]
+        rows = np.concatenate([body, start[:, None, :]], axis=1)  # start pair last
         final = np.array([s in self.final for s in range(len(self.spec.state_names))])
         shape = (len(self.a.configs), n_pairs + 1, n_truth, 2)
         index = np.full(int(np.prod(shape)), -1, dtype=np.int64)
@@ -410,7 +451,7 @@ class _ProductBuilder:
         pg = arrive_p[goal, g, moving][:, None, None, :, None]
         a2 = self.truth.action[t2]
         pairs = np.arange(n_pairs)[None, None, None, None, :]
-        pp = rows[a2, p[:, None, None, None, None], pairs]
+        pp = rows[self.truth.row[t2], p[:, None, None, None, None], pairs]
         prob = pt * pu * pg * pp
         full = np.broadcast_shapes(prob.shape, (1, 1, 1, 1, n_pairs))
         keep = np.broadcast_to(prob, full) > 0

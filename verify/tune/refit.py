@@ -6,7 +6,7 @@ the same network on the same held-out data (the model's own provenance) with ext
 at the given thresholds, keeping its task model and prior::
 
     python -m verify.tune.refit models/tifc_error_model.json --network models/tifc.pt \\
-        --data models/tifc_eval/heldout_episodes.jsonl --at 0.25,0.5,0.7,0.9 --out F
+        --data models/tifc_eval/heldout_risk.jsonl --at 0.25,0.5,0.7,0.9 --out F
 
 Running the network needs the ``taskvet[perception]`` extra.
 """
@@ -42,6 +42,7 @@ def refine(model: ErrorModel, thresholds: Sequence[float], *, network: str, data
         task=model.task,
         prior=model.prior,
         source=source,
+        ending=model.task.ending,
     )
 
 

@@ -284,3 +284,101 @@ def test_the_bundled_spec_with_the_shipped_error_model() -> None:
         assert r.smc is not None
         lo, hi = r.smc.interval
         assert lo - 1e-9 <= r.value <= hi + 1e-9, (r.name, r.value, r.smc)
+
+
+def countdown_model(q: float, e_body: float, e_end: float) -> ErrorModel:
+    """Truth A01 for a geometric body (leaving with q per tick) then one countdown tick, then
+    A02 for ever; the network reads A02 confidently with probability e_body in A01's body and
+    e_end on its last tick (it anticipates), always on A02."""
+    def reads(e: float) -> np.ndarray:
+        return np.array([0.0, 0.0, 1 - e, 0.0, 0.0, e])
+
+    on_a02 = reads(1.0)
+    base = two_state_model(q, e_body)
+    ending = np.stack([np.tile(reads(e_end), (6, 1))[None], np.tile(on_a02, (6, 1))[None]])
+    task = TaskModel(phases=(1, 1), leave=(q, 1.0), next_action=base.task.next_action,
+                     arrival={}, ack=0.0, answer=0.0, ending=1, short=((0.0,), (0.0,)))
+    return ErrorModel(actions=base.actions, alpha_cuts=base.alpha_cuts, initial=base.initial,
+                      transition=base.transition, counts=base.counts, prior=1.0, task=task,
+                      ending_transition=ending, ending_counts=np.zeros((2, 1, 6, 6)))
+
+
+@pytest.mark.parametrize(("q", "e_body", "e_end"), [(0.1, 0.0, 0.6), (0.3, 0.05, 0.2)])
+def test_a_countdown_tick_against_its_closed_form(q: float, e_body: float, e_end: float) -> None:
+    """A misreading on the segment's last tick counts once per segment, not once per tick."""
+    spec = loads(TWO_STATE, "two.yaml")
+    result = {r.name: r for r in risk_analysis(spec, countdown_model(q, e_body, e_end)).risks}
+    stay = (1 - q) * (1 - e_body)  # a tick still in the body, without a go
+    # the first tick reads from the start row (e_body), whichever tick the truth is on
+    after = ((1 - q) * e_body + q * e_end) / (1 - stay)
+    assert result["misread_go"].value == pytest.approx(e_body + stay * after, rel=1e-12)
+    # ticks before the go: from the body, a countdown tick without a go costs one more tick
+    body = (stay + q * (1 - e_end)) / (1 - stay)
+    ticks = stay * (1 + body) + q * (1 - e_body)
+    assert result["ticks_before_go"].value == pytest.approx(ticks, rel=1e-12)
+
+
+def test_ticks_to_go_counts_down_to_each_segment_end() -> None:
+    from verify.risk.errormodel import ticks_to_go
+
+    assert ticks_to_go([0, 0, 0, 1, 1, 2]) == [3, 2, 1, 2, 1, 0]
+    assert ticks_to_go([4]) == [0]
+
+
+def test_the_fit_gives_anticipation_to_the_countdown_not_the_body() -> None:
+    """A network that reads the next action on the last two ticks of every segment: with a
+    countdown of two ticks the body rows never read it; without, they do."""
+    from verify.risk.errormodel import Stream, fit_error_model, fit_task_model
+
+    truth = (0,) * 10 + (1,) * 10
+    read = (0,) * 8 + (1,) * 12
+    streams = [Stream(u, 0, truth, read, (0.9,) * 20) for u in range(3)]
+    cuts = (0.5, 0.5000000000000001)
+    hi = 2  # alpha class above the cut
+
+    def fit(ending: int) -> ErrorModel:
+        task = fit_task_model([truth] * 3, 2, arrival={}, ack=0.0, answer=0.0, ending=ending)
+        return fit_error_model(streams, actions=("A01", "A02"), alpha_cuts=cuts, task=task,
+                               ending=ending, n_boot=10)
+
+    plain, counted = fit(0), fit(2)
+    a01_a02 = 1 * 3 + hi
+    assert plain.counts[0, :, a01_a02].sum() == 2 * 3  # the anticipation lands in the body
+    assert counted.counts[0, :, a01_a02].sum() == 0
+    assert counted.ending_counts is not None and counted.ending_transition is not None
+    assert counted.ending_counts[0, :, :, a01_a02].sum() == 2 * 3
+    assert counted.ending_transition[0, 0, a01_a02, a01_a02] > 0.7  # tau = 1 after tau = 2
+    assert counted.task.phases[0] >= 1 and counted.task.short == ((0.0, 0.0), (0.0, 0.0))
+    with pytest.raises(ErrorModelError, match="ending window"):
+        fit_error_model(streams, actions=("A01", "A02"), alpha_cuts=cuts,
+                        task=counted.task, ending=1)
+
+
+def test_a_countdown_model_round_trips_and_a_mismatch_names_the_field(tmp_path: Path) -> None:
+    path = tmp_path / "em.json"
+    model = countdown_model(0.2, 0.05, 0.5)
+    model.save(path)
+    again = load_error_model(path)
+    assert again.ending == 1 and again.task.short == ((0.0,), (0.0,))
+    assert again.ending_transition is not None
+    assert np.array_equal(again.ending_transition, model.ending_transition)
+    data = json.loads(path.read_text())
+    data["task"]["ending"] = 2
+    path.write_text(json.dumps(data))
+    with pytest.raises(ErrorModelError, match=r"\$\.task\.ending is 2"):
+        load_error_model(path)
+    data["task"]["ending"] = 1
+    del data["ending_counts"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(ErrorModelError, match="ending_counts"):
+        load_error_model(path)
+
+
+def test_the_fit_command_states_the_countdown_it_uses(capsys: pytest.CaptureFixture[str]) -> None:
+    from verify.cli import entry
+    from verify.risk.fit import ENDING
+
+    with pytest.raises(SystemExit):
+        entry(["risk", "fit", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"[default: {ENDING}; x>=0]" in text
