@@ -220,7 +220,9 @@ def spin_formula(f: Formula, atom: Callable[[Atom], str]) -> str | None:
     if left is None or right is None:
         return None
     if f.op == "W":
-        return f"(({left}) U ({right}) || []({left}))"
+        # The dual of p W q: SPIN's translator handles it in a scope and negated, where
+        # (p U q) || [](p) did not finish in minutes.
+        return f"!((!({right})) U (!({left}) && !({right})))"
     ops = {"and": "&&", "or": "||", "->": "->", "U": "U", "R": "V"}
     return f"(({left}) {ops[f.op]} ({right}))" if f.op in ops else None
 

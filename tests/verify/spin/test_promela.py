@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -137,6 +138,13 @@ LTL_SHAPES = [
     "({a}) W ({b})",
     "F (({a}) and G ({b}))",
 ]
+WEAK_UNTIL_SHAPES = [
+    "({a}) W ({b})",
+    "G (({c}) -> (({a}) W ({b})))",
+    "(({a}) W ({b})) and F ({c})",
+    "G F ({c}) -> (({a}) W ({b}))",
+    "not (({a}) W ({b}))",
+]
 
 
 @st.composite
@@ -153,10 +161,17 @@ def formulas(draw: st.DrawFn, spec: Spec, depth: int = 2) -> str:
 
 
 @st.composite
-def specs_with_properties(draw: st.DrawFn) -> Spec:
+def specs_with_properties(draw: st.DrawFn, weak_until: bool = False) -> Spec:
+    """A generated spec with 2 to 5 properties; with ``weak_until`` every one an LTL formula
+    with a ``W`` (nested in a G, an implication, a conjunction)."""
     spec = draw(specs(abstractable=True))
     props: list[dict[str, Any]] = []
     for k in range(draw(st.integers(2, 5))):
+        if weak_until:
+            a, b, c = (draw(formulas(spec, 1)) for _ in range(3))
+            shape = draw(st.sampled_from(WEAK_UNTIL_SHAPES))
+            props.append({"name": f"p{k}-ltl", "ltl": shape.format(a=a, b=b, c=c)})
+            continue
         kinds = ["invariant", "reachable", "response", "precedence", "leads_to", "ltl"]
         kind = draw(st.sampled_from(kinds))
         body: Any
@@ -203,6 +218,25 @@ def test_generated_specs_same_verdicts(
     assert exposed == verdicts
 
 
+@settings(
+    max_examples=6,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(spec=specs_with_properties(weak_until=True))
+def test_generated_weak_until_same_verdicts(
+    tmp_path_factory: pytest.TempPathFactory, spec: Spec
+) -> None:
+    try:
+        check(spec)
+    except UnsupportedSpecError:
+        return
+    verdicts = spin_verdicts(spec, tmp_path_factory.mktemp("spin"), cflags=CFLAGS)
+    assert len(verdicts) == len(spec.properties)
+    assert_agree(spec, verdicts)
+
+
 def test_block_names_per_property() -> None:
     spec = load(SPEC)
     props = exported(parse_properties(spec), parse_assumptions(spec))
@@ -221,3 +255,45 @@ def test_export_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert entry(["export", "promela", str(SPEC)]) == 0
     assert capsys.readouterr().out == to_promela(load(SPEC))
     assert entry(["export", "promela", str(tmp_path / "missing.yaml")]) == 2
+
+
+# Weak-until properties of the bundled spec (its assumptions dropped, so the export states
+# them): ERR is left only on an acknowledgement (holds); I is left only on a held reading
+# (fails: a low-confidence reading sends I to ERR); End is never entered before R (fails:
+# the surgeon's A08 in UI); from UI, End only after the surgeon's A08 or an error (fails:
+# the surgeon's A07 leads to R, whose reading A08 ends the task); GTT never before the
+# gripper closes (holds), inside an implication.
+WEAK_UNTIL = [
+    "G (state == ERR -> (state == ERR W user == ack))",
+    "state == I W held > 0",
+    "state != End W state == R",
+    "G (state == UI -> (state != End W (user == A08 or state == ERR)))",
+    "G F state == I -> (state != GTT W gripper == closed)",
+]
+
+
+def _weak_until_spec() -> Spec:
+    spec = load(SPEC)
+    props = [{"name": f"w{k}", "ltl": text} for k, text in enumerate(WEAK_UNTIL)]
+    return dataclasses.replace(spec, properties=tuple(props), assumptions=())
+
+
+def test_weak_until_is_written_as_its_dual() -> None:
+    spec = _weak_until_spec()
+    text = to_promela(spec)
+    claims = [line for line in text.splitlines() if line.startswith("ltl w")]
+    assert len(claims) == len(WEAK_UNTIL)
+    for line in claims:
+        assert " W " not in line and "|| [](" not in line
+    # p W q is !((!q) U (!p && !q)): with p and q the bits of the atoms of w1.
+    w1 = next(line for line in claims if line.startswith("ltl w1 "))
+    m = re.search(r"!\(\(!\((\w+)\)\) U \(!\((\w+)\) && !\(\1\)\)\)", w1)
+    assert m is not None, w1
+    assert m.group(1) != m.group(2)
+
+
+def test_weak_until_same_verdicts_on_bundled_spec(tmp_path: Path) -> None:
+    spec = _weak_until_spec()
+    verdicts = spin_verdicts(spec, tmp_path, cflags=CFLAGS)
+    assert [v.status for v in verdicts] == ["holds", "fails", "fails", "fails", "holds"]
+    assert_agree(spec, verdicts)
