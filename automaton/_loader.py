@@ -64,7 +64,7 @@ RESERVED = frozenset({"state", "any", "hold", "prev", *ex.KEYWORDS})
 _RESERVED_AS = {
     "state": "the current state in expressions", "any": "the source of a transition from "
     "every state", "hold": "the output value that keeps the last one", "prev": "the "
-    "previous-tick operator prev(x)", "in": "the membership keyword (x in {A, B})",
+    "previous-tick operator prev(x)", "in": "the membership keyword (x in [A, B])",
     "and": "a logical keyword", "or": "a logical keyword", "not": "a logical keyword",
     "true": "a boolean", "false": "a boolean",
 }
@@ -166,12 +166,42 @@ class _Builder:
         if not _IDENT.match(key):
             self.err(node, f"{what} name {key!r} must be a plain name (letters, digits, _)")
             return False
-        if key in RESERVED:
-            self.reserved_used.add(key)
-            self.err(node, f"{what} name {key!r} is reserved by the spec language: it is "
-                     f"{_RESERVED_AS[key]}; choose another name, e.g. {key}_{what[:1]}")
+        return not self.reserved(key, node, what)
+
+    def reserved(self, name: str, node: Node | str, what: str) -> bool:
+        """Whether ``name`` is a word of the language; if so, one error at its declaration
+        (later uses of it are not reported again)."""
+        if name not in RESERVED:
             return False
+        self.reserved_used.add(name)
+        other = f"{name}_{what.split()[-1]}"
+        if what in ("state", "enum value"):  # names are case-sensitive
+            other = f"{name[:1].upper()}{name[1:]}' or '{other}"
+        message = (f"{what} name {name!r} is reserved by the spec language: it is "
+                   f"{_RESERVED_AS[name]}; choose another name, e.g. '{other}'")
+        self.err_at_name(node, name, message)
         return True
+
+    def err_at_name(self, node: Node | str, name: str, message: str) -> None:
+        """An error at the key that declares ``name`` (``node`` its value), else at ``node``."""
+        path = node if isinstance(node, str) else node.path
+        parent = self.source.node(path.rpartition(".")[0]) if "." in path else None
+        if parent is None or path.rpartition(".")[2] != name or name not in parent.keys:
+            self.err(node, message)
+            return
+        line, column = parent.keys[name]
+        self.problems.append(Problem(self.source.file, line, column, path, message))
+
+    def named(self, node: Node, names: tuple[str, ...] | list[str]) -> str | None:
+        """The name a scalar writes, if it is one of ``names``: a plain ``On`` or ``off`` is
+        the name as written, though YAML reads it as a boolean."""
+        if node.kind != "scalar":
+            return None
+        if isinstance(node.value, str):
+            return node.value if node.value in names else None
+        if isinstance(node.value, bool) and node.plain and node.text in names:
+            return node.text
+        return None
 
     def expression(
         self,
@@ -424,8 +454,10 @@ class _Builder:
             if isinstance(value, bool):
                 self.err(item, f"{what}: YAML read {item.text!r} as a boolean; quote it")
                 continue
-            if not isinstance(value, str) or not _IDENT.match(value) or value in ex.KEYWORDS:
+            if not isinstance(value, str) or not _IDENT.match(value):
                 self.err(item, f"{what}: an enum value must be a plain name, got {show(item)}")
+                continue
+            if self.reserved(value, item, "enum value"):
                 continue
             if value in values:
                 self.err(item, f"{what}: duplicate value {value!r}")
@@ -436,8 +468,9 @@ class _Builder:
     def constant(self, node: Node, domain: Domain, what: str) -> Value | None:
         value = node.value
         if isinstance(domain, EnumDomain):
-            if isinstance(value, str) and value in domain.values:
-                return value
+            name = self.named(node, domain.values)
+            if name is not None:
+                return name
             self.err(node, f"{what} must be one of {', '.join(domain.values)}, got {show(node)}")
         elif isinstance(domain, BoolDomain):
             if isinstance(value, bool):
@@ -571,14 +604,18 @@ class _Builder:
             )
             desc = self.string(spec.get("description"), "description") or ""
             out[key] = State(key, MappingProxyType(values), flags["initial"], flags["final"], desc)
-        if not initial and names:
+        # A state skipped for its reserved name was reported; it may be the initial one.
+        skipped = [nodes[k] for k in nodes if k not in names]
+        if not initial and names and not any(
+            getattr(n.get("initial"), "value", None) is True for n in skipped
+        ):
             self.err("$.states", "no initial state; mark exactly one state with 'initial: true'")
         for extra in initial[1:]:
             self.err(
                 f"$.states.{extra}.initial",
                 f"more than one initial state ({', '.join(initial)}); exactly one is allowed",
             )
-        if not names and nodes is not None:
+        if not nodes:
             self.err("$.states", "a spec needs at least one state")
         return out
 
@@ -596,10 +633,9 @@ class _Builder:
         values: dict[str, OutputValue] = {}
         for key, child in given.items():
             if key not in outputs:
-                self.err(
-                    child,
-                    f"state {state} sets unknown output {key!r}{did_you_mean(key, list(outputs))}",
-                )
+                if key not in self.reserved_used:
+                    self.err(child, f"state {state} sets unknown output {key!r}"
+                             f"{did_you_mean(key, list(outputs))}")
                 continue
             got = self.output_value(child, outputs[key], scope, f"state {state} output {key}")
             if got is None:
@@ -634,8 +670,8 @@ class _Builder:
             isinstance(value, int | float) and isinstance(domain, RealDomain)
         ):
             return self.constant(node, domain, what)
-        if isinstance(domain, EnumDomain) and isinstance(value, str) and value in domain.values:
-            return value
+        if isinstance(domain, EnumDomain) and self.named(node, domain.values) is not None:
+            return self.named(node, domain.values)
         got = self.expression(node, scope, what, want=type_of(output.name, domain))
         if got is None:
             return None
@@ -660,11 +696,12 @@ class _Builder:
                 "(e.g. 'on_invalid: ERR'); a supervisor must fail safe",
             )
             return None
-        name = self.string(node, "on_invalid")
+        name = self.named(node, names)
         if name is None:
-            return None
-        if name not in names:
-            self.err(node, f"on_invalid names unknown state {name!r}{did_you_mean(name, names)}")
+            written = self.string(node, "on_invalid")
+            if written is not None and written not in self.reserved_used:
+                self.err(node, f"on_invalid names unknown state {written!r}"
+                         f"{did_you_mean(written, names)}")
             return None
         state = states.get(name)
         if state is not None:
@@ -698,10 +735,11 @@ class _Builder:
             if to is None:
                 self.err(child, f"transition {index} needs 'to: STATE'")
             else:
-                target = self.string(to, "to")
-                if target is not None and target not in states:
-                    self.err(to, f"unknown target state {target!r}{did_you_mean(target, states)}")
-                    target = None
+                target = self.named(to, states)
+                written = self.string(to, "to") if target is None else None
+                if written is not None and written not in self.reserved_used:
+                    self.err(to, f"unknown target state {written!r}"
+                             f"{did_you_mean(written, states)}")
             when = spec.get("when")
             guard = None
             if when is None:
@@ -716,7 +754,7 @@ class _Builder:
             name = f"t{index}"
             if "name" in spec:
                 given = self.string(spec["name"], "name", required=True)
-                if given is not None:
+                if given is not None and not self.reserved(given, spec["name"], "transition"):
                     if given in names_seen:
                         self.err(
                             spec["name"],
@@ -773,20 +811,19 @@ class _Builder:
         names: list[str] = []
         ok = True
         for item in items:
-            if item.kind != "scalar" or not isinstance(item.value, str):
-                self.err(item, f"{what} must name states, got {show(item)}")
+            name = self.named(item, states)
+            if name is None:
                 ok = False
-            elif item.value not in states:
-                self.err(
-                    item,
-                    f"{what} names unknown state {item.value!r}{did_you_mean(item.value, states)}",
-                )
-                ok = False
-            elif item.value in names:
-                self.err(item, f"{what} names state {item.value!r} twice")
+                if item.kind != "scalar" or not isinstance(item.value, str):
+                    self.err(item, f"{what} must name states, got {show(item)}")
+                elif item.value not in self.reserved_used:
+                    self.err(item, f"{what} names unknown state {item.value!r}"
+                             f"{did_you_mean(item.value, states)}")
+            elif name in names:
+                self.err(item, f"{what} names state {name!r} twice")
                 ok = False
             else:
-                names.append(item.value)
+                names.append(name)
         return names if ok else None
 
     def resets(self, node: Node | None, timers: Mapping[str, Timer]) -> tuple[str, ...] | None:
@@ -797,11 +834,12 @@ class _Builder:
         ok = True
         for item in items:
             if not isinstance(item.value, str) or item.value not in timers:
-                self.err(
-                    item,
-                    f"reset names unknown timer {show(item)}"
-                    f"{did_you_mean(str(item.value), list(timers))}",
-                )
+                if item.value not in self.reserved_used:
+                    self.err(
+                        item,
+                        f"reset names unknown timer {show(item)}"
+                        f"{did_you_mean(str(item.value), list(timers))}",
+                    )
                 ok = False
             elif item.value not in names:
                 names.append(item.value)

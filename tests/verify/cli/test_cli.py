@@ -179,9 +179,9 @@ def test_a_reserved_name_is_one_problem_that_says_what_the_name_means(tmp_path: 
     assert res.returncode == 2 and "Traceback" not in res.stderr
     problems = [line for line in res.stderr.splitlines() if line.startswith(str(path))]
     assert len(problems) == 2, res.stderr  # no knock-on 'unknown name' in the guards
-    assert problems[0].startswith(f"{path}:4:20: parameter name 'hold' is reserved")
+    assert problems[0].startswith(f"{path}:4:14: parameter name 'hold' is reserved")
     assert "the output value that keeps the last one" in problems[0]
-    assert "'in' is reserved" in problems[1] and "membership keyword (x in {A, B})" in problems[1]
+    assert "'in' is reserved" in problems[1] and "membership keyword (x in [A, B])" in problems[1]
 
 
 def test_monitor_names_every_invalid_sample_and_an_all_invalid_trace_is_no_evidence(
