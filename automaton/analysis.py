@@ -32,6 +32,7 @@ from typing import Any, TypeVar
 
 from ._console import Console, console, in_state, reads, through_timers, values_compared
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
+from ._hints import did_you_mean
 from ._kernel import COMPILED, regions, walk_product, walk_states
 from ._regions import (
     InputPartition,
@@ -62,6 +63,7 @@ __all__ = [
     "TransitionRule",
     "comparisons",
     "console",
+    "did_you_mean",
     "first_int",
     "from_ordinal",
     "in_state",

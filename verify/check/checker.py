@@ -29,11 +29,18 @@ from automaton.analysis import Codegen
 from automaton.model import RealDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
 from verify.check.evaluator import Evaluator
-from verify.check.lasso import lasso
-from verify.logic.ltl import Atom, Binary, Unary, atoms, future_free, state_formula
+from verify.check.fair import MonitorStep, fair_event, fair_lasso, satisfiable
+from verify.logic.ltl import Atom, Unary, atoms, future_free
 from verify.logic.past import PastMonitor
 from verify.logic.propcode import required_on_invalid_ticks
-from verify.logic.properties import Assumption, Property, parse_assumptions, parse_properties
+from verify.logic.properties import (
+    TEMPORAL_KINDS,
+    Assumption,
+    Property,
+    assumptions_of,
+    parse_assumptions,
+    parse_properties,
+)
 
 __all__ = ["Counterexample", "Report", "Result", "check"]
 
@@ -135,6 +142,18 @@ def _first(a: Abstraction, values: list[list[bool]]) -> tuple[int, Edge] | None:
     return None
 
 
+def _invariant_step(a: Abstraction, p: Property, ev: Evaluator) -> MonitorStep:
+    """The invariant's monitor: its event is a tick that violates it."""
+    values = ev.values(p.parts[""])
+    skip_invalid = not required_on_invalid_ticks(p.parts[""], a.sup.spec)
+    edges = a.edges
+
+    def step(m: None, i: int, k: int) -> tuple[None, bool]:
+        return None, not values[i][k] and not (skip_invalid and edges[i][k].cls == INVALID)
+
+    return step
+
+
 def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     expr = p.parts[""]
     values = ev.values(expr)
@@ -165,6 +184,20 @@ def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
         return Result(p.name, p.kind, "fails", f"no run reaches it{avoiding}", line=p.line)
     cex = _counterexample(a, path)
     return Result(p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line)
+
+
+def _reach_step(p: Property, ev: Evaluator) -> MonitorStep:
+    """The reachability property's monitor: its event is the target reached with no avoided
+    tick before it (its memory: whether an avoided tick has passed)."""
+    target = ev.values(p.parts[""])
+    avoid = ev.values(p.parts["avoiding"]) if "avoiding" in p.parts else None
+
+    def step(gone: bool, i: int, k: int) -> tuple[bool, bool]:
+        if gone or target[i][k]:
+            return gone, not gone
+        return avoid is not None and avoid[i][k], False
+
+    return step
 
 
 def _reach_avoiding(
@@ -224,11 +257,11 @@ def _triggered(values: list[list[bool]]) -> bool:
     return any(any(row) for row in values)
 
 
-def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
+def _response_step(p: Property, ev: Evaluator) -> MonitorStep:
+    """The response's monitor: its memory is the age of the oldest unanswered 'if' (None when
+    there is none); its event, a tick where that age reaches ``within`` unanswered."""
     trigger, goal = ev.values(p.parts["if"]), ev.values(p.parts["then"])
     within = p.within if p.within is not None else 0
-    if not _triggered(trigger):
-        return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", line=p.line)
 
     def step(m: int | None, i: int, k: int) -> tuple[int | None, bool]:
         if goal[i][k]:
@@ -236,7 +269,15 @@ def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
         m2 = (0 if trigger[i][k] else None) if m is None else m + 1
         return m2, m2 is not None and m2 >= within
 
-    path = _product(a, None, step)
+    return step
+
+
+def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
+    trigger = ev.values(p.parts["if"])
+    within = p.within if p.within is not None else 0
+    if not _triggered(trigger):
+        return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", line=p.line)
+    path = _product(a, None, _response_step(p, ev))
     if path is None:
         return Result(p.name, p.kind, "holds", line=p.line)
     cex = _counterexample(a, path)
@@ -250,17 +291,23 @@ def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     )
 
 
-def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
+def _precedence_step(p: Property, ev: Evaluator) -> MonitorStep:
+    """The precedence's monitor: its memory is whether 'before' has held; its event, 'then'
+    before that."""
     before, then = ev.values(p.parts["before"]), ev.values(p.parts["then"])
-    if not _triggered(then):
-        return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
 
     def step(seen: bool, i: int, k: int) -> tuple[bool, bool]:
         if then[i][k] and not seen:
             return seen, True
         return seen or before[i][k], False
 
-    path = _product(a, False, step)
+    return step
+
+
+def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
+    if not _triggered(ev.values(p.parts["then"])):
+        return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
+    path = _product(a, False, _precedence_step(p, ev))
     if path is None:
         return Result(p.name, p.kind, "holds", line=p.line)
     cex = _counterexample(a, path)
@@ -373,19 +420,6 @@ def _output_ranges(a: Abstraction) -> Result:
     return Result("output_ranges", "builtin", "holds")
 
 
-def _response_pair(f: Any) -> tuple[Any, Any] | None:
-    """``(p, q)`` when ``f`` is ``G (p -> F q)`` with state formulas p and q."""
-    if not (isinstance(f, Unary) and f.op == "G" and isinstance(f.arg, Binary)):
-        return None
-    body = f.arg
-    if body.op != "->" or not state_formula(body.left):
-        return None
-    right = body.right
-    if isinstance(right, Unary) and right.op == "F" and state_formula(right.arg):
-        return body.left, right.arg
-    return None
-
-
 def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
     """For ``G p`` with ``p`` over atoms and past operators: no reachable tick falsifies it.
 
@@ -428,34 +462,7 @@ def _temporal(
         # A safety formula that no finite run violates holds on every run, whatever the
         # assumptions (they only remove runs); only a violation needs the fair-lasso search.
         return Result(p.name, p.kind, "holds", "", None, names, p.line)
-    negated: Any = Unary("not", p.formula)
-    target = negated
-    justice, persistence = [], []
-    responses: list[tuple[Any, Any]] = []
-    rest: list[Any] = []
-    for x in assumptions:
-        f = x.formula
-        inner = f.arg.arg if isinstance(f, Unary) and isinstance(f.arg, Unary) else None
-        if inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("G", "F"):
-            justice.append(inner)  # G F p: a fairness condition on the loop
-        elif inner is not None and state_formula(inner) and (f.op, f.arg.op) == ("F", "G"):
-            persistence.append(inner)  # F G p: the loop stays where p holds
-        else:
-            target = Binary("and", f, target)
-            pair = _response_pair(f)
-            if pair is None:
-                rest.append(f)
-            else:
-                responses.append(pair)
-    if responses:
-        # First with each G (p -> F q) as a loop condition: more runs than the assumption
-        # allows, so no lasso proves the property; a lasso is confirmed by the exact search.
-        loose = negated
-        for f in rest:
-            loose = Binary("and", f, loose)
-        if lasso(a, loose, ev.atom_values, justice, persistence, responses) is None:
-            return Result(p.name, p.kind, "holds", "", None, names, p.line)
-    found = lasso(a, target, ev.atom_values, justice, persistence)
+    found = fair_lasso(a, Unary("not", p.formula), ev.atom_values, assumptions)
     if found is None:
         return Result(p.name, p.kind, "holds", "", None, names, p.line)
     path, loop_start = found
@@ -469,6 +476,85 @@ def _temporal(
         names,
         p.line,
     )
+
+
+class _FairRuns:
+    """Properties under the assumptions they name: judged on the runs that satisfy them."""
+
+    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
+        self.a, self.ev = a, ev
+        self.satisfiable: dict[tuple[str, ...], bool] = {}
+
+    def judge(self, p: Property, given: tuple[Assumption, ...], plain: Result) -> Result:
+        """``p``'s result under ``given``, from ``plain``: its result on every run (for
+        ``leads_to`` and ``ltl``: already under ``given``)."""
+        names = tuple(x.name for x in given)
+        if names not in self.satisfiable:
+            self.satisfiable[names] = satisfiable(self.a, self.ev.atom_values, given) is not None
+        if not self.satisfiable[names]:
+            message = f"no run satisfies its assumptions ({', '.join(names)})"
+            return Result(p.name, p.kind, "vacuous", message, None, names, p.line)
+        if p.kind == "reachable":
+            return self.reachable(p, given, plain)
+        if p.kind in TEMPORAL_KINDS or plain.status != "fails":
+            # Whatever holds on every run holds on those that satisfy the assumptions.
+            status, message, cex = plain.status, plain.message, plain.counterexample
+        else:
+            status, message, cex = self.violation(p, given)
+        trigger = {"response": "if", "leads_to": "if", "precedence": "then"}.get(p.kind)
+        if status == "holds" and trigger is not None and not self.happens(p, trigger, given):
+            status, message = "vacuous", (
+                f"its '{trigger}' never holds on a run that satisfies its assumptions"
+            )
+        return Result(p.name, p.kind, status, message, cex, names, p.line)
+
+    def violation(
+        self, p: Property, given: tuple[Assumption, ...]
+    ) -> tuple[Status, str, Counterexample | None]:
+        """A safety property that some run violates: a violating run that satisfies the
+        assumptions, as a lasso, or holds."""
+        if p.kind == "invariant":
+            start, step = None, _invariant_step(self.a, p, self.ev)
+        elif p.kind == "response":
+            start, step = None, _response_step(p, self.ev)
+        else:
+            start, step = False, _precedence_step(p, self.ev)
+        found = fair_event(self.a, start, step, self.ev.atom_values, given)
+        if found is None:
+            return "holds", "", None
+        (path, loop_start), tick = found
+        cex = _counterexample(self.a, path, loop_start)
+        return "fails", (
+            f"violated at tick {tick}, on a run that satisfies its assumptions (it loops from "
+            f"tick {loop_start})"
+        ), cex
+
+    def reachable(self, p: Property, given: tuple[Assumption, ...], plain: Result) -> Result:
+        """A witness that satisfies the assumptions: a lasso through the target."""
+        names = tuple(x.name for x in given)
+        found = None
+        if plain.status == "holds":
+            found = fair_event(self.a, False, _reach_step(p, self.ev), self.ev.atom_values, given)
+        if found is None:
+            avoiding = " without passing through 'avoiding'" if "avoiding" in p.parts else ""
+            message = f"no run that satisfies its assumptions reaches it{avoiding}"
+            return Result(p.name, p.kind, "fails", message, None, names, p.line)
+        (path, loop_start), tick = found
+        cex = _counterexample(self.a, path, loop_start)
+        message = (
+            f"witness of {tick + 1} ticks, on a run that satisfies its assumptions (it loops "
+            f"from tick {loop_start})"
+        )
+        return Result(p.name, p.kind, "holds", message, cex, names, p.line)
+
+    def happens(self, p: Property, part: str, given: tuple[Assumption, ...]) -> bool:
+        """Whether ``part`` of ``p`` holds on some tick of a run that satisfies ``given``."""
+        values = self.ev.values(p.parts[part])
+
+        def step(m: None, i: int, k: int) -> tuple[None, bool]:
+            return None, values[i][k]
+
+        return fair_event(self.a, None, step, self.ev.atom_values, given) is not None
 
 
 def _parameter_constraints(spec: Spec) -> Result:
@@ -517,12 +603,20 @@ def results(spec: Spec, a: Abstraction, *, like: Evaluator | None = None) -> Ite
     yield _dead_transitions(a)
     yield _traps(a)
     yield _output_ranges(a)
-    temporal = [p for p in properties if p.kind in ("ltl", "leads_to")]
+    # Properties under named assumptions search fair lassos: they come last, with the
+    # temporal ones.
+    later = [p for p in properties if p.kind in TEMPORAL_KINDS or p.assumptions]
     for p in properties:
-        if p not in temporal:
+        if p not in later:
             yield _CHECKERS[p.kind](a, p, ev)
-    for p in temporal:
-        yield _temporal(a, p, ev, assumptions)
+    runs = _FairRuns(a, ev)
+    for p in later:
+        given = assumptions_of(p, assumptions)
+        if p.kind in TEMPORAL_KINDS:
+            plain = _temporal(a, p, ev, given)
+        else:
+            plain = _CHECKERS[p.kind](a, p, ev)
+        yield runs.judge(p, given, plain) if p.assumptions else plain
 
 
 def check(spec: Spec, sup: Supervisor | None = None) -> Report:

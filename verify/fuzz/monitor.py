@@ -76,7 +76,10 @@ class MonitorRun(NamedTuple):
 
 
 def monitorable(p: Property) -> bool:
-    """Whether ``p`` has a verdict on every finite prefix of a run."""
+    """Whether ``p`` has a verdict on every finite prefix of a run (not under assumptions it
+    names: a violating prefix counts only if it extends to a run that satisfies them)."""
+    if p.assumptions:
+        return False
     if p.kind in ("invariant", "response", "precedence"):
         return True
     if p.kind == "ltl":

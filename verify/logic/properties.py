@@ -24,7 +24,10 @@ Expressions see the tick's inputs, the state, outputs and timers *after* the tic
 and ``prev(x)`` for the value of a state, output or timer on the previous tick (before the
 first tick: the initial state, its outputs, timers at 0). ``within`` is ``N ticks`` or
 ``"X s"`` (a whole number of periods). ``assumptions:`` lists LTL formulas (strings, or
-mappings with ``name`` and ``ltl``) that ``leads_to`` and ``ltl`` verdicts are checked under.
+mappings with ``name`` and ``ltl``; a string's name is ``A1``, ``A2``... by its place). A
+property of any kind may list the names of those it is checked under (``assumptions: [a, b]``,
+see :func:`assumptions_of`); without the key ``leads_to`` and ``ltl`` are checked under all of
+them and the other kinds under none.
 
     >>> from automaton import load
     >>> props = parse_properties(load("specs/pick_and_place.yaml"))
@@ -35,14 +38,14 @@ mappings with ``name`` and ``ltl``) that ``leads_to`` and ``ltl`` verdicts are c
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any, Literal, NamedTuple
 
 from automaton import Spec, SpecError
 from automaton import expr as ex
-from automaton.analysis import per_spec, scope_of
+from automaton.analysis import did_you_mean, per_spec, scope_of
 from automaton.errors import Problem
 from verify.logic.ltl import Atom, Binary, Unary, check_prev, expressions, parse_ltl
 
@@ -50,6 +53,8 @@ __all__ = [
     "KINDS",
     "Assumption",
     "Property",
+    "assumption_names",
+    "assumptions_of",
     "parse_assumptions",
     "parse_properties",
     "property_expressions",
@@ -64,6 +69,7 @@ _PARTS: dict[str, tuple[str, ...]] = {
     "leads_to": ("if", "then"),
     "precedence": ("before", "then"),
 }
+_COMMON_KEYS = ("name", "requirement", "description", "assumptions")
 _WITHIN = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(ticks?|s)\s*\Z")
 
 
@@ -83,6 +89,7 @@ class Property:
     description: str = ""
     line: int = field(default=0, compare=False)
     formula: Any = None  # the LTL formula (verify.logic.ltl) for ltl and leads_to
+    assumptions: tuple[str, ...] | None = None  # the names it lists; None: the key is absent
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +99,27 @@ class Assumption:
     name: str
     text: str
     formula: Any
+
+
+TEMPORAL_KINDS = ("leads_to", "ltl")
+
+
+def assumptions_of(p: Property, assumptions: Sequence[Assumption]) -> tuple[Assumption, ...]:
+    """The assumptions ``p`` is checked under: those it names, in its order; without the key,
+    all of the spec's for ``leads_to`` and ``ltl``, none for the other kinds."""
+    if p.assumptions is None:
+        return tuple(assumptions) if p.kind in TEMPORAL_KINDS else ()
+    return tuple(a for name in p.assumptions for a in assumptions if a.name == name)
+
+
+def assumption_names(spec: Spec) -> tuple[str, ...]:
+    """The name of each of the spec's assumptions, in order (``A<k>`` where none is given),
+    read from the spec as written."""
+    out = []
+    for index, raw in enumerate(spec.assumptions):
+        name = raw.get("name") if isinstance(raw, dict) else None
+        out.append(f"A{index + 1}" if name is None else str(name))
+    return tuple(out)
 
 
 def property_expressions(p: Property | Assumption) -> list[ex.Expr]:
@@ -141,6 +169,7 @@ class _Header(NamedTuple):
     requirement: str | None
     description: str
     line: int
+    assumptions: tuple[str, ...] | None
 
     def property(
         self,
@@ -162,6 +191,7 @@ class _Header(NamedTuple):
             description=self.description,
             line=self.line,
             formula=formula,
+            assumptions=self.assumptions,
         )
 
 
@@ -174,6 +204,7 @@ class _PropertyReader:
         self.scope = scope_of(spec, outputs=True)
         self.seen: dict[str, int] = {}
         self.requirements = set(spec.requirements)
+        self.assumption_names = assumption_names(spec)
 
     def err(self, where: str, message: str, offset: int = 0) -> None:
         self.problems.append(self.spec.source.problem(where, message, offset))
@@ -198,6 +229,7 @@ class _PropertyReader:
             requirement=requirement,
             description=desc if isinstance(desc, str) else "",
             line=node.line if node is not None else 0,
+            assumptions=self._assumptions(path, name, raw),
         )
         if kind == "ltl":
             formula = _formula(self.spec, raw[kind], f"{path}.ltl", self.err)
@@ -224,7 +256,7 @@ class _PropertyReader:
 
     def _kind(self, path: str, name: str, raw: dict[str, Any]) -> str | None:
         kinds = [k for k in KINDS if k in raw]
-        unknown = [k for k in raw if k not in (*KINDS, "name", "requirement", "description")]
+        unknown = [k for k in raw if k not in (*KINDS, *_COMMON_KEYS)]
         for key in unknown:
             self.err(
                 f"{path}.{key}",
@@ -251,6 +283,32 @@ class _PropertyReader:
                 f"{known})",
             )
         return requirement if isinstance(requirement, str) else None
+
+    def _assumptions(self, path: str, name: str, raw: dict[str, Any]) -> tuple[str, ...] | None:
+        """``assumptions: [NAME, ...]``: names of the spec's assumptions, each once."""
+        if "assumptions" not in raw:
+            return None
+        given = raw["assumptions"]
+        where = f"{path}.assumptions"
+        if not isinstance(given, list):
+            self.err(where, f"property {name}: assumptions must be a list of assumption names "
+                     f"(e.g. 'assumptions: [{self.assumption_names[0]}]')"
+                     if self.assumption_names else f"property {name}: assumptions must be a "
+                     "list of the names of the spec's assumptions")
+            return None
+        out: list[str] = []
+        known = self.assumption_names
+        for k, item in enumerate(given):
+            if isinstance(item, str) and item in known:
+                if item in out:
+                    self.err(f"{where}[{k}]", f"property {name} names assumption {item!r} twice")
+                out.append(item)
+                continue
+            listed = ", ".join(known) or "none: add them under 'assumptions:'"
+            hint = did_you_mean(item, known) if isinstance(item, str) else ""
+            self.err(f"{where}[{k}]", f"property {name} names unknown assumption {item!r}"
+                     f"{hint} (assumptions: {listed})")
+        return tuple(dict.fromkeys(out))
 
     def _parts_property(
         self, path: str, name: str, kind: str, body: Any, common: _Header

@@ -13,7 +13,7 @@ from automaton.analysis import InputPartition, comparisons, partition
 from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain, Value
 from verify.logic.ltl import expressions
 from verify.logic.propcode import PropertyCodegen, output_expr
-from verify.logic.properties import Assumption, Property, parse_assumptions
+from verify.logic.properties import Assumption, Property, assumptions_of, parse_assumptions
 from verify.spin.syntax import (
     FALSE,
     TRUE,
@@ -37,19 +37,23 @@ them (see :func:`spin_formula`)."""
 
 
 def _temporal_ok(p: Property, assumptions: Sequence[Assumption]) -> bool:
-    """Whether the export states ``p``: an LTL formula SPIN can say, in a spec without
-    assumptions (SPIN's own LTL translation of fairness assumptions such as ``F G p`` and
-    ``G (p -> F q)`` in a claim ran for minutes on the bundled spec without finishing)."""
+    """Whether the export states ``p``: checked under no assumption (SPIN's own LTL
+    translation of fairness assumptions such as ``F G p`` and ``G (p -> F q)`` in a claim ran
+    for minutes on the bundled spec without finishing), and, for ``leads_to`` and ``ltl``, a
+    formula SPIN can say."""
+    if assumptions_of(p, assumptions):
+        return False
     if p.kind not in ("leads_to", "ltl"):
         return True
-    return not assumptions and spin_formula(p.formula, lambda _a: "a") is not None
+    return spin_formula(p.formula, lambda _a: "a") is not None
 
 
 def exported(
     properties: Iterable[Property], assumptions: Sequence[Assumption]
 ) -> tuple[Property, ...]:
-    """The properties the export writes, in order: every kind in :data:`EXPORTED_KINDS`,
-    ``leads_to``/``ltl`` only without past operators or X, in a spec without assumptions."""
+    """The properties the export writes, in order: every kind in :data:`EXPORTED_KINDS`
+    checked under no assumption (``leads_to``/``ltl``: in a spec without assumptions, or
+    naming none), ``leads_to``/``ltl`` only without past operators or X."""
     return tuple(p for p in properties if p.kind in EXPORTED_KINDS and _temporal_ok(p, assumptions))
 
 
@@ -109,14 +113,11 @@ class PromelaModel:
         self.skipped = tuple(p for p in properties if p not in chosen)
         properties = chosen
         self.spec = spec
-        # Atoms of the exported LTL formulas (and of the assumptions they are checked under),
-        # each a bit the tick computes; by text, so that formulas share them.
+        # Atoms of the exported LTL formulas (none is checked under assumptions), each a bit
+        # the tick computes; by text, so that formulas share them.
         self.atoms: dict[str, ex.Expr] = {}
-        temporal = [p for p in properties if p.kind in ("leads_to", "ltl")]
-        for f in [p.formula for p in temporal] + (
-            [x.formula for x in self.assumptions] if temporal else []
-        ):
-            for e in expressions(f):
+        for p in properties:
+            for e in expressions(p.formula) if p.kind in ("leads_to", "ltl") else ():
                 self.atoms.setdefault(ex.unparse(e), e)
         self.expose = expose
         self.gate = True  # atoms reading inputs are false on invalid ticks (properties)

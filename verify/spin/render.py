@@ -227,10 +227,7 @@ class PromelaWriter:
 
     def temporal(self, prop: Property, block: tuple[str, ...]) -> None:
         base = block[0]
-        claim = spin_formula(prop.formula, self.bit)
-        given = [spin_formula(x.formula, self.bit) for x in self.m.assumptions]
-        if given:
-            claim = f"({' && '.join(f'({g})' for g in given)}) -> ({claim})"
+        claim = spin_formula(prop.formula, self.bit)  # exported: under no assumption
         # From the first tick on: before it, every bit is 0 and means nothing.
         self.claims.append(f"ltl {base} {{ !ticked U (ticked && ({claim})) }}")
         if prop.kind == "leads_to":
