@@ -58,6 +58,11 @@ FAULT = textwrap.dedent(
       - name: done_after_work
         precedence: {before: state == Work, then: state == Done}
         assumptions: [no_fault]
+      - name: rest_after_work
+        precedence: {before: state == Work, then: "state in [Done, Fault]"}
+        assumptions: [no_fault]
+      - name: rest_after_work_on_every_run
+        precedence: {before: state == Work, then: "state in [Done, Fault]"}
       - {name: done_reachable, reachable: state == Done, assumptions: [no_fault, requests]}
       - {name: done_reachable_quietly, reachable: state == Done, assumptions: [quiet]}
       - name: work_never_starts_quietly
@@ -76,6 +81,8 @@ EXPECTED = {
     "work_is_done": ("holds", ""),
     "work_is_done_on_every_run": ("fails", "'then' did not hold within 1 ticks of 'if'"),
     "done_after_work": ("holds", ""),
+    "rest_after_work": ("holds", ""),
+    "rest_after_work_on_every_run": ("fails", "'then' held before 'before' ever did"),
     "done_reachable": (
         "holds",
         "witness of 2 ticks, on a run that satisfies its assumptions (it loops from tick 3)",
@@ -189,7 +196,7 @@ def test_named_assumptions_are_neither_fuzzed_nor_exported() -> None:
     assert monitorable(props["safety_twice_listed"])  # assumptions: [] is none
     names = [p.name for p in exported(parse_properties(spec), parse_assumptions(spec))]
     assert names == ["never_fault_on_every_run", "work_is_done_on_every_run",
-                     "safety_twice_listed"]
+                     "rest_after_work_on_every_run", "safety_twice_listed"]
     assert "never_fault (invariant): not exported" in to_promela(spec)
 
 
@@ -297,3 +304,18 @@ def test_verdicts_agree_with_their_ltl_twins(
         assert r.status == expected, (kind, r, t)
         if r.counterexample is not None:
             _loop_repeats(spec, r.counterexample)
+
+
+def test_spin_agrees_on_what_the_export_states(tmp_path: Any) -> None:
+    """A spec with assumptions: its properties under none are exported, an LTL one naming
+    none included, and real SPIN gives their verdicts."""
+    from verify.spin import spin_verdicts
+
+    extra = "  - {name: work_ends, ltl: G (state == Work -> F state == Done), assumptions: []}\n"
+    spec = loads(FAULT + extra, "fault.yaml")
+    verdicts = {v.name: v.status for v in spin_verdicts(spec, tmp_path, cflags=("-O0",))}
+    got = _results(spec)
+    assert verdicts == {name: got[name].status for name in verdicts}
+    assert verdicts["work_ends"] == "fails" and got["work_ends"].assumptions == ()
+    assert set(verdicts) == {"never_fault_on_every_run", "work_is_done_on_every_run",
+                             "rest_after_work_on_every_run", "safety_twice_listed", "work_ends"}
