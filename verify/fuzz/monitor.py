@@ -237,6 +237,11 @@ class Monitor:
         """One tick: the new memory, and whether the property held on it."""
         raise NotImplementedError
 
+    def reads(self) -> tuple[ex.Expr, ...]:
+        """Every expression :meth:`advance` may ask ``truth`` for (the same objects): its
+        step is a function of its memory, their values and whether the tick was invalid."""
+        raise NotImplementedError
+
     def step(self, tick: Tick, sample: Mapping[str, Any] | Any) -> bool:
         """Advance one tick; False when the property is violated on this tick."""
         return self._step_args(self._ctx.arguments(tick, sample, self._prev))
@@ -287,6 +292,9 @@ class _Invariant(Monitor):
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         return None, (invalid and self._skip_invalid) or truth(self._expr)
 
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._expr,)
+
     def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
         # The same as advance, without the indirection (invariants are most monitors).
         return None, (args[-1] and self._skip_invalid) or self._fn(*args)
@@ -318,6 +326,9 @@ class _Response(Monitor):
             return pending ^ self._due_bit, False  # reported once; the others stay pending
         return pending, True
 
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._then, self._if)
+
     def _margin(self, args: tuple[Any, ...]) -> float:
         rob_then = self._ctx.robustness(self._then, args)
         if self._due:
@@ -338,6 +349,9 @@ class _Precedence(Monitor):
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         ok = memory or not truth(self._t)
         return memory or truth(self._b), ok
+
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._t, self._b)
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         return _INF if self._before else -self._ctx.robustness(self._t, args)
@@ -361,6 +375,10 @@ class _PastLTL(Monitor):
 
         ok = self._past.value(self._body, look, memory)
         return self._past.update(look, memory), ok
+
+    def reads(self) -> tuple[ex.Expr, ...]:
+        unique = {id(e): e for e in expressions(self._body)}
+        return tuple(unique.values())
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         return self._rob(self._body, args)

@@ -10,15 +10,14 @@ supervisor's generated rule and the monitors' own :meth:`~verify.monitor.Monitor
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import regions, strides, walk_product
+from automaton.analysis import regions, strides, uses, walk_product
 from automaton.model import BoolDomain, EnumDomain
 from verify.check.abstraction import INVALID, Abstraction, Edge, build
 from verify.check.evaluator import Evaluator
@@ -53,104 +52,99 @@ class Product:
         self._build()
 
     def _build(self) -> None:
-        """Explore the nodes reachable from the initial one, breadth first, one row of
-        successors, violated bits and transitions per node (one entry per edge)."""
+        """Explore the nodes reachable from the initial one, breadth first and a level at a
+        time, one row of successors, violated bits and transitions per node (one entry per
+        edge of its configuration).
+
+        A monitor's step is a function of its memory, the values on the edge of the
+        expressions it reads and whether the tick was invalid (:meth:`Monitor.reads`): those
+        values are computed once per distinct reading of the edges (:class:`_EdgeValues`),
+        and each monitor's step once per (memory, values) pair it meets. A monitor whose
+        memory never changes (an invariant) contributes per-edge bits only; the nodes are the
+        configurations times the memories of the others."""
         a, ms = self.a, self.monitors
-        ev = Evaluator(a)
-        parts: dict[int, Callable[[int, Edge], bool]] = {}
-        keep: list[ex.Expr] = []
-
-        def part(node: ex.Expr) -> Callable[[int, Edge], bool]:
-            fn = parts.get(id(node))
-            if fn is None:
-                fn = parts[id(node)] = ev.part(node)
-                keep.append(node)
-            return fn
-
-        start = (0, tuple(m.initial() for m in ms))
-        index: dict[tuple[int, tuple[Any, ...]], int] = {start: 0}
-        nodes = [start]
-        rows_next: list[list[int]] = []
-        rows_bad: list[list[int]] = []
-        rows_tr: list[list[int]] = []
-        # A monitor's step depends only on its own memory and the edge: nodes that share a
-        # configuration share both the truths of its edges and most monitors' steps.
-        truths: dict[tuple[int, int], dict[int, bool]] = {}
-        steps: dict[tuple[int, Any, int, int], tuple[Any, bool]] = {}
-        queue = deque([0])
-        while queue:
-            p = queue.popleft()
-            cfg, memories = nodes[p]
-            r_next, r_bad, r_tr = [], [], []
-            for e, edge in enumerate(a.edges[cfg]):
-                cache = truths.setdefault((cfg, e), {})
-
-                def truth(
-                    node: ex.Expr, cfg: int = cfg, edge: Edge = edge, cache: dict[int, bool] = cache
-                ) -> bool:
-                    v = cache.get(id(node))
-                    if v is None:
-                        v = cache[id(node)] = part(node)(cfg, edge)
-                    return v
-
-                invalid = edge.cls == INVALID
-                bits = 0
-                new = []
-                for j, (m, mem) in enumerate(zip(ms, memories, strict=True)):
-                    key_j = (j, mem, cfg, e)
-                    got = steps.get(key_j)
-                    if got is None:
-                        got = steps[key_j] = m.advance(mem, truth, invalid)
-                    mem2, ok = got
-                    new.append(mem2)
-                    if not ok:
-                        bits |= 1 << j
-                key = (edge.target, tuple(new))
+        values = _EdgeValues(a, Evaluator(a))
+        steps = [_MonitorSteps(m, j, values) for j, m in enumerate(ms)]
+        stateful = [st for st in steps if not st.constant]
+        fixed_bad = np.zeros(values.n, dtype=np.uint64)
+        for st in steps:
+            if st.constant:
+                fixed_bad |= st.bad_bits(np.zeros(values.n, dtype=np.intp), np.arange(values.n))
+        index: dict[tuple[int, ...], int] = {(0, *(0 for _ in stateful)): 0}
+        node_cfg = [np.zeros(1, dtype=np.intp)]
+        node_mem = [[np.zeros(1, dtype=np.intp)] for _ in stateful]
+        frontier_cfg, frontier_mem = node_cfg[0], [m[0] for m in node_mem]
+        pair_next: list[np.ndarray] = []
+        pair_bad: list[np.ndarray] = []
+        n_nodes = 1
+        while frontier_cfg.size:
+            counts = values.edge_count[frontier_cfg]
+            owner = np.repeat(np.arange(frontier_cfg.size), counts)
+            first = np.cumsum(counts) - counts
+            edge = values.edge_start[frontier_cfg][owner] + (np.arange(owner.size) - first[owner])
+            bad = fixed_bad[edge].copy()
+            keys = [values.target[edge]]
+            for st, mem in zip(stateful, frontier_mem, strict=True):
+                m = mem[owner]
+                bad |= st.bad_bits(m, edge)
+                keys.append(st.next_memory(m, edge))
+            rows = np.stack(keys, axis=1)
+            first_of, inverse = _distinct(keys)
+            unique = rows[first_of]
+            ids = np.empty(len(unique), dtype=np.intp)
+            fresh: list[int] = []
+            for k, row in enumerate(unique.tolist()):
+                key = tuple(row)
                 q = index.get(key)
                 if q is None:
-                    q = index[key] = len(nodes)
-                    nodes.append(key)
-                    queue.append(q)
-                r_next.append(q)
-                r_bad.append(bits)
-                r_tr.append(edge.transition)
-            rows_next.append(r_next)
-            rows_bad.append(r_bad)
-            rows_tr.append(r_tr)
-            if len(nodes) * self.width > _MAX_ENTRIES:
+                    q = index[key] = n_nodes
+                    n_nodes += 1
+                    fresh.append(k)
+                ids[k] = q
+            pair_next.append(ids[inverse])
+            pair_bad.append(bad)
+            new = unique[fresh]
+            frontier_cfg = new[:, 0].astype(np.intp)
+            frontier_mem = [new[:, 1 + k].astype(np.intp) for k in range(len(stateful))]
+            node_cfg.append(frontier_cfg)
+            for k, mem in enumerate(frontier_mem):
+                node_mem[k].append(mem)
+            if n_nodes * self.width > _MAX_ENTRIES:
                 raise UnsupportedSpecError(
-                    f"the fuzzer's tables would exceed {_MAX_ENTRIES} entries ({len(nodes)} "
+                    f"the fuzzer's tables would exceed {_MAX_ENTRIES} entries ({n_nodes} "
                     f"nodes of configuration and monitor memory x {self.width} input classes)"
                 )
-        self._tables(nodes, rows_next, rows_bad, rows_tr)
+        self._tables(
+            configs=np.concatenate(node_cfg),
+            pair_next=np.concatenate(pair_next),
+            pair_bad=np.concatenate(pair_bad),
+            values=values,
+        )
 
     def _tables(
         self,
-        nodes: list[tuple[int, tuple[Any, ...]]],
-        rows_next: list[list[int]],
-        rows_bad: list[list[int]],
-        rows_tr: list[list[int]],
+        configs: np.ndarray,
+        pair_next: np.ndarray,
+        pair_bad: np.ndarray,
+        values: _EdgeValues,
     ) -> None:
-        """Flat tables over (node, class) from the explored rows over (node, edge)."""
+        """Flat tables over (node, class) from the explored rows over (node, edge), which
+        follow each other in node order."""
         a = self.a
-        n = len(nodes)
-        widest = max(len(r) for r in rows_next)
-
-        def pad(rows: list[list[int]], dtype: Any) -> np.ndarray:
-            out = np.zeros((n, widest), dtype=dtype)
-            for k, r in enumerate(rows):
-                out[k, : len(r)] = r
-            return out
-
-        self.node_config = np.array([c for c, _ in nodes], dtype=np.int32)
-        self.node_state = np.array([a.configs[c].state for c, _ in nodes], dtype=np.int16)
+        n = configs.size
+        self.node_config = configs.astype(np.int32)
+        config_state = np.array([c.state for c in a.configs], dtype=np.int16)
+        self.node_state = config_state[configs]
         edge_of_class = np.stack(a.edge_of_class)  # (n_states, width)
         columns = edge_of_class[self.node_state]  # (n, width): edge index of each class
-        rows = np.arange(n)[:, None]
-        nxt = pad(rows_next, np.int64)[rows, columns]
+        counts = values.edge_count[configs]
+        row_start = np.cumsum(counts) - counts
+        pair = row_start[:, None] + columns
+        edge = values.edge_start[configs][:, None] + columns
+        nxt = pair_next[pair]
         self.next_scaled = (nxt * self.width).reshape(-1).astype(np.int32)
-        self.bad = pad(rows_bad, np.uint64)[rows, columns].reshape(-1)
-        self.transition = pad(rows_tr, np.int16)[rows, columns].reshape(-1)
+        self.bad = pair_bad[pair].reshape(-1)
+        self.transition = values.transition[edge].reshape(-1).astype(np.int16)
         self.fired = (self.transition + 1).astype(np.intp)  # bincount needs >= 0
         # Transitions keep their index in the spec as written (mutants drop some).
         self.n_fired = max((t.index for t in self.sup.spec.transitions), default=-1) + 2
@@ -193,3 +187,161 @@ class Product:
     def violated(self, bits: int) -> list[str]:
         """The names of the monitors whose bits are set."""
         return [m.name for j, m in enumerate(self.monitors) if bits >> j & 1]
+
+
+class _EdgeValues:
+    """Every edge of the abstraction as flat columns (configuration order), and property
+    expressions evaluated on all of them at once.
+
+    A generated property function reads only the inputs, outputs and timers its code
+    names, the states before and after, and whether the tick was invalid; edges that agree
+    on those agree on its value, so it is called once per distinct reading (values compared
+    with ``==``, which is how the functions compare them) and the result spread by numpy."""
+
+    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
+        self.a, self.ev = a, ev
+        spec = a.sup.spec
+        self.edge_count = np.array([len(e) for e in a.edges], dtype=np.intp)
+        self.edge_start = np.cumsum(self.edge_count) - self.edge_count
+        self.flat: list[tuple[int, Edge]] = [(i, e) for i, es in enumerate(a.edges) for e in es]
+        self.n = len(self.flat)
+        source = np.repeat(np.arange(len(a.edges)), self.edge_count)
+        cls = np.array([e.cls for _, e in self.flat], dtype=np.intp)
+        self.target = np.array([e.target for _, e in self.flat], dtype=np.intp)
+        self.transition = np.array([e.transition for _, e in self.flat], dtype=np.intp)
+        invalid = cls == INVALID
+        state = np.array([c.state for c in a.configs], dtype=np.intp)
+        outputs = _codes([e.outputs for _, e in self.flat], len(spec.outputs))
+        memory = _codes([c.memory for c in a.configs], len(spec.outputs))
+        counts = _codes([c.counts for c in a.configs], len(spec.timers))
+        reps = a.representatives
+        self.columns: dict[str, np.ndarray] = {
+            "_inv": invalid.astype(np.intp),
+            "s": state[self.target],
+            "ps": state[source],
+        }
+        for k, name in enumerate(spec.outputs):
+            self.columns[f"o_{name}"] = outputs[:, k]
+            self.columns[f"po_{name}"] = memory[source, k]
+        for k, name in enumerate(spec.timers):
+            self.columns[f"c_{name}"] = counts[self.target, k]
+            self.columns[f"pc_{name}"] = counts[source, k]
+        for name in spec.inputs:
+            per_class = _codes([(r.get(name),) for r in reps], 1)[:, 0] + 1
+            self.columns[f"i_{name}"] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
+        self._cache: dict[str, np.ndarray] = {}
+
+    def truth(self, node: ex.Expr) -> np.ndarray:
+        """``node`` on every edge (bool), memoised by its text."""
+        key = ex.unparse(node)
+        got = self._cache.get(key)
+        if got is not None:
+            return got
+        gen = self.ev.gen
+        code = gen.expr(node).code
+        if any(uses(code, v) for v in ("i", "o", "c", "po", "pc")):
+            names = list(self.columns)  # reads a whole tuple: no projection
+        else:
+            read = [v for v in self.columns if v[:2] in _PROJECTED and uses(code, v)]
+            names = ["_inv", "s", "ps", *read]
+        first, inverse = _distinct([self.columns[v] for v in names])
+        fn = gen.property_function(node)
+        arguments = self.ev.edge_arguments
+        flat = self.flat
+        out = np.array([bool(fn(*arguments(*flat[k]))) for k in first.tolist()], dtype=bool)
+        spread: np.ndarray = out[inverse]
+        self._cache[key] = spread
+        return spread
+
+
+_PROJECTED = ("i_", "o_", "po", "c_", "pc")
+
+
+def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:
+    """Tuples of values as integer codes, one column per position (equal values, equal code)."""
+    seen: dict[tuple[Any, ...], int] = {}
+    ids = np.array([seen.setdefault(r, len(seen)) for r in rows], dtype=np.intp)
+    table = np.zeros((len(seen), width), dtype=np.intp)
+    for k in range(width):
+        per: dict[Any, int] = {}
+        table[:, k] = [per.setdefault(r[k], len(per)) for r in seen]
+    return table[ids] if rows else np.zeros((0, width), dtype=np.intp)
+
+
+def _distinct(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The first index of each distinct row of the columns, and each row's distinct index."""
+    key = np.zeros(columns[0].size, dtype=np.int64)
+    span = 1
+    for c in columns:
+        size = int(c.max()) + 1 if c.size else 1
+        if span * size >= 1 << 62:  # too wide for one integer: compress what we have so far
+            _, key = np.unique(key, return_inverse=True)
+            key = key.astype(np.int64)
+            span = int(key.max()) + 1
+        key = key * size + c
+        span *= size
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)
+
+
+class _MonitorSteps:
+    """One monitor's step over the abstraction's edges: memories numbered as they are met
+    (0: the initial one), and per memory, the next memory and the verdict for each distinct
+    value signature of the expressions it reads (and invalidity) on an edge."""
+
+    def __init__(self, m: Monitor, bit: int, values: _EdgeValues) -> None:
+        self.m, self.bit = m, np.uint64(1 << bit)
+        reads = m.reads()
+        self.position = {id(x): k for k, x in enumerate(reads)}
+        sig = values.columns["_inv"].astype(np.int64) << len(reads)
+        for k, x in enumerate(reads):
+            sig |= values.truth(x).astype(np.int64) << k
+        self.signatures, inverse = np.unique(sig, return_inverse=True)
+        self.sig_of_edge = inverse.reshape(-1)
+        self.n_reads = len(reads)
+        self.memories: list[Any] = [m.initial()]
+        self.number: dict[Any, int] = {self.memories[0]: 0}
+        self.next_rows: list[np.ndarray] = []
+        self.ok_rows: list[np.ndarray] = []
+        self._next = self._ok = np.zeros((0, 0), dtype=np.intp)
+        self._ensure(0)
+        self.constant = len(self.memories) == 1 and not self.next_rows[0].any()
+
+    def _row(self, memory: Any) -> tuple[np.ndarray, np.ndarray]:
+        nxt, ok = [], []
+        position = self.position
+        for sig in self.signatures.tolist():
+
+            def truth(node: ex.Expr, sig: int = sig) -> bool:
+                return bool(sig >> position[id(node)] & 1)
+
+            mem2, good = self.m.advance(memory, truth, bool(sig >> self.n_reads & 1))
+            q = self.number.get(mem2)
+            if q is None:
+                q = self.number[mem2] = len(self.memories)
+                self.memories.append(mem2)
+            nxt.append(q)
+            ok.append(bool(good))
+        return np.array(nxt, dtype=np.intp), np.array(ok, dtype=bool)
+
+    def _ensure(self, top: int) -> None:
+        """Rows for every memory up to number ``top``."""
+        grew = False
+        while len(self.next_rows) <= top:
+            nxt, ok = self._row(self.memories[len(self.next_rows)])
+            self.next_rows.append(nxt)
+            self.ok_rows.append(ok)
+            grew = True
+        if grew:
+            self._next = np.stack(self.next_rows)
+            self._ok = np.stack(self.ok_rows)
+
+    def next_memory(self, memory: np.ndarray, edge: np.ndarray) -> np.ndarray:
+        self._ensure(int(memory.max()) if memory.size else 0)
+        got: np.ndarray = self._next[memory, self.sig_of_edge[edge]]
+        return got
+
+    def bad_bits(self, memory: np.ndarray, edge: np.ndarray) -> np.ndarray:
+        self._ensure(int(memory.max()) if memory.size else 0)
+        ok = self._ok[memory, self.sig_of_edge[edge]]
+        return np.where(ok, np.uint64(0), self.bit)
