@@ -23,6 +23,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
 from automaton.analysis import Codegen
@@ -396,21 +398,42 @@ def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
         return False
     body = f.arg
     past = PastMonitor([body])
-    columns = {id(x): ev.values(x.expr) for x in atoms(body) if x.expr is not None}
+    # The monitor's step is a function of its memory and the atoms' values on the edge:
+    # each edge gets the atoms' values as the bits of one integer, and each (memory, bits)
+    # pair is stepped once.
+    unique = {id(x): x for x in atoms(body) if x.expr is not None}
+    bit = {key: k for k, key in enumerate(unique)}
+    signature = np.zeros(a.n_edges, dtype=np.int64)
+    for key, x in unique.items():
+        assert x.expr is not None
+        values = itertools.chain.from_iterable(ev.values(x.expr))
+        flat = np.fromiter(values, dtype=bool, count=a.n_edges).astype(np.int64)
+        signature |= flat << bit[key]
+    flat_sigs = signature.tolist()
+    ends = np.cumsum([len(es) for es in a.edges]).tolist()
+    sigs = [flat_sigs[e - len(es) : e] for e, es in zip(ends, a.edges, strict=True)]
+    steps: dict[tuple[Any, int], tuple[bool, Any]] = {}
+
+    def step(memory: Any, sig: int) -> tuple[bool, Any]:
+        def look(atom: Atom) -> bool:
+            got = bit.get(id(atom))
+            return atom.text == "true" if got is None else bool(sig >> got & 1)
+
+        ok = past.value(body, look, memory)
+        return ok, past.update(look, memory) if past.stored else memory
+
     start = (0, past.initial())
     seen = {start}
     stack = [start]
     while stack:
         i, memory = stack.pop()
-        for k, edge in enumerate(a.edges[i]):
-
-            def look(atom: Atom, i: int = i, k: int = k) -> bool:
-                got = columns.get(id(atom))
-                return atom.text == "true" if got is None else got[i][k]
-
-            if not past.value(body, look, memory):
+        for edge, sig in zip(a.edges[i], sigs[i], strict=True):
+            got = steps.get((memory, sig))
+            if got is None:
+                got = steps[(memory, sig)] = step(memory, sig)
+            if not got[0]:
                 return False
-            nxt = (edge.target, past.update(look, memory) if past.stored else memory)
+            nxt = (edge.target, got[1])
             if nxt not in seen:
                 seen.add(nxt)
                 stack.append(nxt)

@@ -6,12 +6,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from automaton import expr as ex
+from automaton.analysis import uses
 from verify.check.abstraction import INVALID, Abstraction, Edge
 from verify.logic.ltl import Atom
 from verify.logic.propcode import PropertyCodegen
 
-__all__ = ["Evaluator"]
+__all__ = ["EdgeColumns", "Evaluator", "distinct"]
 
 
 class Evaluator:
@@ -31,6 +34,13 @@ class Evaluator:
         self.like = like if a.origin is not None else None
         self._matched: dict[int, list[tuple[int, int]]] = {}
         self._positions: dict[int, list[int]] = {}
+        self._edges: EdgeColumns | None = None
+
+    def edges(self) -> EdgeColumns:
+        """Every edge as flat columns, and expressions evaluated on all of them (made once)."""
+        if self._edges is None:
+            self._edges = EdgeColumns(self.a, self)
+        return self._edges
 
     def edge_arguments(self, i: int, e: Edge) -> tuple[Any, ...]:
         """The property functions' arguments for the tick of edge ``e`` out of configuration
@@ -63,10 +73,12 @@ class Evaluator:
         key = ex.unparse(node)
         got = self._columns.get(key)
         if got is None:
-            fn = self.gen.property_function(node)
             if self.like is None or self.a.origin is None:
-                got = [[fn(*x) for x in row] for row in self.arguments()]
+                flat = self.edges().truth(node).tolist()
+                ends = np.cumsum([len(es) for es in self.a.edges]).tolist()
+                got = [flat[e - len(es) : e] for e, es in zip(ends, self.a.edges, strict=True)]
             else:
+                fn = self.gen.property_function(node)
                 theirs = self.like.values(node)
                 arguments = self.edge_arguments
                 got = []
@@ -124,3 +136,98 @@ class Evaluator:
             return fn(*arguments(i, edge))
 
         return value
+
+
+class EdgeColumns:
+    """Every edge of the abstraction as flat columns (configuration order), and property
+    expressions evaluated on all of them at once.
+
+    A generated property function reads only the inputs, outputs and timers its code
+    names, the states before and after, and whether the tick was invalid; edges that agree
+    on those agree on its value, so it is called once per distinct reading (values compared
+    with ``==``, which is how the functions compare them) and the result spread by numpy."""
+
+    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
+        self.a, self.ev = a, ev
+        spec = a.sup.spec
+        self.edge_count = np.array([len(e) for e in a.edges], dtype=np.intp)
+        self.edge_start = np.cumsum(self.edge_count) - self.edge_count
+        self.flat: list[tuple[int, Edge]] = [(i, e) for i, es in enumerate(a.edges) for e in es]
+        self.n = len(self.flat)
+        source = np.repeat(np.arange(len(a.edges)), self.edge_count)
+        cls = np.array([e.cls for _, e in self.flat], dtype=np.intp)
+        self.target = np.array([e.target for _, e in self.flat], dtype=np.intp)
+        self.transition = np.array([e.transition for _, e in self.flat], dtype=np.intp)
+        invalid = cls == INVALID
+        state = np.array([c.state for c in a.configs], dtype=np.intp)
+        outputs = _codes([e.outputs for _, e in self.flat], len(spec.outputs))
+        memory = _codes([c.memory for c in a.configs], len(spec.outputs))
+        counts = _codes([c.counts for c in a.configs], len(spec.timers))
+        reps = a.representatives
+        self.columns: dict[str, np.ndarray] = {
+            "_inv": invalid.astype(np.intp),
+            "s": state[self.target],
+            "ps": state[source],
+        }
+        for k, name in enumerate(spec.outputs):
+            self.columns[f"o_{name}"] = outputs[:, k]
+            self.columns[f"po_{name}"] = memory[source, k]
+        for k, name in enumerate(spec.timers):
+            self.columns[f"c_{name}"] = counts[self.target, k]
+            self.columns[f"pc_{name}"] = counts[source, k]
+        for name in spec.inputs:
+            per_class = _codes([(r.get(name),) for r in reps], 1)[:, 0] + 1
+            self.columns[f"i_{name}"] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
+        self._cache: dict[str, np.ndarray] = {}
+
+    def truth(self, node: ex.Expr) -> np.ndarray:
+        """``node`` on every edge (bool), memoised by its text."""
+        key = ex.unparse(node)
+        got = self._cache.get(key)
+        if got is not None:
+            return got
+        gen = self.ev.gen
+        code = gen.expr(node).code
+        if any(uses(code, v) for v in ("i", "o", "c", "po", "pc")):
+            names = list(self.columns)  # reads a whole tuple: no projection
+        else:
+            read = [v for v in self.columns if v[:2] in _PROJECTED and uses(code, v)]
+            names = ["_inv", "s", "ps", *read]
+        first, inverse = distinct([self.columns[v] for v in names])
+        fn = gen.property_function(node)
+        arguments = self.ev.edge_arguments
+        flat = self.flat
+        out = np.array([bool(fn(*arguments(*flat[k]))) for k in first.tolist()], dtype=bool)
+        spread: np.ndarray = out[inverse]
+        self._cache[key] = spread
+        return spread
+
+
+_PROJECTED = ("i_", "o_", "po", "c_", "pc")
+
+
+def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:
+    """Tuples of values as integer codes, one column per position (equal values, equal code)."""
+    seen: dict[tuple[Any, ...], int] = {}
+    ids = np.array([seen.setdefault(r, len(seen)) for r in rows], dtype=np.intp)
+    table = np.zeros((len(seen), width), dtype=np.intp)
+    for k in range(width):
+        per: dict[Any, int] = {}
+        table[:, k] = [per.setdefault(r[k], len(per)) for r in seen]
+    return table[ids] if rows else np.zeros((0, width), dtype=np.intp)
+
+
+def distinct(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The first index of each distinct row of the columns, and each row's distinct index."""
+    key = np.zeros(columns[0].size, dtype=np.int64)
+    span = 1
+    for c in columns:
+        size = int(c.max()) + 1 if c.size else 1
+        if span * size >= 1 << 62:  # too wide for one integer: compress what we have so far
+            _, key = np.unique(key, return_inverse=True)
+            key = key.astype(np.int64)
+            span = int(key.max()) + 1
+        key = key * size + c
+        span *= size
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    return first, inverse.reshape(-1)

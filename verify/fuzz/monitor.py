@@ -104,6 +104,7 @@ class _Context:
         self._bool: dict[int, Callable[..., bool]] = {}
         self._num: dict[int, Callable[..., float]] = {}
         self._plans: dict[int, tuple[Any, ...]] = {}
+        self._robust: dict[int, Callable[[tuple[Any, ...]], float]] = {}
         self._keep: list[ex.Expr] = []  # keeps the nodes alive, so ids stay unique
 
     def arguments(
@@ -170,26 +171,44 @@ class _Context:
 
     def robustness(self, node: ex.Expr, args: tuple[Any, ...]) -> float:
         """Quantitative value of ``node``: its sign is its truth (where not 0)."""
+        fn = self._robust.get(id(node))
+        if fn is None:
+            fn = self._robust[id(node)] = self._robustness_function(node)
+            self._keep.append(node)
+        return fn(args)
+
+    def _robustness_function(self, node: ex.Expr) -> Callable[[tuple[Any, ...]], float]:
+        """:meth:`robustness` of ``node`` as a closure over its parts' functions, worked out
+        once per node (the same operations in the same order, so the same floats)."""
         match node:
             case ex.Not(operand=a):
-                return -self.robustness(a, args)
+                fa = self._robustness_function(a)
+                return lambda args: -fa(args)
             case ex.BoolOp(op=op, operands=ops):
-                values = [self.robustness(o, args) for o in ops]
-                return min(values) if op == "and" else max(values)
+                fs = [self._robustness_function(o) for o in ops]
+                pick = min if op == "and" else max
+                return lambda args: pick([f(args) for f in fs])
             case ex.Implies(left=a, right=b):
-                return max(-self.robustness(a, args), self.robustness(b, args))
+                fa, fb = self._robustness_function(a), self._robustness_function(b)
+                return lambda args: max(-fa(args), fb(args))
             case ex.Compare():
                 plan = self._compare_plan(node)
                 if plan[0] == "distance":
                     _, truth, reads_inputs, left, right = plan
-                    holds = truth(*args)
-                    if args[-1] and reads_inputs:
-                        return _INF if holds else -_INF  # no inputs on an invalid tick
-                    distance: float = abs(left(*args) - right(*args))
-                    return distance if holds else -distance
+
+                    def distance(args: tuple[Any, ...]) -> float:
+                        holds = truth(*args)
+                        if args[-1] and reads_inputs:
+                            return _INF if holds else -_INF  # no inputs on an invalid tick
+                        d: float = abs(left(*args) - right(*args))
+                        return d if holds else -d
+
+                    return distance
                 if plan[0] == "pairs":
-                    return min(self.robustness(p, args) for p in plan[1])
-        return _INF if self.truth(node)(*args) else -_INF
+                    fs = [self._robustness_function(p) for p in plan[1]]
+                    return lambda args: min(f(args) for f in fs)
+        truth_of = self.truth(node)
+        return lambda args: _INF if truth_of(*args) else -_INF
 
 
 Truth = Callable[[ex.Expr], bool]  # an expression's value on the tick being judged

@@ -17,10 +17,10 @@ import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import regions, strides, uses, walk_product
+from automaton.analysis import regions, strides, walk_product
 from automaton.model import BoolDomain, EnumDomain
-from verify.check.abstraction import INVALID, Abstraction, Edge, build
-from verify.check.evaluator import Evaluator
+from verify.check.abstraction import Abstraction, build
+from verify.check.evaluator import EdgeColumns, Evaluator, distinct
 from verify.fuzz.monitor import Monitor, monitors
 from verify.logic.properties import parse_properties
 
@@ -58,12 +58,12 @@ class Product:
 
         A monitor's step is a function of its memory, the values on the edge of the
         expressions it reads and whether the tick was invalid (:meth:`Monitor.reads`): those
-        values are computed once per distinct reading of the edges (:class:`_EdgeValues`),
+        values are computed once per distinct reading of the edges (:meth:`Evaluator.edges`),
         and each monitor's step once per (memory, values) pair it meets. A monitor whose
         memory never changes (an invariant) contributes per-edge bits only; the nodes are the
         configurations times the memories of the others."""
         a, ms = self.a, self.monitors
-        values = _EdgeValues(a, Evaluator(a))
+        values = Evaluator(a).edges()
         steps = [_MonitorSteps(m, j, values) for j, m in enumerate(ms)]
         stateful = [st for st in steps if not st.constant]
         fixed_bad = np.zeros(values.n, dtype=np.uint64)
@@ -89,7 +89,7 @@ class Product:
                 bad |= st.bad_bits(m, edge)
                 keys.append(st.next_memory(m, edge))
             rows = np.stack(keys, axis=1)
-            first_of, inverse = _distinct(keys)
+            first_of, inverse = distinct(keys)
             unique = rows[first_of]
             ids = np.empty(len(unique), dtype=np.intp)
             fresh: list[int] = []
@@ -126,7 +126,7 @@ class Product:
         configs: np.ndarray,
         pair_next: np.ndarray,
         pair_bad: np.ndarray,
-        values: _EdgeValues,
+        values: EdgeColumns,
     ) -> None:
         """Flat tables over (node, class) from the explored rows over (node, edge), which
         follow each other in node order."""
@@ -189,107 +189,12 @@ class Product:
         return [m.name for j, m in enumerate(self.monitors) if bits >> j & 1]
 
 
-class _EdgeValues:
-    """Every edge of the abstraction as flat columns (configuration order), and property
-    expressions evaluated on all of them at once.
-
-    A generated property function reads only the inputs, outputs and timers its code
-    names, the states before and after, and whether the tick was invalid; edges that agree
-    on those agree on its value, so it is called once per distinct reading (values compared
-    with ``==``, which is how the functions compare them) and the result spread by numpy."""
-
-    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
-        self.a, self.ev = a, ev
-        spec = a.sup.spec
-        self.edge_count = np.array([len(e) for e in a.edges], dtype=np.intp)
-        self.edge_start = np.cumsum(self.edge_count) - self.edge_count
-        self.flat: list[tuple[int, Edge]] = [(i, e) for i, es in enumerate(a.edges) for e in es]
-        self.n = len(self.flat)
-        source = np.repeat(np.arange(len(a.edges)), self.edge_count)
-        cls = np.array([e.cls for _, e in self.flat], dtype=np.intp)
-        self.target = np.array([e.target for _, e in self.flat], dtype=np.intp)
-        self.transition = np.array([e.transition for _, e in self.flat], dtype=np.intp)
-        invalid = cls == INVALID
-        state = np.array([c.state for c in a.configs], dtype=np.intp)
-        outputs = _codes([e.outputs for _, e in self.flat], len(spec.outputs))
-        memory = _codes([c.memory for c in a.configs], len(spec.outputs))
-        counts = _codes([c.counts for c in a.configs], len(spec.timers))
-        reps = a.representatives
-        self.columns: dict[str, np.ndarray] = {
-            "_inv": invalid.astype(np.intp),
-            "s": state[self.target],
-            "ps": state[source],
-        }
-        for k, name in enumerate(spec.outputs):
-            self.columns[f"o_{name}"] = outputs[:, k]
-            self.columns[f"po_{name}"] = memory[source, k]
-        for k, name in enumerate(spec.timers):
-            self.columns[f"c_{name}"] = counts[self.target, k]
-            self.columns[f"pc_{name}"] = counts[source, k]
-        for name in spec.inputs:
-            per_class = _codes([(r.get(name),) for r in reps], 1)[:, 0] + 1
-            self.columns[f"i_{name}"] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
-        self._cache: dict[str, np.ndarray] = {}
-
-    def truth(self, node: ex.Expr) -> np.ndarray:
-        """``node`` on every edge (bool), memoised by its text."""
-        key = ex.unparse(node)
-        got = self._cache.get(key)
-        if got is not None:
-            return got
-        gen = self.ev.gen
-        code = gen.expr(node).code
-        if any(uses(code, v) for v in ("i", "o", "c", "po", "pc")):
-            names = list(self.columns)  # reads a whole tuple: no projection
-        else:
-            read = [v for v in self.columns if v[:2] in _PROJECTED and uses(code, v)]
-            names = ["_inv", "s", "ps", *read]
-        first, inverse = _distinct([self.columns[v] for v in names])
-        fn = gen.property_function(node)
-        arguments = self.ev.edge_arguments
-        flat = self.flat
-        out = np.array([bool(fn(*arguments(*flat[k]))) for k in first.tolist()], dtype=bool)
-        spread: np.ndarray = out[inverse]
-        self._cache[key] = spread
-        return spread
-
-
-_PROJECTED = ("i_", "o_", "po", "c_", "pc")
-
-
-def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:
-    """Tuples of values as integer codes, one column per position (equal values, equal code)."""
-    seen: dict[tuple[Any, ...], int] = {}
-    ids = np.array([seen.setdefault(r, len(seen)) for r in rows], dtype=np.intp)
-    table = np.zeros((len(seen), width), dtype=np.intp)
-    for k in range(width):
-        per: dict[Any, int] = {}
-        table[:, k] = [per.setdefault(r[k], len(per)) for r in seen]
-    return table[ids] if rows else np.zeros((0, width), dtype=np.intp)
-
-
-def _distinct(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The first index of each distinct row of the columns, and each row's distinct index."""
-    key = np.zeros(columns[0].size, dtype=np.int64)
-    span = 1
-    for c in columns:
-        size = int(c.max()) + 1 if c.size else 1
-        if span * size >= 1 << 62:  # too wide for one integer: compress what we have so far
-            _, key = np.unique(key, return_inverse=True)
-            key = key.astype(np.int64)
-            span = int(key.max()) + 1
-        key = key * size + c
-        span *= size
-    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-    return first, inverse.reshape(-1)
-
-
 class _MonitorSteps:
     """One monitor's step over the abstraction's edges: memories numbered as they are met
     (0: the initial one), and per memory, the next memory and the verdict for each distinct
     value signature of the expressions it reads (and invalidity) on an edge."""
 
-    def __init__(self, m: Monitor, bit: int, values: _EdgeValues) -> None:
+    def __init__(self, m: Monitor, bit: int, values: EdgeColumns) -> None:
         self.m, self.bit = m, np.uint64(1 << bit)
         reads = m.reads()
         self.position = {id(x): k for k, x in enumerate(reads)}
