@@ -50,7 +50,9 @@ from automaton import load
 from verify.check.checker import check
 from verify.check.mutation import mutation_run
 spec = load(sys.argv[2])
+t0 = time.process_time()
 report = check(spec)
+checked = time.process_time() - t0
 t0 = time.process_time()
 if sys.argv[1] == "baseline":
     run = mutation_run(spec, report)
@@ -58,13 +60,13 @@ else:
     run = mutation_run(spec, report, share=sys.argv[1] == "shared")
 seconds = time.process_time() - t0
 digest = hashlib.sha256(json.dumps(run.to_json(), sort_keys=True).encode()).hexdigest()
-print(seconds, len(run.killed), len(run.equivalent), digest[:16])
+print(seconds, checked, len(run.killed), len(run.equivalent), digest[:16])
 """
 
 
 def _mutation_cpu(tree: Path, mode: str) -> tuple[float, str]:
     out = child_words(tree, _CHILD, mode, str(SPEC))
-    return float(out[0]), " ".join(out[1:])
+    return float(out[0]), " ".join(out[1:])  # the check's CPU time, then the results
 
 
 def mutation(baseline: str | None, repeat: int) -> None:
@@ -78,13 +80,15 @@ def mutation(baseline: str | None, repeat: int) -> None:
         print("2. mutation analysis of the bundled spec (mutation_run), one core, CPU time")
         best = interleaved(runs, repeat, _mutation_cpu)
     first = best["shared (default)"][0]
+    first_check = float(best["shared (default)"][1].split()[0])
     for name, (seconds, result) in best.items():
-        killed, equivalent, digest = result.split()
+        checked, killed, equivalent, digest = result.split()
         print(
             f"   {name:28s} {seconds:7.1f} s CPU  {killed} killed, {equivalent} equivalent, "
-            f"JSON {digest}  (shared is {seconds / first:.2f}x faster)"
+            f"JSON {digest}  (shared is {seconds / first:.2f}x faster); its check "
+            f"{float(checked):.1f} s ({float(checked) / first_check:.2f}x)"
         )
-    same = len({result for _, result in best.values()}) == 1
+    same = len({result.split(maxsplit=1)[1] for _, result in best.values()}) == 1
     print(f"   same results: {'yes' if same else 'NO'}; bar: 4x the baseline")
 
 
