@@ -19,7 +19,6 @@ __all__ = ["TaskShape", "task_shape"]
 
 _BIG_COUNT = 1 << 24
 
-
 @dataclass(frozen=True, slots=True)
 class TaskShape:
     """What :func:`task_traces` reads from a spec, found from its guards (never from names).
@@ -349,3 +348,5 @@ def _first_count(
             best = first if best is None else min(best, first)
     del spec
     return best
+
+
