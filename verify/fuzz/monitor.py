@@ -107,6 +107,7 @@ class _Context:
         self._bool: dict[int, Callable[..., bool]] = {}
         self._num: dict[int, Callable[..., float]] = {}
         self._plans: dict[int, tuple[Any, ...]] = {}
+        self._robust: dict[int, Callable[[tuple[Any, ...]], float]] = {}
         self._keep: list[ex.Expr] = []  # keeps the nodes alive, so ids stay unique
 
     def arguments(
@@ -173,26 +174,44 @@ class _Context:
 
     def robustness(self, node: ex.Expr, args: tuple[Any, ...]) -> float:
         """Quantitative value of ``node``: its sign is its truth (where not 0)."""
+        fn = self._robust.get(id(node))
+        if fn is None:
+            fn = self._robust[id(node)] = self._robustness_function(node)
+            self._keep.append(node)
+        return fn(args)
+
+    def _robustness_function(self, node: ex.Expr) -> Callable[[tuple[Any, ...]], float]:
+        """:meth:`robustness` of ``node`` as a closure over its parts' functions, worked out
+        once per node (the same operations in the same order, so the same floats)."""
         match node:
             case ex.Not(operand=a):
-                return -self.robustness(a, args)
+                fa = self._robustness_function(a)
+                return lambda args: -fa(args)
             case ex.BoolOp(op=op, operands=ops):
-                values = [self.robustness(o, args) for o in ops]
-                return min(values) if op == "and" else max(values)
+                fs = [self._robustness_function(o) for o in ops]
+                pick = min if op == "and" else max
+                return lambda args: pick([f(args) for f in fs])
             case ex.Implies(left=a, right=b):
-                return max(-self.robustness(a, args), self.robustness(b, args))
+                fa, fb = self._robustness_function(a), self._robustness_function(b)
+                return lambda args: max(-fa(args), fb(args))
             case ex.Compare():
                 plan = self._compare_plan(node)
                 if plan[0] == "distance":
                     _, truth, reads_inputs, left, right = plan
-                    holds = truth(*args)
-                    if args[-1] and reads_inputs:
-                        return _INF if holds else -_INF  # no inputs on an invalid tick
-                    distance: float = abs(left(*args) - right(*args))
-                    return distance if holds else -distance
+
+                    def distance(args: tuple[Any, ...]) -> float:
+                        holds = truth(*args)
+                        if args[-1] and reads_inputs:
+                            return _INF if holds else -_INF  # no inputs on an invalid tick
+                        d: float = abs(left(*args) - right(*args))
+                        return d if holds else -d
+
+                    return distance
                 if plan[0] == "pairs":
-                    return min(self.robustness(p, args) for p in plan[1])
-        return _INF if self.truth(node)(*args) else -_INF
+                    fs = [self._robustness_function(p) for p in plan[1]]
+                    return lambda args: min(f(args) for f in fs)
+        truth_of = self.truth(node)
+        return lambda args: _INF if truth_of(*args) else -_INF
 
 
 Truth = Callable[[ex.Expr], bool]  # an expression's value on the tick being judged
@@ -238,6 +257,11 @@ class Monitor:
 
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         """One tick: the new memory, and whether the property held on it."""
+        raise NotImplementedError
+
+    def reads(self) -> tuple[ex.Expr, ...]:
+        """Every expression :meth:`advance` may ask ``truth`` for (the same objects): its
+        step is a function of its memory, their values and whether the tick was invalid."""
         raise NotImplementedError
 
     def step(self, tick: Tick, sample: Mapping[str, Any] | Any) -> bool:
@@ -290,6 +314,9 @@ class _Invariant(Monitor):
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         return None, (invalid and self._skip_invalid) or truth(self._expr)
 
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._expr,)
+
     def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
         # The same as advance, without the indirection (invariants are most monitors).
         return None, (args[-1] and self._skip_invalid) or self._fn(*args)
@@ -321,6 +348,9 @@ class _Response(Monitor):
             return pending ^ self._due_bit, False  # reported once; the others stay pending
         return pending, True
 
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._then, self._if)
+
     def _margin(self, args: tuple[Any, ...]) -> float:
         rob_then = self._ctx.robustness(self._then, args)
         if self._due:
@@ -341,6 +371,9 @@ class _Precedence(Monitor):
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
         ok = memory or not truth(self._t)
         return memory or truth(self._b), ok
+
+    def reads(self) -> tuple[ex.Expr, ...]:
+        return (self._t, self._b)
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         return _INF if self._before else -self._ctx.robustness(self._t, args)
@@ -364,6 +397,10 @@ class _PastLTL(Monitor):
 
         ok = self._past.value(self._body, look, memory)
         return self._past.update(look, memory), ok
+
+    def reads(self) -> tuple[ex.Expr, ...]:
+        unique = {id(e): e for e in expressions(self._body)}
+        return tuple(unique.values())
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         return self._rob(self._body, args)
