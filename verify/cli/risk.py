@@ -161,9 +161,10 @@ def _write_traces(runs: dict[str, list[Any]], out: Path) -> None:
               "synthetic generator.")
 @click.option("--prior", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Pseudo-counts of the Dirichlet prior per row.")
-@click.option("--ending", type=click.IntRange(min=0), default=None, show_default="4",
+@click.option("--ending", type=click.IntRange(min=0), default=None,
               help="The last ticks of each segment with perception rows of their own (the "
-              "network reads the next action before its label changes); 0: none.")
+              "network reads the next action before its label changes); 0: none.  "
+              "[default: 4]")
 @set_option
 def fit(
     model_path: str,

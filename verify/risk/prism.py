@@ -79,7 +79,32 @@ def export_prism(
 
 
 def _states(members: list[int]) -> str:
-    return " | ".join(f"s={m}" for m in members) or "false"
+    """The set ``members`` of ``s`` as runs of consecutive numbers, joined as a balanced tree:
+    a flat disjunction of thousands of terms nests as deep as it is long in the parsers of
+    Storm and PRISM (Storm's stops at a depth of 10,000)."""
+    runs: list[str] = []
+    start = prev = None
+    for m in sorted(members):
+        if prev is not None and m == prev + 1:
+            prev = m
+            continue
+        if start is not None:
+            runs.append(_run(start, prev))
+        start = prev = m
+    if start is not None:
+        runs.append(_run(start, prev))
+    return _balanced(runs) if runs else "false"
+
+
+def _run(lo: int, hi: int | None) -> str:
+    return f"s={lo}" if hi == lo else f"(s>={lo} & s<={hi})"
+
+
+def _balanced(terms: list[str]) -> str:
+    if len(terms) == 1:
+        return terms[0]
+    mid = len(terms) // 2
+    return f"({_balanced(terms[:mid])} | {_balanced(terms[mid:])})"
 
 
 def _property(risk: Risk, index: dict[str, int]) -> str:

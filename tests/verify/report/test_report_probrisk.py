@@ -129,7 +129,7 @@ def test_every_risk_of_the_bundled_spec_with_verdict_interval_and_trace(
         assert SPEC.read_text().splitlines()[got["line"] - 1].strip() == (
             f"- name: {got['name']}")
     em = section["error_model"]
-    assert em["data"]["file"] == "models/tifc_eval/heldout_episodes.jsonl"
+    assert em["data"]["file"] == "models/tifc_eval/heldout_risk.jsonl"
     assert em["data"]["sha256"] in " ".join(a["provenance"] for a in section["assumptions"])
     assert any("surgeon's script" in a["assumption"] for a in section["assumptions"])
     html = (out / "index.html").read_text()

@@ -378,7 +378,6 @@ def test_the_fit_command_states_the_countdown_it_uses(capsys: pytest.CaptureFixt
     from verify.cli import entry
     from verify.risk.fit import ENDING
 
-    with pytest.raises(SystemExit):
-        entry(["risk", "fit", "--help"])
+    assert entry(["risk", "fit", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert f"[default: {ENDING}; x>=0]" in text
+    assert f"0: none. [default: {ENDING}]" in text
