@@ -1,12 +1,16 @@
 """taskvet tune on the bundled spec: its cells, the distinct abstractions it checks, and its
 time beside a cold ``taskvet check`` at every cell, in one run.
 
-    python bench/tune_bench.py [--spec SPEC] [--count-only]
+    python bench/tune_bench.py [--spec SPEC] [--count-only | --full-only]
 
 1. The issue's box (T_l in [0, 0.5], T_h in [0.3, 0.99], M_tol in [0, 5]): the number of cells
-   and of distinct abstractions, counted without checking them (the checker is called once per
-   distinct abstraction, so this is the work a full run does), and the seconds of the count.
-2. T_l x T_h (M_tol at the spec's value): taskvet tune, then a cold check at every cell's
+   and of distinct abstractions, counted without checking them (a checker called once per
+   distinct abstraction: the work of a run without folding), and the seconds of the count.
+2. The issue's box, tuned: cells, abstractions checked one by one, folded graphs built, cells
+   the folded graphs decided, wall and CPU seconds; beside it, a lower bound on the run without
+   folding: the distinct abstractions times a cold check at the shortest timer cell (checks
+   grow with the timer's count), measured in the same run.
+3. T_l x T_h (M_tol at the spec's value): taskvet tune, then a cold check at every cell's
    representative; the ratio of the two.
 Prints the load average, since the machine is shared.
 """
@@ -29,6 +33,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--spec", default="specs/pick_and_place.yaml")
     parser.add_argument("--count-only", action="store_true")
+    parser.add_argument("--full-only", action="store_true")
     args = parser.parse_args()
     spec = load(args.spec)
     once = check(spec)
@@ -43,6 +48,19 @@ def main() -> None:
     print(f"issue's box: {dry.cells} cells, {dry.checked} distinct abstractions "
           f"(counted in {time.perf_counter() - started:.1f} s)")
     if not args.count_only:
+        started, cpu = time.perf_counter(), time.process_time()
+        tuned_full = tune_regions(spec, full)
+        wall, cpu = time.perf_counter() - started, time.process_time() - cpu
+        started = time.perf_counter()
+        check(spec_at(spec, {"M_tol": Fraction("0.05")}))
+        shortest = time.perf_counter() - started
+        bound = dry.checked * shortest
+        print(f"issue's box tuned: {tuned_full.cells} cells, {tuned_full.checked} abstractions "
+              f"checked, {tuned_full.folded} folded graphs deciding {tuned_full.widened} cells; "
+              f"{wall:.1f} s wall, {cpu:.1f} s CPU (load {os.getloadavg()[0]:.1f}); without "
+              f"folding at least {dry.checked} x {shortest:.2f} s = {bound:.0f} s "
+              f"(ratio >= {bound / wall:.1f})")
+    if not (args.count_only or args.full_only):
         box = {p: full[p] for p in ("T_l", "T_h")}
         started = time.perf_counter()
         tuning = tune_regions(spec, box)

@@ -27,7 +27,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from automaton.model import BoolDomain, Hold, RealDomain, Value
 from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
 from verify.logic.properties import property_expressions
 
-__all__ = ["INVALID", "Abstraction", "Config", "Edge", "build"]
+__all__ = ["INVALID", "Abstraction", "Config", "Edge", "Widening", "build"]
 
 INVALID = -1
 """The class of an invalid sample."""
@@ -111,8 +111,39 @@ class Abstraction:
         return steps[::-1]
 
 
+class Widening(NamedTuple):
+    """One timer's counts from ``omega`` up to the last count before its top region, folded
+    into the single count ``omega``, so that one graph stands for every longer timeout.
+
+    The supervisor must compare the timer with one count ``omega + 2`` (its top region, the
+    saturation) and otherwise only with counts up to ``omega``. For a spec whose timeout is at
+    any count ``c > omega + 1`` (the same spec with a longer duration), the counts below
+    ``omega`` are its own, ``omega`` stands for every count in ``[omega, c - 1]`` and
+    ``omega + 2`` for ``c``. ``mode``:
+
+    * ``"over"``: from ``omega`` a tick that counts goes back to ``omega`` (the timeout not
+      yet) *and* to the top (the timeout now): every run of every longer timeout is a run
+      here, so what holds on all runs here holds for each of them;
+    * ``"under"``: ``omega`` is never entered: the runs that never count that far, which
+      every longer timeout has as they are;
+    * ``"pumped"``: ``omega`` is entered, but a tick that counts keeps only a self-loop, and
+      the top is reached only from a configuration with such a self-loop (where the timer can
+      count on without anything else changing up to any timeout). Every edge here is an edge
+      of every spec whose timeout is at a count ``c > omega + 2`` (paths are not: a
+      self-loop stands for as many ticks as that timeout needs).
+    """
+
+    timer: int
+    omega: int
+    mode: Literal["over", "under", "pumped"]
+
+
 def build(
-    sup: Supervisor, properties: Sequence[Any] = (), *, like: Abstraction | None = None
+    sup: Supervisor,
+    properties: Sequence[Any] = (),
+    *,
+    like: Abstraction | None = None,
+    widen: Widening | None = None,
 ) -> Abstraction:
     """The reachable configurations and their edges, for ``sup`` and the atoms of ``properties``.
 
@@ -120,8 +151,14 @@ def build(
     (a mutant's original): where the two compare the same things, its partitions are reused,
     and so are the rule's rows, the class groups and the edges of every state whose
     transitions (tried in order) are the same. The result is the same as without ``like``.
+
+    ``widen`` folds one timer's long counts (see :class:`Widening`); the graph is then not
+    the supervisor's own but an over- or under-approximation of a family of timeouts.
     """
-    return _Builder(sup, properties, like).explore()
+    builder = _Builder(sup, properties, like)
+    if widen is not None:
+        builder.widen(widen)
+    return builder.explore()
 
 
 class _Work(NamedTuple):
@@ -215,6 +252,7 @@ class _Builder:
                 for s in range(self.n_states)
             ]
         self.reps = self.rules.reps
+        self.widening: Widening | None = None
         # Per state and class: whether some output is held there (filled from the memory).
         self.holding = [[any(v is _HELD for v in raw) for raw in row] for row in self.out_table]
         self._memories: dict[tuple[Value, ...], tuple[Value | None, ...]] = {}
@@ -434,26 +472,77 @@ class _Builder:
 
         return copy
 
-    def _edges(self, a: Abstraction, i: int, classes: list[int], queue: deque[int]) -> list[Edge]:
-        """The edges out of configuration ``i``, one per class group and one invalid; new
-        configurations are appended to ``a`` and ``queue``."""
-        cfg = a.configs[i]
+    def widen(self, widening: Widening) -> None:
+        """Build the folded graph of ``widening`` instead of the supervisor's own."""
+        t, omega = widening.timer, widening.omega
+        if not (0 <= t < len(self.timers) and omega >= 1):
+            raise ValueError(f"no timer {t} to widen at {omega}")
+        cuts = self.timers[t].cuts
+        if not cuts or cuts[-1] != omega + 2 or any(omega < c < omega + 2 for c in cuts):
+            raise ValueError(
+                f"timer {self.timers[t].name} has cuts {cuts}; widening at {omega} needs the "
+                f"top at {omega + 2} and no other cut above {omega}"
+            )
+        self.widening = widening
+
+    def _ticks(
+        self, cfg: Config, classes: list[int], counts: tuple[int, ...]
+    ) -> list[tuple[int, Config, int, tuple[Value, ...]]]:
+        """(class, next configuration, transition, outputs) of a tick from ``cfg``'s state
+        and memory at ``counts``, for each of ``classes``."""
         n_timers = len(self.timers)
-        before = np.array([cfg.counts], dtype=np.int64).reshape(1, n_timers)
+        before = np.array([counts], dtype=np.int64).reshape(1, n_timers)
         targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before)
         chosen = np.array(classes, dtype=np.intp)
-        rows = zip(
+        out = []
+        for c, target, after, taken in zip(
             classes,
             targets[0, chosen].tolist(),
             new_counts[0, chosen].tolist(),
             transitions[0, chosen].tolist(),
             strict=True,
-        )
-        edges: list[Edge] = []
-        for c, target, counts, taken in rows:
+        ):
             raw = self.out_table[target][c]
             outputs = self._filled(raw, cfg.memory) if self.holding[target][c] else raw
-            nxt = Config(target, tuple(counts), self._remembered(outputs))
+            out.append((c, Config(target, tuple(after), self._remembered(outputs)), taken, outputs))
+        return out
+
+    def _widened(
+        self, cfg: Config, classes: list[int]
+    ) -> list[tuple[int, Config, int, tuple[Value, ...]]]:
+        """The ticks of :meth:`_ticks`, folded as :attr:`widening` says."""
+        w = self.widening
+        ticks = self._ticks(cfg, classes, cfg.counts)
+        if w is None:
+            return ticks
+        t, omega = w.timer, w.omega
+        if cfg.counts[t] != omega:
+            if w.mode == "under":
+                return [x for x in ticks if x[1].counts[t] != omega]
+            return ticks
+        folded = []
+        for c, nxt, taken, outputs in ticks:
+            if nxt.counts[t] == omega + 1:  # counting on, short of the timeout
+                nxt = nxt._replace(counts=(*nxt.counts[:t], omega, *nxt.counts[t + 1 :]))
+            folded.append((c, nxt, taken, outputs))
+        if w.mode == "pumped":
+            if not any(x[1] == cfg for x in folded):
+                return [x for x in folded if x[1].counts[t] != omega]
+            folded = [x for x in folded if x[1].counts[t] != omega or x[1] == cfg]
+        counting = [c for c in classes if self.rules.held[cfg.state, c, t]]
+        last = (*cfg.counts[:t], omega + 1, *cfg.counts[t + 1 :])
+        for x in self._ticks(cfg, counting, last):  # the timeout's tick
+            if x not in folded:
+                folded.append(x)
+        return folded
+
+    def _edges(self, a: Abstraction, i: int, classes: list[int], queue: deque[int]) -> list[Edge]:
+        """The edges out of configuration ``i``, one per class group and one invalid; new
+        configurations are appended to ``a`` and ``queue``."""
+        cfg = a.configs[i]
+        n_timers = len(self.timers)
+        edges: list[Edge] = []
+        for c, nxt, taken, outputs in self._widened(cfg, classes):
             edges.append(Edge(c, self._successor(a, nxt, i, len(edges), queue), taken, outputs))
         bad = self.sup.rule.invalid_state
         after = (0,) * n_timers

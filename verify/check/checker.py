@@ -27,7 +27,7 @@ from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
 from automaton.analysis import Codegen
 from automaton.model import RealDomain
-from verify.check.abstraction import INVALID, Abstraction, Edge, build
+from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build
 from verify.check.evaluator import Evaluator
 from verify.check.lasso import lasso
 from verify.logic.ltl import Atom, Binary, Unary, atoms, future_free, state_formula
@@ -396,21 +396,35 @@ def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
         return False
     body = f.arg
     past = PastMonitor([body])
-    columns = {id(x): ev.values(x.expr) for x in atoms(body) if x.expr is not None}
+    occurrences = [x for x in atoms(body) if x.expr is not None]
+    position = {id(x): k for k, x in enumerate(occurrences)}
+    columns = [ev.values(x.expr) for x in occurrences if x.expr is not None]
+    # The body's value and the next memory depend on the edge only through its atoms' values:
+    # computed once per (values, memory), not once per edge.
+    known: dict[tuple[tuple[bool, ...], Any], tuple[bool, Any]] = {}
+
+    def verdict(vals: tuple[bool, ...], memory: Any) -> tuple[bool, Any]:
+        def look(atom: Atom) -> bool:
+            k = position.get(id(atom))
+            return atom.text == "true" if k is None else vals[k]
+
+        ok = past.value(body, look, memory)
+        return ok, (past.update(look, memory) if past.stored else memory)
+
     start = (0, past.initial())
     seen = {start}
     stack = [start]
     while stack:
         i, memory = stack.pop()
+        rows = [col[i] for col in columns]
         for k, edge in enumerate(a.edges[i]):
-
-            def look(atom: Atom, i: int = i, k: int = k) -> bool:
-                got = columns.get(id(atom))
-                return atom.text == "true" if got is None else got[i][k]
-
-            if not past.value(body, look, memory):
+            vals = tuple(row[k] for row in rows)
+            got = known.get((vals, memory))
+            if got is None:
+                got = known[(vals, memory)] = verdict(vals, memory)
+            if not got[0]:
                 return False
-            nxt = (edge.target, past.update(look, memory) if past.stored else memory)
+            nxt = (edge.target, got[1])
             if nxt not in seen:
                 seen.add(nxt)
                 stack.append(nxt)
@@ -497,12 +511,23 @@ _CHECKERS = {
 
 
 def abstraction_of(
-    spec: Spec, sup: Supervisor | None = None, *, like: Abstraction | None = None
+    spec: Spec,
+    sup: Supervisor | None = None,
+    *,
+    like: Abstraction | None = None,
+    widen: Widening | None = None,
 ) -> Abstraction:
-    """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``:
-    see :func:`~verify.check.abstraction.build`)."""
+    """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``
+    and ``widen``: see :func:`~verify.check.abstraction.build`)."""
     properties = [*parse_properties(spec), *parse_assumptions(spec)]
-    return build(sup or compile(spec), properties, like=like)
+    return build(sup or compile(spec), properties, like=like, widen=widen)
+
+
+def property_result(spec: Spec, a: Abstraction, p: Property, ev: Evaluator) -> Result:
+    """The result of one of ``spec``'s properties on ``a`` (as :func:`results` gives it)."""
+    if p.kind in ("ltl", "leads_to"):
+        return _temporal(a, p, ev, parse_assumptions(spec))
+    return _CHECKERS[p.kind](a, p, ev)
 
 
 def results(spec: Spec, a: Abstraction, *, like: Evaluator | None = None) -> Iterator[Result]:

@@ -103,7 +103,9 @@ def tune(
                 click.echo(line)
         click.echo(
             f"\n{tuning.cells} cells, {tuning.checked} distinct abstractions checked, "
-            f"{tuning.seconds:.2f} s"
+            + (f"{tuning.widened} cells decided by {tuning.folded} folded graphs, "
+               if tuning.folded else "")
+            + f"{tuning.seconds:.2f} s"
         )
     data = tuning.to_json()
     trade = None

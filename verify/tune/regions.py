@@ -26,6 +26,7 @@ from verify.check.checker import Counterexample, Report, check
 from verify.tune.axes import Bound, Cell, cells_between, decimal
 from verify.tune.box import BoxError
 from verify.tune.relations import Relations, ordered, relations, spec_at
+from verify.tune.widen import Family, family_of
 
 __all__ = ["Region", "ResultRegions", "Tuning", "tune_regions"]
 
@@ -90,7 +91,9 @@ class ResultRegions:
 
 @dataclass(frozen=True)
 class Tuning:
-    """Every result's regions over ``box``; ``cells`` cells, ``checked`` distinct abstractions."""
+    """Every result's regions over ``box``; ``cells`` cells, ``checked`` distinct abstractions
+    checked one by one, ``widened`` cells decided by folded graphs (``folded`` of them built,
+    see :mod:`verify.tune.widen`)."""
 
     spec: Spec
     box: Mapping[str, tuple[Fraction, Fraction]]
@@ -98,6 +101,8 @@ class Tuning:
     cells: int
     checked: int
     seconds: float = field(compare=False)
+    widened: int = 0
+    folded: int = 0
 
     def result(self, name: str) -> ResultRegions:
         return next(r for r in self.results if r.name == name)
@@ -113,6 +118,7 @@ class Tuning:
             "fixed": fixed,
             "cells": self.cells,
             "checked": self.checked,
+            "widened": {"cells": self.widened, "graphs": self.folded},
             "seconds": round(self.seconds, 6),
             "results": [r.to_json() for r in self.results],
         }
@@ -138,8 +144,9 @@ def tune_regions(spec: Spec, box: Box, *, checker: Callable[[Spec], Report] = ch
                    _flatten(nodes[k], tuner.order, [])]
         regions.sort(key=lambda r: _order_key(r, box))
         results.append(ResultRegions(name, kind, tuple(regions)))
+    folded = sum(f.graphs for f in tuner.families.values())
     return Tuning(spec, dict(box), tuple(results), cells, len(tuner.checks),
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0, widened=tuner.widened, folded=folded)
 
 
 def _order_key(region: Region, box: Box) -> tuple[Fraction, ...]:
@@ -177,15 +184,39 @@ class _Tuner:
         self.checks: dict[tuple[Any, ...], tuple[Report, dict[str, Fraction]]] = {}
         self.constraints: dict[tuple[Any, ...], bool] = {}
         self.memo: dict[tuple[Any, ...], tuple[tuple[tuple[_Piece, ...], ...], int]] = {}
+        # Durations whose long cells folded graphs decide (only with the real checker: a
+        # checker given for counting is called once per distinct abstraction, as before).
+        self.families: dict[str, Family] = {}
+        if checker is check:
+            for p in box:
+                family = family_of(self.rel, p)
+                if family is not None:
+                    self.families[p] = family
+        self.widened = 0
         first = self._report({p: lo for p, (lo, _hi) in box.items()})
         self.names = [(r.name, r.kind) for r in first.results]
 
-    def _report(self, point: Mapping[str, Fraction]) -> Report:
+    def _checked(self, point: Mapping[str, Fraction]) -> tuple[Report, dict[str, Fraction]]:
+        """``taskvet check`` at ``point``'s abstraction, and the point it was run at."""
         sig = self.rel.signature(point, abstraction_only=True)
         got = self.checks.get(sig)
         if got is None:
             got = self.checks[sig] = (self.checker(spec_at(self.spec, point)), dict(point))
-        return got[0]
+        return got
+
+    def _report(self, point: Mapping[str, Fraction]) -> Report:
+        return self._checked(point)[0]
+
+    def _verdicts(self, point: Mapping[str, Fraction]) -> list[str]:
+        """Every result's status at ``point``, in report order: from a check already made
+        at its abstraction, from a family's folded graphs, or from a new check."""
+        if self.rel.signature(point, abstraction_only=True) not in self.checks:
+            for family in self.families.values():
+                decided = family.verdicts(point)
+                if decided is not None:
+                    self.widened += 1
+                    return [decided[name] for name, _kind in self.names]
+        return [r.status for r in self._report(point).results]
 
     def _constraints_hold(self, point: Mapping[str, Fraction]) -> bool:
         sig = self.rel.signature(point)
@@ -197,13 +228,12 @@ class _Tuner:
         return got
 
     def statuses(self, point: Mapping[str, Fraction]) -> tuple[str, ...]:
-        report = self._report(point)
         out = []
-        for r in report.results:
-            if r.name == "parameter_constraints" and r.kind == "builtin":
+        for (name, kind), status in zip(self.names, self._verdicts(point), strict=True):
+            if name == "parameter_constraints" and kind == "builtin":
                 out.append("holds" if self._constraints_hold(point) else "fails")
             else:
-                out.append(r.status)
+                out.append(status)
         return tuple(out)
 
     def subtree(self, level: int, point: dict[str, Fraction]
@@ -242,7 +272,7 @@ class _Tuner:
         point = {p: rep for p, _lo, _hi, rep in path}
         cex = None
         if status != "holds":
-            report, checked_at = self.checks[self.rel.signature(point, abstraction_only=True)]
+            report, checked_at = self._checked(point)  # a check of its own if it was folded
             found = report.results[k].counterexample
             if found is not None:
                 cex = self._counterexample(found, checked_at, point)

@@ -36,6 +36,8 @@ def test_json_contract_and_plots(tmp_path: Path) -> None:
     assert {"spec", "sha256", "box", "cells", "seconds", "results"} <= set(data)
     assert data["box"] == {"T_h": {"lo": "0.3", "hi": "0.99"}, "M_tol": {"lo": "1.9", "hi": "2"}}
     assert data["cells"] >= 3
+    # M_tol's long timer cells come from folded graphs, counted apart from the checks.
+    assert data["widened"]["cells"] > 0 and data["widened"]["graphs"] >= 1
     for result in data["results"]:
         assert {"name", "kind", "regions"} <= set(result)
         for region in result["regions"]:
