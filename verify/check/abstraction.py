@@ -46,7 +46,7 @@ from automaton.model import BoolDomain, Hold, RealDomain, Value
 from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
 from verify.logic.properties import property_expressions
 
-__all__ = ["INVALID", "Abstraction", "Config", "Edge", "Widening", "build"]
+__all__ = ["INVALID", "Abstraction", "Config", "Edge", "Folding", "Widening", "build"]
 
 INVALID = -1
 """The class of an invalid sample."""
@@ -161,6 +161,30 @@ def build(
     return builder.explore()
 
 
+class Folding:
+    """The folded graphs of one timer of ``sup`` (see :class:`Widening`), each mode built
+    when first asked for, all from one set of partitions, rule tables and class groups."""
+
+    def __init__(
+        self, sup: Supervisor, properties: Sequence[Any], timer: int, omega: int
+    ) -> None:
+        self._builder = _Builder(sup, properties, None)
+        self._builder.widen(Widening(timer, omega, "over"))  # refuses unfit cuts now
+        self.timer, self.omega = timer, omega
+        self._graphs: dict[str, Abstraction] = {}
+
+    @property
+    def built(self) -> int:
+        return len(self._graphs)
+
+    def graph(self, mode: Literal["over", "under", "pumped"]) -> Abstraction:
+        got = self._graphs.get(mode)
+        if got is None:
+            self._builder.widening = Widening(self.timer, self.omega, mode)
+            got = self._graphs[mode] = self._builder.explore()
+        return got
+
+
 class _Work(NamedTuple):
     """A build's intermediate results, for builds of specs that differ in transitions only."""
 
@@ -253,6 +277,7 @@ class _Builder:
             ]
         self.reps = self.rules.reps
         self.widening: Widening | None = None
+        self._grouped: tuple[Any, list[list[int]], list[list[int]]] | None = None
         # Per state and class: whether some output is held there (filled from the memory).
         self.holding = [[any(v is _HELD for v in raw) for raw in row] for row in self.out_table]
         self._memories: dict[tuple[Value, ...], tuple[Value | None, ...]] = {}
@@ -396,8 +421,10 @@ class _Builder:
 
     def explore(self) -> Abstraction:
         sup, held = self.sup, self.held
-        atoms = self.base.atoms if self.base is not None else self._input_atoms()
-        groups, members = self._class_groups(atoms)
+        if self._grouped is None:  # the same for every graph of this builder
+            atoms = self.base.atoms if self.base is not None else self._input_atoms()
+            self._grouped = (atoms, *self._class_groups(atoms))
+        atoms, groups, members = self._grouped
         initial = sup.initial()
         start = Config(
             initial.state,
@@ -476,10 +503,10 @@ class _Builder:
         """Build the folded graph of ``widening`` instead of the supervisor's own."""
         t, omega = widening.timer, widening.omega
         if not (0 <= t < len(self.timers) and omega >= 1):
-            raise ValueError(f"no timer {t} to widen at {omega}")
+            raise UnsupportedSpecError(f"no timer {t} to widen at {omega}")
         cuts = self.timers[t].cuts
         if not cuts or cuts[-1] != omega + 2 or any(omega < c < omega + 2 for c in cuts):
-            raise ValueError(
+            raise UnsupportedSpecError(
                 f"timer {self.timers[t].name} has cuts {cuts}; widening at {omega} needs the "
                 f"top at {omega + 2} and no other cut above {omega}"
             )

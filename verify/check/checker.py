@@ -314,16 +314,17 @@ def _dead_transitions(a: Abstraction) -> Result:
     return Result("dead_transitions", "builtin", "fails", "; ".join(notes))
 
 
-def _traps(a: Abstraction) -> Result:
-    spec = a.sup.spec
-    finals = {spec.state_names.index(s) for s in spec.final_states}
-    if not finals:
-        return Result("traps", "builtin", "holds", "no final state declared")
+def reaching(
+    a: Abstraction, states: set[int], usable: Callable[[int, Edge], bool] | None = None
+) -> set[int]:
+    """The configurations of ``a`` with a path to one in ``states`` (state indices), along
+    edges ``usable(configuration, edge)`` allows (every edge without it)."""
     back: list[list[int]] = [[] for _ in a.configs]
     for i, edges in enumerate(a.edges):
         for e in edges:
-            back[e.target].append(i)
-    good = {i for i, c in enumerate(a.configs) if c.state in finals}
+            if usable is None or usable(i, e):
+                back[e.target].append(i)
+    good = {i for i, c in enumerate(a.configs) if c.state in states}
     queue = deque(good)
     while queue:
         j = queue.popleft()
@@ -331,6 +332,15 @@ def _traps(a: Abstraction) -> Result:
             if i not in good:
                 good.add(i)
                 queue.append(i)
+    return good
+
+
+def _traps(a: Abstraction) -> Result:
+    spec = a.sup.spec
+    finals = {spec.state_names.index(s) for s in spec.final_states}
+    if not finals:
+        return Result("traps", "builtin", "holds", "no final state declared")
+    good = reaching(a, finals)
     traps = [i for i in range(len(a.configs)) if i not in good]
     if not traps:
         return Result("traps", "builtin", "holds")
@@ -411,20 +421,26 @@ def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
         ok = past.value(body, look, memory)
         return ok, (past.update(look, memory) if past.stored else memory)
 
+    # Per configuration, its edges' distinct (atom values, target): the rest repeat them.
+    distinct: dict[int, list[tuple[tuple[bool, ...], int]]] = {}
     start = (0, past.initial())
     seen = {start}
     stack = [start]
     while stack:
         i, memory = stack.pop()
-        rows = [col[i] for col in columns]
-        for k, edge in enumerate(a.edges[i]):
-            vals = tuple(row[k] for row in rows)
+        pairs = distinct.get(i)
+        if pairs is None:
+            targets = [e.target for e in a.edges[i]]
+            rows = [col[i] for col in columns]
+            vectors = zip(*rows, strict=True) if rows else (() for _ in targets)
+            pairs = distinct[i] = list(dict.fromkeys(zip(vectors, targets, strict=True)))
+        for vals, target in pairs:
             got = known.get((vals, memory))
             if got is None:
                 got = known[(vals, memory)] = verdict(vals, memory)
             if not got[0]:
                 return False
-            nxt = (edge.target, got[1])
+            nxt = (target, got[1])
             if nxt not in seen:
                 seen.add(nxt)
                 stack.append(nxt)

@@ -112,6 +112,7 @@ class _LassoSearch:
         self.vectors: dict[tuple[int, tuple[bool, ...]], list[tuple[Edge, int, Any]]] = {}
         self.parent: dict[ProductNode, tuple[ProductNode | None, int, Edge]] = {}
         self.graph: dict[ProductNode, list[ProductEdge]] = {}
+        self._known: dict[tuple[tuple[bool, ...], tuple[bool, ...]], tuple[int, Any]] = {}
 
     def _literal_check(self, lits: Iterable[Any]) -> tuple[int, int, bool]:
         """A node's literals as (required bits, forbidden bits, impossible)."""
@@ -164,6 +165,14 @@ class _LassoSearch:
         return got
 
     def _bits(self, vals: tuple[bool, ...], memory: tuple[bool, ...]) -> tuple[int, Any]:
+        key = (vals, memory)
+        got = self._known.get(key)
+        if got is None:
+            got = self._known[key] = self._bits_of(vals, memory)
+        return got
+
+    def _bits_of(self, vals: tuple[bool, ...], memory: tuple[bool, ...]) -> tuple[int, Any]:
+        """Literal bits and next memory: a function of the atoms' values and the memory."""
         monitor, fair = self.monitor, self.fair
         look = self.atom_lookup(vals)
         past_vals = tuple(monitor.value(f, look, memory) for f in self.pasts)

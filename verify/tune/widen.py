@@ -30,19 +30,18 @@ one by one, as without folding: the folding saves work, never changes a verdict.
 from __future__ import annotations
 
 import math
-from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any
+from typing import Any, Literal
 
-from automaton import Spec, compile
+from automaton import Spec, UnsupportedSpecError, compile
 from automaton import expr as ex
 from automaton.analysis import comparisons, partition
-from verify.check.abstraction import INVALID, Abstraction, Widening
-from verify.check.checker import abstraction_of, property_result, results
+from verify.check.abstraction import INVALID, Abstraction, Edge, Folding
+from verify.check.checker import property_result, reaching, results
 from verify.check.evaluator import Evaluator
-from verify.logic.properties import Property, parse_properties
+from verify.logic.properties import Property, parse_assumptions, parse_properties
 from verify.tune.relations import Relations, abstraction_expressions, spec_at
 
 __all__ = ["Family", "family_of"]
@@ -120,48 +119,55 @@ class Family:
         the period, where the partition would also cut at the count equal to it)."""
         return (top - Fraction(1, 2)) * self.rel.spec.period
 
-    def _fixed_cuts(self, point: Mapping[str, Fraction]) -> list[int]:
-        """The timer's cuts that do not move with ``param``."""
-        found = []
-        for top in (1 << 20, (1 << 20) + 1):
-            spec = spec_at(self.rel.spec, {**point, self.param: self._value_at(top)})
-            _inputs, timers = partition(spec, abstraction_expressions(spec))
-            found.append(set(timers[self.index].cuts))
-        return sorted(found[0] & found[1])
-
     def _decide(self, point: Mapping[str, Fraction]) -> tuple[int, dict[str, str] | None]:
-        fixed = self._fixed_cuts(point)
+        far = 1 << 20
+        spec = spec_at(self.rel.spec, {**point, self.param: self._value_at(far)})
+        mine = [  # the comparisons that cut this timer, alone
+            ex.Compare((a, b), (op,))
+            for e in abstraction_expressions(spec)
+            for a, op, b in comparisons(e)
+            if self.timer in ex.names(a) | ex.names(b)
+        ]
+        _inputs, timers = partition(spec, mine)
+        fixed = [c for c in timers[self.index].cuts if c != far]  # the cuts P does not move
         k = max(0, max(fixed, default=0) - 1)
         spec = spec_at(self.rel.spec, {**point, self.param: self._value_at(k + 3)})
-        graphs = _Graphs(spec, self.index, k + 1)
+        sup = compile(spec)
+        properties = [*parse_properties(spec), *parse_assumptions(spec)]
+        try:
+            folding = Folding(sup, properties, self.index, k + 1)
+        except UnsupportedSpecError:
+            return k, None  # a fixed cut where the far one was: nothing is folded
+        if list(folding.graph("over").timers[self.index].cuts) != [*fixed, k + 3]:
+            return k, None
+        graphs = _Graphs(spec, folding)
         try:
             return k, graphs.combine()
         finally:
-            self.graphs += len(graphs.built)
+            self.graphs += folding.built
 
 
 class _Graphs:
     """The three folded graphs of one family (each built when first needed), and the rules
     that read the verdicts of every long timeout from them."""
 
-    def __init__(self, spec: Spec, timer: int, omega: int) -> None:
+    def __init__(self, spec: Spec, folding: Folding) -> None:
         self.spec = spec
-        self.sup = compile(spec)
-        self.timer = timer
-        self.omega = omega
+        self.folding = folding
+        self.timer = folding.timer
+        self.omega = folding.omega
         self.built: dict[str, tuple[Abstraction, Evaluator]] = {}
         self.properties = {p.name: p for p in parse_properties(spec)}
         self.cache: dict[tuple[str, str], str] = {}
 
-    def graph(self, mode: str) -> tuple[Abstraction, Evaluator]:
+    def graph(self, mode: Literal["over", "under", "pumped"]) -> tuple[Abstraction, Evaluator]:
         got = self.built.get(mode)
         if got is None:
-            widening = Widening(self.timer, self.omega, mode)  # type: ignore[arg-type]
-            a = abstraction_of(self.spec, self.sup, widen=widening)
+            a = self.folding.graph(mode)
             got = self.built[mode] = (a, Evaluator(a))
         return got
 
-    def status(self, mode: str, name: str) -> str:
+    def status(self, mode: Literal["over", "under", "pumped"], name: str) -> str:
         """The status of property ``name`` on the ``mode`` graph, as ``check`` computes it."""
         key = (mode, name)
         if key not in self.cache:
@@ -169,7 +175,7 @@ class _Graphs:
             self.cache[key] = property_result(self.spec, a, self.properties[name], ev).status
         return self.cache[key]
 
-    def triggered(self, mode: str, node: ex.Expr) -> bool:
+    def triggered(self, mode: Literal["over", "under", "pumped"], node: ex.Expr) -> bool:
         _a, ev = self.graph(mode)
         return any(any(row) for row in ev.values(node))
 
@@ -238,37 +244,18 @@ class _Graphs:
         rule = over.sup.rule
         zero = [0] * len(over.timers)
 
-        def alike(i: int, cls: int) -> bool:
+        def alike(i: int, e: Edge) -> bool:
             """Whether the edge is there alike at every count that ``omega`` stands for."""
             cfg = over.configs[i]
-            if cfg.counts[timer] != omega or cls == INVALID:
+            if cfg.counts[timer] != omega or e.cls == INVALID:
                 return True
-            return not rule.holding(cfg.state, over.representatives[cls], zero)[timer]
+            return not rule.holding(cfg.state, over.representatives[e.cls], zero)[timer]
 
-        strict = _reaching(over, finals, alike)
-        if len(strict) == len(over.configs):
+        if len(reaching(over, finals, alike)) == len(over.configs):
             return "holds"
-        loose = _reaching(over, finals, lambda _i, _cls: True)
+        loose = reaching(over, finals)
         under, _ev = self.graph("under")
         index = {c: i for i, c in enumerate(over.configs)}
         if any(index[c] not in loose for c in under.configs):
             return "fails"
         return None
-
-
-def _reaching(a: Abstraction, finals: set[int], usable: Callable[[int, int], bool]) -> set[int]:
-    """The configurations with a path of usable edges to one in a final state."""
-    back: list[list[int]] = [[] for _ in a.configs]
-    for i, edges in enumerate(a.edges):
-        for e in edges:
-            if usable(i, e.cls):
-                back[e.target].append(i)
-    good = {i for i, c in enumerate(a.configs) if c.state in finals}
-    queue = deque(good)
-    while queue:
-        j = queue.popleft()
-        for i in back[j]:
-            if i not in good:
-                good.add(i)
-                queue.append(i)
-    return good
