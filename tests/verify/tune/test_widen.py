@@ -4,6 +4,7 @@ leave open is checked cell by cell (still exact)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from fractions import Fraction
 
 from hypothesis import HealthCheck, given, settings
@@ -12,7 +13,7 @@ from automaton import Spec, UnsupportedSpecError, load, loads
 from tests.paths import SPEC
 from tests.specgen import specs
 from tests.verify.tune.test_regions import _brute, _points, tunable_specs
-from verify.check.abstraction import Widening
+from verify.check.abstraction import Abstraction, Config, Widening
 from verify.check.checker import abstraction_of, check
 from verify.tune.regions import tune_regions
 from verify.tune.relations import relations, spec_at
@@ -116,22 +117,37 @@ def test_a_verdict_that_alternates_with_the_timeout_is_left_open_and_checked_cel
     _brute(spec, tuning, list(_points(tuning, [])))
 
 
-def test_the_over_graph_has_every_run_and_the_under_graph_only_real_ones() -> None:
-    # Two long timeouts of the bundled spec: the configurations of 'under' are theirs, and
-    # every configuration of theirs has its image in 'over' (counts from 1 folded into 1).
+def test_the_folded_graphs_over_and_under_approximate_the_long_timeouts_edge_by_edge(
+) -> None:
+    # The bundled spec folded at w = 1 (its top at 3) against two long timeouts: every edge of
+    # theirs is an edge of 'over' and every edge of 'pumped' is one of theirs (configurations
+    # mapped: counts from 1 to c - 1 to w, the top c to 3); 'under' is a part of theirs.
     spec = load(SPEC)
-    over = abstraction_of(spec_at(spec, {"M_tol": Fraction("0.25")}),
-                          widen=Widening(0, 1, "over"))
-    under = abstraction_of(spec_at(spec, {"M_tol": Fraction("0.25")}),
-                           widen=Widening(0, 1, "under"))
+    folded = spec_at(spec, {"M_tol": Fraction("0.25")})
+    graphs = {mode: abstraction_of(folded, widen=Widening(0, 1, mode))  # type: ignore[arg-type]
+              for mode in ("over", "under", "pumped")}
+
+    def labelled(a: Abstraction, image: Callable[[Config], Config]) -> set[tuple[object, ...]]:
+        return {(image(a.configs[i]), e.cls, e.transition, e.outputs, image(a.configs[e.target]))
+                for i, edges in enumerate(a.edges) for e in edges}
+
+    def same(c: Config) -> Config:
+        return c
+
+    over, pumped = labelled(graphs["over"], same), labelled(graphs["pumped"], same)
+    assert pumped <= over  # equal here: in the band nothing but the count changes
     for m in ("0.35", "0.6"):
         real = abstraction_of(spec_at(spec, {"M_tol": Fraction(m)}))
         top = max(c.counts[0] for c in real.configs)
-        images = {c._replace(counts=(3 if c.counts[0] == top else min(c.counts[0], 1),
-                                     *c.counts[1:])) for c in real.configs}
-        assert images == set(over.configs)
-        assert set(under.configs) <= set(real.configs)
-        assert all(c.counts[0] == 0 for c in under.configs)
+
+        def image(c: Config, top: int = top) -> Config:
+            band = 3 if c.counts[0] == top else min(c.counts[0], 1)
+            return c._replace(counts=(band, *c.counts[1:]))
+
+        theirs = labelled(real, image)
+        assert theirs <= over and pumped <= theirs
+        assert set(graphs["under"].configs) <= set(real.configs)
+        assert all(c.counts[0] == 0 for c in graphs["under"].configs)
 
 
 def test_the_bundled_spec_over_the_issues_timeouts_agrees_with_check_at_every_boundary(
