@@ -2,7 +2,8 @@
 
 :func:`tune` splits a box of parameter values into the cells where ``taskvet check``'s
 abstraction cannot change (:mod:`verify.tune.relations`, :mod:`verify.tune.axes`), checks one
-representative per distinct abstraction, and merges the cells into each result's regions
+representative per distinct abstraction (a duration's long timer cells all at once, from
+folded graphs: :mod:`verify.tune.widen`), and merges the cells into each result's regions
 (:mod:`verify.tune.regions`).
 
 It imports ``automaton``, ``verify.logic`` and ``verify.check``.

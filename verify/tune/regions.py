@@ -5,10 +5,11 @@ The box is cut cylindrically, one parameter after another (parameters that share
 independent groups), at the edges of :mod:`verify.tune.relations`. Every cell gets the
 verdicts of ``taskvet check`` at its representative; a cell whose abstraction was already
 checked (same :meth:`~verify.tune.relations.Relations.signature`) reuses those verdicts, so a
-spec is checked once per distinct abstraction, not once per cell. A group's cells are computed
-once per signature of the groups before it. Neighbouring cells with the same verdict (and, for
-the parameters after, the same regions) merge, so a result that does not read a parameter has
-one interval for it, the whole box.
+spec is checked once per distinct abstraction, not once per cell; the long timer cells of a
+duration are decided by folded graphs instead (:mod:`verify.tune.widen`), each family of them
+at once. A group's cells are computed once per signature of the groups before it.
+Neighbouring cells with the same verdict (and, for the parameters after, the same regions)
+merge, so a result that does not read a parameter has one interval for it, the whole box.
 """
 
 from __future__ import annotations

@@ -36,7 +36,8 @@ def _around(v: Fraction, period: Fraction) -> Iterator[Fraction]:
     yield v - Fraction(1, 10**30)
 
 
-def _points(tuning: Tuning, extra: list[Mapping[str, Fraction]]) -> Iterator[dict[str, Fraction]]:
+def boundary_points(tuning: Tuning, extra: list[Mapping[str, Fraction]]
+                    ) -> Iterator[dict[str, Fraction]]:
     """Every region's representative, and each parameter moved to each boundary near it."""
     box, period = tuning.box, tuning.spec.period
     for result in tuning.results:
@@ -54,7 +55,7 @@ def _points(tuning: Tuning, extra: list[Mapping[str, Fraction]]) -> Iterator[dic
         yield dict(point)
 
 
-def _brute(spec: Spec, tuning: Tuning, points: list[dict[str, Fraction]]) -> None:
+def brute_force(spec: Spec, tuning: Tuning, points: list[dict[str, Fraction]]) -> None:
     seen: dict[tuple[Fraction, ...], None] = {}
     for point in points:
         key = tuple(point[p] for p in tuning.box)
@@ -102,7 +103,7 @@ def test_random_specs_agree_with_check_at_every_boundary(spec: Spec, data: st.Da
     for _ in range(5):
         t = {p: data.draw(fractions) for p in box}
         extra.append({p: lo + (hi - lo) * t[p] for p, (lo, hi) in box.items()})
-    _brute(spec, tuning, list(_points(tuning, extra)))
+    brute_force(spec, tuning, list(boundary_points(tuning, extra)))
 
 
 _ATOMS = ["x <= p", "x < q", "x >= q", "p < x < q", "x == p", "x > 0.5", "x != q", "e == u",
@@ -163,8 +164,8 @@ def test_specs_with_properties_agree_with_check_at_every_boundary(spec: Spec) ->
     box = {"p": (Fraction("0.1"), Fraction("0.7")), "q": (Fraction("0.3"), Fraction("0.8")),
            "r": (Fraction("0"), Fraction("0.5"))}
     tuning = tune_regions(spec, box)
-    points = list(_points(tuning, []))
-    _brute(spec, tuning, points[:: max(1, len(points) // 30)])
+    points = list(boundary_points(tuning, []))
+    brute_force(spec, tuning, points[:: max(1, len(points) // 30)])
 
 
 def test_the_bundled_spec_agrees_with_check_where_the_thresholds_meet() -> None:
@@ -175,11 +176,11 @@ def test_the_bundled_spec_agrees_with_check_where_the_thresholds_meet() -> None:
     tuning = tune_regions(spec, box)
     statuses = {r.status for res in tuning.results for r in res.regions}
     assert "fails" in statuses  # T_h at or below T_l breaks properties: there is something to find
-    near = {tuple(p.values()): p for p in _points(tuning, [])
+    near = {tuple(p.values()): p for p in boundary_points(tuning, [])
             if abs(p["T_h"] - p["T_l"]) < Fraction(1, 10**6)}
     points = [near[k] for k in sorted(near)]
     assert len(points) > 10
-    _brute(spec, tuning, points[:: max(1, len(points) // 25)])
+    brute_force(spec, tuning, points[:: max(1, len(points) // 25)])
 
 
 def test_each_result_partitions_the_box_and_a_result_that_ignores_a_parameter_spans_it() -> None:

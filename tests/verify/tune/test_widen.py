@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from automaton import Spec, UnsupportedSpecError, load, loads
 from tests.paths import SPEC
 from tests.specgen import specs
-from tests.verify.tune.test_regions import _brute, _points, tunable_specs
+from tests.verify.tune.test_regions import boundary_points, brute_force, tunable_specs
 from verify.check.abstraction import Abstraction, Config, Widening
 from verify.check.checker import abstraction_of, check
 from verify.tune.regions import tune_regions
@@ -114,7 +114,7 @@ def test_a_verdict_that_alternates_with_the_timeout_is_left_open_and_checked_cel
     assert tuning.widened == 0
     regions = tuning.result("times_out_from_a").regions
     assert {r.status for r in regions} == {"holds", "fails"} and len(regions) > 10
-    _brute(spec, tuning, list(_points(tuning, [])))
+    brute_force(spec, tuning, list(boundary_points(tuning, [])))
 
 
 def test_the_folded_graphs_over_and_under_approximate_the_long_timeouts_edge_by_edge(
@@ -163,7 +163,7 @@ def test_the_bundled_spec_over_the_issues_timeouts_agrees_with_check_at_every_bo
     assert tuning.widened > 0 and tuning.folded > 0
     statuses = {r.status for res in tuning.results for r in res.regions}
     assert "fails" in statuses
-    points = list(_points(tuning, []))
+    points = list(boundary_points(tuning, []))
     short = [pt for pt in points if pt["M_tol"] <= Fraction("0.4")]
     longer = [pt for pt in points if pt["M_tol"] > Fraction("0.4")]
     chosen = short[:: max(1, len(short) // 30)] + longer[:: max(1, len(longer) // 2)]
@@ -172,4 +172,4 @@ def test_the_bundled_spec_over_the_issues_timeouts_agrees_with_check_at_every_bo
             chosen.append({"T_l": Fraction(t_l), "T_h": Fraction(t_h), "M_tol": Fraction(m)})
     chosen.append({"T_l": Fraction("0.3"), "T_h": Fraction("0.3"), "M_tol": Fraction(5)})
     chosen.append({"T_l": Fraction("0.295"), "T_h": Fraction("0.3"), "M_tol": Fraction("1.3")})
-    _brute(spec, tuning, chosen)
+    brute_force(spec, tuning, chosen)
