@@ -23,13 +23,11 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import numpy as np
-
 from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
 from automaton.analysis import Codegen
 from automaton.model import RealDomain
-from verify.check.abstraction import INVALID, Abstraction, Edge, build
+from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build
 from verify.check.evaluator import Evaluator
 from verify.check.fair import MonitorStep, fair_event, fair_lasso, satisfiable
 from verify.logic.ltl import Atom, Unary, atoms, future_free
@@ -363,16 +361,17 @@ def _dead_transitions(a: Abstraction) -> Result:
     return Result("dead_transitions", "builtin", "fails", "; ".join(notes))
 
 
-def _traps(a: Abstraction) -> Result:
-    spec = a.sup.spec
-    finals = {spec.state_names.index(s) for s in spec.final_states}
-    if not finals:
-        return Result("traps", "builtin", "holds", "no final state declared")
+def reaching(
+    a: Abstraction, states: set[int], usable: Callable[[int, Edge], bool] | None = None
+) -> set[int]:
+    """The configurations of ``a`` with a path to one in ``states`` (state indices), along
+    edges ``usable(configuration, edge)`` allows (every edge without it)."""
     back: list[list[int]] = [[] for _ in a.configs]
     for i, edges in enumerate(a.edges):
         for e in edges:
-            back[e.target].append(i)
-    good = {i for i, c in enumerate(a.configs) if c.state in finals}
+            if usable is None or usable(i, e):
+                back[e.target].append(i)
+    good = {i for i, c in enumerate(a.configs) if c.state in states}
     queue = deque(good)
     while queue:
         j = queue.popleft()
@@ -380,6 +379,15 @@ def _traps(a: Abstraction) -> Result:
             if i not in good:
                 good.add(i)
                 queue.append(i)
+    return good
+
+
+def _traps(a: Abstraction) -> Result:
+    spec = a.sup.spec
+    finals = {spec.state_names.index(s) for s in spec.final_states}
+    if not finals:
+        return Result("traps", "builtin", "holds", "no final state declared")
+    good = reaching(a, finals)
     traps = [i for i in range(len(a.configs)) if i not in good]
     if not traps:
         return Result("traps", "builtin", "holds")
@@ -432,42 +440,41 @@ def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
         return False
     body = f.arg
     past = PastMonitor([body])
-    # The monitor's step is a function of its memory and the atoms' values on the edge:
-    # each edge gets the atoms' values as the bits of one integer, and each (memory, bits)
-    # pair is stepped once.
-    unique = {id(x): x for x in atoms(body) if x.expr is not None}
-    bit = {key: k for k, key in enumerate(unique)}
-    signature = np.zeros(a.n_edges, dtype=np.int64)
-    for key, x in unique.items():
-        assert x.expr is not None
-        values = itertools.chain.from_iterable(ev.values(x.expr))
-        flat = np.fromiter(values, dtype=bool, count=a.n_edges).astype(np.int64)
-        signature |= flat << bit[key]
-    flat_sigs = signature.tolist()
-    ends = np.cumsum([len(es) for es in a.edges]).tolist()
-    sigs = [flat_sigs[e - len(es) : e] for e, es in zip(ends, a.edges, strict=True)]
-    steps: dict[tuple[Any, int], tuple[bool, Any]] = {}
+    occurrences = [x for x in atoms(body) if x.expr is not None]
+    position = {id(x): k for k, x in enumerate(occurrences)}
+    columns = [ev.values(x.expr) for x in occurrences if x.expr is not None]
+    # The body's value and the next memory depend on the edge only through its atoms' values:
+    # computed once per (values, memory), not once per edge.
+    known: dict[tuple[tuple[bool, ...], Any], tuple[bool, Any]] = {}
 
-    def step(memory: Any, sig: int) -> tuple[bool, Any]:
+    def verdict(vals: tuple[bool, ...], memory: Any) -> tuple[bool, Any]:
         def look(atom: Atom) -> bool:
-            got = bit.get(id(atom))
-            return atom.text == "true" if got is None else bool(sig >> got & 1)
+            k = position.get(id(atom))
+            return atom.text == "true" if k is None else vals[k]
 
         ok = past.value(body, look, memory)
-        return ok, past.update(look, memory) if past.stored else memory
+        return ok, (past.update(look, memory) if past.stored else memory)
 
+    # Per configuration, its edges' distinct (atom values, target): the rest repeat them.
+    distinct: dict[int, list[tuple[tuple[bool, ...], int]]] = {}
     start = (0, past.initial())
     seen = {start}
     stack = [start]
     while stack:
         i, memory = stack.pop()
-        for edge, sig in zip(a.edges[i], sigs[i], strict=True):
-            got = steps.get((memory, sig))
+        pairs = distinct.get(i)
+        if pairs is None:
+            targets = [e.target for e in a.edges[i]]
+            rows = [col[i] for col in columns]
+            vectors = zip(*rows, strict=True) if rows else (() for _ in targets)
+            pairs = distinct[i] = list(dict.fromkeys(zip(vectors, targets, strict=True)))
+        for vals, target in pairs:
+            got = known.get((vals, memory))
             if got is None:
-                got = steps[(memory, sig)] = step(memory, sig)
+                got = known[(vals, memory)] = verdict(vals, memory)
             if not got[0]:
                 return False
-            nxt = (edge.target, got[1])
+            nxt = (target, got[1])
             if nxt not in seen:
                 seen.add(nxt)
                 stack.append(nxt)
@@ -606,12 +613,23 @@ _CHECKERS = {
 
 
 def abstraction_of(
-    spec: Spec, sup: Supervisor | None = None, *, like: Abstraction | None = None
+    spec: Spec,
+    sup: Supervisor | None = None,
+    *,
+    like: Abstraction | None = None,
+    widen: Widening | None = None,
 ) -> Abstraction:
-    """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``:
-    see :func:`~verify.check.abstraction.build`)."""
+    """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``
+    and ``widen``: see :func:`~verify.check.abstraction.build`)."""
     properties = [*parse_properties(spec), *parse_assumptions(spec)]
-    return build(sup or compile(spec), properties, like=like)
+    return build(sup or compile(spec), properties, like=like, widen=widen)
+
+
+def property_result(spec: Spec, a: Abstraction, p: Property, ev: Evaluator) -> Result:
+    """The result of one of ``spec``'s properties on ``a`` (as :func:`results` gives it)."""
+    if p.kind in ("ltl", "leads_to"):
+        return _temporal(a, p, ev, parse_assumptions(spec))
+    return _CHECKERS[p.kind](a, p, ev)
 
 
 def results(spec: Spec, a: Abstraction, *, like: Evaluator | None = None) -> Iterator[Result]:
