@@ -4,3 +4,5 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
+#: A supervisor whose state that asks the surgeon is not called UI (report and risk tests).
+ASKING = ROOT / "tests" / "asking.yaml"

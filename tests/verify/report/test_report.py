@@ -333,42 +333,17 @@ def test_banner_names_each_failing_property_with_a_link(
     assert "no bound on the probability of a violation is claimed" in html
 
 
-ASKING = """\
-taskvet: 1
-name: asking
-period: 0.1
-parameters: {T: 0.5}
-inputs:
-  action: {type: enum, values: [A01, A02]}
-  alpha: {type: real, min: 0, max: 1}
-  user: {type: enum, values: [none, A01, A02], default: none}
-outputs:
-  speed: {type: real, min: 0, max: 1}
-states:
-  Idle: {initial: true, outputs: {speed: 0}}
-  AskSurgeon: {outputs: {speed: 0}}
-  Move: {final: true, outputs: {speed: alpha}}
-on_invalid: Idle
-transitions:
-  - {name: unsure, from: Idle, to: AskSurgeon, when: alpha < T}
-  - {name: told, from: AskSurgeon, to: Move, when: user == A02}
-properties:
-  - name: moves_after_asking
-    reachable: state == Move
-"""
-
-
 def test_the_witness_sentence_finds_the_asking_state_from_the_guards(tmp_path: Path) -> None:
     """Whatever the state that asks the surgeon is called, the report finds it from the
     guards that read the operator's answer, marks it in report.json and names it."""
-    from automaton import loads
+    from automaton import load
+    from tests.paths import ASKING
     from verify.report import build_report, write_report
 
     out = tmp_path / "r"
-    data = build_report(loads(ASKING, str(tmp_path / "asking.yaml")), out, fuzz_budget=0,
-                        mutants=False)
+    data = build_report(load(ASKING), out, fuzz_budget=0, mutants=False)
     write_report(data, out)
     asks = {s["name"]: s["asks_operator"] for s in data["automaton"]["states"]}
-    assert asks == {"Idle": False, "AskSurgeon": True, "Move": False}
+    assert asks == {"Wait": False, "AskSurgeon": True, "Go": False}
     html = " ".join((out / "index.html").read_text().split())
     assert "it passes through AskSurgeon, where the surgeon commands the arm" in html

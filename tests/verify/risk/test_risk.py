@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -87,42 +88,15 @@ def test_two_state_chain_against_its_closed_form(q: float, e: float) -> None:
     assert result["ticks_before_go"].value == pytest.approx(stay / (1 - stay), rel=1e-12)
 
 
-ASKS_FIRST = """\
-taskvet: 1
-name: asks_first
-period: 0.1
-parameters: {T_h: 0.5}
-inputs:
-  action: {type: enum, values: [A01, A02]}
-  alpha: {type: real, min: 0, max: 1}
-  user: {type: enum, values: [none, A01, A02], default: none}
-outputs:
-  speed: {type: real, min: 0, max: 1}
-states:
-  Wait: {initial: true, outputs: {speed: 0}}
-  Ask: {outputs: {speed: 0}}
-  Go: {final: true, outputs: {speed: alpha}}
-on_invalid: Wait
-transitions:
-  - {name: stop, from: Wait, to: Ask, when: action == A02 and alpha >= T_h}
-  - {name: answer, from: Ask, to: Go, when: user == A02}
-risks:
-  - name: misread_move
-    probability: F misread
-    bound: "<= 0.5"
-  - name: asks
-    expected: ui_entries
-    until: state == Go
-    bound: "<= 2"
-"""
-
-
 def test_stopping_to_ask_on_a_misreading_is_not_a_misread_move() -> None:
     """A transition that reads the action but enters a state that waits for the surgeon
     is the supervisor asking, not moving: ``misread`` counts neither it nor the answer."""
     import dataclasses
 
-    spec = loads(ASKS_FIRST, "asks.yaml")
+    from automaton import load
+    from tests.paths import ASKING
+
+    spec = load(ASKING)
     model = two_state_model(0.1, 0.3)
     model = dataclasses.replace(model, task=dataclasses.replace(model.task, answer=0.5))
     result = {r.name: r for r in risk_analysis(spec, model).risks}
@@ -187,6 +161,12 @@ def test_bad_risks_are_spec_errors_at_their_place(risk: str, message: str) -> No
     assert "bad.yaml:" in str(info.value)
 
 
+def _refused(path: Path, data: dict[str, Any], match: str) -> None:
+    path.write_text(json.dumps(data))
+    with pytest.raises(ErrorModelError, match=match):
+        load_error_model(path)
+
+
 def test_a_malformed_error_model_names_the_field(tmp_path: Path) -> None:
     path = tmp_path / "em.json"
     model = two_state_model(0.1, 0.1)
@@ -194,14 +174,10 @@ def test_a_malformed_error_model_names_the_field(tmp_path: Path) -> None:
     assert load_error_model(path).alpha_cuts == (0.5, 0.5000000000000001)
     data = json.loads(path.read_text())
     data["task"]["ack"] = 2
-    path.write_text(json.dumps(data))
-    with pytest.raises(ErrorModelError, match=r"\$\.task\.ack"):
-        load_error_model(path)
+    _refused(path, data, r"\$\.task\.ack")
     data["task"]["ack"] = 0.1
     data["transition"][0][0][1] = 0.5
-    path.write_text(json.dumps(data))
-    with pytest.raises(ErrorModelError, match=r"\$\.transition\[0\]\[0\] sums to"):
-        load_error_model(path)
+    _refused(path, data, r"\$\.transition\[0\]\[0\] sums to")
     path.write_text("{not json")
     with pytest.raises(ErrorModelError, match="not a JSON error model"):
         load_error_model(path)
@@ -364,14 +340,10 @@ def test_a_countdown_model_round_trips_and_a_mismatch_names_the_field(tmp_path: 
     assert np.array_equal(again.ending_transition, model.ending_transition)
     data = json.loads(path.read_text())
     data["task"]["ending"] = 2
-    path.write_text(json.dumps(data))
-    with pytest.raises(ErrorModelError, match=r"\$\.task\.ending is 2"):
-        load_error_model(path)
+    _refused(path, data, r"\$\.task\.ending is 2")
     data["task"]["ending"] = 1
     del data["ending_counts"]
-    path.write_text(json.dumps(data))
-    with pytest.raises(ErrorModelError, match="ending_counts"):
-        load_error_model(path)
+    _refused(path, data, "ending_counts")
 
 
 def test_the_fit_command_states_the_countdown_it_uses(capsys: pytest.CaptureFixture[str]) -> None:
