@@ -35,10 +35,12 @@ def test_the_shipped_network_is_measured_on_its_held_out_episodes(
     assert d["sha256"] == hashlib.sha256(HELD_OUT.read_bytes()).hexdigest()
     assert d["populations"] == [1] and d["users"] == [0, 1, 2, 3, 4, 5]
     assert d["sources"] == ["closed loop, perception models/tifc.pt, population 1, trials 0..3"]
-    # the same trials, frame for frame, as the error model that taskvet risk uses
+    # the error model that taskvet risk uses names its own held-out trials, by file and digest
     provenance = json.loads(ERROR_MODEL.read_text())["source"]["data"]
-    assert (d["sha256"], d["trials"], d["frames"]) == (
-        provenance["sha256"], provenance["trials"], provenance["frames"])
+    fitted_on = ROOT / provenance["file"]
+    assert hashlib.sha256(fitted_on.read_bytes()).hexdigest() == provenance["sha256"]
+    assert provenance["frames"] == sum(
+        len(json.loads(line)["labels"]) for line in fitted_on.read_text().splitlines())
     assert sum(map(sum, p["confusion"])) == d["frames"]
     # in its own world the network reads most frames right, and is surer when it is right
     assert p["metrics"]["accuracy"] > 90 and p["metrics"]["invalid_frames"] == 0
