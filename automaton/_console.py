@@ -35,6 +35,19 @@ class Console:
     acks: Mapping[str, str]
     asks: tuple[str, ...]
 
+    @property
+    def waiting(self) -> frozenset[str]:
+        """The states that wait for the operator (those that ask and those that want an
+        acknowledgement)."""
+        return frozenset((*self.asks, *self.acks))
+
+    def misread_move(self, source: str, target: str, read: object, truth: object) -> bool:
+        """Whether a move from ``source`` to ``target``, taken on an action-driven transition
+        while the action was read as ``read`` and the surgeon did ``truth``, is perception's
+        mistake. A move into or out of a waiting state is the operator's answer, not a
+        reading, so it never counts."""
+        return read != truth and source not in self.waiting and target not in self.waiting
+
 
 def values_compared(node: ex.Expr, var: str) -> list[str]:
     """The names that ``var`` is compared equal with (``==`` or ``in``) in ``node``, in order."""

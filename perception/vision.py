@@ -246,7 +246,8 @@ class MotionHistory:
         self._history = np.maximum(moved, self._history - 1.0 / self.frames)
         np.maximum(self._history, 0.0, out=self._history)
         self._last = grey
-        return self._history.copy()
+        history = np.asarray(self._history, dtype=np.float32).copy()
+        return history
 
 
 def motion_history(

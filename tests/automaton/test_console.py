@@ -109,3 +109,14 @@ def test_in_state_keeps_the_value_in_that_state(
     folded = in_state(node, state)
     assert _value(folded, env) == _value(node, env)
     assert not any(isinstance(n, (ex.Compare, ex.In)) for n in ex.walk(folded))
+
+
+def test_a_misread_move_is_perceptions_and_never_the_operators() -> None:
+    con = console(load(SPEC), "user", ("A03", "A04"))
+    assert con is not None
+    assert con.waiting == {"UI", "ERR"}
+    assert con.misread_move("I", "GTR", "A04", "A03")
+    assert not con.misread_move("I", "GTR", "A04", "A04")  # read right
+    for waiting in ("UI", "ERR"):  # the operator's answer, entering or leaving
+        assert not con.misread_move("I", waiting, "A04", "A03")
+        assert not con.misread_move(waiting, "GTR", "A04", "A03")

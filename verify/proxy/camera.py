@@ -404,8 +404,12 @@ def _blur(img: FloatArray, sigma: float) -> FloatArray:
     k /= k.sum()
     pad = np.pad(img, ((half, half), (half, half), (0, 0)), mode="edge")
     n = img.shape[0]
-    rows = sum(k[i] * pad[i : i + n, :, :] for i in range(len(k)))
-    out: FloatArray = sum(k[i] * rows[:, i : i + img.shape[1], :] for i in range(len(k)))
+    rows = np.zeros((n, pad.shape[1], pad.shape[2]))
+    for i in range(len(k)):
+        rows += k[i] * pad[i : i + n, :, :]
+    out: FloatArray = np.zeros(img.shape)
+    for i in range(len(k)):
+        out += k[i] * rows[:, i : i + img.shape[1], :]
     return out
 
 

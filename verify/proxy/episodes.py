@@ -454,14 +454,13 @@ def _transitions(result: Replay, ticks: Sequence[EpisodeTick],
                  on_action: set[str], con: Console) -> tuple[int, int, int]:
     """Misread transitions, UI entries and ERR entries of a run, from its ticks."""
     misread = ui = err = 0
-    waiting = set(con.asks) | set(con.acks)
     prev = result.outcome.states_visited[0]
     for tk in ticks:
         if tk.state != prev:
             ui += tk.state in con.asks
             err += tk.state in con.acks
-            if prev not in waiting and tk.state not in waiting and \
-                    tk.action != tk.label and _by_action(result, prev, tk.state, on_action):
+            if con.misread_move(prev, tk.state, tk.action, tk.label) and \
+                    _by_action(result, prev, tk.state, on_action):
                 misread += 1
         prev = tk.state
     return misread, ui, err

@@ -28,7 +28,7 @@ reachability questions over edges.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -189,11 +189,6 @@ class _ProductBuilder:
         self.speed_index = list(aug.outputs).index("speed") if "speed" in aug.outputs else None
         self.misread_transitions: set[int] = set()
         self.console = console(aug, "user", model.actions)
-        self.waiting = (
-            {aug.state_names.index(n) for n in (*self.console.asks, *self.console.acks)}
-            if self.console
-            else set()
-        )
         self._class_tables()
         self._edge_atoms(atoms)
 
@@ -265,15 +260,20 @@ class _ProductBuilder:
                 misread = (
                     e.cls != INVALID
                     and e.transition in self.misread_transitions
-                    and inputs.get("action") != inputs.get(TRUTH)
-                    and pre.state not in self.waiting
-                    and post.state not in self.waiting
+                    and self._misread_move(pre.state, post.state, inputs)
                 )
                 bits.append(
                     sum(1 << r for r, f in enumerate(fns) if (misread if f is None else f(*args)))
                 )
             self.edge_target.append(np.array(targets, dtype=np.int64))
             self.edge_bits.append(np.array(bits, dtype=np.int64))
+
+    def _misread_move(self, source: int, target: int, inputs: Mapping[str, Any]) -> bool:
+        read, truth = inputs.get("action"), inputs.get(TRUTH)
+        if self.console is None:
+            return read != truth
+        names = self.spec.state_names
+        return self.console.misread_move(names[source], names[target], read, truth)
 
     def _builtin(self, name: str) -> Any:
         spec = self.spec
