@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from ._loader import load_text
+from ._ship import shipped
 from .errors import Problem, SpecError, TaskvetError, TraceError, UnsupportedSpecError
 from .model import Spec
 from .supervisor import BadLine, Supervisor, SupervisorState, Tick, compile
@@ -40,6 +41,7 @@ __all__ = [
     "load",
     "loads",
     "read_trace",
+    "shipped",
 ]
 
 

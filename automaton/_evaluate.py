@@ -118,9 +118,9 @@ class Codegen:
             else:
                 assert isinstance(inp.domain, BoolDomain)
                 kind = "bool"
-            return Fragment(f"i_{ident}", kind)
+            return Fragment(local("i_", ident), kind)
         if ident in self.timer_index:
-            return Fragment(f"(c_{ident} * _P)", "exact", timer=self.timer_index[ident])
+            return Fragment(f"({local('c_', ident)} * _P)", "exact", timer=self.timer_index[ident])
         if ident == "state":
             return Fragment("s", "state")
         return Fragment(repr(ident), "sym", ident, True)
@@ -228,7 +228,7 @@ class Codegen:
         if isinstance(got, bool):
             return self.const(got, "bool")
         op2, n = got
-        return Fragment(f"(c_{self.timer_names[a.timer]} {op2} {n})", "bool")
+        return Fragment(f"({local('c_', self.timer_names[a.timer])} {op2} {n})", "bool")
 
     # ------------------------------------------------------------------ functions
 
@@ -236,11 +236,11 @@ class Codegen:
         """A function ``(inputs, counts, state) -> value`` computing ``frag``."""
         lines = ["def _f(i, c, s):"]
         for name in self.spec.inputs:
-            if uses(frag.code, f"i_{name}"):
-                lines.append(f"    i_{name} = i[{name!r}]")
+            if uses(frag.code, local("i_", name)):
+                lines.append(f"    {local('i_', name)} = i[{name!r}]")
         for k, name in enumerate(self.timer_names):
-            if uses(frag.code, f"c_{name}"):
-                lines.append(f"    c_{name} = c[{k}]")
+            if uses(frag.code, local("c_", name)):
+                lines.append(f"    {local('c_', name)} = c[{k}]")
         lines.append(f"    return {frag.code}")
         fn: Fn = self.function("\n".join(lines) + "\n")["_f"]
         return fn
@@ -258,6 +258,13 @@ _OPS: dict[str, Callable[[Any, Any], Any]] = {
 
 def _apply(op: str, a: Any, b: Any) -> bool:
     return bool(_OPS[op](a, b))
+
+
+def local(prefix: str, name: str) -> str:
+    """The generated code's local for a spec name (``i_alpha``, ``c_band``): a component's
+    name ``gate.moving`` becomes ``c_gate·moving`` (a middle dot may continue a Python
+    identifier; a spec's own names are ASCII, so no two names meet)."""
+    return prefix + name.replace(".", "\u00b7")
 
 
 def uses(code: str, variable: str) -> bool:

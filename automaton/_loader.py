@@ -15,6 +15,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from . import expr as ex
+from ._components import Automaton, read_components
 from ._hints import did_you_mean, show
 from ._safety import hazards, requirements, risk_matrix
 from ._scope import constant_value, make_scope, type_of
@@ -57,6 +58,10 @@ TOP_KEYS = (
     "hazards",
     "requirements",
     "risk",
+    "components",
+    "variables",
+    "environment",
+    "choice",
 )
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
@@ -111,6 +116,8 @@ class _Builder:
         self.overrides = overrides
         self.parameter_values: dict[str, Fraction] = {}
         self.reserved_used: set[str] = set()  # their uses are not reported again
+        self.base = "$"  # where the automaton's keys are: "$.components.NAME" in a component
+        self.fed: dict[str, Node] = {}  # inputs given as 'from: COMPONENT.OUTPUT'
 
     # ---------------------------------------------------------------- helpers
 
@@ -209,6 +216,7 @@ class _Builder:
         scope: Mapping[str, ex.VarInfo],
         what: str,
         want: ex.Type = "bool",
+        functions: frozenset[str] = frozenset(),
     ) -> tuple[ex.Expr, str] | None:
         if node is None:
             return None
@@ -227,7 +235,7 @@ class _Builder:
             return None
         try:
             tree = ex.parse(text)
-            ex.check(tree, scope, want=want)
+            ex.check(tree, scope, want=want, functions=functions)
             self.divisions(tree)
         except ex.ExprError as exc:
             if not any(re.search(rf"\b{n}\b", text) for n in self.reserved_used):
@@ -272,24 +280,12 @@ class _Builder:
         period = self.period(top.get("period"))
         parameters = self.parameters(top.get("parameters"))
         self.parameter_values = {p.name: p.value for p in parameters.values()}
-        inputs = self.inputs(top.get("inputs"))
-        outputs = self.outputs(top.get("outputs"))
-        state_nodes = self.mapping(top.get("states"), "states")
-        if "states" not in top:
-            self.err("$", "missing key 'states'")
-        state_names = tuple(
-            k for k, v in (state_nodes or {}).items() if self.identifier(k, v, "state")
-        )
-        self.names_clash(parameters, inputs, outputs, top.get("timers"))
-
-        base_scope = make_scope(state_names, parameters, inputs)
-        timers = self.timers(top.get("timers"), base_scope)
-        guard_scope = make_scope(state_names, parameters, inputs, timers)
-        self.enum_values_clash(guard_scope, outputs)
-
-        states = self.states(state_nodes, state_names, outputs, guard_scope)
-        on_invalid = self.on_invalid(top.get("on_invalid"), state_names, states)
-        transitions = self.transitions(top.get("transitions"), state_names, timers, guard_scope)
+        declared = self.inputs(top.get("inputs"))
+        if any(k in top for k in ("components", "variables", "environment", "choice")):
+            got = read_components(self, root, top, parameters, declared)
+        else:
+            got = self.automaton(top, parameters, declared)
+        inputs, outputs, timers, states, on_invalid, transitions, components, places, feeds = got
 
         constraints = self.constraints(top.get("constraints"), parameters)
         properties = self.listing(top.get("properties"), "properties")
@@ -324,7 +320,37 @@ class _Builder:
             file=self.source.file,
             sha256=sha256,
             source=self.source,
+            components=components,
+            places=MappingProxyType(dict(places)),
+            feeds=MappingProxyType(dict(feeds)),
         )
+
+    def automaton(
+        self, top: dict[str, Node], parameters: Mapping[str, Parameter],
+        inputs: Mapping[str, Input],
+    ) -> Automaton:
+        """The spec's one automaton: its outputs, timers, states and transitions."""
+        outputs = self.outputs(top.get("outputs"))
+        state_nodes = self.mapping(top.get("states"), "states")
+        if "states" not in top:
+            self.err("$", "missing key 'states'")
+        for fed, node in self.fed.items():
+            self.err(node.get("from") or node, f"input {fed}: 'from' names a component's "
+                     "output; this spec has no components")
+        state_names = tuple(
+            k for k, v in (state_nodes or {}).items() if self.identifier(k, v, "state")
+        )
+        self.names_clash(parameters, inputs, outputs, top.get("timers"))
+
+        base_scope = make_scope(state_names, parameters, inputs)
+        timers = self.timers(top.get("timers"), base_scope)
+        guard_scope = make_scope(state_names, parameters, inputs, timers)
+        self.enum_values_clash(guard_scope, outputs)
+
+        states = self.states(state_nodes, state_names, outputs, guard_scope)
+        on_invalid = self.on_invalid(top.get("on_invalid"), state_names, states)
+        transitions = self.transitions(top.get("transitions"), state_names, timers, guard_scope)
+        return Automaton(inputs, outputs, timers, states, on_invalid, transitions, (), {}, {})
 
     def listing(self, node: Node | None, what: str) -> list[Node]:
         if node is None or node.value is None:
@@ -493,6 +519,9 @@ class _Builder:
                 continue
             if not self.identifier(key, child, "input"):
                 continue
+            if child.kind == "mapping" and child.get("from") is not None:
+                self.fed[key] = child  # driven by a component's output: read with the components
+                continue
             got = self.domain(child, f"input {key}", allow_default=True)
             if got is not None:
                 desc = child.get("description")
@@ -609,14 +638,15 @@ class _Builder:
         if not initial and names and not any(
             getattr(n.get("initial"), "value", None) is True for n in skipped
         ):
-            self.err("$.states", "no initial state; mark exactly one state with 'initial: true'")
+            self.err(f"{self.base}.states",
+                     "no initial state; mark exactly one state with 'initial: true'")
         for extra in initial[1:]:
             self.err(
-                f"$.states.{extra}.initial",
+                f"{self.base}.states.{extra}.initial",
                 f"more than one initial state ({', '.join(initial)}); exactly one is allowed",
             )
         if not nodes:
-            self.err("$.states", "a spec needs at least one state")
+            self.err(f"{self.base}.states", "a spec needs at least one state")
         return out
 
     def state_outputs(
@@ -691,7 +721,7 @@ class _Builder:
     ) -> str | None:
         if node is None:
             self.err(
-                "$",
+                self.base,
                 "missing key 'on_invalid': name the state an invalid sample enters "
                 "(e.g. 'on_invalid: ERR'); a supervisor must fail safe",
             )
@@ -708,7 +738,7 @@ class _Builder:
             for out_name, value in state.outputs.items():
                 if not isinstance(value, str | float | bool | Hold):
                     self.err(
-                        f"$.states.{name}.outputs.{out_name}",
+                        f"{self.base}.states.{name}.outputs.{out_name}",
                         f"the on_invalid state {name} must give output {out_name} a constant "
                         "or hold: an invalid sample has no inputs to compute it from",
                     )
@@ -720,10 +750,14 @@ class _Builder:
         states: tuple[str, ...],
         timers: Mapping[str, Timer],
         scope: Mapping[str, ex.VarInfo],
+        *,
+        component: bool = False,
     ) -> list[Transition]:
         out: list[Transition] = []
         names_seen: dict[str, int] = {}
-        allowed = ("from", "to", "when", "reset", "name", "description", "except")
+        allowed = ("from", "to", "when", "reset", "name", "description", "except") + (
+            ("set",) if component else ()
+        )
         for index, child in enumerate(self.listing(node, "transitions")):
             spec = self.mapping(child, f"transition {index}")
             if spec is None:
@@ -749,7 +783,9 @@ class _Builder:
                     "for an unconditional one)",
                 )
             else:
-                guard = self.expression(when, scope, "when")
+                guard = self.expression(
+                    when, scope, "when", functions=frozenset({"prev"}) if component else frozenset()
+                )
             reset = self.resets(spec.get("reset"), timers)
             name = f"t{index}"
             if "name" in spec:
@@ -774,7 +810,7 @@ class _Builder:
                     Transition(index, name, sources, target, guard[0], guard[1], reset, desc)
                 )
         if node is None:
-            self.err("$", "missing key 'transitions' (write 'transitions: []' for none)")
+            self.err(self.base, "missing key 'transitions' (write 'transitions: []' for none)")
         return out
 
     def sources(

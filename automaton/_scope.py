@@ -72,9 +72,11 @@ def make_scope(
 
 
 def scope_of(spec: Spec, *, timers: bool = True, outputs: bool = False) -> dict[str, ex.VarInfo]:
-    """The scope of expressions over a loaded spec (guards by default)."""
+    """The scope of expressions over a loaded spec (guards by default). With top-level
+    ``variables:``, ``state`` takes the locations as written (see ``over_product``)."""
+    anonymous = spec.components and not spec.components[0].qualified
     return make_scope(
-        spec.state_names,
+        tuple(spec.components[0].states) if anonymous else spec.state_names,
         spec.parameters,
         spec.inputs,
         spec.timers if timers else None,

@@ -30,8 +30,9 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from ._compose import IN_RANGE, component_moves, over_product
 from ._console import Console, console, in_state, reads, through_timers, values_compared
-from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
+from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, local, uses
 from ._hints import did_you_mean
 from ._kernel import COMPILED, regions, walk_product, walk_states
 from ._regions import (
@@ -51,6 +52,7 @@ from .model import Spec
 
 __all__ = [
     "COMPILED",
+    "IN_RANGE",
     "MIRRORED",
     "Codegen",
     "Console",
@@ -62,13 +64,16 @@ __all__ = [
     "TimerPartition",
     "TransitionRule",
     "comparisons",
+    "component_moves",
     "console",
     "did_you_mean",
     "first_int",
     "from_ordinal",
     "in_state",
+    "local",
     "make_scope",
     "ordinal",
+    "over_product",
     "partition",
     "per_spec",
     "reads",

@@ -19,6 +19,7 @@ Grammar, loosest binding first::
     product := unary (('*' | '/') unary)*
     unary   := '-' unary | atom
     atom    := NUMBER | NAME | NAME '(' expr (',' expr)* ')' | 'true' | 'false' | '(' expr ')'
+    NAME    := IDENT ('.' IDENT)*                       # train.state: a component's name first
 
 Numbers are kept exact (:class:`fractions.Fraction` of the decimal as written). Names are not
 resolved here: :func:`check` resolves them against a scope and infers types. Nothing is ever
@@ -169,7 +170,7 @@ class _Token(NamedTuple):
 
 _TOKEN_RE = re.compile(
     r"\s*(?:(?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
-    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
+    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)"
     r"|(?P<op>->|<=|>=|==|!=|<|>|\+|-|\*|/|\(|\)|\[|\]|,))"
 )
 

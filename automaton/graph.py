@@ -10,7 +10,7 @@ True
 
 from __future__ import annotations
 
-from .model import Spec
+from .model import Component, Spec
 
 __all__ = ["to_dot"]
 
@@ -26,7 +26,11 @@ def to_dot(spec: Spec) -> str:
 
     Edge labels carry the transition's name, its guard and the timers it resets; the
     ``on_invalid`` state is drawn with a dashed edge from an ``invalid sample`` note.
+    A composed spec is drawn as its components, each a cluster of its own states and
+    transitions (its guards as written), not as their product.
     """
+    if spec.components:
+        return _components_dot(spec)
     lines = [
         f"digraph {_quote(spec.name)} {{",
         "  rankdir=LR;",
@@ -52,3 +56,50 @@ def to_dot(spec: Spec) -> str:
             lines.append(f"  {_quote(src)} -> {_quote(tr.target)} [label={label}];")
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def _components_dot(spec: Spec) -> str:
+    lines = [
+        f"digraph {_quote(spec.name)} {{",
+        "  rankdir=LR; compound=true;",
+        '  node [shape=circle, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+    ]
+    for i, c in enumerate(spec.components):
+        lines += [f"  {line}" for line in _cluster(i, c)]
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _cluster(i: int, c: Component) -> list[str]:
+    """One component as a DOT cluster; its node names are prefixed to keep clusters apart."""
+    def node(state: str) -> str:
+        return _quote(f"{c.name}.{state}")
+
+    kind = "environment model" if c.environment else "ships"
+    choice = ", any enabled transition" if c.choice else ""
+    lines = [
+        f"subgraph cluster_{i} {{",
+        f"  label={_quote(f'{c.name} ({kind}{choice})')};",
+        f"  style={'dashed' if c.environment else 'solid'};",
+        f'  __start{i} [shape=point, label=""];',
+    ]
+    for state in c.states.values():
+        shape = ", shape=doublecircle" if state.final else ""
+        lines.append(f"  {node(state.name)} [label={_quote(state.name)}{shape}];")
+    lines.append(f"  __start{i} -> {node(c.initial_state)};")
+    if c.on_invalid is not None:
+        lines.append(f'  __invalid{i} [shape=note, label="invalid sample"];')
+        lines.append(f"  __invalid{i} -> {node(c.on_invalid)} [style=dashed];")
+    for u in c.updates:
+        tr = u.transition
+        parts = [f"{tr.name}: {tr.when_text}"]
+        if u.sets:
+            parts.append("/ " + ", ".join(f"{v} := {text}" for v, _, text in u.sets))
+        if tr.reset:
+            parts.append(f"/ reset {', '.join(tr.reset)}")
+        label = _quote(*parts)
+        for src in tr.sources:
+            lines.append(f"  {node(src)} -> {node(tr.target)} [label={label}];")
+    lines.append("}")
+    return lines

@@ -28,6 +28,7 @@ __all__ = [
     "RISK_CONTROLS",
     "SEVERITIES",
     "BoolDomain",
+    "Component",
     "Domain",
     "EnumDomain",
     "Hazard",
@@ -45,7 +46,9 @@ __all__ = [
     "State",
     "Timer",
     "Transition",
+    "Update",
     "Value",
+    "Variable",
 ]
 
 Value: TypeAlias = str | float | bool
@@ -153,6 +156,62 @@ class Transition:
         return f"$.transitions[{self.index}]"
 
 
+@dataclass(frozen=True, slots=True)
+class Variable:
+    """A bounded variable of a component: an integer in ``[min, max]`` (a
+    :class:`RealDomain` with integer bounds), a bool or an enum."""
+
+    name: str
+    domain: Domain
+    initial: Value
+    description: str = ""
+
+    @property
+    def integer(self) -> bool:
+        return isinstance(self.domain, RealDomain)
+
+
+@dataclass(frozen=True, slots=True)
+class Update:
+    """What a component's transition does: the transition (in the component's own names) and
+    the variables it sets (``set: {n: n + 1}``), each to an expression of the tick before."""
+
+    transition: Transition
+    sets: tuple[tuple[str, Expr, str], ...] = ()  # (variable, expression, its text)
+
+
+@dataclass(frozen=True, slots=True)
+class Component:
+    """One automaton of a spec with ``components:`` (or with ``variables:``), as written.
+
+    Every component steps on every tick, in ``Spec.components`` order (the loader orders them
+    so that a component reading another's same-tick state, variables or outputs comes after
+    it). An ``environment`` component models the plant or the people: it is verified with
+    the supervisor but never ships in it. With ``choice`` (``choice: any``) every enabled
+    transition is a possible successor, not only the first.
+    """
+
+    name: str
+    states: Mapping[str, State]
+    timers: Mapping[str, Timer]
+    outputs: Mapping[str, Output]
+    variables: Mapping[str, Variable]
+    updates: tuple[Update, ...]
+    on_invalid: str | None = None
+    environment: bool = False
+    choice: bool = False
+    description: str = ""
+    qualified: bool = True  # False: the one component of a spec with top-level variables
+
+    def qualify(self, name: str) -> str:
+        """The spec-wide name of one of this component's timers, outputs or variables."""
+        return f"{self.name}.{name}" if self.qualified else name
+
+    @property
+    def initial_state(self) -> str:
+        return next(s.name for s in self.states.values() if s.initial)
+
+
 Severity: TypeAlias = Literal["negligible", "minor", "serious", "critical", "catastrophic"]
 """How bad a hazard's harm is, on a fixed five-level scale (after ISO 14971's examples)."""
 
@@ -252,6 +311,12 @@ class Spec:
     sha256: str = ""
     source: SourceMap = field(default_factory=lambda: SourceMap("<string>", None), compare=False)
     risk: RiskMatrix | None = None
+    # A composed spec: its components as written, and per state of the product the location
+    # of each component and the value of each variable (empty for a plain automaton).
+    components: tuple[Component, ...] = ()
+    places: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    # The inputs a component drives instead of the world: input -> (component, output).
+    feeds: Mapping[str, tuple[str, str]] = field(default_factory=dict)
 
     @property
     def initial_state(self) -> str:

@@ -35,7 +35,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from ._evaluate import Codegen, Fragment
+from ._evaluate import Codegen, Fragment, local
 from ._rule import TransitionRule
 from .model import BoolDomain, EnumDomain, Hold, Input, RealDomain, Spec, Value
 
@@ -355,16 +355,16 @@ class _Source:
         self.spec = spec
         self.gen = gen
         self.inputs = list(spec.inputs.values())
-        self.args = ", ".join(f"i_{i.name}" for i in self.inputs)
+        self.args = ", ".join(local("i_", i.name) for i in self.inputs)
         self.timers = list(spec.timers)
         self.whiles = [gen.expr(t.while_) for t in spec.timers.values()]
         self.index = {name: k for k, name in enumerate(spec.states)}
         self.n_states = len(spec.states)
         self.leaving = self._leaving()
-        self.counts_tuple = "(" + "".join(f"c_{t}, " for t in self.timers) + ")"
+        self.counts_tuple = "(" + "".join(f"{local('c_', t)}, " for t in self.timers) + ")"
         self.outs_tuple = "(" + "".join(f"o_{k}, " for k in range(len(spec.outputs))) + ")"
-        self.unpack = f"{''.join(f'c_{t}, ' for t in self.timers)}= "
-        self.loads = [f"i_{i.name} = i[{i.name!r}]" for i in self.inputs]
+        self.unpack = "".join(f"{local('c_', t)}, " for t in self.timers) + "= "
+        self.loads = [f"{local('i_', i.name)} = i[{i.name!r}]" for i in self.inputs]
 
     def _leaving(self) -> list[list[tuple[Fragment, int, tuple[int, ...], str]]]:
         """Per state, the transitions that may fire: guard, target, timers reset, name."""
@@ -396,7 +396,7 @@ class _Source:
                 lines.append("else:" if k > 0 else "if True:")
             lines.append(f"    s2 = {target}; tr = {name!r}")
             if emit_resets:
-                lines += [f"    c_{self.timers[r]} = 0" for r in resets]
+                lines += [f"    {local('c_', self.timers[r])} = 0" for r in resets]
             else:
                 lines.append(f"    rs = {resets!r}")
             if always:
@@ -437,7 +437,7 @@ class _Source:
         unpack_counts = [self.unpack + "state[2]"] if self.timers else []
         body = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
         inner = [
-            f"c_{t} = c_{t} + 1 if {w.code} else 0"
+            f"{local('c_', t)} = {local('c_', t)} + 1 if {w.code} else 0"
             for t, w in zip(self.timers, self.whiles, strict=True)
         ]
         inner += _dispatch(0, self.n_states, lambda k: self.select_lines(k, True), "s")
@@ -463,7 +463,7 @@ class _Source:
         """The on_invalid state, timers reset, outputs constant or held."""
         bad = self.index[self.spec.on_invalid]
         body = ["o = state[3]", f"s = {bad}", *self.output_lines(bad)]
-        body += [f"c_{t} = 0" for t in self.timers]
+        body += [f"{local('c_', t)} = 0" for t in self.timers]
         body += [
             "n = state[0]",
             f"outs = {self.outs_tuple}",
@@ -495,7 +495,7 @@ class _Source:
         """The condition under which the fast path takes a sample as it is."""
         checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
         for inp in self.inputs:
-            var = f"i_{inp.name}"
+            var = local("i_", inp.name)
             d = inp.domain
             if isinstance(d, RealDomain):
                 lo, hi = max(d.min, -_MAX_FLOAT), min(d.max, _MAX_FLOAT)
@@ -511,7 +511,7 @@ class _Source:
         """Reads of a sample that omits fields with defaults, counting the fields it needs."""
         lines = ["get = sample.get", "t = sample['t']", f"required = {1 + len(self.inputs)}"]
         for inp in self.inputs:
-            var = f"i_{inp.name}"
+            var = local("i_", inp.name)
             if inp.default is None:
                 lines.append(f"{var} = sample[{inp.name!r}]")
             else:
@@ -528,7 +528,10 @@ class _Source:
         unknown field can hide among them), a second one for omitted fields with defaults, and
         ``_slow`` for anything else."""
         condition = self.valid_sample()
-        everything = ["t = sample['t']", *(f"i_{i.name} = sample[{i.name!r}]" for i in self.inputs)]
+        everything = [
+            "t = sample['t']",
+            *(f"{local('i_', i.name)} = sample[{i.name!r}]" for i in self.inputs),
+        ]
         body = [
             "if type(sample) is dict:",
             f"    if len(sample) == {1 + len(self.inputs)}:",

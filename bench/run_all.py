@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-QUICK = {"automaton_bench.py", "fuzz_bench.py"}  # the ones with a --quick option
+# The ones with a --quick option.
+QUICK = {"automaton_bench.py", "components_bench.py", "fuzz_bench.py"}
 
 
 def main() -> int:

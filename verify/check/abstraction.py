@@ -46,7 +46,9 @@ from automaton.model import BoolDomain, Hold, RealDomain, Value
 from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
 from verify.logic.properties import property_expressions
 
-__all__ = ["INVALID", "Abstraction", "Config", "Edge", "Folding", "Widening", "build"]
+__all__ = [
+    "INVALID", "Abstraction", "Config", "Edge", "Folding", "Widening", "build", "from_start",
+]
 
 INVALID = -1
 """The class of an invalid sample."""
@@ -89,6 +91,8 @@ class Abstraction:
     # ``like`` whose edges it copied (-1: computed here), when this one was built like another.
     work: Any = field(default=None, repr=False, compare=False)
     origin: list[int] | None = field(default=None, repr=False, compare=False)
+    # Seen from before the first sample (see ``from_start``): configuration 0 is the start.
+    start: bool = False
 
     @property
     def n_edges(self) -> int:
@@ -293,16 +297,17 @@ class _Builder:
         return None
 
     def _substituted(self) -> list[ex.Expr]:
-        """Every property expression with each state's constant outputs put in."""
-        out: list[ex.Expr] = []
+        """Every property expression with each state's constant outputs put in, each once
+        (in order: many states of a product give the same)."""
+        out: dict[ex.Expr, None] = {}
         for state in self.spec.states.values():
             values = {}
             for name, value in state.outputs.items():
                 e = output_expr(value)
                 if e is not None:
                     values[name] = e
-            out += [substitute_outputs(e, values) for e in self.prop_exprs]
-        return out
+            out.update((substitute_outputs(e, values), None) for e in self.prop_exprs)
+        return list(out)
 
     def _refuse_outputs_reading_timers(self) -> None:
         spec = self.spec
@@ -357,18 +362,30 @@ class _Builder:
                 atom_fns.append(make())
             return atom_index[key]
 
+        def atoms_of(special: ex.Expr) -> list[int]:
+            found = [
+                add(flag, partial(_name_function, gen, flag))
+                for flag in sorted(ex.names(special) & bool_inputs)  # a bool input is an atom
+            ]
+            for left, op, right in comparisons(special):
+                variables = (ex.names(left) | ex.names(right)) & nonconstant
+                if not variables or not variables <= set(spec.inputs):
+                    continue
+                key = f"{ex.unparse(left)} {op} {ex.unparse(right)}"
+                found.append(add(key, partial(_compare_function, gen, op, left, right)))
+            return found
+
+        # An expression that does not read prev(state) specializes the same in every state:
+        # its atoms are found once (a product of components has many states).
+        reads_prev_state = ["state" in prev_names(e) for e in self.substituted]
+        found: dict[tuple[int, str | None], list[int]] = {}
         for name in spec.state_names:
             mine: set[int] = set()
-            for e in self.substituted:
-                special = specialize(e, name, state_set)
-                for flag in sorted(ex.names(special) & bool_inputs):  # a bool input is an atom
-                    mine.add(add(flag, partial(_name_function, gen, flag)))
-                for left, op, right in comparisons(special):
-                    variables = (ex.names(left) | ex.names(right)) & nonconstant
-                    if not variables or not variables <= set(spec.inputs):
-                        continue
-                    key = f"{ex.unparse(left)} {op} {ex.unparse(right)}"
-                    mine.add(add(key, partial(_compare_function, gen, op, left, right)))
+            for j, e in enumerate(self.substituted):
+                key = (j, name if reads_prev_state[j] else None)
+                if key not in found:
+                    found[key] = atoms_of(specialize(e, name, state_set))
+                mine.update(found[key])
             per_state.append(sorted(mine))
         values = [tuple(bool(f(rep, (), 0)) for f in atom_fns) for rep in self.reps]
         return values, per_state
@@ -611,3 +628,27 @@ def _name_function(gen: Codegen, name: str) -> Fn:
 
 def _compare_function(gen: Codegen, op: str, left: ex.Expr, right: ex.Expr) -> Fn:
     return gen.callable(gen.compare(op, gen.operand(left), gen.operand(right)))
+
+
+def from_start(a: Abstraction) -> Abstraction:
+    """``a`` seen from before the first sample: a configuration 0 of its own, the start, whose
+    one edge enters the initial configuration. That edge is the initial configuration as a
+    tick: no sample was read (like an invalid tick: no input has a value), the state is the
+    initial state, every timer is at zero and every output has the initial state's value (a
+    constant: the loader requires it). Every other configuration and edge is ``a``'s, one
+    index further on."""
+    spec = a.sup.spec
+    first = a.configs[0]
+    initial = spec.states[spec.initial_state]
+    outputs = tuple(initial.outputs[name] for name in spec.outputs)
+    entry = Edge(INVALID, 1, -1, outputs)  # type: ignore[arg-type]
+    return dataclasses.replace(
+        a,
+        configs=[first, *a.configs],
+        edges=[[entry], *([e._replace(target=e.target + 1) for e in es] for es in a.edges)],
+        parent=[(-1, -1), (0, 0), *((i + 1, k) for i, k in a.parent[1:])],
+        work=None,
+        origin=None,
+        start=True,
+    )
+

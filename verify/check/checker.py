@@ -25,9 +25,9 @@ from typing import Any, Literal
 
 from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
-from automaton.analysis import Codegen
+from automaton.analysis import IN_RANGE, Codegen, component_moves
 from automaton.model import RealDomain
-from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build
+from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build, from_start
 from verify.check.evaluator import Evaluator
 from verify.check.fair import MonitorStep, fair_event, fair_lasso, satisfiable
 from verify.logic.ltl import Atom, Unary, atoms, future_free
@@ -110,7 +110,11 @@ EdgePath = list[tuple[int, Edge]]
 def _counterexample(
     a: Abstraction, path: EdgePath, loop_start: int | None = None
 ) -> Counterexample:
-    """Concrete samples along ``path``, replayed through ``step`` for the states and timers."""
+    """Concrete samples along ``path``, replayed through ``step`` for the states and timers
+    (seen from the start, the start's edge is no sample: it is left out)."""
+    if a.start:
+        path = path[1:]
+        loop_start = None if loop_start is None else loop_start - 1
     period = a.sup.spec.period
     samples = tuple(a.sample(edge.cls, float(period * (k + 1))) for k, (_, edge) in enumerate(path))
     ticks = a.sup.run(samples)
@@ -167,7 +171,7 @@ def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
                 continue
             cex = _counterexample(a, [*a.path_to(i), (i, edge)])
             return Result(
-                p.name, p.kind, "fails", f"violated at tick {len(cex.steps) - 1}", cex, line=p.line
+                p.name, p.kind, "fails", f"violated {_at(len(cex.steps) - 1)}", cex, line=p.line
             )
     return Result(p.name, p.kind, "holds", line=p.line)
 
@@ -183,7 +187,16 @@ def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
         avoiding = " without passing through 'avoiding'" if "avoiding" in p.parts else ""
         return Result(p.name, p.kind, "fails", f"no run reaches it{avoiding}", line=p.line)
     cex = _counterexample(a, path)
-    return Result(p.name, p.kind, "holds", f"witness of {len(cex.steps)} ticks", cex, line=p.line)
+    return Result(p.name, p.kind, "holds", _witness(len(cex.steps)), cex, line=p.line)
+
+
+def _at(tick: int) -> str:
+    """Where a violation is: a tick, or (-1) the initial configuration."""
+    return f"at tick {tick}" if tick >= 0 else "in the initial configuration"
+
+
+def _witness(ticks: int) -> str:
+    return f"witness of {ticks} ticks" if ticks else "the initial configuration satisfies it"
 
 
 def _reach_step(p: Property, ev: Evaluator) -> MonitorStep:
@@ -318,6 +331,8 @@ def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 
 
 def _unreachable_states(a: Abstraction) -> Result:
+    if a.sup.spec.components:
+        return _unreachable_locations(a)
     reached = {c.state for c in a.configs}
     missing = [n for k, n in enumerate(a.sup.state_names) if k not in reached]
     if missing:
@@ -327,8 +342,54 @@ def _unreachable_states(a: Abstraction) -> Result:
     return Result("unreachable_states", "builtin", "holds")
 
 
+def _unreachable_locations(a: Abstraction) -> Result:
+    """A composed spec's unreachable states are its components' (``gate.raising``)."""
+    spec = a.sup.spec
+    reached = {spec.state_names[c.state] for c in a.configs}
+    missing = [
+        c.qualify(loc)
+        for i, c in enumerate(spec.components)
+        for loc in c.states
+        if not any(spec.places[name][i] == loc for name in reached)
+    ]
+    if missing:
+        return Result(
+            "unreachable_states", "builtin", "fails", f"no run reaches {', '.join(missing)}"
+        )
+    return Result("unreachable_states", "builtin", "holds")
+
+
+def _dead_moves(a: Abstraction) -> Result:
+    """A composed spec's dead transitions are its components' that no reachable tick takes."""
+    spec = a.sup.spec
+    fired = {
+        name
+        for edges in a.edges
+        for e in edges
+        if e.transition >= 0
+        for name in component_moves(spec.transitions[e.transition])
+    }
+    reached = {spec.state_names[c.state] for c in a.configs}
+    notes = []
+    for i, c in enumerate(spec.components):
+        for u in c.updates:
+            t = u.transition
+            if c.qualify(t.name) in fired:
+                continue
+            seen = any(spec.places[name][i] in t.sources for name in reached)
+            why = ("it never fires where it could (its guard never holds there, or earlier "
+                   "transitions always fire first)" if seen
+                   else "none of its source states is reachable")
+            notes.append(f"{c.qualify(t.name)} ({c.name}, from {', '.join(t.sources)}): {why}")
+    if not notes:
+        return Result("dead_transitions", "builtin", "holds")
+    return Result("dead_transitions", "builtin", "fails", "; ".join(notes))
+
+
 def _dead_transitions(a: Abstraction) -> Result:
     spec = a.sup.spec
+    if spec.components:
+        return _dead_moves(a)
     fired = {e.transition for edges in a.edges for e in edges}
     dead = [tr for tr in spec.transitions if tr.index not in fired]
     if not dead:
@@ -402,6 +463,24 @@ def _traps(a: Abstraction) -> Result:
         f"no final state is reachable from {', '.join(states)}; entered with {entry}",
         cex,
     )
+
+
+def _variables_in_range(a: Abstraction) -> Result:
+    """A composed spec's variables never leave their ranges: the first update that would
+    is a run to a place of its own (``IN_RANGE`` false there)."""
+    spec = a.sup.spec
+    outside = {
+        k for k, name in enumerate(spec.state_names)
+        if spec.states[name].outputs.get(IN_RANGE) is False
+    }
+    for i, edge in _edges(a):
+        if a.configs[edge.target].state in outside:
+            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+            where = spec.state_names[a.configs[edge.target].state]
+            return Result(IN_RANGE, "builtin", "fails",
+                          f"an update leaves a variable's range at tick "
+                          f"{len(cex.steps) - 1} (to {where})", cex)
+    return Result(IN_RANGE, "builtin", "holds")
 
 
 def _output_ranges(a: Abstraction) -> Result:
@@ -501,7 +580,7 @@ def _temporal(
         p.name,
         p.kind,
         "fails",
-        f"a run that loops from tick {loop_start} violates it",
+        f"a run that loops from tick {cex.loop_start} violates it",
         cex,
         names,
         p.line,
@@ -555,8 +634,8 @@ class _FairRuns:
         (path, loop_start), tick = found
         cex = _counterexample(self.a, path, loop_start)
         return "fails", (
-            f"violated at tick {tick}, on a run that satisfies its assumptions (it loops from "
-            f"tick {loop_start})"
+            f"violated {_at(tick - self.a.start)}, on a run that satisfies its assumptions (it "
+            f"loops from tick {cex.loop_start})"
         ), cex
 
     def reachable(self, p: Property, given: tuple[Assumption, ...], plain: Result) -> Result:
@@ -572,8 +651,8 @@ class _FairRuns:
         (path, loop_start), tick = found
         cex = _counterexample(self.a, path, loop_start)
         message = (
-            f"witness of {tick + 1} ticks, on a run that satisfies its assumptions (it loops "
-            f"from tick {loop_start})"
+            f"{_witness(tick + 1 - self.a.start)}, on a run that satisfies its assumptions (it "
+            f"loops from tick {cex.loop_start})"
         )
         return Result(p.name, p.kind, "holds", message, cex, names, p.line)
 
@@ -627,6 +706,9 @@ def abstraction_of(
 
 def property_result(spec: Spec, a: Abstraction, p: Property, ev: Evaluator) -> Result:
     """The result of one of ``spec``'s properties on ``a`` (as :func:`results` gives it)."""
+    if p.include_initial and not a.start:
+        a = from_start(a)
+        ev = Evaluator(a)
     if p.kind in ("ltl", "leads_to"):
         return _temporal(a, p, ev, parse_assumptions(spec))
     return _CHECKERS[p.kind](a, p, ev)
@@ -644,20 +726,42 @@ def results(spec: Spec, a: Abstraction, *, like: Evaluator | None = None) -> Ite
     yield _dead_transitions(a)
     yield _traps(a)
     yield _output_ranges(a)
+    if IN_RANGE in spec.outputs:
+        yield _variables_in_range(a)
     # Properties under named assumptions search fair lassos: they come last, with the
     # temporal ones.
     later = [p for p in properties if p.kind in TEMPORAL_KINDS or p.assumptions]
+    views = _Views(a, ev)
     for p in properties:
         if p not in later:
-            yield _CHECKERS[p.kind](a, p, ev)
-    runs = _FairRuns(a, ev)
+            a_p, ev_p, _ = views.of(p)
+            yield _CHECKERS[p.kind](a_p, p, ev_p)
     for p in later:
+        a_p, ev_p, runs = views.of(p)
         given = assumptions_of(p, assumptions)
         if p.kind in TEMPORAL_KINDS:
-            plain = _temporal(a, p, ev, given)
+            plain = _temporal(a_p, p, ev_p, given)
         else:
-            plain = _CHECKERS[p.kind](a, p, ev)
+            plain = _CHECKERS[p.kind](a_p, p, ev_p)
         yield runs.judge(p, given, plain) if p.assumptions else plain
+
+
+class _Views:
+    """The abstraction a property is judged on, with its evaluator and fair runs: ``a`` from
+    its first sample, or (``include_initial``) from the start, made once when first needed."""
+
+    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
+        self.plain = (a, ev, _FairRuns(a, ev))
+        self.started: tuple[Abstraction, Evaluator, _FairRuns] | None = None
+
+    def of(self, p: Property) -> tuple[Abstraction, Evaluator, _FairRuns]:
+        if not p.include_initial:
+            return self.plain
+        if self.started is None:
+            a = from_start(self.plain[0])
+            ev = Evaluator(a)
+            self.started = (a, ev, _FairRuns(a, ev))
+        return self.started
 
 
 def check(spec: Spec, sup: Supervisor | None = None) -> Report:

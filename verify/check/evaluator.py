@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from automaton import expr as ex
-from automaton.analysis import uses
+from automaton.analysis import local, uses
 from verify.check.abstraction import INVALID, Abstraction, Edge
 from verify.logic.ltl import Atom
 from verify.logic.propcode import PropertyCodegen
@@ -170,14 +170,14 @@ class EdgeColumns:
             "ps": state[source],
         }
         for k, name in enumerate(spec.outputs):
-            self.columns[f"o_{name}"] = outputs[:, k]
-            self.columns[f"po_{name}"] = memory[source, k]
+            self.columns[local('o_', name)] = outputs[:, k]
+            self.columns[local('po_', name)] = memory[source, k]
         for k, name in enumerate(spec.timers):
-            self.columns[f"c_{name}"] = counts[self.target, k]
-            self.columns[f"pc_{name}"] = counts[source, k]
+            self.columns[local('c_', name)] = counts[self.target, k]
+            self.columns[local('pc_', name)] = counts[source, k]
         for name in spec.inputs:
             per_class = _codes([(r.get(name),) for r in reps], 1)[:, 0] + 1
-            self.columns[f"i_{name}"] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
+            self.columns[local('i_', name)] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
         self._cache: dict[str, np.ndarray] = {}
 
     def truth(self, node: ex.Expr) -> np.ndarray:

@@ -21,6 +21,8 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
 
 def _steps_table(steps: Sequence[dict[str, Any]], loop_start: int | None = None) -> str:
     """A counterexample as a table; a lasso's loop is marked where it starts."""
+    if not steps:
+        return "(no sample: the initial configuration, before the first one)"
     rows = []
     for s in steps:
         inputs = " ".join(f"{k}={format_value(v)}" for k, v in s["inputs"].items())

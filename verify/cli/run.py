@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from automaton import compile, read_trace
+from automaton import compile, read_trace, shipped
 from automaton.supervisor import Tick
 from verify.cli.options import format_value, load_spec, set_option, trace_hint
 
@@ -30,16 +30,25 @@ def _human(tick: Tick, line: int) -> str:
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.argument("trace", type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per sample.")
+@click.option(
+    "--shipped",
+    "shipped_only",
+    is_flag=True,
+    help="Run what ships: the spec without its environment models; the inputs they drive "
+    "are read from TRACE.",
+)
 @set_option
-def run(spec: str, trace: str, as_json: bool, sets: tuple[str, ...]) -> None:
+def run(spec: str, trace: str, as_json: bool, shipped_only: bool, sets: tuple[str, ...]) -> None:
     """Run SPEC's supervisor over TRACE (JSON Lines; '-' reads stdin), one line per sample.
 
     Invalid samples are not errors: the supervisor enters its on_invalid state and the line
     says why; a last line on stderr counts the samples and the invalid ones. With --json each
     line has the keys tick, t, line, state, outputs, timers, transition and invalid (null
-    when the sample was valid).
+    when the sample was valid). A spec with environment models runs them too (a
+    counterexample replays as checked), unless --shipped.
     """
-    sup = compile(load_spec(spec, sets))
+    loaded = load_spec(spec, sets)
+    sup = compile(shipped(loaded) if shipped_only else loaded)
     state = sup.initial()
     out = sys.stdout
     samples = invalid = 0

@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from automaton import BadLine, Spec, compile
+from automaton.analysis import component_moves
 from verify.fuzz import tracegen as tg
 from verify.fuzz.falsify import falsify
 from verify.fuzz.monitor import first_violation, step_all
@@ -621,6 +622,32 @@ def _coverage(
         },
         "invalid_samples": bool((classes == product.width - 1).any()),
         "abstract_edges": _edge_coverage(product, entries),
+        **({"components": _component_coverage(spec, state_ticks, fired)} if spec.components
+           else {}),
+    }
+
+
+def _component_coverage(
+    spec: Spec, state_ticks: np.ndarray, fired: dict[str, int]
+) -> dict[str, Any]:
+    """Coverage in the components' terms: ticks in each component's state (``gate.down``)
+    and firings of each component's transition (``gate.start_down``), summed over the
+    product's states and transitions that contain them."""
+    states: dict[str, int] = {c.qualify(loc): 0 for c in spec.components for loc in c.states}
+    for k, name in enumerate(spec.state_names):
+        for c, loc in zip(spec.components, spec.places[name], strict=False):
+            states[c.qualify(loc)] += int(state_ticks[k])
+    moves = {c.qualify(u.transition.name): 0 for c in spec.components for u in c.updates}
+    by_name = {t.name: t for t in spec.transitions}
+    for name, count in fired.items():
+        for move in component_moves(by_name[name]):
+            if move in moves:
+                moves[move] += count
+    return {
+        "states": states,
+        "unvisited_states": [n for n, c in states.items() if not c],
+        "transitions": moves,
+        "unexercised_transitions": [n for n, c in moves.items() if not c],
     }
 
 

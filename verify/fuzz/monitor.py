@@ -77,8 +77,10 @@ class MonitorRun(NamedTuple):
 
 def monitorable(p: Property) -> bool:
     """Whether ``p`` has a verdict on every finite prefix of a run (not under assumptions it
-    names: a violating prefix counts only if it extends to a run that satisfies them)."""
-    if p.assumptions:
+    names: a violating prefix counts only if it extends to a run that satisfies them), and
+    judged from the first sample (the initial configuration, the same for every run, is
+    judged by ``check`` alone)."""
+    if p.assumptions or p.include_initial:
         return False
     if p.kind in ("invariant", "response", "precedence"):
         return True

@@ -35,7 +35,7 @@ from typing import Any
 
 from automaton import Spec
 from automaton import expr as ex
-from automaton.analysis import scope_of
+from automaton.analysis import over_product, scope_of
 from automaton.expr import ExprError, Parser
 
 __all__ = [
@@ -212,7 +212,15 @@ def parse_ltl(text: str, spec: Spec) -> Formula:
                 start = text.find(atom.text)
                 raise ExprError(exc.message, max(start, 0) + exc.offset) from None
     _check_past(f)
-    return f
+    return _over_product(f, spec)
+
+
+def _over_product(f: Formula, spec: Spec) -> Formula:
+    if isinstance(f, Atom):
+        return f if f.expr is None else Atom(f.text, over_product(f.expr, spec))
+    if isinstance(f, Unary):
+        return Unary(f.op, _over_product(f.arg, spec))
+    return Binary(f.op, _over_product(f.left, spec), _over_product(f.right, spec))
 
 
 def atoms(f: Formula) -> Iterable[Atom]:

@@ -16,7 +16,7 @@ from typing import Any
 
 from automaton import Spec
 from automaton import expr as ex
-from automaton.analysis import Codegen, Fragment, Kind, uses
+from automaton.analysis import Codegen, Fragment, Kind, local, uses
 from automaton.model import BoolDomain, EnumDomain, Hold, RealDomain
 
 PropertyFn = Callable[..., bool]
@@ -39,9 +39,9 @@ class PropertyCodegen(Codegen):
     def name(self, ident: str) -> Fragment:
         inp = self.spec.inputs.get(ident)
         if inp is not None and isinstance(inp.domain, BoolDomain):
-            return Fragment(f"(not _inv and i_{ident})", "bool")
+            return Fragment(f"(not _inv and {local('i_', ident)})", "bool")
         if ident in self.spec.outputs:
-            return Fragment(f"o_{ident}", _kind(self.spec.outputs[ident].domain))
+            return Fragment(local('o_', ident), _kind(self.spec.outputs[ident].domain))
         return super().name(ident)
 
     def call(self, node: ex.Call) -> Fragment:
@@ -53,13 +53,13 @@ class PropertyCodegen(Codegen):
         if ident == "state":
             return Fragment("ps", "state")
         if ident in self.spec.outputs:
-            return Fragment(f"po_{ident}", _kind(self.spec.outputs[ident].domain))
-        return Fragment(f"(pc_{ident} * _P)", "exact")
+            return Fragment(local('po_', ident), _kind(self.spec.outputs[ident].domain))
+        return Fragment(f"({local('pc_', ident)} * _P)", "exact")
 
     def compare(self, op: str, a: Fragment, b: Fragment) -> Fragment:
         """A comparison; one that reads an input is false on an invalid tick (``_inv``)."""
         frag = super().compare(op, a, b)
-        if not frag.is_const and any(uses(frag.code, f"i_{n}") for n in self.spec.inputs):
+        if not frag.is_const and any(uses(frag.code, local('i_', n)) for n in self.spec.inputs):
             return Fragment(f"(not _inv and {frag.code})", "bool")
         return frag
 
@@ -76,18 +76,18 @@ class PropertyCodegen(Codegen):
     def _function(self, frag: Fragment, result: str) -> Any:
         lines = ["def _f(i, s, o, c, ps, po, pc, _inv=False):"]
         for name in self.spec.inputs:
-            if uses(frag.code, f"i_{name}"):
-                lines.append(f"    i_{name} = i.get({name!r})")
+            if uses(frag.code, local('i_', name)):
+                lines.append(f"    {local('i_', name)} = i.get({name!r})")
         for k, name in enumerate(self.spec.outputs):
-            if uses(frag.code, f"o_{name}"):
-                lines.append(f"    o_{name} = o[{k}]")
-            if uses(frag.code, f"po_{name}"):
-                lines.append(f"    po_{name} = po[{k}]")
+            if uses(frag.code, local('o_', name)):
+                lines.append(f"    {local('o_', name)} = o[{k}]")
+            if uses(frag.code, local('po_', name)):
+                lines.append(f"    {local('po_', name)} = po[{k}]")
         for k, name in enumerate(self.spec.timers):
-            if uses(frag.code, f"c_{name}"):
-                lines.append(f"    c_{name} = c[{k}]")
-            if uses(frag.code, f"pc_{name}"):
-                lines.append(f"    pc_{name} = pc[{k}]")
+            if uses(frag.code, local('c_', name)):
+                lines.append(f"    {local('c_', name)} = c[{k}]")
+            if uses(frag.code, local('pc_', name)):
+                lines.append(f"    {local('pc_', name)} = pc[{k}]")
         lines.append(f"    return {result}({frag.code})")
         self.namespace["bool"] = bool
         self.namespace["float"] = float

@@ -45,7 +45,7 @@ from typing import Any, Literal, NamedTuple
 
 from automaton import Spec, SpecError
 from automaton import expr as ex
-from automaton.analysis import did_you_mean, per_spec, scope_of
+from automaton.analysis import did_you_mean, over_product, per_spec, scope_of
 from automaton.errors import Problem
 from verify.logic.ltl import Atom, Binary, Unary, check_prev, expressions, parse_ltl
 
@@ -69,7 +69,7 @@ _PARTS: dict[str, tuple[str, ...]] = {
     "leads_to": ("if", "then"),
     "precedence": ("before", "then"),
 }
-_COMMON_KEYS = ("name", "requirement", "description", "assumptions")
+_COMMON_KEYS = ("name", "requirement", "description", "assumptions", "include_initial")
 _WITHIN = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(ticks?|s)\s*\Z")
 
 
@@ -90,6 +90,9 @@ class Property:
     line: int = field(default=0, compare=False)
     formula: Any = None  # the LTL formula (verify.logic.ltl) for ltl and leads_to
     assumptions: tuple[str, ...] | None = None  # the names it lists; None: the key is absent
+    # Judged from the initial configuration on (a tick before the first sample), not from
+    # the first sample's tick.
+    include_initial: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +173,7 @@ class _Header(NamedTuple):
     description: str
     line: int
     assumptions: tuple[str, ...] | None
+    include_initial: bool
 
     def property(
         self,
@@ -192,6 +196,7 @@ class _Header(NamedTuple):
             line=self.line,
             formula=formula,
             assumptions=self.assumptions,
+            include_initial=self.include_initial,
         )
 
 
@@ -230,14 +235,28 @@ class _PropertyReader:
             description=desc if isinstance(desc, str) else "",
             line=node.line if node is not None else 0,
             assumptions=self._assumptions(path, name, raw),
+            include_initial=self._include_initial(path, name, raw),
         )
         if kind == "ltl":
             formula = _formula(self.spec, raw[kind], f"{path}.ltl", self.err)
             if formula is None:
                 return None
             text = {"": str(raw[kind])}
-            return common.property(kind="ltl", parts={}, texts=text, formula=formula)
-        return self._parts_property(path, name, kind, raw[kind], common)
+            got: Property | None = common.property(
+                kind="ltl", parts={}, texts=text, formula=formula
+            )
+        else:
+            got = self._parts_property(path, name, kind, raw[kind], common)
+        return got
+
+    def _include_initial(self, path: str, name: str, raw: dict[str, Any]) -> bool:
+        """``include_initial: true``: the initial configuration is judged too."""
+        given = raw.get("include_initial", False)
+        if not isinstance(given, bool):
+            self.err(f"{path}.include_initial", f"property {name}: include_initial must be "
+                     f"true or false, got {given!r}")
+            return False
+        return given
 
     def _name(self, index: int, path: str, raw: dict[str, Any]) -> str | None:
         name = raw.get("name")
@@ -410,7 +429,7 @@ class _PropertyReader:
         except ex.ExprError as exc:
             self.err(where, f"{exc.message} (in {text!r})", exc.offset)
             return None
-        return tree, text
+        return over_product(tree, self.spec), text
 
 
 def _formula(spec: Spec, body: Any, where: str, err: Any) -> Any:

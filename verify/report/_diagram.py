@@ -10,6 +10,7 @@ from __future__ import annotations
 import textwrap
 
 from automaton import Spec
+from automaton.graph import to_dot
 
 from ._svg import state_colour
 
@@ -24,7 +25,9 @@ def _label(*lines: str) -> str:
 
 
 def report_dot(spec: Spec) -> str:
-    """DOT text of the report's diagram."""
+    """DOT text of the report's diagram (a composed spec's: its components, one cluster each)."""
+    if spec.components:
+        return to_dot(spec)
     names = spec.state_names
     out = [
         f"digraph {_q(spec.name)} {{",

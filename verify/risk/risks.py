@@ -25,7 +25,7 @@ from typing import Any, Literal
 
 from automaton import Spec, SpecError
 from automaton import expr as ex
-from automaton.analysis import scope_of
+from automaton.analysis import over_product, scope_of
 from automaton.errors import Problem
 from verify.logic.ltl import check_prev
 from verify.risk.product import BUILTIN_ATOMS, TRUTH, with_truth
@@ -216,7 +216,7 @@ class _RiskReader:
         except ex.ExprError as exc:
             self.err(where, f"{exc.message} (in {text!r})", max(offset, 0) + exc.offset)
             return None
-        return tree
+        return over_product(tree, self.spec)
 
     def _within(self, where: str, value: Any) -> int | None:
         m = _WITHIN.match(value) if isinstance(value, str) else None

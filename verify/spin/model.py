@@ -20,6 +20,7 @@ from verify.spin.syntax import (
     Slot,
     conj,
     disj,
+    ident,
     mangle,
     negate,
     spin_formula,
@@ -40,8 +41,9 @@ def _temporal_ok(p: Property, assumptions: Sequence[Assumption]) -> bool:
     """Whether the export states ``p``: checked under no assumption (SPIN's own LTL
     translation of fairness assumptions such as ``F G p`` and ``G (p -> F q)`` in a claim ran
     for minutes on the bundled spec without finishing), and, for ``leads_to`` and ``ltl``, a
-    formula SPIN can say."""
-    if assumptions_of(p, assumptions):
+    formula SPIN can say; not judged from the initial configuration, which the export does
+    not state as a tick."""
+    if assumptions_of(p, assumptions) or p.include_initial:
         return False
     if p.kind not in ("leads_to", "ltl"):
         return True
@@ -312,12 +314,12 @@ class PromelaModel:
 
     def _input_slot(self, name: str) -> Slot:
         part = self.input_part[name]
-        return Slot("input", name, f"r_{name}", part.representatives)
+        return Slot("input", name, f"r_{ident(name)}", part.representatives)
 
     def _timer_slot(self, name: str, prev: bool) -> Slot:
         t = self.timer_part[name]
         reps = tuple(t.representative(r) for r in range(t.size))
-        var = f"pc_{name}" if prev else f"c_{name}"
+        var = f"pc_{ident(name)}" if prev else f"c_{ident(name)}"
         return Slot("ptimer" if prev else "timer", name, var, reps, t.cuts)
 
     def _state_slot(self, prev: bool) -> Slot:
@@ -328,7 +330,7 @@ class PromelaModel:
 
     def _mem_slot(self, name: str, prev: bool) -> Slot:
         k = self.out_names.index(name)
-        var = f"po_{name}" if prev else f"o_{name}"
+        var = f"po_{ident(name)}" if prev else f"o_{ident(name)}"
         return Slot("pmem" if prev else "mem", name, var, self.mem_values[k])
 
     def slots(self, node: ex.Expr) -> list[Slot]:

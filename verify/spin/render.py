@@ -18,6 +18,7 @@ from verify.spin.syntax import (
     FALSE,
     conj,
     disj,
+    ident,
     index_in,
     int_type,
     mentions,
@@ -89,11 +90,14 @@ class PromelaWriter:
             out.append(f"/* input {p.name}: {_describe_regions(p)} */")
         for p in m.inputs:
             out.append(
-                f"{int_type(p.size - 1)} r_{p.name} = 0;  /* the tick's region of {p.name} */"
+                f"{int_type(p.size - 1)} r_{ident(p.name)} = 0;  "
+                f"/* the tick's region of {p.name} */"
             )
         for p in m.inputs:
             if p.size > 1:
-                out.append(f"{int_type(p.size - 1)} n_{p.name} = 0;  /* the next tick's choice */")
+                out.append(
+                    f"{int_type(p.size - 1)} n_{ident(p.name)} = 0;  /* the next tick's choice */"
+                )
         out.append("bit inv = 0;  /* the tick's sample was invalid */")
         out.append("bit n_inv = 0;")
         out.append("bit ticked = 0;  /* at least one tick has run */")
@@ -101,7 +105,7 @@ class PromelaWriter:
         for t in m.timers:
             cuts = ", ".join(map(str, t.cuts)) or "none"
             out.append(
-                f"{int_type(t.saturation)} c_{t.name} = 0;  "
+                f"{int_type(t.saturation)} c_{ident(t.name)} = 0;  "
                 f"/* ticks, saturated at {t.saturation} (cuts {cuts}) */"
             )
         for k in m.memory:
@@ -109,7 +113,7 @@ class PromelaWriter:
             values = ", ".join(f"{j} {show(v)}" for j, v in enumerate(m.mem_values[k]))
             init = m.mem_index(k, m.initial_outputs[k])
             out.append(
-                f"{int_type(len(m.mem_values[k]) - 1)} o_{name} = {init};  "
+                f"{int_type(len(m.mem_values[k]) - 1)} o_{ident(name)} = {init};  "
                 f"/* output {name}: {values} */"
             )
 
@@ -245,11 +249,14 @@ class PromelaWriter:
     def used_prev(self, claims: str, monitors: str) -> list[PrevVar]:
         m = self.m
         prev_vars: list[PrevVar] = [("ps", "st", int_type(self.n_states - 1))]
-        prev_vars += [(f"pc_{t.name}", f"c_{t.name}", int_type(t.saturation)) for t in m.timers]
+        prev_vars += [
+            (f"pc_{ident(t.name)}", f"c_{ident(t.name)}", int_type(t.saturation))
+            for t in m.timers
+        ]
         prev_vars += [
             (
-                f"po_{m.out_names[k]}",
-                f"o_{m.out_names[k]}",
+                f"po_{ident(m.out_names[k])}",
+                f"o_{ident(m.out_names[k])}",
                 int_type(len(m.mem_values[k]) - 1),
             )
             for k in m.memory
@@ -264,7 +271,7 @@ class PromelaWriter:
         m = self.m
         init_of = {"st": self.initial}
         init_of |= {
-            f"o_{m.out_names[k]}": m.mem_index(k, m.initial_outputs[k]) for k in m.memory
+            f"o_{ident(m.out_names[k])}": m.mem_index(k, m.initial_outputs[k]) for k in m.memory
         }
         for v, src, typ in used_prev:
             self.declarations.append(f"{typ} {v} = {init_of.get(src, 0)};  /* prev({src}) */")
@@ -274,12 +281,14 @@ class PromelaWriter:
     def tick(self, used_prev: list[PrevVar], claims: str) -> list[str]:
         """The ``d_step`` of one tick: inputs taken, the rule, memory, monitors, forgetting."""
         m = self.m
-        body: list[str] = [f"r_{p.name} = n_{p.name};" for p in m.inputs if p.size > 1]
+        body: list[str] = [
+            f"r_{ident(p.name)} = n_{ident(p.name)};" for p in m.inputs if p.size > 1
+        ]
         body.append("inv = n_inv;")
         body += [f"{v} = {src};" for v, src, _ in used_prev]
         body.append("if")
         on_invalid = m.state_names.index(self.spec.on_invalid)
-        resets = " ".join(f"c_{t.name} = 0;" for t in m.timers)
+        resets = " ".join(f"c_{ident(t.name)} = 0;" for t in m.timers)
         body.append(f":: inv -> st = {on_invalid}; {resets}".rstrip())
         body.append(":: else ->")
         body += ["  " + line for line in self.rule()]
@@ -300,12 +309,11 @@ class PromelaWriter:
             w = m.rule(spec.timers[t.name].while_)
             sat = t.saturation
             if sat == 0:
-                inner.append(f"c_{t.name} = 0;")
+                inner.append(f"c_{ident(t.name)} = 0;")
             else:
-                inner.append(
-                    f"if :: ({w}) -> c_{t.name} = (c_{t.name} < {sat} -> c_{t.name} + 1 : {sat})"
-                    f" :: else -> c_{t.name} = 0 fi;"
-                )
+                c = f"c_{ident(t.name)}"
+                inner.append(f"if :: ({w}) -> {c} = ({c} < {sat} -> {c} + 1 : {sat})"
+                             f" :: else -> {c} = 0 fi;")
         for tr in spec.transitions:
             src = index_in("st", [m.state_names.index(s) for s in tr.sources], self.n_states)
             cond = conj(["!taken", src, m.rule(tr.when)])
@@ -313,7 +321,7 @@ class PromelaWriter:
                 inner.append(f"/* {tr.name}: never enabled */")
                 continue
             target = m.state_names.index(tr.target)
-            action = [f"st = {target}", "taken = 1", *(f"c_{r} = 0" for r in tr.reset)]
+            action = [f"st = {target}", "taken = 1", *(f"c_{ident(r)} = 0" for r in tr.reset)]
             inner.append(f"/* {tr.name} */")
             inner.append(f"if :: ({cond}) -> {'; '.join(action)} :: else fi;")
         inner.append("taken = 0")
@@ -334,14 +342,14 @@ class PromelaWriter:
             else:
                 computed.append((s, v))
         options = [
-            f":: {index_in('st', states, self.n_states)} -> o_{name} = {idx}"
+            f":: {index_in('st', states, self.n_states)} -> o_{ident(name)} = {idx}"
             for idx, states in by_value.items()
         ]
         for s, v in computed:
             for j, value in enumerate(m.mem_values[k]):
                 cond = m.leaf(ex.Compare((v, output_node(value)), ("==",)))
                 if cond != FALSE:
-                    options.append(f":: (st == {s} && {cond}) -> o_{name} = {j}")
+                    options.append(f":: (st == {s} && {cond}) -> o_{ident(name)} = {j}")
         return ["if " + " ".join(options) + " :: else fi;"] if options else []
 
     def forget(self, used_prev: list[PrevVar], claims: str) -> list[str]:
@@ -349,9 +357,9 @@ class PromelaWriter:
         out: list[str] = []
         for p in self.m.inputs:
             if p.size > 1:
-                out.append(f"n_{p.name} = 0;")
-                if not mentions(claims, f"r_{p.name}"):
-                    out.append(f"r_{p.name} = 0;")
+                out.append(f"n_{ident(p.name)} = 0;")
+                if not mentions(claims, f"r_{ident(p.name)}"):
+                    out.append(f"r_{ident(p.name)} = 0;")
         out.append("n_inv = 0;")
         if not mentions(claims, "inv"):
             out.append("inv = 0;")
@@ -364,7 +372,7 @@ class PromelaWriter:
         lines = ["", "active proctype supervisor() {", "  do", "  :: atomic {"]
         choices = [p for p in self.m.inputs if p.size > 1]
         for idx, p in enumerate(choices):
-            opts = " ".join(f":: n_{p.name} = {k}" for k in range(p.size))
+            opts = " ".join(f":: n_{ident(p.name)} = {k}" for k in range(p.size))
             if idx == len(choices) - 1:
                 opts += " :: n_inv = 1"
             lines.append(f"       if {opts} fi;")
@@ -379,7 +387,7 @@ class PromelaWriter:
         lines = [f"/* {p.name} ({p.kind}): {_comment(p)} */" for p in self.m.properties]
         lines += [
             f"/* {p.name} ({p.kind}): not exported (past operators or X have no SPIN "
-            "form; assumptions are not exported) */"
+            "form; assumptions and include_initial are not exported) */"
             for p in self.m.skipped
         ]
         return lines + self.claims

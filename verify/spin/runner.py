@@ -87,7 +87,11 @@ def compile_pan(
     (acceptance cycles, for liveness), the compiles in parallel."""
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / "model.pml").write_text(text)
-    _run(["spin", "-a", "model.pml"], workdir)
+    (workdir / "pan.c").unlink(missing_ok=True)
+    generated = _run(["spin", "-a", "model.pml"], workdir)
+    if not (workdir / "pan.c").exists():  # spin -a reports its errors on stdout
+        problems = [line for line in generated.splitlines() if "Error" in line]
+        raise SpinError(f"spin -a model.pml failed: {'; '.join(problems) or generated.strip()}")
     jobs = [
         subprocess.Popen(
             ["gcc", *cflags, *defs, "-o", name, "pan.c"],

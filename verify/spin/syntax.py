@@ -197,6 +197,12 @@ class Slot:
 
 
 
+def ident(name: str) -> str:
+    """A spec name as part of a Promela identifier: a component's ``gate.moving`` becomes
+    ``gate__moving`` (Promela names have no dots)."""
+    return name.replace(".", "__")
+
+
 def mangle(name: str) -> str:
     """A property name as a Promela identifier (``-`` becomes ``_``)."""
     out = name.replace("-", "_")
