@@ -6,7 +6,7 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TextIO, TypeVar
 
 import click
 
@@ -81,10 +81,9 @@ def file_looks_like(path: str) -> str:
         return ""
     try:
         with open(path, encoding="utf-8", errors="replace") as handle:
-            head = [line.strip() for line in (handle.readline() for _ in range(20)) if line]
+            lines = _first_content_lines(handle, 20)
     except OSError:
         return ""
-    lines = [x for x in head if x]
     if not lines:
         return ""
     first = lines[0]
@@ -94,9 +93,22 @@ def file_looks_like(path: str) -> str:
         return "pretty-printed JSON"
     if first.startswith("{"):
         return "JSON Lines"
-    if any(":" in x and not x.startswith("#") for x in lines):
+    if any(":" in x for x in lines):
         return "YAML"
     return ""
+
+
+def _first_content_lines(handle: TextIO, most: int) -> list[str]:
+    """Up to ``most`` stripped lines that are neither blank nor a ``#`` comment (a spec may
+    open with a long comment), read from at most 50 times as many lines."""
+    lines: list[str] = []
+    for _, line in zip(range(50 * most), handle, strict=False):
+        text = line.strip()
+        if text and not text.startswith("#"):
+            lines.append(text)
+            if len(lines) == most:
+                break
+    return lines
 
 
 def trace_hint(trace: str) -> str:

@@ -230,6 +230,20 @@ def test_run_ends_with_a_count_and_says_what_the_file_looks_like(tmp_path: Path)
     assert len(ok.stdout.splitlines()) == n  # stdout keeps one line per sample
 
 
+def test_a_spec_given_as_the_trace_is_named_yaml_past_its_opening_comment(tmp_path: Path) -> None:
+    # the bundled spec opens with a comment longer than the lines the guess reads
+    assert SPEC.read_text().splitlines()[0].startswith("#")
+    for command in ("run", "monitor"):
+        res = taskvet(command, str(SPEC), str(SPEC))
+        assert "Traceback" not in res.stderr
+        assert f"hint: {SPEC} looks like YAML (a spec?)" in res.stderr, command
+    commented = tmp_path / "commented.jsonl"
+    commented.write_text("# not JSON\n" * 30)
+    res = taskvet("run", str(SPEC), str(commented))
+    assert res.stderr.splitlines()[0] == f"{commented}: 30 samples, 30 invalid"
+    assert "hint:" not in res.stderr  # nothing but comments: no guess
+
+
 def test_a_trace_given_as_the_spec_gets_a_hint() -> None:
     res = taskvet("run", str(NOMINAL), str(SPEC))
     assert res.returncode == 2 and "Traceback" not in res.stderr
