@@ -110,7 +110,9 @@ class _Builder:
         self.problems = problems
         self.overrides = overrides
         self.parameter_values: dict[str, Fraction] = {}
-        self.reserved_used: set[str] = set()  # their uses are not reported again
+        # Names whose uses are not reported again: reserved words (reported where they are
+        # declared) and declarations dropped for a problem already reported (one per mistake).
+        self.silenced: set[str] = set()
 
     # ---------------------------------------------------------------- helpers
 
@@ -173,7 +175,7 @@ class _Builder:
         (later uses of it are not reported again)."""
         if name not in RESERVED:
             return False
-        self.reserved_used.add(name)
+        self.silenced.add(name)
         other = f"{name}_{what.split()[-1]}"
         if what in ("state", "enum value"):  # names are case-sensitive
             other = f"{name[:1].upper()}{name[1:]}' or '{other}"
@@ -230,7 +232,7 @@ class _Builder:
             ex.check(tree, scope, want=want)
             self.divisions(tree)
         except ex.ExprError as exc:
-            if not any(re.search(rf"\b{n}\b", text) for n in self.reserved_used):
+            if not any(re.search(rf"\b{n}\b", text) for n in self.silenced):
                 self.err(node, f"{what}: {exc.message} (in {text!r})", exc.offset)
             return None
         return tree, text
@@ -373,6 +375,8 @@ class _Builder:
             value = self.number(child, f"parameter {key}")
             if value is not None:
                 out[key] = Parameter(key, value)
+            else:
+                self.silenced.add(key)
         return out
 
     def unused_overrides(self, parameters: Mapping[str, Parameter]) -> None:
@@ -494,9 +498,11 @@ class _Builder:
             if not self.identifier(key, child, "input"):
                 continue
             got = self.domain(child, f"input {key}", allow_default=True)
-            if got is not None:
-                desc = child.get("description")
-                out[key] = Input(key, got[0], got[1], self.string(desc, "description") or "")
+            if got is None:
+                self.silenced.add(key)
+                continue
+            desc = child.get("description")
+            out[key] = Input(key, got[0], got[1], self.string(desc, "description") or "")
         return out
 
     def outputs(self, node: Node | None) -> dict[str, Output]:
@@ -505,9 +511,11 @@ class _Builder:
             if not self.identifier(key, child, "output"):
                 continue
             got = self.domain(child, f"output {key}", allow_default=False)
-            if got is not None:
-                desc = child.get("description")
-                out[key] = Output(key, got[0], self.string(desc, "description") or "")
+            if got is None:
+                self.silenced.add(key)
+                continue
+            desc = child.get("description")
+            out[key] = Output(key, got[0], self.string(desc, "description") or "")
         return out
 
     def timers(self, node: Node | None, scope: Mapping[str, ex.VarInfo]) -> dict[str, Timer]:
@@ -515,6 +523,7 @@ class _Builder:
         for key, child in (self.mapping(node, "timers") or {}).items():
             if not self.identifier(key, child, "timer"):
                 continue
+            self.silenced.add(key)  # until it is built
             spec = self.mapping(child, f"timer {key}")
             if spec is None:
                 continue
@@ -526,6 +535,7 @@ class _Builder:
             if got is not None:
                 desc = self.string(spec.get("description"), "description") or ""
                 out[key] = Timer(key, got[0], got[1], desc)
+                self.silenced.discard(key)
         return out
 
     def names_clash(
@@ -633,7 +643,7 @@ class _Builder:
         values: dict[str, OutputValue] = {}
         for key, child in given.items():
             if key not in outputs:
-                if key not in self.reserved_used:
+                if key not in self.silenced:
                     self.err(child, f"state {state} sets unknown output {key!r}"
                              f"{did_you_mean(key, list(outputs))}")
                 continue
@@ -699,7 +709,7 @@ class _Builder:
         name = self.named(node, names)
         if name is None:
             written = self.string(node, "on_invalid")
-            if written is not None and written not in self.reserved_used:
+            if written is not None and written not in self.silenced:
                 self.err(node, f"on_invalid names unknown state {written!r}"
                          f"{did_you_mean(written, names)}")
             return None
@@ -737,7 +747,7 @@ class _Builder:
             else:
                 target = self.named(to, states)
                 written = self.string(to, "to") if target is None else None
-                if written is not None and written not in self.reserved_used:
+                if written is not None and written not in self.silenced:
                     self.err(to, f"unknown target state {written!r}"
                              f"{did_you_mean(written, states)}")
             when = spec.get("when")
@@ -816,7 +826,7 @@ class _Builder:
                 ok = False
                 if item.kind != "scalar" or not isinstance(item.value, str):
                     self.err(item, f"{what} must name states, got {show(item)}")
-                elif item.value not in self.reserved_used:
+                elif item.value not in self.silenced:
                     self.err(item, f"{what} names unknown state {item.value!r}"
                              f"{did_you_mean(item.value, states)}")
             elif name in names:
@@ -834,7 +844,7 @@ class _Builder:
         ok = True
         for item in items:
             if not isinstance(item.value, str) or item.value not in timers:
-                if item.value not in self.reserved_used:
+                if item.value not in self.silenced:
                     self.err(
                         item,
                         f"reset names unknown timer {show(item)}"

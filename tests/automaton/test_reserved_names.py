@@ -132,3 +132,54 @@ def test_a_state_or_enum_value_yaml_reads_as_a_boolean_is_its_name(word: str) ->
     assert spec.on_invalid == word and spec.initial_state == word
     assert spec.transitions[0].sources == (word,) and spec.transitions[1].target == word
     assert spec.states["A"].outputs["o"] == word
+
+
+@pytest.mark.parametrize("word", sorted(RESERVED - KEYWORDS))
+def test_a_reserved_parameter_in_a_timer_is_one_error_not_one_per_use_of_the_timer(
+    word: str,
+) -> None:
+    # the timer cannot be built without the parameter; its uses are knock-ons of that mistake
+    text = HEAD + textwrap.dedent(
+        """\
+        parameters: {'{n}': 0.5}
+        inputs: {x: {type: real, min: 0, max: 1}}
+        timers: {band: {while: x < {n}}}
+        states: {A: {initial: true}, B: {}}
+        on_invalid: A
+        transitions:
+          - {from: A, to: B, when: band > 1, reset: [band]}
+          - {from: B, to: A, when: x > 0.9, reset: [band]}
+        """
+    ).replace("{n}", word)
+    with pytest.raises(SpecError) as info:
+        loads(text, "spec.yaml")
+    problems = [str(p) for p in info.value.problems]
+    assert len(problems) == 1 and f"parameter name '{word}' is reserved" in problems[0], problems
+
+
+@pytest.mark.parametrize(
+    ("declaration", "mistake"),
+    [
+        ("parameters: {p: half}\ntimers: {band: {while: x < 0.5}}",
+         "parameter p must be a number"),
+        ("parameters: {p: 0.5}\ntimers: {band: {while: xx < p}}", "unknown name 'xx'"),
+        ("parameters: {p: 0.5}\ntimers: {band: {}}", "timer band needs 'while: EXPR'"),
+    ],
+)
+def test_a_declaration_with_a_mistake_is_one_error_and_its_uses_none(
+    declaration: str, mistake: str
+) -> None:
+    text = HEAD + declaration + "\n" + textwrap.dedent(
+        """\
+        inputs: {x: {type: real, min: 0, max: 1}}
+        states: {A: {initial: true}, B: {}}
+        on_invalid: A
+        transitions:
+          - {from: A, to: B, when: band > 1 and x < p, reset: [band]}
+          - {from: B, to: A, when: x > 0.9, reset: [band]}
+        """
+    )
+    with pytest.raises(SpecError) as info:
+        loads(text, "spec.yaml")
+    problems = [str(p) for p in info.value.problems]
+    assert len(problems) == 1 and mistake in problems[0], problems
