@@ -311,7 +311,10 @@ def test_graphviz_missing_is_missing_evidence_in_the_banner(
         "not_run"]
     html = (out / "index.html").read_text()
     banner = html[html.index('<div class="verdict'):html.index("</div>")]
-    assert "verdict-open" in banner  # not the green "all clear"
+    # amber, not the green "all clear", and not worded as one: one colour class only (a
+    # green one beside it would win in the stylesheet)
+    assert banner.startswith('<div class="verdict verdict-open">')
+    assert "No finding" not in banner and "open items to review" in banner
     assert "evidence not gathered: mutation, fuzzing, monitor, perception, diagram" in banner
     assert "traceability H2" in banner  # each open anomaly by name, linked
     assert "Diagram not drawn" in html

@@ -74,11 +74,14 @@ def _browse(page_path: Path, tmp_path: Path) -> dict[str, Any]:
                 " const b = s.getBoundingClientRect(); return [b.width, b.height]; })"
             )
             title = page.title()
+            banner = page.evaluate(
+                "() => getComputedStyle(document.querySelector('.verdict')).backgroundColor"
+            )
             shot = page.screenshot(full_page=True, path=str(tmp_path / "page.png"))
         finally:
             ctx.close()
     return {"console": console, "errors": errors, "requests": requests, "images": images,
-            "svgs": svgs, "title": title, "shot": shot}
+            "svgs": svgs, "title": title, "shot": shot, "banner": banner}
 
 
 def _not_blank(png: bytes) -> None:
@@ -131,3 +134,20 @@ def test_bundled_page_with_perception_renders_in_chromium(
     result = _browse(out / "index.html", tmp_path)
     _check(result, min_images=4)
     assert len(result["svgs"]) >= 3  # diagram, reliability diagram, confusion matrix, ...
+
+
+def test_a_passing_report_with_open_items_shows_an_amber_banner_in_chromium(
+    tmp_path: Path,
+) -> None:
+    """The banner's colour as the browser computes it from the stylesheet: a report whose
+    verdict passes while anomalies are open and evidence is missing is not green."""
+    from automaton import load
+    from verify.report import build_report, write_report
+
+    out = tmp_path / "r"
+    data = build_report(load(Path(__file__).with_name("tiny.yaml")), out, fuzz_budget=0,
+                        mutants=False)
+    write_report(data, out)
+    assert data["summary"]["verdict"] == "pass" and data["anomalies"] and data["not_run"]
+    result = _browse(out / "index.html", tmp_path)
+    assert result["banner"] == "rgb(255, 243, 224)"  # .verdict-open, not .verdict-pass's green
