@@ -386,9 +386,9 @@ def stream(model: Path, features: Path, out: Path | None) -> None:
 
 @group.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--seed", default=0, show_default=True)
-@click.option("--users", default=6, show_default=True)
-@click.option("--trials", default=8, show_default=True)
+@click.option("--seed", default=0, show_default=True, help="Seed of the benchmark.")
+@click.option("--users", default=6, show_default=True, help="Simulated users.")
+@click.option("--trials", default=8, show_default=True, help="Trials per user.")
 def synth(out_dir: Path, seed: int, users: int, trials: int) -> None:
     """Write the synthetic benchmark as feature JSON Lines plus label files."""
     from perception.synthetic import generate_benchmark, write_features_jsonl

@@ -139,7 +139,8 @@ def experiment(
 
 @click.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
-@click.option("--users", type=click.IntRange(min=1), default=6, show_default=True)
+@click.option("--users", type=click.IntRange(min=1), default=6, show_default=True,
+              help="Simulated surgeons.")
 @click.option("--trials", type=click.IntRange(min=1), default=8, show_default=True,
               help="Trials per user.")
 @click.option("--first-user", type=click.IntRange(min=0), default=0, show_default=True,
@@ -152,9 +153,12 @@ def experiment(
               help="A network in the loop (its own situations); default: the script's actions.")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="The data file (JSON Lines, one trial per line).")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--dask", "dask_address", metavar="ADDRESS", default=None)
-@click.option("--max-time", type=click.FloatRange(min=1.0), default=60.0, show_default=True)
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Processes recording the trials.")
+@click.option("--dask", "dask_address", metavar="ADDRESS", default=None,
+              help="Record on a Dask scheduler instead (needs taskvet[dask]).")
+@click.option("--max-time", type=click.FloatRange(min=1.0), default=60.0, show_default=True,
+              help="Seconds after which a trial stops.")
 @click.option("--max-stall", type=click.FloatRange(min=0.1), default=8.0, show_default=True,
               help="Seconds of one unchanged label after which a trial is cut.")
 @set_option

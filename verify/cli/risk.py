@@ -43,7 +43,7 @@ def risk() -> None:
               help="The error model (taskvet risk fit).")
 @click.option("--json", "json_out", metavar="FILE|-", help="Write the results as JSON.")
 @click.option("--smc", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Also simulate N tasks per risk (Clopper-Pearson 95 %% intervals).")
+              help="Also simulate N tasks per risk (Clopper-Pearson 95 % intervals).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the simulation.")
 @click.option("--export-prism", "prism_base", metavar="BASE",

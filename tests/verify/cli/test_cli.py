@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -248,3 +250,61 @@ def test_a_trace_given_as_the_spec_gets_a_hint() -> None:
     res = taskvet("run", str(NOMINAL), str(SPEC))
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "hint: " in res.stderr and "looks like JSON Lines, a trace, not a spec" in res.stderr
+
+
+def _commands() -> dict[str, Any]:
+    """Every taskvet command by what is typed after ``taskvet`` ("risk fit", "perception eval";
+    ``risk check`` is ``taskvet risk SPEC``)."""
+    import click
+
+    from verify.cli import main
+
+    out: dict[str, Any] = {}
+
+    def walk(cmd: click.Command, name: str) -> None:
+        if isinstance(cmd, click.Group):
+            ctx = click.Context(cmd)
+            for sub in cmd.list_commands(ctx):
+                found = cmd.get_command(ctx, sub)
+                assert found is not None, sub
+                walk(found, "risk" if f"{name} {sub}" == "risk check" else f"{name} {sub}")
+        else:
+            out[name] = cmd
+
+    ctx = click.Context(main)
+    for sub in main.list_commands(ctx):
+        found = main.get_command(ctx, sub)
+        assert found is not None, sub
+        walk(found, sub)
+    if "perception" not in main.list_commands(ctx):  # mounted when the command line runs
+        from perception.commands import group
+
+        walk(group, "perception")
+    assert "perception eval" in out and "risk fit" in out and "risk" in out
+    return out
+
+
+def test_every_option_of_every_command_has_a_help_text() -> None:
+    import click
+
+    bare = [f"{name} {p.opts[0]}" for name, cmd in _commands().items() for p in cmd.params
+            if isinstance(p, click.Option) and not p.help]
+    assert bare == []
+
+
+def test_the_readme_command_list_names_every_option() -> None:
+    import click
+
+    text = (ROOT / "README.md").read_text()
+    start = text.index("## Command line")
+    listing = text[start:text.index("```\n", text.index("```", start) + 3)]
+    missing = []
+    for name, cmd in _commands().items():
+        if name.startswith("perception "):
+            continue  # the list points to the perception section for these
+        entry = re.search(rf"^taskvet {name}\b.*?(?=^taskvet |\Z)", listing, re.M | re.S)
+        assert entry is not None, f"taskvet {name} is not in the README's command list"
+        options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] != "--help"]
+        missing += [f"{name} {p.opts[0]}" for p in options
+                    if not any(o in entry.group(0) for o in [*p.opts, *p.secondary_opts])]
+    assert missing == []
