@@ -100,7 +100,15 @@ def _replay_evidence(
         f"realisable: {o.get('realisable')}"
     )
     if verdict == "holds" or not o.get("safe"):
-        return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
+        status = "safe" if o.get("safe") else "unsafe"
+        if o.get("realisable") is False:
+            # a witness whose inputs run ahead of the plant: the outcome is that of the
+            # replay waiting for the arm, not of the inputs as written
+            status += ", not realisable as written"
+            detail = (f"the inputs are not physically realisable as written (diverged at "
+                      f"{o.get('divergence')}); from there the replay held each sample that "
+                      f"claims at_goal until the arm got there; {detail}")
+        return {"status": status, "detail": detail}
     # a counterexample that the proxy survives is not a pass: say what the replay shows
     shows = ("the counterexample is physically realisable and the proxy stayed safe in this run"
              if o.get("realisable") else

@@ -69,6 +69,29 @@ def test_bundled_report_traces_hazards_to_evidence(bundled: tuple[Path, dict[str
     assert {"section": "mutation", "reason": data["mutation"]["reason"]} in data["not_run"]
 
 
+def test_each_witness_says_what_its_replay_shows(bundled: tuple[Path, dict[str, Any]]) -> None:
+    """The bundled spec ships two End witnesses: one through the surgeon's UI, one
+    autonomous. A witness whose inputs run ahead of the arm does not read as a plain "safe"."""
+    out, data = bundled
+    props = {p["name"]: p for p in data["properties"]}
+    runs = {r["name"]: r for r in data["replay"]["runs"]}
+    html = " ".join((out / "index.html").read_text().split())
+    for name in ("end_reachable", "autonomous_end_reachable"):
+        prop, outcome = props[name], runs[name]["outcome"]
+        assert prop["verdict"] == "holds" and prop["counterexample"] is not None
+        states = [s["state"] for s in prop["counterexample"]["steps"]]
+        assert states[-1] == "End"
+        assert ("UI" in states) is (name == "end_reachable")
+        replay = prop["evidence"]["replay"]
+        if outcome["realisable"]:
+            assert replay["status"] == "safe"
+        else:
+            assert replay["status"] == "safe, not realisable as written"
+            assert outcome["divergence"] in replay["detail"]
+    assert "it passes through UI, where the surgeon commands the arm" in html
+    assert "it never passes through UI, so every transition on it is the supervisor's own" in html
+
+
 def test_seeded_bug_shows_counterexample_replay_and_sarif_line(
     buggy: tuple[Path, Path, dict[str, Any]]
 ) -> None:
