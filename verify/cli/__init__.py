@@ -74,6 +74,16 @@ def _mount_optional() -> None:
         main.add_command(group)
 
 
+def _subcommand(ctx: click.Context | None) -> str:
+    """The command's words after the program's name, however it was started (``taskvet``
+    or ``python -m verify``, whose command path has more words than the program's name)."""
+    names = []
+    while ctx is not None and ctx.parent is not None:
+        names.append(ctx.info_name or "")
+        ctx = ctx.parent
+    return " ".join(reversed(names))
+
+
 def entry(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code instead of raising SystemExit."""
     _mount_optional()
@@ -84,11 +94,8 @@ def entry(argv: Sequence[str] | None = None) -> int:
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except click.UsageError as exc:
-        hint = (
-            f" (see 'taskvet {exc.ctx.command_path.split(' ', 1)[1]} --help')"
-            if (exc.ctx is not None and " " in exc.ctx.command_path)
-            else " (see 'taskvet --help')"
-        )
+        command = _subcommand(exc.ctx)
+        hint = f" (see 'taskvet {command} --help')" if command else " (see 'taskvet --help')"
         click.echo(f"taskvet: error: {exc.format_message()}{hint}", err=True)
         return 2
     except click.Abort:

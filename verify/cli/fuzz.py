@@ -233,6 +233,8 @@ def monitor(spec: str, trace: str, json_out: str | None, sets: tuple[str, ...]) 
 def _verdict(trace: str, run: Any, invalid: int) -> str:
     """The last line: what was judged, and that invalid ticks were not."""
     ticks = len(run.ticks)
+    if ticks == 0:
+        return f"{trace}: no samples: no property was judged; the trace is no evidence"
     if ticks == invalid:
         return (f"{trace}: {ticks} ticks, all invalid: no property was judged; "
                 "the trace is no evidence")

@@ -198,6 +198,11 @@ def test_monitor_names_every_invalid_sample_and_an_all_invalid_trace_is_no_evide
     assert len(invalid) == len(array.read_text().splitlines())
     assert "all invalid: no property was judged; the trace is no evidence" in res.stdout
     assert "looks like a JSON array" in res.stderr and "jq -c" in res.stderr
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    res = taskvet("monitor", str(SPEC), str(empty))
+    assert res.returncode == 1  # not "0 ticks, all invalid"
+    assert res.stdout == f"{empty}: no samples: no property was judged; the trace is no evidence\n"
     typo = tmp_path / "typo.jsonl"
     lines = NOMINAL.read_text().splitlines()
     typo.write_text("\n".join([lines[0].replace('"alpha"', '"alhpa"'), *lines[1:]]) + "\n")
@@ -308,3 +313,14 @@ def test_the_readme_command_list_names_every_option() -> None:
         missing += [f"{name} {p.opts[0]}" for p in options
                     if not any(o in entry.group(0) for o in [*p.opts, *p.secondary_opts])]
     assert missing == []
+
+
+def test_a_usage_error_names_the_command_also_under_python_m_verify(tmp_path: Path) -> None:
+    # started as 'python -m verify', the command path has more words than 'taskvet'
+    for args, command in ((["run", str(SPEC), str(tmp_path)], "run"),
+                          (["risk", "fit"], "risk fit"), (["nosuch"], "")):
+        res = subprocess.run([sys.executable, "-m", "verify", *args], capture_output=True,
+                             text=True, timeout=120, check=False)
+        assert res.returncode == 2
+        see = f"taskvet {command} --help" if command else "taskvet --help"
+        assert res.stderr.strip().endswith(f"(see '{see}')"), res.stderr
