@@ -14,8 +14,8 @@ fails or is vacuous is a ``<failure>`` whose text is the counterexample, tick by
 the transition taken, state, outputs, timers). Open anomalies that are not failing testcases
 (surviving mutants, traceability gaps, missing evidence, ...) are testcases of an ``anomalies``
 suite: a ``<failure>`` when they make the verdict, else ``<skipped>`` with the anomaly as its
-message, so CI shows them without turning red. Times are the measured seconds. Rendered from
-the report's data only.
+message, so CI shows them without turning red. Times are the measured seconds, to the
+millisecond (a suite's is its testcases' sum). Rendered from the report's data only.
 """
 
 from __future__ import annotations
@@ -56,8 +56,14 @@ def steps_text(cex: Mapping[str, Any] | None) -> str:
     return "\n".join(lines)
 
 
+def _ms(x: float) -> float:
+    """Seconds to the millisecond: the Jenkins xunit schema's time takes at most three
+    decimals (as Surefire writes them)."""
+    return round(max(0.0, float(x)), 3)
+
+
 def _seconds(x: float) -> str:
-    return f"{max(0.0, float(x)):.6f}"
+    return f"{_ms(x):.3f}"
 
 
 class _Suites:
@@ -88,7 +94,7 @@ class _Suites:
             "failures": str(failures),
             "errors": "0",
             "skipped": str(skipped),
-            "time": _seconds(sum(t for _, t, _ in cases)),
+            "time": _seconds(sum(_ms(t) for _, t, _ in cases)),  # the sum CI shows
             "id": str(number),
             "package": self.spec["name"],
         })

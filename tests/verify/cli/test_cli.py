@@ -306,7 +306,10 @@ def test_the_readme_command_list_names_every_option() -> None:
     missing = []
     for name, cmd in _commands().items():
         if name.startswith("perception "):
-            continue  # the list points to the perception section for these
+            # one line names the group's commands and points to the perception section
+            group = re.search(r"^taskvet perception (\S+)", listing, re.M)
+            assert group is not None and name.split()[1] in group.group(1).split("|"), name
+            continue
         entry = re.search(rf"^taskvet {name}\b.*?(?=^taskvet |\Z)", listing, re.M | re.S)
         assert entry is not None, f"taskvet {name} is not in the README's command list"
         options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] != "--help"]

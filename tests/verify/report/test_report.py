@@ -92,6 +92,28 @@ def test_each_witness_says_what_its_replay_shows(bundled: tuple[Path, dict[str, 
     assert "it never passes through UI, so every transition on it is the supervisor's own" in html
 
 
+def test_a_nominal_run_the_proxy_cannot_follow_is_an_open_anomaly(
+    bundled: tuple[Path, dict[str, Any]]
+) -> None:
+    """The bundled nominal trace claims at_goal ticks before the arm gets there: an anomaly
+    with the tick it diverged at, in the page, SARIF (a warning) and JUnit (skipped)."""
+    out, data = bundled
+    (nominal,) = [r for r in data["replay"]["runs"] if r["name"] == "nominal"]
+    outcome = nominal["outcome"]
+    assert outcome["realisable"] is False and outcome["safe"] is True
+    message = (f"the nominal run is not realisable in the proxy (diverged at tick "
+               f"{outcome['diverged_at']})")
+    assert {"kind": "replay", "name": "nominal", "message": message} in data["anomalies"]
+    assert message in (out / "index.html").read_text()
+    sarif = json.loads((out / "results.sarif").read_text())
+    (result,) = [r for r in sarif["runs"][0]["results"] if r["ruleId"] == "taskvet/replay"]
+    assert result["level"] == "warning" and message in result["message"]["text"]
+    junit = ET.parse(out / "junit.xml").getroot()
+    (case,) = [c for c in junit.iter("testcase") if c.get("name") == "replay: nominal"]
+    skipped = case.find("skipped")
+    assert skipped is not None and message in skipped.get("message", "")
+
+
 def test_seeded_bug_shows_counterexample_replay_and_sarif_line(
     buggy: tuple[Path, Path, dict[str, Any]]
 ) -> None:
@@ -172,11 +194,15 @@ def test_junit_has_one_testcase_per_property_in_its_requirements_suite(
             assert f"[{step['transition']}]" in text
     assert "timers: " in text
     assert cases["speed_within_confidence"][1].find("failure") is None
-    # measured durations: the suite's time is its testcases' sum, none is missing
+    # measured durations to the millisecond: the suite's time is its testcases' sum
     seconds = data["timings"]["check"]["results"]
     assert float(case.get("time", "-1")) == pytest.approx(seconds["low_confidence_stops"],
-                                                          abs=1e-6)
+                                                          abs=5e-4)
     assert any(float(c.get("time", "0")) > 0 for _, c in cases.values())
+    for s in checks:
+        times = [c.get("time", "") for c in s.findall("testcase")]
+        assert all(len(t.partition(".")[2]) == 3 for t in [*times, s.get("time", "")])
+        assert float(s.get("time", "-1")) == pytest.approx(sum(map(float, times)), abs=1e-9)
     # the open anomalies are visible in CI without failing it
     anomalies = suites[f"{data['identification']['spec']['name']}.anomalies"]
     skipped = {c.get("name") for c in anomalies.findall("testcase")

@@ -1,9 +1,9 @@
 """The report page in a real headless Chromium (Debian's ``chromium``, driven by Playwright).
 
 It renders, a full-page screenshot is taken and is not blank, every image loads (the inline GIF
-and SVG data URIs as well as the inline SVG plots), the page asks for nothing over the network,
-and the console stays free of errors. Nothing is skipped: without Chromium the test fails and
-says how to install it.
+and SVG data URIs as well as the inline SVG plots), no table or cell is cut off, the page asks
+for nothing over the network, and the console stays free of errors. Nothing is skipped: without
+Chromium the test fails and says how to install it.
 """
 
 from __future__ import annotations
@@ -73,6 +73,16 @@ def _browse(page_path: Path, tmp_path: Path) -> dict[str, Any]:
                 "() => Array.from(document.querySelectorAll('svg')).map(s => {"
                 " const b = s.getBoundingClientRect(); return [b.width, b.height]; })"
             )
+            # a table or cell wider than the page or its column cuts off its content
+            clipped = page.evaluate(
+                "() => { const vw = document.documentElement.clientWidth; const out = [];"
+                " for (const t of document.querySelectorAll('table')) {"
+                "  if (t.getBoundingClientRect().right > vw + 0.5)"
+                "   out.push('table: ' + t.rows[0].innerText.slice(0, 60)); }"
+                " for (const c of document.querySelectorAll('td, th')) {"
+                "  if (c.scrollWidth > c.clientWidth + 1) out.push('cell: ' + c.innerText); }"
+                " return out; }"
+            )
             title = page.title()
             banner = page.evaluate(
                 "() => getComputedStyle(document.querySelector('.verdict')).backgroundColor"
@@ -81,7 +91,7 @@ def _browse(page_path: Path, tmp_path: Path) -> dict[str, Any]:
         finally:
             ctx.close()
     return {"console": console, "errors": errors, "requests": requests, "images": images,
-            "svgs": svgs, "title": title, "shot": shot, "banner": banner}
+            "svgs": svgs, "title": title, "shot": shot, "banner": banner, "clipped": clipped}
 
 
 def _not_blank(png: bytes) -> None:
@@ -101,6 +111,7 @@ def _check(result: dict[str, Any], min_images: int) -> None:
     assert result["errors"] == []
     assert [m for m in result["console"] if m[0] in ("error", "warning")] == []
     assert result["requests"] == []  # self-contained: nothing fetched
+    assert result["clipped"] == []  # every column shows in full (the fuzz "reproduce" one)
     assert len(result["images"]) >= min_images
     for im in result["images"]:
         assert im["complete"] and im["w"] > 0 and im["h"] > 0, im

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from tests.paths import ROOT
 from verify.report import validate
@@ -130,3 +131,48 @@ def test_vacuous_property_and_a_spec_without_hazards(tmp_path: Path) -> None:
     failure = case.find("failure")
     assert failure is not None and failure.get("type") == "vacuous"
     assert "its 'if' can never hold" in (failure.get("message") or "")
+
+
+def _git(repo: Path, *args: str) -> str:
+    return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@example.org", *args],
+                          cwd=repo, capture_output=True, text=True, timeout=60,
+                          check=True).stdout.strip()
+
+
+def test_the_spec_version_is_its_own_repository_commit_and_path(tmp_path: Path) -> None:
+    """The spec's version, not only taskvet's: its path and commit in the repository it lives
+    in, whether it has uncommitted changes; outside a repository, its sha256."""
+    repo = tmp_path / "specs-repo"
+    (repo / "safety").mkdir(parents=True)
+    spec = repo / "safety" / "tiny.yaml"
+    spec.write_text(TINY.read_text())
+    _git(repo, "init", "-q")
+    _git(repo, "add", "safety/tiny.yaml")
+    _git(repo, "commit", "-q", "-m", "spec")
+    commit = _git(repo, "rev-parse", "HEAD")
+
+    def report(path: Path, out: str) -> tuple[dict[str, Any], str, dict[str, Any]]:
+        res = taskvet("report", str(path), "--out", str(tmp_path / out), "--fuzz-budget", "0",
+                      "--no-mutants", "--no-progress")
+        assert res.returncode == 0, res.stdout + res.stderr
+        data = json.loads((tmp_path / out / "report.json").read_text())
+        html = " ".join((tmp_path / out / "index.html").read_text().split())
+        sarif = json.loads((tmp_path / out / "results.sarif").read_text())
+        return data["identification"]["spec"], html, sarif["runs"][0]
+
+    found, html, run = report(spec, "clean")
+    assert found["repository"] == {"root": repo.resolve().as_posix(), "path": "safety/tiny.yaml",
+                                   "commit": commit, "tracked": True, "dirty": False}
+    assert f"<code>safety/tiny.yaml</code> at commit <code>{commit}</code>" in html
+    assert run["originalUriBaseIds"]["%SRCROOT%"]["uri"] == repo.resolve().as_uri() + "/"
+    assert run["artifacts"][0]["location"]["uri"] == "safety/tiny.yaml"
+    spec.write_text(spec.read_text() + "# edited\n")
+    found, html, _ = report(spec, "edited")
+    assert found["repository"]["dirty"] is True
+    assert "with uncommitted changes" in html
+    outside = tmp_path / "loose" / "tiny.yaml"
+    outside.parent.mkdir()
+    outside.write_text(TINY.read_text())
+    found, html, _ = report(outside, "loose")
+    assert found["repository"] is None
+    assert f"not in a git repository; identified by its sha256 <code>{found['sha256']}" in html

@@ -50,6 +50,18 @@ def test_the_schemas_reject_what_ci_tools_reject(xsd: str, tmp_path: Path) -> No
     assert _xsd_errors(xsd, bad)
 
 
+def test_the_jenkins_schema_takes_a_time_to_the_millisecond(tmp_path: Path) -> None:
+    """A suite's time with more than three decimals fails the xunit plugin's junit-10.xsd."""
+    suite = ('<testsuites><testsuite name="s" tests="1" failures="0" errors="0" '
+             'timestamp="2026-01-01T00:00:00" hostname="h" time="{}" id="0" package="p">'
+             '<properties/><testcase name="t" classname="c" time="0.5"/>'
+             "<system-out/><system-err/></testsuite></testsuites>")
+    for time, valid in (("0.633191", False), ("0.633", True)):
+        xml = tmp_path / f"{time}.xml"
+        xml.write_text(suite.format(time))
+        assert (_xsd_errors("junit-10.xsd", xml) == []) is valid, time
+
+
 def test_junit_ant_schema_wants_every_suite_attribute(tmp_path: Path) -> None:
     bad = tmp_path / "bad.xml"
     bad.write_text(
