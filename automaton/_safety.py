@@ -11,6 +11,8 @@
         negligible:   [low, low, low, low, medium]
         ...
       acceptable: [low]           # risk levels acceptable without further control
+      per_task: [1.0e-4, 1.0e-3, 0.01, 0.1, 1]  # optional: each level's upper bound on the
+                                  # probability per task, for the levels taskvet risk computes
 
 Read by the loader's builder, whose helpers report every problem at FILE:LINE:COL.
 """
@@ -18,6 +20,7 @@ Read by the loader's builder, whose helpers report every problem at FILE:LINE:CO
 from __future__ import annotations
 
 from collections.abc import Mapping
+from fractions import Fraction
 from typing import Protocol
 
 from ._hints import closest, did_you_mean, show
@@ -40,6 +43,7 @@ class _Builder(Protocol):
     def listing(self, node: Node | None, what: str) -> list[Node]: ...
     def string(self, node: Node | None, what: str, *, required: bool = False) -> str | None: ...
     def identifier(self, key: str, node: Node, what: str) -> bool: ...
+    def number(self, node: Node, what: str) -> Fraction | None: ...
 
 
 def _near(word: str, options: tuple[str, ...] | list[str]) -> str:
@@ -78,7 +82,7 @@ def risk_matrix(b: _Builder, node: Node | None) -> RiskMatrix | None:
     fields = b.mapping(node, "risk")
     if fields is None:
         return None
-    b.keys(node, ("probabilities", "matrix", "acceptable"), "risk")
+    b.keys(node, ("probabilities", "matrix", "acceptable", "per_task"), "risk")
     probabilities = _words(b, fields.get("probabilities"), node, "risk probabilities")
     rows = fields.get("matrix")
     levels: dict[str, tuple[str, ...]] = {}
@@ -112,9 +116,48 @@ def risk_matrix(b: _Builder, node: Node | None) -> RiskMatrix | None:
             b.err(item, f"risk acceptable: {item.value!r} is not a level of the matrix"
                   f"{_near(str(item.value), known)} (levels: {', '.join(known)})")
             acceptable = None
-    if probabilities is None or acceptable is None or len(levels) != len(SEVERITIES):
+    bands = _per_task(b, fields.get("per_task"), probabilities)
+    if (probabilities is None or acceptable is None or len(levels) != len(SEVERITIES)
+            or bands is None):
         return None
-    return RiskMatrix(tuple(probabilities), levels, tuple(acceptable))
+    return RiskMatrix(tuple(probabilities), levels, tuple(acceptable), bands)
+
+
+def _per_task(
+    b: _Builder, node: Node | None, probabilities: list[str] | None
+) -> tuple[float, ...] | None:
+    """``per_task``: one upper bound per probability level, increasing, the last 1 (so every
+    probability has a level); () when absent, None after saying why it is wrong."""
+    if node is None:
+        return ()
+    what = "risk per_task"
+    if node.value is None:
+        b.err(node, f"{what} must list one upper bound per probability level")
+        return None
+    items = b.listing(node, what)
+    if probabilities is None or node.kind != "list":
+        return None  # the levels' or the list's problem is reported already
+    if len(items) != len(probabilities):
+        b.err(node, f"{what} has {len(items)} bounds; one per probability needs "
+              f"{len(probabilities)} ({', '.join(probabilities)})")
+        return None
+    bounds: list[Fraction] = []
+    previous = "0"
+    for item, name in zip(items, probabilities, strict=True):
+        value = b.number(item, f"{what} bound of {name}")
+        if value is None:
+            return None
+        if not 0 < value <= 1 or (bounds and value <= bounds[-1]):
+            b.err(item, f"{what} bound of {name} must be above the previous level's "
+                  f"({previous}) and at most 1, got {item.text}")
+            return None
+        bounds.append(value)
+        previous = str(item.text)
+    if bounds[-1] != 1:
+        b.err(items[-1], f"{what}: the last level ({probabilities[-1]}) must reach 1, so every "
+              f"probability has a level, got {items[-1].text}")
+        return None
+    return tuple(float(x) for x in bounds)
 
 
 def risk_control(b: _Builder, node: Node | None, what: str) -> RiskControl | None:

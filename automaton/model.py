@@ -209,20 +209,34 @@ class RiskMatrix:
 
     ``probabilities`` are the probability levels, least probable first; ``levels[severity]``
     gives the risk level of each probability level; ``acceptable`` lists the risk levels that
-    are acceptable without further risk control.
+    are acceptable without further risk control. ``per_task`` (optional, one per level,
+    increasing, the last 1) is each level's upper bound on the probability per task, so a
+    probability computed by ``taskvet risk`` falls in a level.
 
-    >>> m = RiskMatrix(("remote", "frequent"), {"serious": ("low", "high")}, ("low",))
-    >>> m.level("serious", "frequent"), m.is_acceptable("low")
-    ('high', True)
+    >>> m = RiskMatrix(("remote", "frequent"), {"serious": ("low", "high")}, ("low",),
+    ...                per_task=(0.01, 1.0))
+    >>> m.level("serious", "frequent"), m.is_acceptable("low"), m.level_of(0.005)
+    ('high', True, 'remote')
     """
 
     probabilities: tuple[str, ...]
     levels: Mapping[str, tuple[str, ...]]
     acceptable: tuple[str, ...]
+    per_task: tuple[float, ...] = ()
 
     def level(self, severity: str, probability: str) -> str:
         """The risk level of a harm of ``severity`` at ``probability``."""
         return self.levels[severity][self.probabilities.index(probability)]
+
+    def level_of(self, probability: float) -> str | None:
+        """The probability level a probability per task falls in (the first whose bound it
+        does not exceed); None without ``per_task``."""
+        if not self.per_task:
+            return None
+        for name, bound in zip(self.probabilities, self.per_task, strict=True):
+            if probability <= bound:
+                return name
+        return None
 
     def is_acceptable(self, level: str) -> bool:
         return level in self.acceptable

@@ -106,8 +106,9 @@ def _pairs(items: tuple[str, ...]) -> dict[str, str]:
 @click.option("--revision", default="draft", show_default=True, help="The report's revision.")
 @click.option(
     "--probability", "probabilities", multiple=True, metavar="HAZARD=LEVEL",
-    help="A hazard's probability level of the spec's risk matrix, from an error model "
-    "(repeatable); hazards not given are 'not estimated'.",
+    help="A hazard's probability level of the spec's risk matrix (repeatable); it takes "
+    "precedence over the level the computed risks give (the matrix's per_task); hazards "
+    "with neither are 'not estimated'.",
 )
 @click.option("--progress/--no-progress", default=True, help="Show the progress display.")
 @set_option

@@ -100,8 +100,8 @@ def consistency(report: Mapping[str, Any]) -> list[str]:
 
     The verdict is ``findings`` exactly when an anomaly of a kind in :data:`FINDING_KINDS`
     is open, and every property that does not hold, every failing built-in check, every fuzz
-    violation and every risk that exceeds its bound is such an anomaly; the counts are those
-    of the lists.
+    violation and every risk that exceeds its bound is such an anomaly; a hazard whose risk is
+    not acceptable is an open anomaly; the counts are those of the lists.
     """
     out = []
     s = report["summary"]
@@ -123,6 +123,11 @@ def consistency(report: Mapping[str, Any]) -> list[str]:
         if not r["holds"] and ("risk", r["name"]) not in blocking:
             out.append(f"$.anomalies: risk {r['name']!r} exceeds its bound but is not an "
                        "anomaly")
+    listed = {(a["kind"], a["name"]) for a in anomalies}
+    for h in report["hazards"]:
+        if h.get("acceptable") is False and ("risk level", h["id"]) not in listed:
+            out.append(f"$.anomalies: hazard {h['id']!r} carries a risk that is not acceptable "
+                       "but is not an anomaly")
     counts = {v: sum(1 for p in report["properties"] if p["verdict"] == v)
               for v in ("holds", "fails", "vacuous")}
     if dict(s["properties"]) != counts:

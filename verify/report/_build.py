@@ -458,6 +458,7 @@ class _Report:
         properties: list[dict[str, Any]],
         builtin: list[dict[str, Any]],
         traceability: dict[str, Any],
+        hazards: list[dict[str, Any]],
     ) -> list[dict[str, str]]:
         """Everything a reviewer must look at, in a fixed order."""
         anomalies = list(self.col.anomalies)
@@ -474,6 +475,11 @@ class _Report:
         for rid in traceability["requirements_without_property"]:
             anomalies.append({"kind": "traceability", "name": rid,
                               "message": "requirement without a property"})
+        for h in hazards:  # ISO 14971: a risk not acceptable needs further risk control
+            if h["acceptable"] is False:
+                anomalies.append({"kind": "risk level", "name": h["id"], "message": (
+                    f"risk {h['risk_level']} is not acceptable ({h['severity']}, "
+                    f"{h['probability']}: {h['probability_source']})")})
         for m in self.mutation.get("survivors", []):
             anomalies.append({"kind": "mutant", "name": m["name"],
                               "message": f"survives the property suite: {m['description']}"})
@@ -549,7 +555,7 @@ class _Report:
     def risk(self, hazards: list[dict[str, Any]], properties: list[dict[str, Any]]) -> None:
         """ISO 14971 per hazard: probability, risk level, acceptability, controls, residual."""
         assess_hazards(self.spec, hazards, properties, probabilities=self.opts.probabilities,
-                       source=self.opts.probability_source)
+                       source=self.opts.probability_source, risks=self.risks)
 
     def document(self) -> dict[str, Any]:
         """IEC 62304 record: document id and revision, the spec's version, the sign-off."""
@@ -565,12 +571,12 @@ class _Report:
         builtin = [r for r in self.check_data["results"] if r["kind"] == "builtin"]
         traceability = _traceability(self.spec, properties)
         by_requirement = traceability.pop("by_requirement")
-        anomalies = self.anomalies(properties, builtin, traceability)
+        hazards, requirements = self.hazards_and_requirements(by_requirement)
+        self.risk(hazards, properties)
+        anomalies = self.anomalies(properties, builtin, traceability, hazards)
         findings = [a for a in anomalies if a["kind"] in FINDING_KINDS]
         counts = {s: sum(1 for i in properties if i["verdict"] == s)
                   for s in ("holds", "fails", "vacuous")}
-        hazards, requirements = self.hazards_and_requirements(by_requirement)
-        self.risk(hazards, properties)
         return {
             "schema_version": SCHEMA_VERSION,
             "date": self.opts.date or _now(),

@@ -1,10 +1,13 @@
 """The report's ISO 14971 and IEC 62304 parts: per-hazard risk evaluation, the risk-management
 summary, and the sign-off blocks.
 
-A hazard's probability is an input (from an error model: ``taskvet risk``); without one it is
-"not estimated", and no risk level, acceptability or residual risk is claimed. A risk-control
-measure is a requirement that mitigates the hazard; it is verified when it has at least one
-property and every one of them holds.
+A hazard's probability level comes from the spec's risks computed with an error model
+(``taskvet risk``, the report's Risk section): the largest probability per task of a risk with
+an upper bound whose requirement mitigates the hazard, placed in a level by the matrix's
+``per_task`` bounds. A level given from outside (``--probability``) takes precedence. Without
+either it is "not estimated", and no risk level, acceptability or residual risk is claimed.
+A risk-control measure is a requirement that mitigates the hazard; it is verified when it has
+at least one property and every one of them holds.
 """
 
 from __future__ import annotations
@@ -34,6 +37,40 @@ def _controls(spec: Spec, hazard: str, verdicts: Mapping[str, str]) -> list[dict
     return out
 
 
+def _harm_probabilities(risks: Mapping[str, Any]) -> dict[str, tuple[float, str]]:
+    """Hazard id -> (the largest computed probability per task of a risk bounded from above
+    that traces to it, that risk's name): only those risks bound how often harm may occur."""
+    out: dict[str, tuple[float, str]] = {}
+    if risks.get("status") != "run":
+        return out
+    for r in risks["results"]:
+        if r["kind"] != "probability" or r["value"] is None or not r["bound"].startswith("<"):
+            continue
+        for h in r["hazards"]:
+            if h not in out or r["value"] > out[h][0]:
+                out[h] = (r["value"], r["name"])
+    return out
+
+
+def _estimated(
+    spec: Spec, risks: Mapping[str, Any]
+) -> tuple[dict[str, tuple[str, str]], str]:
+    """(hazard id -> (probability level, where it comes from), why a hazard has none)."""
+    matrix = spec.risk
+    if risks.get("status") != "run":
+        return {}, "no error model"
+    if matrix is None or not matrix.per_task:
+        return {}, "the risk matrix declares no per_task bounds for its levels"
+    model = risks["error_model"]["path"]
+    out = {}
+    for h, (value, name) in _harm_probabilities(risks).items():
+        level = matrix.level_of(value)
+        if level is not None:
+            out[h] = (level, f"taskvet risk: P({name}) = {value:.3g} per task, error model "
+                             f"{model}")
+    return out, "no risk of the spec with an upper bound traces to it"
+
+
 def assess_hazards(
     spec: Spec,
     hazards: list[dict[str, Any]],
@@ -41,8 +78,10 @@ def assess_hazards(
     *,
     probabilities: Mapping[str, str],
     source: str,
+    risks: Mapping[str, Any],
 ) -> None:
-    """Add the ISO 14971 fields to each hazard entry of the report (in place)."""
+    """Add the ISO 14971 fields to each hazard entry of the report (in place): levels given in
+    ``probabilities`` (from ``source``), else from the computed ``risks`` section."""
     unknown = sorted(set(probabilities) - set(spec.hazards))
     if unknown:
         raise RiskInputError(f"taskvet: error: probability given for unknown hazard(s) "
@@ -53,13 +92,15 @@ def assess_hazards(
                              "no risk matrix (add 'risk:' to the spec)")
     requirement_of = {p["name"]: p["requirement"] for p in properties}
     verdict_of = {p["name"]: p["verdict"] for p in properties}
+    estimated, why_not = _estimated(spec, risks)
+    given = {h: (level, source or "taskvet risk") for h, level in probabilities.items()}
     for h in hazards:
         controls = _controls(spec, h["id"], requirement_of)
         for c in controls:
             c["verified"] = bool(c["properties"]) and all(
                 verdict_of[n] == "holds" for n in c["properties"])
         h["controls"] = controls
-        probability = probabilities.get(h["id"])
+        probability, origin = given.get(h["id"]) or estimated.get(h["id"]) or (None, None)
         if probability is not None and matrix is not None:
             if probability not in matrix.probabilities:
                 raise RiskInputError(
@@ -69,14 +110,15 @@ def assess_hazards(
         else:
             level = None
         h["probability"] = probability or NOT_ESTIMATED
-        h["probability_source"] = (source or "taskvet risk") if probability else None
+        h["probability_source"] = origin
         h["risk_level"] = level
         h["acceptable"] = None if level is None or matrix is None else matrix.is_acceptable(level)
-        h["residual_risk"] = _residual(h, controls, level, matrix is not None)
+        why = why_not if matrix is not None else "no risk matrix in the spec"
+        h["residual_risk"] = _residual(h, controls, level, why)
 
 
 def _residual(
-    h: Mapping[str, Any], controls: list[dict[str, Any]], level: str | None, has_matrix: bool
+    h: Mapping[str, Any], controls: list[dict[str, Any]], level: str | None, why: str
 ) -> str:
     unverified = [c["requirement"] for c in controls if not c["verified"]]
     if not controls:
@@ -84,8 +126,8 @@ def _residual(
     if unverified:
         return f"cannot be claimed: control {', '.join(unverified)} not verified"
     if level is None:
-        why = "no error model" if has_matrix else "no risk matrix in the spec"
-        return f"not estimated ({why}; run taskvet risk)"
+        hint = "; run taskvet risk" if why == "no error model" else ""
+        return f"not estimated ({why}{hint})"
     return f"{level} ({'acceptable' if h['acceptable'] else 'not acceptable'})"
 
 
@@ -116,6 +158,7 @@ def risk_summary(spec: Spec, hazards: list[dict[str, Any]]) -> dict[str, Any]:
             "probabilities": list(m.probabilities),
             "levels": {k: list(v) for k, v in m.levels.items()},
             "acceptable": list(m.acceptable),
+            "per_task": list(m.per_task) or None,
         },
         "summary": counts,
         "statement": statement,

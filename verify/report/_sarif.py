@@ -11,7 +11,8 @@ failing built-in check, at the property's ``name:`` in the YAML, and per risk wh
 exceeded (``error``, rule ``risk/<name>``) at the risk's ``name:``; the counterexample is a code
 flow whose steps point at the transition taken on each tick. Open anomalies are results of their
 own rules (``taskvet/<kind>``): a fuzz violation is an ``error``, a surviving mutant, a
-traceability gap or an unsafe nominal replay a ``warning``, evidence not gathered a ``note``.
+traceability gap, an unsafe nominal replay or a hazard whose risk is not acceptable a
+``warning``, evidence not gathered a ``note``.
 Messages say what was found; they do not repeat the rule id.
 """
 
@@ -43,6 +44,10 @@ _ANOMALY_RULES: dict[str, tuple[str, str, str]] = {
                    "The rate measured in the recorded closed-loop experiment lies outside what "
                    "the error model predicts: the risk numbers rest on an error or task model "
                    "the loop does not confirm. Refit the error model or review its assumptions."),
+    "risk level": ("warning", "A hazard's risk is not acceptable",
+                   "The hazard's severity and estimated probability give a risk level the "
+                   "spec's risk matrix does not accept (ISO 14971): add or strengthen a risk "
+                   "control, or record why the residual risk is accepted."),
     "missing evidence": ("note", "Evidence was not gathered",
                          "A section of the report was not run; its reason says what to install "
                          "or which option to give."),

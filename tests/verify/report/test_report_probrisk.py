@@ -320,3 +320,68 @@ def test_a_recorded_two_run_experiment_is_read(tmp_path: Path) -> None:
     k = sum(1 for r in recorded["runs"] if r["misread_transitions"] > 0)
     assert motion["validation"]["measured"] == k / 2
     assert motion["validation"]["interval"] == list(clopper_pearson(k, 2))
+
+
+def test_without_per_task_bounds_the_computed_risks_give_no_level(
+    bundled_with_risks: tuple[Path, dict[str, Any]],
+) -> None:
+    _, data = bundled_with_risks
+    assert data["risks"]["status"] == "run"
+    assert data["risk_management"]["matrix"]["per_task"] is None
+    for h in data["hazards"]:
+        assert h["probability"] == "not estimated" and h["probability_source"] is None
+        if h["controls"] and all(c["verified"] for c in h["controls"]):
+            assert h["residual_risk"] == ("not estimated (the risk matrix declares no per_task "
+                                          "bounds for its levels)")
+
+
+def test_the_computed_risks_place_each_hazard_in_a_probability_level(tmp_path: Path) -> None:
+    """With the matrix's per_task bounds, a hazard's probability is the largest computed
+    probability of a risk bounded from above that traces to it; a level given from outside
+    takes precedence; a hazard no such risk traces to stays not estimated."""
+    from verify.report import build_report
+
+    text = SPEC.read_text()
+    anchor = "  acceptable: [low]\n"
+    spec = tmp_path / "banded.yaml"
+    spec.write_text(text.replace(anchor, anchor + "  per_task: [1.0e-4, 1.0e-3, 0.01, 0.1, 1]\n"))
+    loaded = load(spec)
+    matrix = loaded.risk
+    assert matrix is not None and matrix.per_task == (1e-4, 1e-3, 0.01, 0.1, 1.0)
+    data = build_report(loaded, tmp_path / "r", fuzz_budget=0, mutants=False, nominal=None,
+                        error_model=str(ERROR_MODEL), risk_smc=0,
+                        probabilities={"H1": "remote"}, probability_source="a review")
+    assert validate(data) == []
+    upper = [r for r in data["risks"]["results"]
+             if r["kind"] == "probability" and r["bound"].startswith("<")]
+    assert upper and all(r["value"] is not None for r in upper)
+    estimated = 0
+    for h in data["hazards"]:
+        if h["id"] == "H1":
+            assert (h["probability"], h["probability_source"]) == ("remote", "a review")
+            continue
+        tracing = [r for r in upper if h["id"] in r["hazards"]]
+        if not tracing:
+            assert h["probability"] == "not estimated" and h["risk_level"] is None
+            continue
+        worst = max(tracing, key=lambda r: r["value"])
+        level = matrix.level_of(worst["value"])
+        assert level is not None and h["probability"] == level
+        assert h["probability_source"].startswith(f"taskvet risk: P({worst['name']}) = ")
+        assert str(ERROR_MODEL.relative_to(ROOT)) in h["probability_source"]
+        assert h["risk_level"] == matrix.level(h["severity"], level)
+        assert h["acceptable"] is matrix.is_acceptable(h["risk_level"])
+        estimated += 1
+    assert estimated >= 2
+    assert data["risk_management"]["matrix"]["per_task"] == [1e-4, 1e-3, 0.01, 0.1, 1.0]
+    assert data["risk_management"]["summary"]["estimated"] == estimated + 1
+    # a risk that is not acceptable is an open anomaly (ISO 14971: it needs further control)
+    unacceptable = [h["id"] for h in data["hazards"] if h["acceptable"] is False]
+    assert unacceptable
+    assert [a["name"] for a in data["anomalies"] if a["kind"] == "risk level"] == unacceptable
+    assert data["summary"]["verdict"] == "pass"  # open items to review, not a finding
+    hidden = copy.deepcopy(data)
+    hidden["anomalies"] = [a for a in hidden["anomalies"] if a["kind"] != "risk level"]
+    hidden["summary"]["anomalies"] = len(hidden["anomalies"])
+    assert any(f"hazard {unacceptable[0]!r} carries a risk that is not acceptable" in p
+               for p in validate(hidden))

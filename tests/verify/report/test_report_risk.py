@@ -48,6 +48,11 @@ def test_the_risk_matrix_loads(tmp_path: Path) -> None:
     )
     assert spec.requirements["R1"].control == "protective measure"
     assert spec.risk.level("serious", "occasional") == "medium"
+    assert spec.risk.per_task == () and spec.risk.level_of(0.5) is None
+    banded = load(_spec(tmp_path, RISK + "  per_task: [1.0e-3, 0.1, 1]\n")).risk
+    assert banded is not None and banded.per_task == (0.001, 0.1, 1.0)
+    assert [banded.level_of(p) for p in (0.0, 0.001, 0.0011, 0.1, 0.5, 1.0)] == [
+        "remote", "remote", "occasional", "occasional", "frequent", "frequent"]
 
 
 @pytest.mark.parametrize(("old", "new", "at", "message"), [
@@ -60,6 +65,14 @@ def test_the_risk_matrix_loads(tmp_path: Path) -> None:
     ("  probabilities: [remote, occasional, frequent]\n",
      "  probabilities: [remote, remote, frequent]\n", "remote, frequent]",
      "lists 'remote' twice"),
+    ("  acceptable: [low]\n", "  acceptable: [low]\n  per_task: [0.01, 1]\n", "[0.01, 1]",
+     "risk per_task has 2 bounds; one per probability needs 3"),
+    ("  acceptable: [low]\n", "  acceptable: [low]\n  per_task: [0.01, 0.001, 1]\n", "0.001, 1]",
+     "bound of occasional must be above the previous level's (0.01) and at most 1"),
+    ("  acceptable: [low]\n", "  acceptable: [low]\n  per_task: [0.01, 0.1, 0.5]\n", "0.5]",
+     "the last level (frequent) must reach 1, so every probability has a level"),
+    ("  acceptable: [low]\n", "  acceptable: [low]\n  per_task: [often, 0.1, 1]\n",
+     "often, 0.1, 1]", "bound of remote must be a number written as a decimal"),
 ])
 def test_every_mistake_in_the_matrix_is_one_problem_at_its_place(
     tmp_path: Path, old: str, new: str, at: str, message: str
@@ -70,7 +83,7 @@ def test_every_mistake_in_the_matrix_is_one_problem_at_its_place(
         load(path)
     (problem,) = err.value.problems
     lines = path.read_text().splitlines()
-    assert lines[problem.line - 1] == new.rstrip("\n"), problem
+    assert lines[problem.line - 1] == new.rstrip("\n").split("\n")[-1], problem
     assert lines[problem.line - 1][problem.column - 1:] == at, problem
     assert message in problem.message
 
