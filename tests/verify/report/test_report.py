@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,33 @@ def test_each_witness_says_what_its_replay_shows(bundled: tuple[Path, dict[str, 
             assert outcome["divergence"] in replay["detail"]
     assert "it passes through UI, where the surgeon commands the arm" in html
     assert "it never passes through UI, so every transition on it is the supervisor's own" in html
+
+
+def test_fuzzing_claims_nothing_for_a_liveness_property(
+    bundled: tuple[Path, dict[str, Any]]
+) -> None:
+    """A finite fuzz trace cannot refute "eventually": where the monitor has no verdict, the
+    fuzz column says it cannot check the property rather than "no violation"; and no
+    evidence repeats its status in its detail ("holds: holds on ...")."""
+    out, data = bundled
+    props = {p["name"]: p for p in data["properties"]}
+    recovered = props["errors_are_recovered"]["evidence"]
+    assert recovered["monitor"]["status"] == "not monitorable"
+    assert recovered["fuzzing"]["status"] == "not checkable"
+    assert "neither confirmed nor refuted" in recovered["fuzzing"]["detail"]
+    for p in data["properties"]:
+        ev = p["evidence"]
+        if ev["monitor"]["status"] == "not monitorable":
+            assert ev["fuzzing"]["status"] == "not checkable", p["name"]
+        for method, e in ev.items():
+            if e is not None:
+                assert not e["detail"].lower().startswith(e["status"].lower()), (p["name"],
+                                                                                 method)
+    html = (out / "index.html").read_text()
+    card = html[html.index('id="p-errors_are_recovered"'):]
+    card = " ".join(re.sub(r"<[^>]+>", " ", card[: card.index("</article>")]).split())
+    assert "fuzzing not checkable: a finite fuzz trace can only show a violation" in card
+    assert "no violation" not in card
 
 
 def test_a_nominal_run_the_proxy_cannot_follow_is_an_open_anomaly(
@@ -239,8 +267,6 @@ def test_two_runs_differ_only_in_the_date(
 
 def _untimed(raw: bytes) -> bytes:
     """The file without its measured durations (report.json's timings, JUnit's time)."""
-    import re
-
     if raw.startswith(b"{") and b'"timings"' in raw:
         data = json.loads(raw)
         data.pop("timings", None)
