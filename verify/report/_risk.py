@@ -58,7 +58,7 @@ def _estimated(
     """(hazard id -> (probability level, where it comes from), why a hazard has none)."""
     matrix = spec.risk
     if risks.get("status") != "run":
-        return {}, "no error model"
+        return {}, f"no risk was computed ({risks.get('reason') or 'no error model'})"
     if matrix is None or not matrix.per_task:
         return {}, "the risk matrix declares no per_task bounds for its levels"
     model = risks["error_model"]["path"]
@@ -126,8 +126,7 @@ def _residual(
     if unverified:
         return f"cannot be claimed: control {', '.join(unverified)} not verified"
     if level is None:
-        hint = "; run taskvet risk" if why == "no error model" else ""
-        return f"not estimated ({why}{hint})"
+        return f"not estimated: {why}"
     return f"{level} ({'acceptable' if h['acceptable'] else 'not acceptable'})"
 
 

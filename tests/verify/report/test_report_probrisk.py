@@ -331,8 +331,8 @@ def test_without_per_task_bounds_the_computed_risks_give_no_level(
     for h in data["hazards"]:
         assert h["probability"] == "not estimated" and h["probability_source"] is None
         if h["controls"] and all(c["verified"] for c in h["controls"]):
-            assert h["residual_risk"] == ("not estimated (the risk matrix declares no per_task "
-                                          "bounds for its levels)")
+            assert h["residual_risk"] == ("not estimated: the risk matrix declares no "
+                                          "per_task bounds for its levels")
 
 
 def test_the_computed_risks_place_each_hazard_in_a_probability_level(tmp_path: Path) -> None:

@@ -113,7 +113,8 @@ def test_probability_is_not_estimated_without_an_error_model(tmp_path: Path) -> 
     assert h1["controls"] == [{"requirement": "R1", "type": "protective measure",
                                "properties": ["moves_only_when_confident", "stops_when_unsure"],
                                "verified": True}]
-    assert h1["residual_risk"] == "not estimated (no error model; run taskvet risk)"
+    assert h1["residual_risk"] == ("not estimated: no risk was computed (the spec declares no "
+                                   "risks (add 'risks:'))")
     h2 = next(h for h in data["hazards"] if h["id"] == "H2")
     assert h2["residual_risk"] == "not controlled: no requirement mitigates this hazard"
     rm = data["risk_management"]
