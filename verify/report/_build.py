@@ -100,7 +100,15 @@ def _replay_evidence(
         f"realisable: {o.get('realisable')}"
     )
     if verdict == "holds" or not o.get("safe"):
-        return {"status": "safe" if o.get("safe") else "unsafe", "detail": detail}
+        status = "safe" if o.get("safe") else "unsafe"
+        if o.get("realisable") is False:
+            # a witness whose inputs run ahead of the plant: the outcome is that of the
+            # replay waiting for the arm, not of the inputs as written
+            status += ", not realisable as written"
+            detail = (f"the inputs are not physically realisable as written (diverged at "
+                      f"{o.get('divergence')}); from there the replay held each sample that "
+                      f"claims at_goal until the arm got there; {detail}")
+        return {"status": status, "detail": detail}
     # a counterexample that the proxy survives is not a pass: say what the replay shows
     shows = ("the counterexample is physically realisable and the proxy stayed safe in this run"
              if o.get("realisable") else
@@ -450,6 +458,7 @@ class _Report:
         properties: list[dict[str, Any]],
         builtin: list[dict[str, Any]],
         traceability: dict[str, Any],
+        hazards: list[dict[str, Any]],
     ) -> list[dict[str, str]]:
         """Everything a reviewer must look at, in a fixed order."""
         anomalies = list(self.col.anomalies)
@@ -466,6 +475,11 @@ class _Report:
         for rid in traceability["requirements_without_property"]:
             anomalies.append({"kind": "traceability", "name": rid,
                               "message": "requirement without a property"})
+        for h in hazards:  # ISO 14971: a risk not acceptable needs further risk control
+            if h["acceptable"] is False:
+                anomalies.append({"kind": "risk level", "name": h["id"], "message": (
+                    f"risk {h['risk_level']} is not acceptable ({h['severity']}, "
+                    f"{h['probability']}: {h['probability_source']})")})
         for m in self.mutation.get("survivors", []):
             anomalies.append({"kind": "mutant", "name": m["name"],
                               "message": f"survives the property suite: {m['description']}"})
@@ -541,7 +555,7 @@ class _Report:
     def risk(self, hazards: list[dict[str, Any]], properties: list[dict[str, Any]]) -> None:
         """ISO 14971 per hazard: probability, risk level, acceptability, controls, residual."""
         assess_hazards(self.spec, hazards, properties, probabilities=self.opts.probabilities,
-                       source=self.opts.probability_source)
+                       source=self.opts.probability_source, risks=self.risks)
 
     def document(self) -> dict[str, Any]:
         """IEC 62304 record: document id and revision, the spec's version, the sign-off."""
@@ -557,12 +571,12 @@ class _Report:
         builtin = [r for r in self.check_data["results"] if r["kind"] == "builtin"]
         traceability = _traceability(self.spec, properties)
         by_requirement = traceability.pop("by_requirement")
-        anomalies = self.anomalies(properties, builtin, traceability)
+        hazards, requirements = self.hazards_and_requirements(by_requirement)
+        self.risk(hazards, properties)
+        anomalies = self.anomalies(properties, builtin, traceability, hazards)
         findings = [a for a in anomalies if a["kind"] in FINDING_KINDS]
         counts = {s: sum(1 for i in properties if i["verdict"] == s)
                   for s in ("holds", "fails", "vacuous")}
-        hazards, requirements = self.hazards_and_requirements(by_requirement)
-        self.risk(hazards, properties)
         return {
             "schema_version": SCHEMA_VERSION,
             "date": self.opts.date or _now(),

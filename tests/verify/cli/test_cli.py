@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -196,6 +198,11 @@ def test_monitor_names_every_invalid_sample_and_an_all_invalid_trace_is_no_evide
     assert len(invalid) == len(array.read_text().splitlines())
     assert "all invalid: no property was judged; the trace is no evidence" in res.stdout
     assert "looks like a JSON array" in res.stderr and "jq -c" in res.stderr
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    res = taskvet("monitor", str(SPEC), str(empty))
+    assert res.returncode == 1  # not "0 ticks, all invalid"
+    assert res.stdout == f"{empty}: no samples: no property was judged; the trace is no evidence\n"
     typo = tmp_path / "typo.jsonl"
     lines = NOMINAL.read_text().splitlines()
     typo.write_text("\n".join([lines[0].replace('"alpha"', '"alhpa"'), *lines[1:]]) + "\n")
@@ -230,7 +237,93 @@ def test_run_ends_with_a_count_and_says_what_the_file_looks_like(tmp_path: Path)
     assert len(ok.stdout.splitlines()) == n  # stdout keeps one line per sample
 
 
+def test_a_spec_given_as_the_trace_is_named_yaml_past_its_opening_comment(tmp_path: Path) -> None:
+    # the bundled spec opens with a comment longer than the lines the guess reads
+    assert SPEC.read_text().splitlines()[0].startswith("#")
+    for command in ("run", "monitor"):
+        res = taskvet(command, str(SPEC), str(SPEC))
+        assert "Traceback" not in res.stderr
+        assert f"hint: {SPEC} looks like YAML (a spec?)" in res.stderr, command
+    commented = tmp_path / "commented.jsonl"
+    commented.write_text("# not JSON\n" * 30)
+    res = taskvet("run", str(SPEC), str(commented))
+    assert res.stderr.splitlines()[0] == f"{commented}: 30 samples, 30 invalid"
+    assert "hint:" not in res.stderr  # nothing but comments: no guess
+
+
 def test_a_trace_given_as_the_spec_gets_a_hint() -> None:
     res = taskvet("run", str(NOMINAL), str(SPEC))
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "hint: " in res.stderr and "looks like JSON Lines, a trace, not a spec" in res.stderr
+
+
+def _commands() -> dict[str, Any]:
+    """Every taskvet command by what is typed after ``taskvet`` ("risk fit", "perception eval";
+    ``risk check`` is ``taskvet risk SPEC``)."""
+    import click
+
+    from verify.cli import main
+
+    out: dict[str, Any] = {}
+
+    def walk(cmd: click.Command, name: str) -> None:
+        if isinstance(cmd, click.Group):
+            ctx = click.Context(cmd)
+            for sub in cmd.list_commands(ctx):
+                found = cmd.get_command(ctx, sub)
+                assert found is not None, sub
+                walk(found, "risk" if f"{name} {sub}" == "risk check" else f"{name} {sub}")
+        else:
+            out[name] = cmd
+
+    ctx = click.Context(main)
+    for sub in main.list_commands(ctx):
+        found = main.get_command(ctx, sub)
+        assert found is not None, sub
+        walk(found, sub)
+    if "perception" not in main.list_commands(ctx):  # mounted when the command line runs
+        from perception.commands import group
+
+        walk(group, "perception")
+    assert "perception eval" in out and "risk fit" in out and "risk" in out
+    return out
+
+
+def test_every_option_of_every_command_has_a_help_text() -> None:
+    import click
+
+    bare = [f"{name} {p.opts[0]}" for name, cmd in _commands().items() for p in cmd.params
+            if isinstance(p, click.Option) and not p.help]
+    assert bare == []
+
+
+def test_the_readme_command_list_names_every_option() -> None:
+    import click
+
+    text = (ROOT / "README.md").read_text()
+    start = text.index("## Command line")
+    listing = text[start:text.index("```\n", text.index("```", start) + 3)]
+    missing = []
+    for name, cmd in _commands().items():
+        if name.startswith("perception "):
+            # one line names the group's commands and points to the perception section
+            group = re.search(r"^taskvet perception (\S+)", listing, re.M)
+            assert group is not None and name.split()[1] in group.group(1).split("|"), name
+            continue
+        entry = re.search(rf"^taskvet {name}\b.*?(?=^taskvet |\Z)", listing, re.M | re.S)
+        assert entry is not None, f"taskvet {name} is not in the README's command list"
+        options = [p for p in cmd.params if isinstance(p, click.Option) and p.opts[0] != "--help"]
+        missing += [f"{name} {p.opts[0]}" for p in options
+                    if not any(o in entry.group(0) for o in [*p.opts, *p.secondary_opts])]
+    assert missing == []
+
+
+def test_a_usage_error_names_the_command_also_under_python_m_verify(tmp_path: Path) -> None:
+    # started as 'python -m verify', the command path has more words than 'taskvet'
+    for args, command in ((["run", str(SPEC), str(tmp_path)], "run"),
+                          (["risk", "fit"], "risk fit"), (["nosuch"], "")):
+        res = subprocess.run([sys.executable, "-m", "verify", *args], capture_output=True,
+                             text=True, timeout=120, check=False)
+        assert res.returncode == 2
+        see = f"taskvet {command} --help" if command else "taskvet --help"
+        assert res.stderr.strip().endswith(f"(see '{see}')"), res.stderr

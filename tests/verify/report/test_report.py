@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,78 @@ def test_bundled_report_traces_hazards_to_evidence(bundled: tuple[Path, dict[str
     assert data["mutation"] == {"status": "not run",
                                 "reason": "mutation analysis was turned off by the caller"}
     assert {"section": "mutation", "reason": data["mutation"]["reason"]} in data["not_run"]
+
+
+def test_each_witness_says_what_its_replay_shows(bundled: tuple[Path, dict[str, Any]]) -> None:
+    """The bundled spec ships two End witnesses: one through the surgeon's UI, one
+    autonomous. A witness whose inputs run ahead of the arm does not read as a plain "safe"."""
+    out, data = bundled
+    props = {p["name"]: p for p in data["properties"]}
+    runs = {r["name"]: r for r in data["replay"]["runs"]}
+    html = " ".join((out / "index.html").read_text().split())
+    for name in ("end_reachable", "autonomous_end_reachable"):
+        prop, outcome = props[name], runs[name]["outcome"]
+        assert prop["verdict"] == "holds" and prop["counterexample"] is not None
+        states = [s["state"] for s in prop["counterexample"]["steps"]]
+        assert states[-1] == "End"
+        assert ("UI" in states) is (name == "end_reachable")
+        replay = prop["evidence"]["replay"]
+        if outcome["realisable"]:
+            assert replay["status"] == "safe"
+        else:
+            assert replay["status"] == "safe, not realisable as written"
+            assert outcome["divergence"] in replay["detail"]
+    assert "it passes through UI, where the surgeon commands the arm" in html
+    assert "it never passes through UI, so every transition on it is the supervisor's own" in html
+
+
+def test_fuzzing_claims_nothing_for_a_liveness_property(
+    bundled: tuple[Path, dict[str, Any]]
+) -> None:
+    """A finite fuzz trace cannot refute "eventually": where the monitor has no verdict, the
+    fuzz column says it cannot check the property rather than "no violation"; and no
+    evidence repeats its status in its detail ("holds: holds on ...")."""
+    out, data = bundled
+    props = {p["name"]: p for p in data["properties"]}
+    recovered = props["errors_are_recovered"]["evidence"]
+    assert recovered["monitor"]["status"] == "not monitorable"
+    assert recovered["fuzzing"]["status"] == "not checkable"
+    assert "neither confirmed nor refuted" in recovered["fuzzing"]["detail"]
+    for p in data["properties"]:
+        ev = p["evidence"]
+        if ev["monitor"]["status"] == "not monitorable":
+            assert ev["fuzzing"]["status"] == "not checkable", p["name"]
+        for method, e in ev.items():
+            if e is not None:
+                assert not e["detail"].lower().startswith(e["status"].lower()), (p["name"],
+                                                                                 method)
+    html = (out / "index.html").read_text()
+    card = html[html.index('id="p-errors_are_recovered"'):]
+    card = " ".join(re.sub(r"<[^>]+>", " ", card[: card.index("</article>")]).split())
+    assert "fuzzing not checkable: a finite fuzz trace can only show a violation" in card
+    assert "no violation" not in card
+
+
+def test_a_nominal_run_the_proxy_cannot_follow_is_an_open_anomaly(
+    bundled: tuple[Path, dict[str, Any]]
+) -> None:
+    """The bundled nominal trace claims at_goal ticks before the arm gets there: an anomaly
+    with the tick it diverged at, in the page, SARIF (a warning) and JUnit (skipped)."""
+    out, data = bundled
+    (nominal,) = [r for r in data["replay"]["runs"] if r["name"] == "nominal"]
+    outcome = nominal["outcome"]
+    assert outcome["realisable"] is False and outcome["safe"] is True
+    message = (f"the nominal run is not realisable in the proxy (diverged at tick "
+               f"{outcome['diverged_at']})")
+    assert {"kind": "replay", "name": "nominal", "message": message} in data["anomalies"]
+    assert message in (out / "index.html").read_text()
+    sarif = json.loads((out / "results.sarif").read_text())
+    (result,) = [r for r in sarif["runs"][0]["results"] if r["ruleId"] == "taskvet/replay"]
+    assert result["level"] == "warning" and message in result["message"]["text"]
+    junit = ET.parse(out / "junit.xml").getroot()
+    (case,) = [c for c in junit.iter("testcase") if c.get("name") == "replay: nominal"]
+    skipped = case.find("skipped")
+    assert skipped is not None and message in skipped.get("message", "")
 
 
 def test_seeded_bug_shows_counterexample_replay_and_sarif_line(
@@ -149,11 +222,15 @@ def test_junit_has_one_testcase_per_property_in_its_requirements_suite(
             assert f"[{step['transition']}]" in text
     assert "timers: " in text
     assert cases["speed_within_confidence"][1].find("failure") is None
-    # measured durations: the suite's time is its testcases' sum, none is missing
+    # measured durations to the millisecond: the suite's time is its testcases' sum
     seconds = data["timings"]["check"]["results"]
     assert float(case.get("time", "-1")) == pytest.approx(seconds["low_confidence_stops"],
-                                                          abs=1e-6)
+                                                          abs=5e-4)
     assert any(float(c.get("time", "0")) > 0 for _, c in cases.values())
+    for s in checks:
+        times = [c.get("time", "") for c in s.findall("testcase")]
+        assert all(len(t.partition(".")[2]) == 3 for t in [*times, s.get("time", "")])
+        assert float(s.get("time", "-1")) == pytest.approx(sum(map(float, times)), abs=1e-9)
     # the open anomalies are visible in CI without failing it
     anomalies = suites[f"{data['identification']['spec']['name']}.anomalies"]
     skipped = {c.get("name") for c in anomalies.findall("testcase")
@@ -190,8 +267,6 @@ def test_two_runs_differ_only_in_the_date(
 
 def _untimed(raw: bytes) -> bytes:
     """The file without its measured durations (report.json's timings, JUnit's time)."""
-    import re
-
     if raw.startswith(b"{") and b'"timings"' in raw:
         data = json.loads(raw)
         data.pop("timings", None)
@@ -311,7 +386,10 @@ def test_graphviz_missing_is_missing_evidence_in_the_banner(
         "not_run"]
     html = (out / "index.html").read_text()
     banner = html[html.index('<div class="verdict'):html.index("</div>")]
-    assert "verdict-open" in banner  # not the green "all clear"
+    # amber, not the green "all clear", and not worded as one: one colour class only (a
+    # green one beside it would win in the stylesheet)
+    assert banner.startswith('<div class="verdict verdict-open">')
+    assert "No finding" not in banner and "open items to review" in banner
     assert "evidence not gathered: mutation, fuzzing, monitor, perception, diagram" in banner
     assert "traceability H2" in banner  # each open anomaly by name, linked
     assert "Diagram not drawn" in html

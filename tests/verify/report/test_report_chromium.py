@@ -1,9 +1,9 @@
 """The report page in a real headless Chromium (Debian's ``chromium``, driven by Playwright).
 
 It renders, a full-page screenshot is taken and is not blank, every image loads (the inline GIF
-and SVG data URIs as well as the inline SVG plots), the page asks for nothing over the network,
-and the console stays free of errors. Nothing is skipped: without Chromium the test fails and
-says how to install it.
+and SVG data URIs as well as the inline SVG plots), no table or cell is cut off, the page asks
+for nothing over the network, and the console stays free of errors. Nothing is skipped: without
+Chromium the test fails and says how to install it.
 """
 
 from __future__ import annotations
@@ -73,12 +73,25 @@ def _browse(page_path: Path, tmp_path: Path) -> dict[str, Any]:
                 "() => Array.from(document.querySelectorAll('svg')).map(s => {"
                 " const b = s.getBoundingClientRect(); return [b.width, b.height]; })"
             )
+            # a table or cell wider than the page or its column cuts off its content
+            clipped = page.evaluate(
+                "() => { const vw = document.documentElement.clientWidth; const out = [];"
+                " for (const t of document.querySelectorAll('table')) {"
+                "  if (t.getBoundingClientRect().right > vw + 0.5)"
+                "   out.push('table: ' + t.rows[0].innerText.slice(0, 60)); }"
+                " for (const c of document.querySelectorAll('td, th')) {"
+                "  if (c.scrollWidth > c.clientWidth + 1) out.push('cell: ' + c.innerText); }"
+                " return out; }"
+            )
             title = page.title()
+            banner = page.evaluate(
+                "() => getComputedStyle(document.querySelector('.verdict')).backgroundColor"
+            )
             shot = page.screenshot(full_page=True, path=str(tmp_path / "page.png"))
         finally:
             ctx.close()
     return {"console": console, "errors": errors, "requests": requests, "images": images,
-            "svgs": svgs, "title": title, "shot": shot}
+            "svgs": svgs, "title": title, "shot": shot, "banner": banner, "clipped": clipped}
 
 
 def _not_blank(png: bytes) -> None:
@@ -98,6 +111,7 @@ def _check(result: dict[str, Any], min_images: int) -> None:
     assert result["errors"] == []
     assert [m for m in result["console"] if m[0] in ("error", "warning")] == []
     assert result["requests"] == []  # self-contained: nothing fetched
+    assert result["clipped"] == []  # every column shows in full (the fuzz "reproduce" one)
     assert len(result["images"]) >= min_images
     for im in result["images"]:
         assert im["complete"] and im["w"] > 0 and im["h"] > 0, im
@@ -131,3 +145,20 @@ def test_bundled_page_with_perception_renders_in_chromium(
     result = _browse(out / "index.html", tmp_path)
     _check(result, min_images=4)
     assert len(result["svgs"]) >= 3  # diagram, reliability diagram, confusion matrix, ...
+
+
+def test_a_passing_report_with_open_items_shows_an_amber_banner_in_chromium(
+    tmp_path: Path,
+) -> None:
+    """The banner's colour as the browser computes it from the stylesheet: a report whose
+    verdict passes while anomalies are open and evidence is missing is not green."""
+    from automaton import load
+    from verify.report import build_report, write_report
+
+    out = tmp_path / "r"
+    data = build_report(load(Path(__file__).with_name("tiny.yaml")), out, fuzz_budget=0,
+                        mutants=False)
+    write_report(data, out)
+    assert data["summary"]["verdict"] == "pass" and data["anomalies"] and data["not_run"]
+    result = _browse(out / "index.html", tmp_path)
+    assert result["banner"] == "rgb(255, 243, 224)"  # .verdict-open, not .verdict-pass's green
