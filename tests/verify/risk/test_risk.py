@@ -238,13 +238,18 @@ def test_storm_agrees_on_the_bundled_spec(tmp_path: Path) -> None:
         assert storm == pytest.approx(r.value, rel=1e-9), r.name
 
 
-def test_the_bundled_spec_with_the_shipped_error_model() -> None:
-    """The shipped model resolves the bundled spec's alpha comparisons, every risk has a
-    value, and a simulation of the same chain agrees with each."""
+@pytest.mark.parametrize("path", ["models/tifc_error_model.json",
+                                  "models/vision/EdSkResNet_error_model.json"])
+def test_the_bundled_spec_with_the_shipped_error_model(path: str) -> None:
+    """Each shipped model (the kinematic network's, the vision network's) has the segment-end
+    countdown of the default fit, resolves the bundled spec's alpha comparisons, every risk
+    has a value, and a simulation of the same chain agrees with each."""
     from automaton import load
+    from verify.risk.fit import ENDING
 
     spec = load("specs/pick_and_place.yaml")
-    model = load_error_model("models/tifc_error_model.json")
+    model = load_error_model(path)
+    assert model.ending == model.task.ending == ENDING
     result = risk_analysis(spec, model, smc_runs=4000, seed=0)
     assert {r.name for r in result.risks} == {
         "misread_motion",
