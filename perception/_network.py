@@ -19,6 +19,7 @@ from torch import Tensor, nn
 
 from perception._config import NetworkConfig
 from perception._types import (
+    FLOAT32_MAX,
     Estimate,
     FeatureDimensionError,
     PerceptionError,
@@ -505,6 +506,8 @@ class StreamingSegmenter:
         self._count = 0
         self._last_t: float | None = None
         self._fast = _TiFCStream(model) if isinstance(model, TiFC) else None
+        self._norm = _norm_arrays(model)
+        self._safe = _no_overflow_below(self._norm)
 
     @property
     def feature_dim(self) -> int:
@@ -545,15 +548,17 @@ class StreamingSegmenter:
 
     def _overflow(self, frame: npt.NDArray[np.float32]) -> str:
         """Why ``frame`` overflows float32 once normalised ("" when it does not)."""
-        norm = getattr(self.model, "norm", None)
-        if norm is None:
+        if self._norm is None:
             return ""
+        if float(np.abs(frame).max(initial=0.0)) <= self._safe:  # the common case
+            return ""
+        mean, std = self._norm
         with np.errstate(over="ignore", invalid="ignore"):
-            mean = norm.get_buffer("mean").view(-1).numpy()
-            std = norm.get_buffer("std").view(-1).numpy()
-            h = (frame - mean) / std
-        bad = [i for i in range(frame.shape[0]) if not np.isfinite(h[i])]
-        return f"features overflow float32 once normalised at indices {bad}" if bad else ""
+            finite = np.isfinite((frame - mean) / std)
+        if finite.all():
+            return ""
+        bad = np.flatnonzero(~finite).tolist()
+        return f"features overflow float32 once normalised at indices {bad}"
 
     def update(self, features: npt.ArrayLike, t: float) -> Estimate:
         """Consume one frame at time ``t``; never raises on a bad frame."""
@@ -578,6 +583,26 @@ class StreamingSegmenter:
             self._last_t = float(t)
             return Estimate.invalid(float(t), "network output not finite; history cleared")
         return estimate_from_logits(float(t), z)
+
+
+def _norm_arrays(model: Model) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None:
+    """The model's input mean and std as ``(D,)`` arrays sharing the buffers' memory (None
+    for a model without input normalisation)."""
+    norm = getattr(model, "norm", None)
+    if norm is None:
+        return None
+    return (norm.get_buffer("mean").view(-1).numpy(), norm.get_buffer("std").view(-1).numpy())
+
+
+def _no_overflow_below(norm: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None
+                       ) -> float:
+    """A bound on ``|frame|`` below which normalising cannot overflow float32 (half the exact
+    bound, a margin for rounding); 0 when there is none."""
+    if norm is None or norm[0].size == 0:
+        return 0.0
+    mean, std = norm
+    room = min(FLOAT32_MAX, FLOAT32_MAX * float(std.min())) - float(np.abs(mean).max())
+    return max(0.0, 0.5 * room)
 
 
 def estimate_from_logits(t: float, logits: npt.NDArray[np.float64]) -> Estimate:

@@ -12,9 +12,12 @@ import numpy.typing as npt
 
 from automaton.errors import MissingExtraError, TaskvetError
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)  # the networks compute in float32
+
 __all__ = [
     "ACTIONS",
     "ACTION_NAMES",
+    "FLOAT32_MAX",
     "Estimate",
     "FeatureDimensionError",
     "MissingExtraError",
@@ -162,8 +165,7 @@ def check_frame(
         bad = [i for i in range(feature_dim) if not np.isfinite(x[i])]
         return None, f"features contain NaN or inf at indices {bad}"
     # the network computes in float32: a finite float64 beyond its range would become inf
-    big = np.abs(x) > np.finfo(np.float32).max
-    if np.any(big):
-        bad = [i for i in range(feature_dim) if big[i]]
+    if x.size and float(np.abs(x).max()) > FLOAT32_MAX:
+        bad = [i for i in range(feature_dim) if abs(x[i]) > FLOAT32_MAX]
         return None, f"features too large for float32 at indices {bad}"
     return x.astype(np.float32), ""

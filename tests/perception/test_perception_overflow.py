@@ -60,3 +60,22 @@ def test_no_valid_estimate_carries_a_nan(values: list[float]) -> None:
         ), e
     for e in _clean(seg, 10, 1.0):
         assert e.valid and e.probs is not None and all(math.isfinite(p) for p in e.probs)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.one_of(EXTREME, st.floats(-F32_MAX, F32_MAX, width=32), st.floats(-10, 10)),
+                min_size=9, max_size=9))
+def test_the_quick_bound_never_hides_a_normalised_overflow(values: list[float]) -> None:
+    from perception._network import StreamingSegmenter, load_model
+
+    seg = StreamingSegmenter(load_model(ROOT / "models" / "tifc.pt"))
+    frame = np.asarray(values, dtype=np.float64)
+    if not np.all(np.abs(frame) <= F32_MAX):
+        return  # check_frame refuses these before normalisation
+    frame32 = frame.astype(np.float32)
+    mean = seg.model.norm.get_buffer("mean").view(-1).numpy()
+    std = seg.model.norm.get_buffer("std").view(-1).numpy()
+    with np.errstate(over="ignore", invalid="ignore"):
+        exact = bool(np.all(np.isfinite((frame32 - mean) / std)))
+    assert (seg._overflow(frame32) == "") == exact
+    assert seg._safe > 1e30  # the shipped network's bound is far above any real feature
