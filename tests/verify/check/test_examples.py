@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
-from automaton import Spec, load, loads
+from automaton import Spec, compile, load, loads
 from tests.paths import EXAMPLES
 from verify.check.checker import check
 from verify.spin import spin_verdicts
@@ -87,3 +88,20 @@ def test_spin_agrees_on_the_examples_export(name: str, tmp_path: Path) -> None:
     theirs = {v.name: v.status for v in spin_verdicts(spec, tmp_path, cflags=("-O0",))}
     assert len(theirs) >= 5  # leads_to included: nothing is left out for want of a form
     assert theirs == {k: mine[k] for k in theirs}
+
+
+@pytest.mark.parametrize("name", sorted(LITERATURE))
+def test_run_batch_steps_the_product_as_step_does(name: str) -> None:
+    spec = load(EXAMPLES / name)
+    sup = compile(spec)
+    rng = np.random.default_rng(7)
+    enums = {k: i.domain.values for k, i in spec.inputs.items()}  # the models' choices
+    codes = {k: rng.integers(0, len(v), size=(5, 40)) for k, v in enums.items()}
+    batch = sup.run_batch(codes)
+    for row in range(5):
+        state, states = sup.initial(), []
+        for t in range(40):
+            sample = {k: enums[k][int(codes[k][row, t])] for k in enums}
+            state, tick = sup.step(state, {"t": t * float(spec.period), **sample})
+            states.append(spec.state_names.index(tick.state))
+        assert batch[row].tolist() == states
