@@ -7,16 +7,19 @@ walk of a fuzz campaign also ORs ``bits[key]`` into a per-trace word, marks ``ke
 and counts ``fired[key]``.
 
 Two implementations give the same arrays: compiled loops (numba, the ``taskvet[fast]`` extra;
-this is the only module that imports it), the inputs' encoding in compiled loops too
-(tick-major: the lookups of many traces overlap in memory), and numpy, a tile of
-traces at a time, one vectorised gather per tick (the fallback
-when numba is not installed, and the reference the compiled loops are tested against).
+this is the only module that imports it), tick-major over lanes of traces (the lookups of many
+traces overlap in memory), and numpy, a tile of traces at a time, one vectorised gather per
+tick (the fallback when numba is not installed, and the reference the compiled loops are
+tested against). The compiled ``run_batch`` loop reads the input arrays themselves: each
+sample's class is made in the same pass as its lookup (``batch_jit``); the compiled product
+walk reads one packed word per step (:func:`pack_product`).
 """
 
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Callable
+import types
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -116,6 +119,24 @@ def _product_loop(
             node[r] = table[key]
 
 
+def _packed_loop(cls: Any, packed: Any, bits: Any, out: tuple[Any, ...]) -> None:
+    # The product walk on packed entries: one 8-byte read per step (see pack_product).
+    bad, states, taken, fired = out
+    n, length = cls.shape
+    node = np.zeros(n, dtype=np.int64)
+    mask = np.int64(0xFFFFFFFF)
+    for t in range(length):
+        for r in range(n):
+            key = node[r] + cls[r, t]
+            e = packed[key]
+            if e < 0:
+                bad[r] |= bits[key]
+            states[r, t] = (e >> 32) & 0x7FFF
+            taken[key] = True
+            fired[(e >> 47) & 0xFFFF] += 1
+            node[r] = e & mask
+
+
 def _regions_loop(x: Any, cuts: Any, out: Any) -> None:
     # side="right" of searchsorted: the number of cuts <= x (NaN is above every cut).
     n, length = x.shape
@@ -145,45 +166,56 @@ def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
             node[r] = table[key]
 
 
-def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
-    # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
-    n, length = x.shape
-    for r in range(n):
+def _batch_loop(columns: tuple[Any, ...], config: tuple[Any, ...], tables: Any, out: Any) -> None:
+    # run_batch in one pass over the inputs per tick: each sample's extended class from its
+    # values (reals by their cuts and bounds, enum indices and bools by value, the valid
+    # mask), then one table lookup. Lanes of traces step together, tick by tick: one trace's
+    # lookups depend on each other, different traces' do not, so many are in flight at once,
+    # and a lane's rows stay in cache from one tick to the next.
+    reals, ints, bools, valid = columns
+    real_int, real_bounds, cuts, int_cfg, bool_stride = config
+    next_cfg, state_of, width, start, base, invalid_class = tables
+    n, length = out.shape
+    n_real, n_int, n_bool = real_int.shape[0], int_cfg.shape[0], bool_stride.size
+    masked = valid.shape[0] > 0
+    lanes = 256
+    node = np.empty(lanes, dtype=np.int64)
+    for r0 in range(0, n, lanes):
+        r1 = min(r0 + lanes, n)
+        for r in range(r0, r1):
+            node[r - r0] = start
         for t in range(length):
-            v = x[r, t]
-            region = int(v >= lo) + int(v > hi)  # no branches: the data are random
-            for c in cuts:
-                region += int(v >= c)
-            cls[r, t] += region * stride
+            for r in range(r0, r1):
+                cls = base
+                for k in range(n_real):
+                    v = reals[k][r, t]
+                    region = (v >= real_bounds[k, 0]) + (v > real_bounds[k, 1])  # NaN: 0
+                    for c in range(real_int[k, 1]):
+                        region += v >= cuts[k, c]
+                    cls += region * real_int[k, 0]
+                for k in range(n_int):
+                    v = ints[k][r, t]
+                    size = int_cfg[k, 1]
+                    cls += (v if 0 <= v < size else size) * int_cfg[k, 0]
+                for k in range(n_bool):
+                    cls += bools[k][r, t] * bool_stride[k]
+                if masked and not valid[r, t]:
+                    cls = invalid_class
+                cfg = next_cfg[node[r - r0] * width + cls]
+                out[r, t] = state_of[cfg]
+                node[r - r0] = cfg
 
 
-def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
-    # An enum index or a bool: anything outside [0, size) becomes size.
-    n, length = x.shape
-    for r in range(n):
-        for t in range(length):
-            v = int(x[r, t])
-            cls[r, t] += (v if 0 <= v < size else size) * stride
-
-
-def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
-    n, length = cls.shape
-    for r in range(n):
-        for t in range(length):
-            if not valid[r, t]:
-                cls[r, t] = value
-
-
-def _jit(fn: Callable[..., None]) -> Callable[..., None]:
+def _jit(
+    fn: Callable[..., None], helpers: Sequence[Callable[..., Any]] = ()
+) -> Callable[..., None]:
     if not COMPILED:
         return fn
     compiled: list[Callable[..., None]] = []
 
     def call(*args: Any, **kwargs: Any) -> None:
         if not compiled:
-            import numba
-
-            compiled.append(numba.njit(cache=True, nogil=True)(fn))
+            compiled.append(_compile(fn, helpers))
         compiled[0](*args, **kwargs)
 
     call.__name__ = call.__qualname__ = fn.__name__
@@ -191,12 +223,44 @@ def _jit(fn: Callable[..., None]) -> Callable[..., None]:
     return call
 
 
+def _compile(fn: Callable[..., None], helpers: Sequence[Callable[..., Any]]) -> Any:
+    import numba
+
+    if not helpers:
+        return numba.njit(cache=True, nogil=True)(fn)
+    # The loop and its helpers see one another compiled, through a copy of their module's
+    # names (the module itself keeps the plain functions, which run without numba).
+    names = dict(fn.__globals__)
+    for h in helpers:
+        names[h.__name__] = numba.njit(cache=True, nogil=True)(_rebound(h, names))
+    return numba.njit(cache=True, nogil=True)(_rebound(fn, names))
+
+
+def _rebound(fn: Callable[..., Any], names: dict[str, Any]) -> Any:
+    return types.FunctionType(fn.__code__, names, fn.__name__, fn.__defaults__, fn.__closure__)
+
+
+def jit(
+    fn: Callable[..., None], helpers: Sequence[Callable[..., Any]] = ()
+) -> Callable[..., None]:
+    """``fn`` (a loop over numpy arrays that returns nothing) compiled by numba at its first
+    call, cached on disk; ``fn`` itself where numba is not installed. ``helpers`` are the
+    functions of ``fn``'s module that it calls (and they call), compiled with it. Other
+    packages' loops go through here, so that this stays the one module that imports numba."""
+    return _jit(fn, helpers)
+
+
+def use_compiled(compiled: bool | None = None) -> bool:
+    """Whether a call with ``compiled=`` runs compiled loops: ``None`` means :data:`COMPILED`
+    as it is now (a benchmark may have turned it off)."""
+    return COMPILED if compiled is None else compiled
+
+
 _product_jit = _jit(_product_loop)
+_packed_jit = _jit(_packed_loop)
 _regions_jit = _jit(_regions_loop)
 tile_jit = _jit(_tile_loop)
-add_real_jit = _jit(_add_real_loop)
-add_index_jit = _jit(_add_index_loop)
-fill_invalid_jit = _jit(_fill_invalid_loop)
+batch_jit = _jit(_batch_loop)
 
 
 # ---------------------------------------------------------------------------- public
@@ -221,6 +285,29 @@ def walk_states(
     return out
 
 
+def pack_product(
+    table: np.ndarray, after: np.ndarray, bits: np.ndarray, fired_of: np.ndarray
+) -> np.ndarray | None:
+    """The product tables as one int64 per key, for :func:`walk_product`'s compiled walk:
+    the next offset in bits 0-31, the state entered in 32-46, the ``fired_of`` value in
+    47-62, and the sign bit where ``bits`` is not 0 (one read per step instead of four).
+    None where a value does not fit."""
+    if table.size and (
+        int(table.max()) >= 1 << 31
+        or int(after.max()) >= 1 << 15
+        or int(fired_of.max()) >= 1 << 16
+        or int(min(table.min(), after.min(), fired_of.min())) < 0
+    ):
+        return None
+    packed = (
+        table.astype(np.int64)
+        | (after.astype(np.int64) << 32)
+        | (fired_of.astype(np.int64) << 47)
+    )
+    packed[bits != 0] |= np.int64(-(1 << 63))
+    return packed
+
+
 def walk_product(
     cls: np.ndarray,
     table: np.ndarray,
@@ -230,9 +317,13 @@ def walk_product(
     n_fired: int,
     *,
     compiled: bool | None = None,
+    packed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Walk classes ``cls`` ``(n, T)`` from offset 0: each trace's OR of ``bits``, the states
-    entered ``(n, T)``, which keys were taken, and how often each ``fired_of`` value was."""
+    entered ``(n, T)``, which keys were taken, and how often each ``fired_of`` value was.
+    ``packed`` is :func:`pack_product` of the tables, made once by a caller that walks them
+    often (else the compiled walk packs them, or reads the four tables where they do not
+    pack)."""
     if not (COMPILED if compiled is None else compiled):
         return _product_numpy(
             cls=cls, table=table, after=after, bits=bits, fired_of=fired_of, n_fired=n_fired
@@ -244,14 +335,13 @@ def walk_product(
         np.zeros(table.size, dtype=np.bool_),
         np.zeros(n_fired, dtype=np.int64),
     )
-    _product_jit(
-        cls=np.ascontiguousarray(cls, dtype=np.int32),
-        table=table,
-        after=after,
-        bits=bits,
-        fired_of=fired_of,
-        out=out,
-    )
+    cls = np.ascontiguousarray(cls, dtype=np.int32)
+    if packed is None:
+        packed = pack_product(table, after, bits, fired_of)
+    if packed is not None:
+        _packed_jit(cls=cls, packed=packed, bits=bits, out=out)
+        return out
+    _product_jit(cls=cls, table=table, after=after, bits=bits, fired_of=fired_of, out=out)
     return out
 
 

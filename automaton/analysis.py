@@ -14,8 +14,11 @@
   a tick on chosen inputs and counts; :class:`RuleTables` tabulates it over partitions;
   :func:`strides` and :func:`representatives` index the classes in mixed radix.
 - **Table walks**: :func:`walk_states` and :func:`walk_product` run classes through flat
-  next-configuration tables, :func:`regions` encodes real values by their cuts; compiled
-  (numba, the ``taskvet[fast]`` extra) where :data:`COMPILED`, numpy otherwise, same arrays.
+  next-configuration tables (:func:`pack_product` packs the product's into one),
+  :func:`regions` encodes real values by their cuts; compiled (numba, the ``taskvet[fast]``
+  extra) where :data:`COMPILED`, numpy otherwise, same arrays;
+  :func:`jit` compiles another package's loop the same way, :func:`use_compiled` says whether
+  a call runs compiled.
 - **The console**: :func:`console` finds, from the guards, the states that wait for the
   operator's acknowledgement and those that ask for the next action; :func:`values_compared`;
   :func:`reads` and :func:`through_timers` what a guard reads, through the timers it reads;
@@ -33,7 +36,15 @@ from typing import Any, TypeVar
 from ._console import Console, console, in_state, reads, through_timers, values_compared
 from ._evaluate import MIRRORED, Codegen, Fn, Fragment, Kind, uses
 from ._hints import did_you_mean
-from ._kernel import COMPILED, regions, walk_product, walk_states
+from ._kernel import (
+    COMPILED,
+    jit,
+    pack_product,
+    regions,
+    use_compiled,
+    walk_product,
+    walk_states,
+)
 from ._regions import (
     InputPartition,
     TimerPartition,
@@ -67,8 +78,10 @@ __all__ = [
     "first_int",
     "from_ordinal",
     "in_state",
+    "jit",
     "make_scope",
     "ordinal",
+    "pack_product",
     "partition",
     "per_spec",
     "reads",
@@ -78,6 +91,7 @@ __all__ = [
     "scope_of",
     "strides",
     "through_timers",
+    "use_compiled",
     "uses",
     "values_compared",
     "walk_product",

@@ -52,6 +52,7 @@ from verify.fuzz import tracegen as tg  # noqa: E402
 from verify.fuzz.campaign import (  # noqa: E402
     BATCH,
     CHECK_EVERY,
+    CROSS_EVERY,
     CROSSED,
     _draw,
     _job,
@@ -166,28 +167,32 @@ def stages(repeat: int = 5) -> None:
     job = _job(spec, 200, 3)
     _, product, _ = _prepared(job)
     batch = _draw(job, 0, BATCH)
+    batch.classes()  # compiled loops loaded
     invalid = batch.invalid != 0
     cls = product.classes(batch.arrays, invalid)
     rows = np.arange(CROSSED)
-    crossed = {k: v[rows] for k, v in batch.arrays.items()}
+    crossed = batch.values(rows)
     sup = product.sup
-    sup.run_batch(crossed, valid=~invalid[rows])  # compiled loops loaded
+    sup.run_batch(crossed.arrays, valid=crossed.invalid == 0)
     parts = {
-        "draw the traces (tracegen.generate)": lambda: _draw(job, 0, BATCH),
-        "classes of the samples": lambda: product.classes(batch.arrays, invalid),
-        "product walk (tables)": lambda: product.walk(cls),
-        f"run_batch cross-check ({CROSSED} traces)": lambda: sup.run_batch(
-            crossed, valid=~invalid[rows]
+        "classes, compiled generator (Batch.classes)": lambda: _draw(job, 0, BATCH).classes(),
+        "values of every trace (numpy)": lambda: _draw(job, 0, BATCH).arrays,
+        "classes of those values (Product.classes)": lambda: product.classes(
+            batch.arrays, invalid
         ),
-        "the whole batch (_run_batch, no step check)": lambda: _run_batch(job, 1, BATCH),
-        "the whole batch with the step check": lambda: _run_batch(job, 0, BATCH),
+        "product walk (tables)": lambda: product.walk(cls),
+        f"values of {CROSSED} traces + run_batch on them": lambda: sup.run_batch(
+            _draw(job, 0, BATCH).values(rows).arrays, valid=crossed.invalid == 0
+        ),
+        "a whole batch, no cross-check": lambda: _run_batch(job, 1, BATCH),
+        "a whole batch with both cross-checks": lambda: _run_batch(job, 0, BATCH),
     }
     print(f"0b. one batch of {BATCH:,} traces x 200 ticks, CPU ms (best of {repeat})")
     print(f"   load: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     for name, fn in parts.items():
         ms = min(cpu(fn) for _ in range(repeat)) * 1000
-        print(f"   {name:44s} {ms:8.1f} ms")
-    print(f"   (the step check runs on every {CHECK_EVERY}th batch)")
+        print(f"   {name:46s} {ms:8.1f} ms")
+    print(f"   (run_batch checks every {CROSS_EVERY}th batch, step every {CHECK_EVERY}th)")
 
 
 BUGS = {

@@ -6,13 +6,16 @@
     (2000, (), ())
 
 A campaign draws traces in batches of :data:`BATCH` (batch ``b`` from the seed pair
-``(seed, b)``, see :mod:`verify._tracegen`), and runs each batch three ways that must agree:
+``(seed, b)``, see :mod:`verify.fuzz.tracegen`), and runs each batch three ways that must
+agree:
 
 1. the abstraction's prediction — one table lookup per tick, over the product of the
-   abstraction and the monitors' memories (:mod:`verify._product`), which gives every
-   monitor's verdict;
-2. :meth:`~automaton.Supervisor.run_batch` on the first :data:`CROSSED` traces of each
-   batch and on every violating one, whose states must be the same tick for tick;
+   abstraction and the monitors' memories (:mod:`verify.fuzz.product`), which gives every
+   monitor's verdict; the samples' classes come straight from the generator's compiled
+   loop (numpy where numba is not installed);
+2. :meth:`~automaton.Supervisor.run_batch` on the values (made in numpy) of the first
+   :data:`CROSSED` traces of every :data:`CROSS_EVERY`-th batch and of every violating
+   trace, whose states must be the same tick for tick;
 3. :meth:`~automaton.Supervisor.step` with the online monitors (:mod:`verify.monitor`), on
    the first traces of every :data:`CHECK_EVERY`-th batch and on every trace that violates
    something: same states, same violations.
@@ -42,6 +45,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from automaton import BadLine, Spec, compile
+from automaton.analysis import use_compiled
 from verify.fuzz import tracegen as tg
 from verify.fuzz.falsify import falsify
 from verify.fuzz.monitor import first_violation, step_all
@@ -66,7 +70,12 @@ campaign (a trace through ``step`` and every monitor costs about what the tables
 thousand)."""
 
 CROSSED = 128
-"""Traces of each batch also run through ``run_batch`` (besides every violating trace)."""
+"""Traces of every :data:`CROSS_EVERY`-th batch also run through ``run_batch``, from their
+values made in numpy (besides every violating trace)."""
+
+CROSS_EVERY = 8
+"""Batches per ``run_batch`` cross-check: the values of a few traces cost what the classes of
+a whole batch do."""
 
 CONFIDENCE = 0.95
 
@@ -200,11 +209,10 @@ def _draw(job: _Job, index: int, n: int) -> tg.Batch:
 def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
     spec, product, plan = _prepared(job)
     batch = _draw(job, index, n)
-    invalid = batch.invalid != 0
-    cls = product.classes(batch.arrays, invalid)
+    # the compiled generator gives the classes without the values; numpy makes the values
+    cls = batch.classes() if use_compiled() else product.classes(batch.arrays, batch.invalid != 0)
     bad, states, taken, transitions = product.walk(cls)
     sup = product.sup
-    disagreements: list[dict[str, Any]] = []
     violating: dict[int, list[int]] = {}
     counts: dict[int, int] = {}
     for j in range(len(product.monitors)):
@@ -212,29 +220,12 @@ def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
         if rows.size:
             counts[j] = int(rows.size)
             violating[j] = rows[:KEPT].tolist()
-    # run_batch on the first rows and on every violating one: a few percent of a batch's
-    # cost, and the traces whose verdicts are reported are always among them.
-    crossed = np.union1d(np.arange(min(CROSSED, n)), [r for v in violating.values() for r in v])
-    crossed = crossed.astype(np.intp)
-    batch_states = sup.run_batch(
-        {k: v[crossed] for k, v in batch.arrays.items()}, valid=~invalid[crossed]
+    reported = {r for v in violating.values() for r in v}
+    disagreements = _batch_disagreement(
+        product=product, batch=batch, index=index, rows=_crossed(index, n, reported), states=states
     )
-    differ = np.argwhere(batch_states != states[crossed])
-    if differ.size:
-        row, tick = int(crossed[differ[0][0]]), int(differ[0][1])
-        disagreements.append(
-            {
-                "kind": "run_batch",
-                "batch": index,
-                "row": row,
-                "tick": tick,
-                "table": sup.state_names[int(states[row, tick])],
-                "run_batch": sup.state_names[int(batch_states[differ[0][0], tick])],
-                "rows": int(np.unique(differ[:, 0]).size),
-            }
-        )
     sampled = range(min(CHECKED, n)) if index % CHECK_EVERY == 0 else range(0)
-    check_rows = sorted(set(sampled) | {r for v in violating.values() for r in v})
+    check_rows = sorted(set(sampled) | reported)
     for row in check_rows:
         found = _step_disagreement(
             spec=spec,
@@ -260,6 +251,40 @@ def _run_batch(job: _Job, index: int, n: int) -> _BatchResult:
     )
 
 
+def _crossed(index: int, n: int, reported: set[int]) -> np.ndarray:
+    """The rows of batch ``index`` that run_batch runs too: the first :data:`CROSSED` of
+    every :data:`CROSS_EVERY`-th batch, and every violating trace whose verdict is reported."""
+    first = range(min(CROSSED, n)) if index % CROSS_EVERY == 0 else range(0)
+    return np.array(sorted(set(first) | reported), dtype=np.intp)
+
+
+def _batch_disagreement(
+    product: Product, batch: tg.Batch, index: int, rows: np.ndarray, states: np.ndarray
+) -> list[dict[str, Any]]:
+    """Where run_batch, on the values of ``rows`` (made by numpy, encoded by run_batch
+    itself), enters another state than the tables did on the classes of the batch."""
+    if not rows.size:
+        return []
+    sup = product.sup
+    v = batch.values(rows)
+    batch_states = sup.run_batch(v.arrays, valid=v.invalid == 0)
+    differ = np.argwhere(batch_states != states[rows])
+    if not differ.size:
+        return []
+    row, tick = int(rows[differ[0][0]]), int(differ[0][1])
+    return [
+        {
+            "kind": "run_batch",
+            "batch": index,
+            "row": row,
+            "tick": tick,
+            "table": sup.state_names[int(states[row, tick])],
+            "run_batch": sup.state_names[int(batch_states[differ[0][0], tick])],
+            "rows": int(np.unique(differ[:, 0]).size),
+        }
+    ]
+
+
 def _step_disagreement(
     spec: Spec,
     product: Product,
@@ -275,6 +300,7 @@ def _step_disagreement(
     for m in ms:
         m.reset()
     samples = tg.samples(spec, plan, batch, row)
+    kinds = batch.values([row]).invalid[0]
     state = sup.initial()
     seen = 0
     for tick_no, sample in enumerate(samples):
@@ -282,7 +308,7 @@ def _step_disagreement(
         expected = sup.state_names[int(predicted[tick_no])]
         if tick.state != expected:
             return {"tick": tick_no, "table": expected, "step": tick.state, "sample": sample}
-        if (tick.invalid is not None) != bool(batch.invalid[row, tick_no]):
+        if (tick.invalid is not None) != bool(kinds[tick_no]):
             return {"tick": tick_no, "invalid": tick.invalid, "sample": repr(sample)}
         seen |= step_all(ms, tick, sample)
     if seen != bits:

@@ -17,7 +17,7 @@ import numpy as np
 
 from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
-from automaton.analysis import regions, strides, walk_product
+from automaton.analysis import pack_product, regions, strides, walk_product
 from automaton.model import BoolDomain, EnumDomain
 from verify.check.abstraction import Abstraction, build
 from verify.check.evaluator import EdgeColumns, Evaluator, distinct
@@ -150,6 +150,7 @@ class Product:
         self.n_fired = max((t.index for t in self.sup.spec.transitions), default=-1) + 2
         self.state_after = self.node_state[nxt.reshape(-1)]
         self.n_nodes = n
+        self.packed = pack_product(self.next_scaled, self.state_after, self.bad, self.fired)
 
     # ------------------------------------------------------------------ batches
 
@@ -182,6 +183,7 @@ class Product:
             bits=self.bad,
             fired_of=self.fired,
             n_fired=self.n_fired,
+            packed=self.packed,
         )
 
     def violated(self, bits: int) -> list[str]:

@@ -1,4 +1,4 @@
-"""Synthetic traces for fuzz campaigns: many at once, with numpy, deterministic by seed.
+"""Synthetic traces for fuzz campaigns: many at once, deterministic by seed.
 
 A trace is a run of *segments* (a few ticks to a few seconds). In each segment every input
 follows a model drawn for it, from what the spec itself compares against (the abstraction's
@@ -16,62 +16,49 @@ regions and timer thresholds), so the same generator serves any spec:
 * a few traces carry invalid samples of every kind the supervisor recognises
   (:data:`INVALID_KINDS`, made by :mod:`verify.fuzz.invalid`, as the strategies make them).
 
-:func:`generate` draws a batch; :func:`samples` renders one trace as the samples ``step`` and
-trace files take.
+:func:`generate` draws a batch: a key per trace, from which every random number of the trace
+follows (:mod:`verify.fuzz.tracekernel`). The fuzzer's tables read only the samples' classes,
+which a compiled loop draws for the whole batch in one pass without making the values
+(:meth:`Batch.classes`); the values themselves (floats, enum indices, kinds of invalid
+sample, times) are made in numpy for the traces that are cross-checked, shrunk or kept
+(:meth:`Batch.values`), and for every trace where numba is not installed. :func:`samples`
+renders one trace as the samples ``step`` and trace files take.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from automaton import Spec
+from automaton.analysis import strides
 from automaton.model import BoolDomain, EnumDomain, RealDomain
 from verify.check.abstraction import Abstraction
+from verify.fuzz import tracekernel as tk
 from verify.fuzz.invalid import FALLBACK, Corruption, accepted_t, corrupt, corruptions
 from verify.fuzz.invalid import INVALID_KINDS as _FUZZ_KINDS
+from verify.fuzz.tracekernel import (
+    BAND,
+    DRIFT,
+    EXACT,
+    HIGH,
+    LOW,
+    NEAR,
+    OSCILLATE,
+    SPIKE,
+    UNIFORM,
+)
 
-# Real-input models, per segment.
-HIGH, BAND, LOW, EXACT, NEAR, DRIFT, OSCILLATE, SPIKE, UNIFORM = range(9)
 REAL_MODELS = ("high", "band", "low", "exact", "near", "drift", "oscillate", "spike", "uniform")
-_REAL_WEIGHTS = np.array([0.30, 0.16, 0.07, 0.07, 0.08, 0.09, 0.07, 0.07, 0.09])
+"""The real-input models, per segment, in the order of their codes."""
 
 # Invalid-sample kinds (0: a valid sample).
 INVALID_KINDS = ("valid", *_FUZZ_KINDS)
 """The kinds of :data:`verify.fuzz.invalid.INVALID_KINDS`, after ``valid`` (index 0)."""
-
-
-class Batch:
-    """Traces as arrays ``(n, T)``: enum value indices, bools, floats; ``invalid`` holds the
-    kind (index into :data:`INVALID_KINDS`) of each invalid sample, 0 elsewhere. The times
-    ``t`` (which no table reads) are drawn when first asked for, from the generator's state
-    where the other draws ended."""
-
-    __slots__ = ("_t", "_tail", "arrays", "invalid")
-
-    def __init__(
-        self, arrays: dict[str, np.ndarray], invalid: np.ndarray, tail: tuple[Any, float]
-    ) -> None:
-        self.arrays = arrays
-        self.invalid = invalid
-        self._tail = tail  # (the bit generator's state, the period)
-        self._t: np.ndarray | None = None
-
-    @property
-    def t(self) -> np.ndarray:
-        """Each sample's time ``(n, T)``: the tick's nominal time, jittered in some traces."""
-        if self._t is None:
-            state, period = self._tail
-            rng = np.random.default_rng()
-            rng.bit_generator.state = state
-            n, length = self.invalid.shape
-            jitter = rng.choice([0.0, 0.0, 0.2], size=(n, 1)) * (
-                rng.random((n, length), dtype=np.float32) - 0.5
-            )
-            self._t = (np.arange(1, length + 1)[None, :] + jitter) * period
-        return self._t
 
 
 class Plan(NamedTuple):
@@ -86,6 +73,9 @@ class Plan(NamedTuple):
     durations: np.ndarray  # timer thresholds in ticks (for segment lengths)
     period: float
     corruptions: tuple[tuple[Corruption, ...], ...]  # per index into INVALID_KINDS
+    parts: tuple[tuple[int, np.ndarray, int], ...]  # the tables' classes: size, cuts, stride
+    width: int  # classes of the tables, the invalid one last
+    loop: tuple[Any, ...] = ()  # the plan as the compiled loop reads it
 
 
 def plan(spec: Spec, a: Abstraction) -> Plan:
@@ -116,7 +106,10 @@ def plan(spec: Spec, a: Abstraction) -> Plan:
             sizes.append(2)
             defaults.append(-1)
     durations = sorted({c for t in a.timers for c in t.cuts if c > 1})
-    return Plan(
+    class_strides = dict(
+        zip((p.name for p in a.inputs), strides([p.size for p in a.inputs]), strict=True)
+    )
+    made = Plan(
         names=tuple(names),
         kinds=tuple(kinds),
         cuts=tuple(cuts),
@@ -126,161 +119,289 @@ def plan(spec: Spec, a: Abstraction) -> Plan:
         durations=np.array(durations, dtype=np.int64),
         period=float(spec.period),
         corruptions=((), *(corruptions(spec, kind) for kind in INVALID_KINDS[1:])),
+        parts=tuple(
+            (parts[n].size, np.asarray(parts[n].cuts, dtype=float), class_strides[n])
+            for n in names
+        ),
+        width=len(a.representatives) + 1,
     )
+    return made._replace(loop=_loop_config(made))
+
+
+def _kind_code(p: Plan, k: int) -> int:
+    if p.kinds[k] == "real":
+        return tk.REAL
+    if p.kinds[k] == "bool":
+        return tk.BOOL
+    return tk.COMMAND if p.defaults[k] >= 0 else tk.TASK
+
+
+def _loop_config(p: Plan) -> tuple[Any, ...]:
+    """The plan as the compiled loop reads it (see :func:`verify.fuzz.tracekernel.classes`)."""
+    n_in = len(p.names)
+    rows = []
+    icfg = np.zeros((n_in, 8), dtype=np.int64)
+    for k in range(n_in):
+        part_size, part_cuts, stride = p.parts[k]
+        lo, hi = p.bounds[k]
+        cuts = p.cuts[k]
+        edges = np.concatenate([[lo], cuts, [hi]]) if p.kinds[k] == "real" else np.zeros(0)
+        near = [np.nextafter(cuts, -np.inf), np.nextafter(cuts, np.inf)]
+        icfg[k] = (_kind_code(p, k), p.sizes[k], p.defaults[k], max(edges.size - 1, 0),
+                   cuts.size, part_cuts.size, part_size, stride)  # fmt: skip
+        rows.append(np.concatenate([[lo, hi], edges, cuts, *near, part_cuts]))
+    fcfg = np.zeros((n_in, max((r.size for r in rows), default=0)))
+    for k, r in enumerate(rows):
+        fcfg[k, : r.size] = r
+    return icfg, fcfg, p.durations
+
+
+class Values(NamedTuple):
+    """Some traces of a batch as arrays ``(rows, T)``: enum value indices, bools and floats
+    per input; ``invalid`` the kind (index into :data:`INVALID_KINDS`) of each invalid
+    sample, 0 elsewhere; ``t`` each sample's time."""
+
+    arrays: dict[str, np.ndarray]
+    invalid: np.ndarray
+    t: np.ndarray
+
+
+class Batch:
+    """``n`` traces of ``length`` ticks, each a function of its key: :meth:`classes` gives
+    every sample's class for the tables (compiled, where numba is), :meth:`values` the
+    samples' values of chosen traces; ``arrays``, ``invalid`` and ``t`` are those of every
+    trace, made when first asked for (and then what :func:`samples` reads)."""
+
+    __slots__ = ("_all", "keys", "length", "plan")
+
+    def __init__(self, p: Plan, keys: np.ndarray, length: int) -> None:
+        self.plan = p
+        self.keys = keys
+        self.length = length
+        self._all: Values | None = None
+
+    def values(self, rows: Sequence[int] | np.ndarray) -> Values:
+        """The values of traces ``rows`` (numpy; from the full arrays once they exist)."""
+        idx = np.asarray(rows, dtype=np.intp)
+        if self._all is not None:
+            a = self._all
+            return Values({k: v[idx] for k, v in a.arrays.items()}, a.invalid[idx], a.t[idx])
+        return _values(self.plan, self.keys[idx], self.length)
+
+    def _every(self) -> Values:
+        if self._all is None:
+            self._all = _values(self.plan, self.keys, self.length)
+        return self._all
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        return self._every().arrays
+
+    @property
+    def invalid(self) -> np.ndarray:
+        return self._every().invalid
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._every().t
+
+    def classes(self) -> np.ndarray:
+        """Every sample's class for the fuzzer's tables, ``(n, T)`` int32 (their partition of
+        the inputs in mixed radix; ``width - 1`` for an invalid sample), drawn by the compiled
+        loop without making the values: what
+        :meth:`verify.fuzz.product.Product.classes` gives for :meth:`values` of every row."""
+        p = self.plan
+        shape = np.array([self.length, _n_seg(self.length), p.width - 1], dtype=np.int64)
+        return tk.classes(self.keys, shape, p.loop)
+
+
+def trace_keys(seed: Sequence[int], n: int) -> np.ndarray:
+    """The keys of ``n`` traces drawn from ``seed`` (a sequence of non-negative ints)."""
+    digest = hashlib.blake2b(",".join(str(int(s)) for s in seed).encode(), digest_size=8)
+    base = np.uint64(int.from_bytes(digest.digest(), "little"))
+    keys: np.ndarray = tk.mix(base + tk.GAMMA * np.arange(1, n + 1, dtype=np.uint64))
+    return keys
+
+
+def generate(spec: Spec, p: Plan, n: int, length: int, seed: Sequence[int]) -> Batch:
+    """``n`` traces of ``length`` ticks from ``seed`` (a sequence of non-negative ints)."""
+    return Batch(p, trace_keys(seed, n), length)
+
+
+def _n_seg(length: int) -> int:
+    return length // 5 + 8  # enough for the mean length of 8; the last one is open-ended
+
+
+class _Draws:
+    """The random numbers of some traces (numpy): per trace, per segment, per tick."""
+
+    def __init__(self, keys: np.ndarray, n_inputs: int, n_seg: int, length: int) -> None:
+        self.keys = keys[:, None]
+        self.common = n_inputs
+        self.seg = np.arange(n_seg, dtype=np.uint64) * np.uint64(tk.SEGMENT_FIELDS * (n_inputs + 1))
+        self.tick = np.arange(length, dtype=np.uint64) * np.uint64(tk.TICK_FIELDS * (n_inputs + 1))
+
+    def _at(self, kind: int, index: Any) -> Any:
+        return tk.mix(self.keys + tk.GAMMA * (tk.draw_index(kind, index) + np.uint64(1)))
+
+    def trace(self, slot: int, field: int) -> Any:
+        return self._at(tk.TRACE, np.array([slot * tk.TRACE_FIELDS + field]))
+
+    def segment(self, slot: int, field: int) -> Any:
+        return self._at(tk.SEGMENT, self.seg + np.uint64(slot * tk.SEGMENT_FIELDS + field))
+
+    def ticks(self, slot: int, field: int) -> Any:
+        return self._at(tk.TICK, self.tick + np.uint64(slot * tk.TICK_FIELDS + field))
 
 
 class _Layout(NamedTuple):
-    """Where each tick lies: its segment, as a flat index into ``(n, n_seg)`` arrays; and
-    each segment's first tick and length."""
+    """Where each tick lies: its segment, as a flat index into ``(m, n_seg)`` arrays; each
+    tick's position in its segment; each segment's drawn length."""
 
     flat: np.ndarray
-    starts: np.ndarray
+    pos: np.ndarray
     lengths: np.ndarray
-    n_seg: int
 
 
-def _pick(rng: np.random.Generator, weights: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Indices drawn with ``weights`` (faster than ``Generator.choice`` with ``p``)."""
-    cdf = np.cumsum(weights / weights.sum())[:-1].astype(np.float32)
-    return np.searchsorted(cdf, rng.random(shape, dtype=np.float32), side="right")
-
-
-def _segments(p: Plan, rng: np.random.Generator, n: int, length: int) -> _Layout:
-    n_seg = length // 5 + 8  # enough for the mean length of 8; the last one is open-ended
-    lengths = rng.geometric(1 / 8, size=(n, n_seg))
+def _segments(p: Plan, rnd: _Draws, m: int, length: int) -> _Layout:
+    n_seg = rnd.seg.size
+    c = rnd.common
+    lengths = 1 + np.searchsorted(tk.GEOMETRIC_CDF, tk.unit(rnd.segment(c, 0)), side="right")
     if p.durations.size:
-        hover = rng.random((n, n_seg)) < 0.2
-        around = rng.choice(p.durations, size=(n, n_seg)) + rng.integers(-1, 2, size=(n, n_seg))
+        hover = tk.unit(rnd.segment(c, 1)) < 0.2
+        around = (
+            p.durations[tk.below(rnd.segment(c, 2), p.durations.size)]
+            + tk.below(rnd.segment(c, 3), 3)
+            - 1
+        )
         lengths = np.where(hover, np.maximum(around, 1), lengths)
     ends = np.cumsum(lengths, axis=1)
-    starts = (ends - lengths).reshape(-1)
-    flat_ends = ends + (np.arange(n) * (length + 1))[:, None]
-    marks = (
-        np.bincount(flat_ends[ends < length], minlength=n * (length + 1))
-        .astype(np.int32)
-        .reshape(n, length + 1)[:, :length]
-    )
-    flat = np.cumsum(marks, axis=1, dtype=np.int32)
-    np.minimum(flat, n_seg - 1, out=flat)
-    flat += (np.arange(n, dtype=np.int32) * n_seg)[:, None]
-    return _Layout(flat, starts, lengths.reshape(-1), n_seg)
+    starts = ends - lengths
+    ticks = np.arange(length)
+    seg = np.zeros((m, length), dtype=np.int64)
+    for s in range(1, n_seg):  # the number of segment ends at or before each tick
+        hit = ends[:, s - 1 : s] <= ticks[None, :]
+        if not hit.any():
+            break
+        seg += hit
+    pos = ticks[None, :] - np.take_along_axis(starts, seg, axis=1)
+    flat = seg + (np.arange(m) * n_seg)[:, None]
+    return _Layout(flat, pos, lengths.reshape(-1))
 
 
-def _real(p: Plan, k: int, rng: np.random.Generator, lay: _Layout, n: int) -> np.ndarray:
+def _real(p: Plan, k: int, rnd: _Draws, lay: _Layout) -> np.ndarray:
     lo, hi = p.bounds[k]
     cuts = p.cuts[k]
     edges = np.concatenate([[lo], cuts, [hi]])  # region r spans edges[r] .. edges[r + 1]
     n_reg = edges.size - 1
-    shape = (n, lay.n_seg)
-    # Per trace, how often a segment leaves the nominal (confident) model.
-    events = rng.choice([0.0, 0.03, 0.1, 0.3, 0.7], size=(n, 1))
-    model = _pick(rng, _REAL_WEIGHTS, shape)
-    model = np.where(rng.random(shape) < events, model, HIGH)
+    events = tk.EVENT_RATES[tk.below(rnd.trace(k, 0), 5)]
+    sigma = tk.SIGMAS[tk.below(rnd.trace(k, 1), 5)] * (hi - lo)
+    model = np.searchsorted(tk.REAL_CDF, tk.unit(rnd.segment(k, 1)), side="right")
+    model = np.where(tk.unit(rnd.segment(k, 0)) < events, model, HIGH)
     top = n_reg - 1
-    region = rng.integers(0, n_reg, size=shape)
+    region = tk.below(rnd.segment(k, 2), n_reg)
     region = np.where(model == HIGH, top, region)
     region = np.where(model == LOW, 0, region)
-    band = rng.integers(1, max(n_reg - 1, 2), size=shape)
+    band = 1 + tk.below(rnd.segment(k, 4), max(n_reg - 2, 1))
     region = np.where(model == BAND, np.minimum(band, top), region)
-    level = edges[region] + rng.random(shape) * (edges[region + 1] - edges[region])
+    e0 = edges[region]
+    level = e0 + tk.unit(rnd.segment(k, 3)) * (edges[region + 1] - e0)
+    across = level
     if cuts.size:
-        cut = cuts[rng.integers(0, cuts.size, size=shape)]
-        level = np.where(model == EXACT, cut, level)
-        side = np.where(rng.random(shape) < 0.5, -np.inf, np.inf)
-        level = np.where(model == NEAR, np.nextafter(cut, side), level)
-    level = np.where(model == UNIFORM, lo + rng.random(shape) * (hi - lo), level)
-    # Jitter per segment (none on exact or near-threshold levels), then per tick below.
-    sigma = rng.choice([0.0, 0.0, 0.01, 0.03, 0.06], size=(n, 1)) * (hi - lo)
-    seg_sigma = np.where((model == EXACT) | (model == NEAR), 0.0, sigma * np.ones(shape))
+        c = tk.below(rnd.segment(k, 5), cuts.size)
+        level = np.where(model == EXACT, cuts[c], level)
+        side = tk.unit(rnd.segment(k, 6)) < 0.5
+        near = np.where(side, np.nextafter(cuts, -np.inf)[c], np.nextafter(cuts, np.inf)[c])
+        level = np.where(model == NEAR, near, level)
+        across = cuts[tk.below(rnd.segment(k, 9), cuts.size)]
+    level = np.where(model == UNIFORM, lo + tk.unit(rnd.segment(k, 7)) * (hi - lo), level)
+    target = lo + tk.unit(rnd.segment(k, 8)) * (hi - lo)
+    still = (model == EXACT) | (model == NEAR)
+    seg_sigma = np.where(still, 0.0, sigma * np.ones(model.shape))
     flat = lay.flat
-    x = level.reshape(-1)[flat]
-    noise = rng.standard_normal(x.shape, dtype=np.float32)
-    x += noise * seg_sigma.reshape(-1)[flat]
-    # Drifts, oscillations and spikes: the few ticks in such segments.
-    moving = (model == DRIFT) | (model == OSCILLATE) | (model == SPIKE)
-    ticks = np.flatnonzero(moving.reshape(-1)[flat])
-    if ticks.size:
-        seg = flat.reshape(-1)[ticks]
-        m = model.reshape(-1)[seg]
-        pos = ticks % flat.shape[1] - lay.starts[seg]
-        base = level.reshape(-1)[seg]
-        target = lo + rng.random(seg.size) * (hi - lo)
-        ramp = base + (target - base) * (pos / np.maximum(lay.lengths[seg], 1))
-        value = np.where(m == DRIFT, ramp, base)
-        if cuts.size:
-            across = cuts[rng.integers(0, cuts.size, size=shape)].reshape(-1)[seg]
-            half = 0.01 * (hi - lo)
-            value = np.where(m == OSCILLATE, across + np.where(pos % 2 == 0, -half, half), value)
-        spiking = (m == SPIKE) & (rng.random(seg.size) < 0.15)
-        value = np.where(spiking, lo + rng.random(seg.size) * (hi - lo), value)
-        x.reshape(-1)[ticks] = value
-    np.clip(x, lo, hi, out=x)
-    result: np.ndarray = x
-    return result
+    m = model.reshape(-1)[flat]
+    base = level.reshape(-1)[flat]
+    x = base + tk.normal(rnd.ticks(k, 0)) * seg_sigma.reshape(-1)[flat]
+    x = np.where(seg_sigma.reshape(-1)[flat] != 0.0, x, base)
+    ramp = base + (target.reshape(-1)[flat] - base) * (lay.pos / np.maximum(lay.lengths[flat], 1))
+    x = np.where(m == DRIFT, ramp, x)
+    if cuts.size:
+        half = tk.OSCILLATION * (hi - lo)
+        swing = across.reshape(-1)[flat] + np.where(lay.pos % 2 == 0, -half, half)
+        x = np.where(m == OSCILLATE, swing, x)
+    else:
+        x = np.where(m == OSCILLATE, base, x)
+    u = tk.unit(rnd.ticks(k, 1))
+    spike = np.where(u < tk.SPIKE_RATE, lo + (u / tk.SPIKE_RATE) * (hi - lo), base)
+    x = np.where(m == SPIKE, spike, x)
+    out: np.ndarray = np.minimum(np.maximum(x, lo), hi)
+    return out
 
 
-def _enum(p: Plan, k: int, rng: np.random.Generator, lay: _Layout, n: int) -> np.ndarray:
+def _enum(p: Plan, k: int, rnd: _Draws, lay: _Layout) -> np.ndarray:
     size, default = p.sizes[k], p.defaults[k]
-    shape = (n, lay.n_seg)
     if default >= 0:  # a command: mostly the default, sometimes another value
-        rate = rng.choice([0.0, 0.05, 0.2, 0.5], size=(n, 1))
-        value = np.where(rng.random(shape) < rate, rng.integers(0, size, size=shape), default)
+        rate = tk.COMMAND_RATES[tk.below(rnd.trace(k, 0), 4)]
+        other = tk.below(rnd.segment(k, 1), size)
+        value = np.where(tk.unit(rnd.segment(k, 0)) < rate, other, default)
         commands: np.ndarray = value.reshape(-1)[lay.flat].astype(np.int16)
         return commands
     # A task's progression: on to the next value, stay, or jump (confusion, out of order).
-    move = _pick(rng, np.array([0.55, 0.35, 0.1]), shape)
-    start = np.where(rng.random((n, 1)) < 0.7, 0, rng.integers(0, size, size=(n, 1)))
+    move = np.searchsorted(tk.MOVE_CDF, tk.unit(rnd.segment(k, 0)), side="right")
+    start = np.where(tk.unit(rnd.trace(k, 0)) < 0.7, 0, tk.below(rnd.trace(k, 1), size))
     progress = (start + np.cumsum(move == 0, axis=1)) % size
-    value = np.where(move == 2, rng.integers(0, size, size=shape), progress)
+    value = np.where(move == 2, tk.below(rnd.segment(k, 1), size), progress)
     out = value.reshape(-1)[lay.flat]
     # Single ticks misread: one uniform draw gives both whether and what.
-    rate = rng.choice([0.0, 0.02, 0.08], size=(n, 1)).astype(np.float32)
-    u = rng.random(out.shape, dtype=np.float32)
-    flipped = u < rate
-    if flipped.any():
-        other = np.minimum((u / np.maximum(rate, 1e-9) * size).astype(np.int64), size - 1)
-        out = np.where(flipped, other, out)
-    actions: np.ndarray = out.astype(np.int16)
+    rate = tk.MISREAD_RATES[tk.below(rnd.trace(k, 2), 3)]
+    u = tk.unit(rnd.ticks(k, 0))
+    other = np.minimum((u / np.maximum(rate, 1e-9) * size).astype(np.int64), size - 1)
+    actions: np.ndarray = np.where(u < rate, other, out).astype(np.int16)
     return actions
 
 
-def generate(spec: Spec, p: Plan, n: int, length: int, seed: Any) -> Batch:
-    """``n`` traces of ``length`` ticks, from ``numpy.random.default_rng(seed)``."""
-    rng = np.random.default_rng(seed)
-    lay = _segments(p, rng, n, length)
+def _values(p: Plan, keys: np.ndarray, length: int) -> Values:
+    """The traces with ``keys``, in numpy: the same draws as the compiled loop."""
+    m = keys.size
+    rnd = _Draws(keys, len(p.names), _n_seg(length), length)
+    lay = _segments(p, rnd, m, length)
     arrays: dict[str, np.ndarray] = {}
     for k, name in enumerate(p.names):
         kind = p.kinds[k]
         if kind == "real":
-            arrays[name] = _real(p=p, k=k, rng=rng, lay=lay, n=n)
+            arrays[name] = _real(p=p, k=k, rnd=rnd, lay=lay)
         elif kind == "enum":
-            arrays[name] = _enum(p=p, k=k, rng=rng, lay=lay, n=n)
+            arrays[name] = _enum(p=p, k=k, rnd=rnd, lay=lay)
         else:
-            rate = rng.choice([0.1, 0.3, 0.6], size=(n, 1))
-            arrays[name] = (rng.random((n, lay.n_seg)) < rate).reshape(-1)[lay.flat]
-    rate = rng.choice([0.0, 0.0, 0.0, 0.002, 0.02], size=(n, 1)).astype(np.float32)
-    u = rng.random((n, length), dtype=np.float32)
+            rate = tk.BOOL_RATES[tk.below(rnd.trace(k, 0), 3)]
+            arrays[name] = (tk.unit(rnd.segment(k, 0)) < rate).reshape(-1)[lay.flat]
+    c = rnd.common
+    rate = tk.INVALID_RATES[tk.below(rnd.trace(c, 0), 5)]
+    u = tk.unit(rnd.ticks(c, 0))
     kinds = len(INVALID_KINDS) - 1
     invalid = np.where(
         u < rate,
         1 + np.minimum((u / np.maximum(rate, 1e-9) * kinds).astype(np.int64), kinds - 1),
         0,
     ).astype(np.int8)
-    return Batch(arrays, invalid, (rng.bit_generator.state, p.period))
+    jitter = tk.T_JITTER[tk.below(rnd.trace(c, 1), 3)] * (tk.unit(rnd.ticks(c, 1)) - 0.5)
+    t = (np.arange(1, length + 1)[None, :] + jitter) * p.period
+    return Values(arrays, invalid, t)
 
 
 def samples(spec: Spec, p: Plan, batch: Batch, row: int, ticks: int | None = None) -> list[Any]:
     """Trace ``row`` of ``batch`` as samples (dicts, or :class:`~automaton.BadLine`)."""
     out: list[Any] = []
-    length = batch.invalid.shape[1] if ticks is None else ticks
-    values = {n: batch.arrays[n][row, :length].tolist() for n in p.names}
+    length = batch.length if ticks is None else ticks
+    got = batch.values([row])
+    values = {n: got.arrays[n][0, :length].tolist() for n in p.names}
     enums = {
         n: spec.inputs[n].domain.values  # type: ignore[union-attr]
         for n, kind in zip(p.names, p.kinds, strict=True)
         if kind == "enum"
     }
-    times = batch.t[row, :length].tolist()
-    kinds = batch.invalid[row, :length].tolist()
+    times = got.t[0, :length].tolist()
+    kinds = got.invalid[0, :length].tolist()
     last_t: float | None = None
     for j in range(length):
         sample: Any = {"t": round(times[j], 9)}

@@ -94,7 +94,10 @@ def test_seeded_bug_is_found_shrunk_saved_and_replays(tmp_path: Path) -> None:
     assert v.ticks == hold and v.transition == "go_to_ring"
     assert v.trace is not None and Path(v.trace).exists()
     samples = list(read_trace(v.trace))
-    assert t_h - 0.1 <= samples[-1]["alpha"] < t_h and samples[-1]["action"] == "A04"
+    # the shrinker may stop on the bug's threshold itself, which the spec folds to 0.83
+    # (0.93 - 0.1 in floats is one double above it)
+    low = round(t_h - 0.1, 9)
+    assert low <= samples[-1]["alpha"] < t_h and samples[-1]["action"] == "A04"
     run = monitor_trace(spec, samples)
     assert any(x.property == v.property and x.tick == len(samples) - 1 for x in run.violations)
     assert c.disagreements == ()
