@@ -3,7 +3,7 @@
     python bench/fuzz_bench.py                 # throughput, falsification, mutation gap
     python bench/fuzz_bench.py --quick         # smaller sizes (a smoke run)
     python bench/fuzz_bench.py --skip-mutants  # no mutation gap (the longest part)
-    python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV
+    python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV (repeatable)
 
 0. The whole campaign as ``taskvet fuzz --budget N`` runs it (tables built, random traces,
    cross-checks, falsification, merging), each in a fresh process, CPU time from the call
@@ -74,42 +74,72 @@ def cpu(fn: object) -> float:
 
 
 _CHILD = """
-import sys, time
+import importlib.util, sys, time
 import numpy as np
 np.seterr(all="ignore")
 from automaton import load
 if sys.argv[2] == "numpy":
     import automaton._kernel as k
     k.COMPILED = False
-from verify.fuzz.campaign import fuzz
+elif importlib.util.find_spec("numba"):
+    import numba  # an import, excluded like the others (the loops load at their first call)
+from importlib import import_module
+try:
+    campaign, falsifying = (import_module(f"verify.fuzz.{m}") for m in ("campaign", "falsify"))
+except ImportError:  # an older tree's layout
+    campaign, falsifying = (import_module(f"verify.{m}") for m in ("campaign", "falsify"))
+spent = {"tables": 0.0, "batches": 0.0, "falsify": 0.0}
+def timed(name, fn):
+    def call(*args, **kwargs):
+        t = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            spent[name] += time.process_time() - t
+    return call
+campaign._prepared = timed("tables", campaign._prepared)  # builds once, then looks up
+campaign._run_batch = timed("batches", campaign._run_batch)
+falsifying.falsify = campaign.falsify = timed("falsify", falsifying.falsify)
 spec = load(sys.argv[3])
 t0 = time.process_time()
-c = fuzz(spec, budget=int(sys.argv[1]), seed=3)
-print(time.process_time() - t0, c.traces)
+c = campaign.fuzz(spec, budget=int(sys.argv[1]), seed=3)
+print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spent["falsify"])
 """
 
 
-def _campaign_cpu(tree: Path, n: int, mode: str) -> float:
-    out = child_words(tree, _CHILD, str(n), mode, str(SPEC))
+def _campaign_cpu(tree: Path, n: int, mode: str) -> tuple[float, str]:
+    # each tree fuzzes its own bundled spec (an older tree may not read the newer one)
+    spec = tree / SPEC.relative_to(ROOT)
+    out = child_words(tree, _CHILD, str(n), mode, str(spec))
     assert int(out[1]) == n
-    return float(out[0])
+    return float(out[0]), " ".join(out[2:])
 
 
-def campaigns(n: int, baseline: str | None, repeat: int) -> None:
+def campaigns(n: int, baselines: list[str], repeat: int) -> None:
     runs: dict[str, tuple[Path, str]] = {
-        "this tree, compiled walks": (ROOT, "compiled"),
-        "this tree, numpy walks": (ROOT, "numpy"),
+        "this tree, compiled loops": (ROOT, "compiled"),
+        "this tree, numpy alone": (ROOT, "numpy"),
     }
     with tempfile.TemporaryDirectory() as tmp:
-        if baseline is not None:
-            runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "compiled")
+        for rev in baselines:
+            into = Path(tmp) / rev
+            into.mkdir()
+            runs[f"commit {rev}"] = (extract(rev, into), "compiled")
+        for tree, mode in runs.values():  # each tree's loops compiled into its disk cache
+            _campaign_cpu(tree, BATCH, mode)
         print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
-        best = interleaved(runs, repeat, lambda tree, mode: (_campaign_cpu(tree, n, mode), ""))
-    first = best["this tree, compiled walks"][0]
-    for name, (seconds, _) in best.items():
+        best = interleaved(runs, repeat, lambda tree, mode: _campaign_cpu(tree, n, mode))
+    first = best["this tree, compiled loops"][0]
+    for name, (seconds, parts) in best.items():
+        tables, batches, falsified = (float(x) for x in parts.split())
         print(
-            f"   {name:28s} {seconds:7.2f} s CPU  {n / seconds:10,.0f} traces/s  "
-            f"(compiled is {seconds / first:.2f}x faster)"
+            f"   {name:26s} {seconds:6.2f} s CPU {n / seconds:9,.0f} traces/s "
+            f"(this tree compiled: {seconds / first:.2f}x faster)"
+        )
+        print(
+            f"   {'':26s} tables {tables:.2f} s, batches {batches:.2f} s "
+            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s, "
+            f"rest {seconds - tables - batches - falsified:.2f} s"
         )
     print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 
@@ -192,7 +222,44 @@ def stages(repeat: int = 5) -> None:
     for name, fn in parts.items():
         ms = min(cpu(fn) for _ in range(repeat)) * 1000
         print(f"   {name:46s} {ms:8.1f} ms")
-    print(f"   (run_batch checks every {CROSS_EVERY}th batch, step every {CHECK_EVERY}th)")
+    print(f"   (run_batch checks one batch in {CROSS_EVERY}, step one in {CHECK_EVERY})")
+    cross_check_share(job, repeat=3)
+
+
+def cross_check_share(job: object, repeat: int) -> None:
+    """CPU time in the run_batch and step cross-checks over 100 batches of a campaign, and
+    its share of the batches' time (the bundled spec has no violating trace)."""
+    import verify.fuzz.campaign as campaign
+
+    spent = {"_batch_disagreement": 0.0, "_step_disagreement": 0.0}
+    originals = {name: getattr(campaign, name) for name in spent}
+
+    def timed(name: str) -> object:
+        def call(*args: object, **kwargs: object) -> object:
+            t0 = time.process_time()
+            try:
+                return originals[name](*args, **kwargs)
+            finally:
+                spent[name] += time.process_time() - t0
+
+        return call
+
+    def batches() -> None:
+        campaign._random_batches(job=job, budget=100 * BATCH, workers=1, dask=None, progress=None)
+
+    for name in spent:
+        setattr(campaign, name, timed(name))
+    try:
+        total = sum(cpu(batches) for _ in range(repeat))
+    finally:
+        for name, fn in originals.items():
+            setattr(campaign, name, fn)
+    checks = sum(spent.values())
+    print(
+        f"   100 batches: {total / repeat:.3f} s, of which run_batch cross-checks "
+        f"{spent['_batch_disagreement'] / repeat:.3f} s and step cross-checks "
+        f"{spent['_step_disagreement'] / repeat:.3f} s: {checks / total:.1%} (bar: <= 10 %)"
+    )
 
 
 BUGS = {
@@ -273,7 +340,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-mutants", action="store_true")
-    ap.add_argument("--baseline", metavar="REV", help="also time the campaign of commit REV")
+    ap.add_argument(
+        "--baseline",
+        metavar="REV",
+        action="append",
+        default=[],
+        help="also time the campaign of commit REV (repeatable)",
+    )
     ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
     ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
     ap.add_argument("--only-stages", action="store_true", help="section 0b only")

@@ -64,16 +64,16 @@ CHECKED = 2
 """Traces of every :data:`CHECK_EVERY`-th batch also run through ``step`` and the online
 monitors (besides every trace that violates something)."""
 
-CHECK_EVERY = 16
-"""Batches per ``step`` cross-check: sized so that the checks cost a few percent of a
-campaign (a trace through ``step`` and every monitor costs about what the tables take for a
-thousand)."""
+CHECK_EVERY = 32
+"""Batches per ``step`` cross-check: sized so that the cross-checks cost under a tenth of the
+batches' time (a trace through ``step`` and every monitor costs about what a whole batch of
+a thousand does; ``bench/fuzz_bench.py --only-stages`` prints the share)."""
 
-CROSSED = 128
+CROSSED = 64
 """Traces of every :data:`CROSS_EVERY`-th batch also run through ``run_batch``, from their
 values made in numpy (besides every violating trace)."""
 
-CROSS_EVERY = 8
+CROSS_EVERY = 16
 """Batches per ``run_batch`` cross-check: the values of a few traces cost what the classes of
 a whole batch do."""
 
