@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 _TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
 _LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
+_COMPILED_TICKS = 256  # compiled loops: fewer, larger tiles (still in cache)
 _MAX_TABLE = 1 << 26  # entries of the (configuration, class) table
 _MAX_FLOAT = 1.7976931348623157e308
 
@@ -104,7 +105,6 @@ class BatchRunner:
         table2d = valid_table.reshape(n_cfg, n_classes + 1)
         next_ext = table2d[:, column].reshape(-1)
         self.next_scaled = (next_ext * self.width_ext).astype(np.int32)
-        self.next_cfg = next_ext.astype(np.int16 if n_cfg < 1 << 15 else np.int32)
         self.state_after = self.state_of[next_ext]
         self.real_cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in self.inputs}
 
@@ -135,58 +135,39 @@ class BatchRunner:
         return out
 
     def _run_compiled(self, columns: Mapping[str, Any], n: int, length: int) -> np.ndarray:
-        """The same walk in one compiled pass per tick: each sample's class from the input
-        arrays as they are, then one lookup in a table of next configurations."""
+        """The same walk in compiled loops: per tile, each input's encoding adds into the
+        classes, then one pass per trace through the table."""
         out = np.empty((n, length), dtype=np.int16)
-        reals: list[np.ndarray] = []
-        ints: list[np.ndarray] = []
-        bools: list[np.ndarray] = []
-        real_int, real_bounds, cut_rows, int_cfg, bool_stride = [], [], [], [], []
-        base = 0
+        for r0 in range(0, n, _LANES):
+            r1 = min(r0 + _LANES, n)
+            node = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
+            for t0 in range(0, length, _COMPILED_TICKS):
+                t1 = min(t0 + _COMPILED_TICKS, length)
+                cls = np.zeros((r1 - r0, t1 - t0), dtype=np.int32)
+                self._encode_compiled(columns, (slice(r0, r1), slice(t0, t1)), cls)
+                kernel.tile_jit(
+                    cls=cls,
+                    table=self.next_scaled,
+                    after=self.state_after,
+                    node=node,
+                    out=out[r0:r1, t0:t1],
+                )
+        return out
+
+    def _encode_compiled(
+        self, columns: Mapping[str, Any], tile: tuple[slice, slice], cls: np.ndarray
+    ) -> None:
         for part, stride, (lo, hi) in zip(self.inputs, self.ext_strides, self.bounds, strict=True):
             arr = columns.get(part.name)
             if arr is None:
-                base += stride * self.default_ext[part.name]
+                cls += stride * self.default_ext[part.name]
             elif part.cuts or lo is not None:
-                reals.append(np.ascontiguousarray(arr, dtype=np.float64))
-                real_int.append((stride, len(part.cuts)))
-                real_bounds.append((lo, hi))
-                cut_rows.append(self.real_cuts[part.name])
-            elif arr.dtype.kind == "b":
-                bools.append(np.ascontiguousarray(arr))
-                bool_stride.append(stride)
+                cuts = self.real_cuts[part.name]
+                kernel.add_real_jit(x=arr[tile], lo=lo, hi=hi, cuts=cuts, stride=stride, cls=cls)
             else:
-                ints.append(np.ascontiguousarray(arr, dtype=np.int64))
-                int_cfg.append((stride, part.size))
-        cuts = np.zeros((len(cut_rows), max((c.size for c in cut_rows), default=0)))
-        for k, c in enumerate(cut_rows):
-            cuts[k, : c.size] = c
-        valid = columns.get("valid")
-        kernel.batch_jit(
-            columns=(
-                _tuple(reals, np.float64),
-                _tuple(ints, np.int64),
-                _tuple(bools, np.bool_),
-                np.zeros((0, 0), np.bool_) if valid is None else np.ascontiguousarray(valid),
-            ),
-            config=(
-                np.array(real_int, dtype=np.int64).reshape(-1, 2),
-                np.array(real_bounds, dtype=np.float64).reshape(-1, 2),
-                cuts,
-                np.array(int_cfg, dtype=np.int64).reshape(-1, 2),
-                np.array(bool_stride, dtype=np.int64),
-            ),
-            tables=(
-                self.next_cfg,
-                self.state_of,
-                self.width_ext,
-                self.initial,
-                base,
-                self.width_ext - 1,
-            ),
-            out=out,
-        )
-        return out
+                kernel.add_index_jit(arr[tile], part.size, stride, cls)
+        if "valid" in columns:
+            kernel.fill_invalid_jit(columns["valid"][tile], self.width_ext - 1, cls)
 
     def _columns(
         self, arrays: Mapping[str, npt.ArrayLike], valid: npt.ArrayLike | None
@@ -264,12 +245,6 @@ class BatchRunner:
         if "valid" in columns:
             np.copyto(cls, self.width_ext - 1, where=~columns["valid"][i0:i1, t0:t1])
         return cls
-
-
-def _tuple(arrays: list[np.ndarray], dtype: Any) -> tuple[np.ndarray, ...]:
-    """Arrays for the compiled loop, never none (numba types a tuple by its items): an
-    empty one stands in, which the loop's counts never reach."""
-    return tuple(arrays) if arrays else (np.zeros((0, 0), dtype=dtype),)
 
 
 def _default_region(part: InputPartition, default: Any) -> int:

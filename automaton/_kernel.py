@@ -7,12 +7,11 @@ walk of a fuzz campaign also ORs ``bits[key]`` into a per-trace word, marks ``ke
 and counts ``fired[key]``.
 
 Two implementations give the same arrays: compiled loops (numba, the ``taskvet[fast]`` extra;
-this is the only module that imports it), tick-major over lanes of traces (the lookups of many
-traces overlap in memory), and numpy, a tile of traces at a time, one vectorised gather per
-tick (the fallback when numba is not installed, and the reference the compiled loops are
-tested against). The compiled ``run_batch`` loop reads the input arrays themselves: each
-sample's class is made in the same pass as its lookup (``batch_jit``); the compiled product
-walk reads one packed word per step (:func:`pack_product`).
+this is the only module that imports it), the inputs' encoding in compiled loops too
+(tick-major: the lookups of many traces overlap in memory), and numpy, a tile of
+traces at a time, one vectorised gather per tick (the fallback
+when numba is not installed, and the reference the compiled loops are tested against). The
+compiled product walk reads one packed word per step (:func:`pack_product`).
 """
 
 from __future__ import annotations
@@ -166,44 +165,33 @@ def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
             node[r] = table[key]
 
 
-def _batch_loop(columns: tuple[Any, ...], config: tuple[Any, ...], tables: Any, out: Any) -> None:
-    # run_batch in one pass over the inputs per tick: each sample's extended class from its
-    # values (reals by their cuts and bounds, enum indices and bools by value, the valid
-    # mask), then one table lookup. Lanes of traces step together, tick by tick: one trace's
-    # lookups depend on each other, different traces' do not, so many are in flight at once,
-    # and a lane's rows stay in cache from one tick to the next.
-    reals, ints, bools, valid = columns
-    real_int, real_bounds, cuts, int_cfg, bool_stride = config
-    next_cfg, state_of, width, start, base, invalid_class = tables
-    n, length = out.shape
-    n_real, n_int, n_bool = real_int.shape[0], int_cfg.shape[0], bool_stride.size
-    masked = valid.shape[0] > 0
-    lanes = 256
-    node = np.empty(lanes, dtype=np.int64)
-    for r0 in range(0, n, lanes):
-        r1 = min(r0 + lanes, n)
-        for r in range(r0, r1):
-            node[r - r0] = start
+def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
+    # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
+    n, length = x.shape
+    for r in range(n):
         for t in range(length):
-            for r in range(r0, r1):
-                cls = base
-                for k in range(n_real):
-                    v = reals[k][r, t]
-                    region = (v >= real_bounds[k, 0]) + (v > real_bounds[k, 1])  # NaN: 0
-                    for c in range(real_int[k, 1]):
-                        region += v >= cuts[k, c]
-                    cls += region * real_int[k, 0]
-                for k in range(n_int):
-                    v = ints[k][r, t]
-                    size = int_cfg[k, 1]
-                    cls += (v if 0 <= v < size else size) * int_cfg[k, 0]
-                for k in range(n_bool):
-                    cls += bools[k][r, t] * bool_stride[k]
-                if masked and not valid[r, t]:
-                    cls = invalid_class
-                cfg = next_cfg[node[r - r0] * width + cls]
-                out[r, t] = state_of[cfg]
-                node[r - r0] = cfg
+            v = x[r, t]
+            region = int(v >= lo) + int(v > hi)  # no branches: the data are random
+            for c in cuts:
+                region += int(v >= c)
+            cls[r, t] += region * stride
+
+
+def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
+    # An enum index or a bool: anything outside [0, size) becomes size.
+    n, length = x.shape
+    for r in range(n):
+        for t in range(length):
+            v = int(x[r, t])
+            cls[r, t] += (v if 0 <= v < size else size) * stride
+
+
+def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
+    n, length = cls.shape
+    for r in range(n):
+        for t in range(length):
+            if not valid[r, t]:
+                cls[r, t] = value
 
 
 def _jit(
@@ -260,7 +248,9 @@ _product_jit = _jit(_product_loop)
 _packed_jit = _jit(_packed_loop)
 _regions_jit = _jit(_regions_loop)
 tile_jit = _jit(_tile_loop)
-batch_jit = _jit(_batch_loop)
+add_real_jit = _jit(_add_real_loop)
+add_index_jit = _jit(_add_index_loop)
+fill_invalid_jit = _jit(_fill_invalid_loop)
 
 
 # ---------------------------------------------------------------------------- public

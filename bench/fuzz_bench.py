@@ -137,9 +137,8 @@ def campaigns(n: int, baselines: list[str], repeat: int) -> None:
             f"(this tree compiled: {seconds / first:.2f}x faster)"
         )
         print(
-            f"   {'':26s} tables {tables:.2f} s, batches {batches:.2f} s "
-            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s, "
-            f"rest {seconds - tables - batches - falsified:.2f} s"
+            f"   {'':26s} of which tables {tables:.2f} s, batches {batches:.2f} s "
+            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s"
         )
     print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 
@@ -153,7 +152,7 @@ def throughput(n: int) -> None:
     cls = product.classes(batch.arrays, invalid)
     t_tables = min(cpu(lambda: product.walk(cls)) for _ in range(3))
     t_classes = min(cpu(lambda: product.classes(batch.arrays, invalid)) for _ in range(3))
-    t_gen = min(cpu(lambda: tg.generate(spec, plan, n, 200, [0, 0])) for _ in range(3))
+    t_gen = min(cpu(lambda: tg.generate(spec, plan, n, 200, [0, 0]).classes()) for _ in range(3))
     fuzz(spec, budget=BATCH, seed=0)  # warm the per-process cache (tables built once)
     t_campaign = cpu(lambda: fuzz(spec, budget=n, seed=0))
     sup = compile(spec)
@@ -181,7 +180,7 @@ def throughput(n: int) -> None:
         f"({rate_tables / (1 / t_loop):,.0f}x the step loop)"
     )
     print(f"   + classes of the samples:           {n / (t_tables + t_classes):12,.0f} traces/s")
-    print(f"   generation alone:                   {n / t_gen:12,.0f} traces/s")
+    print(f"   generation alone (classes, compiled): {n / t_gen:10,.0f} traces/s")
     print(
         f"   whole campaign (fuzz()):            {rate_camp:12,.0f} traces/s "
         f"({rate_camp / (1 / t_loop):,.0f}x the step loop)"
