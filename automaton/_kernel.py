@@ -217,11 +217,15 @@ def _compile(fn: Callable[..., None], helpers: Sequence[Callable[..., Any]]) -> 
     if not helpers:
         return numba.njit(cache=True, nogil=True)(fn)
     # The loop and its helpers see one another compiled, through a copy of their module's
-    # names (the module itself keeps the plain functions, which run without numba).
+    # names (the module itself keeps the plain functions, which run without numba). Without
+    # numba's reference counting: such loops allocate nothing (numba refuses to compile one
+    # that does), and counting the arrays passed at every helper call cost a third of the
+    # time of the trace generator's loop.
     names = dict(fn.__globals__)
+    compile_one = numba.njit(cache=True, nogil=True, _nrt=False)
     for h in helpers:
-        names[h.__name__] = numba.njit(cache=True, nogil=True)(_rebound(h, names))
-    return numba.njit(cache=True, nogil=True)(_rebound(fn, names))
+        names[h.__name__] = compile_one(_rebound(h, names))
+    return compile_one(_rebound(fn, names))
 
 
 def _rebound(fn: Callable[..., Any], names: dict[str, Any]) -> Any:
@@ -233,7 +237,8 @@ def jit(
 ) -> Callable[..., None]:
     """``fn`` (a loop over numpy arrays that returns nothing) compiled by numba at its first
     call, cached on disk; ``fn`` itself where numba is not installed. ``helpers`` are the
-    functions of ``fn``'s module that it calls (and they call), compiled with it. Other
+    functions of ``fn``'s module that it calls (and they call), compiled with it; such a loop
+    and its helpers must not allocate (they run without reference counting). Other
     packages' loops go through here, so that this stays the one module that imports numba."""
     return _jit(fn, helpers)
 

@@ -372,10 +372,8 @@ def _trace(key: Any, shape: Any, cfg: Any, state: Any, out: Any) -> None:
             break
 
 
-def _classes_loop(keys: Any, shape: Any, icfg: Any, fcfg: Any, durations: Any, out: Any) -> None:
-    n_in = icfg.shape[0]
-    # per input: the trace's and the segment's values (floats, ints), the live inputs
-    state = (np.zeros((6, n_in)), np.zeros((3, n_in), dtype=np.int64), np.zeros(n_in, np.int64))
+def _classes_loop(keys: Any, shape: Any, cfg: Any, state: Any, out: Any) -> None:
+    icfg, fcfg, durations = cfg
     for r in range(keys.size):
         _trace(keys[r], shape, (icfg, fcfg, durations), state, out[r])
 
@@ -404,7 +402,9 @@ _classes_jit = jit(_classes_loop, helpers=_HELPERS)
 def classes(keys: np.ndarray, shape: np.ndarray, config: tuple[Any, ...]) -> np.ndarray:
     """The class of every sample of the traces with ``keys``: ``(len(keys), length)`` int32.
     ``shape`` and ``config`` are what :class:`verify.fuzz.tracegen.Plan` prepares."""
-    icfg, fcfg, durations = config
+    n_in = config[0].shape[0]
+    # per input: the trace's and the segment's values (floats, ints), the live inputs
+    state = (np.zeros((6, n_in)), np.zeros((3, n_in), dtype=np.int64), np.zeros(n_in, np.int64))
     out = np.zeros((keys.size, int(shape[0])), dtype=np.int32)
-    _classes_jit(keys=keys, shape=shape, icfg=icfg, fcfg=fcfg, durations=durations, out=out)
+    _classes_jit(keys=keys, shape=shape, cfg=config, state=state, out=out)
     return out

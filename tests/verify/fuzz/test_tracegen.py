@@ -14,6 +14,7 @@ from automaton import _kernel as kernel
 from tests.paths import SPEC
 from tests.specgen import specs
 from verify.fuzz import tracegen as tg
+from verify.fuzz import tracekernel as tk
 from verify.fuzz.campaign import fuzz
 from verify.fuzz.product import Product
 
@@ -88,3 +89,18 @@ def test_a_campaign_is_the_same_with_numpy_alone(monkeypatch: pytest.MonkeyPatch
     compiled.pop("seconds")
     plain.pop("seconds")
     assert compiled == plain
+
+
+def test_the_loop_without_numba_gives_the_same_classes() -> None:
+    # the compiled loop's plain Python form (what runs where numba is not installed)
+    spec = load(SPEC)
+    product = Product(spec)
+    plan = tg.plan(spec, product.a)
+    batch = tg.generate(spec, plan, 6, 40, [3, 1])
+    shape = np.array([40, tg._n_seg(40), plan.width - 1], dtype=np.int64)
+    n_in = len(plan.names)
+    state = (np.zeros((6, n_in)), np.zeros((3, n_in), dtype=np.int64), np.zeros(n_in, np.int64))
+    out = np.zeros((6, 40), dtype=np.int32)
+    with np.errstate(over="ignore"):  # SplitMix64 wraps around, as the compiled loop does
+        tk._classes_loop(batch.keys, shape, plan.loop, state, out)
+    assert np.array_equal(out, numpy_classes(product, batch))
