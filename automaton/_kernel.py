@@ -222,7 +222,8 @@ def _compile(fn: Callable[..., None], helpers: Sequence[Callable[..., Any]]) -> 
     # that does), and counting the arrays passed at every helper call cost a third of the
     # time of the trace generator's loop.
     names = dict(fn.__globals__)
-    compile_one = numba.njit(cache=True, nogil=True, _nrt=False)
+    unreferenced: dict[str, Any] = {"_nrt": False}  # an option numba's stubs leave out
+    compile_one = numba.njit(cache=True, nogil=True, **unreferenced)
     for h in helpers:
         names[h.__name__] = compile_one(_rebound(h, names))
     return compile_one(_rebound(fn, names))
