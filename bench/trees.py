@@ -46,12 +46,14 @@ def interleaved(
     measure: Callable[[Path, str], tuple[float, str]],
 ) -> dict[str, tuple[float, str]]:
     """Every run ``repeat`` times, interleaved (so the load falls on each alike): the best
-    seconds and the last result of each; the load printed before and after."""
+    seconds of each and the result of that run (its parts' times are of the same run); the
+    load printed before and after."""
     print(f"   load before: {load_text()}")
     best = {name: (math.inf, "") for name in runs}
     for _ in range(repeat):
         for name, (tree, mode) in runs.items():
             seconds, result = measure(tree, mode)
-            best[name] = (min(best[name][0], seconds), result)
+            if seconds < best[name][0]:
+                best[name] = (seconds, result)
     print(f"   load after:  {load_text()}")
     return best
