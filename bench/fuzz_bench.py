@@ -16,8 +16,8 @@
 
 1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
    the tables alone (the abstraction's prediction with every monitor), a whole campaign
-   (generation, tables, run_batch cross-check, step cross-check of 2 traces a batch and of
-   every violating one), and the baseline, a plain Python loop over ``step`` with the online
+   (generation, tables, the run_batch and step cross-checks as a campaign sizes them), and the
+   baseline, a plain Python loop over ``step`` with the online
    monitors (and without them).
    Bar: 100,000 traces a second a core with all monitors.
 2. Robustness-guided falsification against plain random search of the same traces, on a

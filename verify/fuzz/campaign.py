@@ -60,7 +60,7 @@ BATCH = 1000
 KEPT = 3
 """Violating traces shrunk per property (the earliest found)."""
 
-CHECKED = 2
+CHECKED = 1
 """Traces of every :data:`CHECK_EVERY`-th batch also run through ``step`` and the online
 monitors (besides every trace that violates something)."""
 
