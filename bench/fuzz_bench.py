@@ -7,9 +7,11 @@
 
 0. The whole campaign as ``taskvet fuzz --budget N`` runs it (tables built, random traces,
    cross-checks, falsification, merging), each in a fresh process, CPU time from the call
-   (imports excluded): this tree with its compiled walks, this tree with the numpy walks
-   (numba not used), and with ``--baseline REV`` the code of commit REV (extracted with
-   ``git archive``), interleaved, best of ``--repeat``; with the load before and after.
+   (imports and numba's own start-up excluded, the latter printed apart): this tree with its
+   compiled loops, this tree with numpy alone (numba not used), and with ``--baseline REV``
+   the code of commit REV (extracted with ``git archive``, on its own bundled spec),
+   interleaved, best of ``--repeat``; with the load before and after; the tables, the batches
+   and falsification apart.
 
 0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
    run_batch cross-check, and the whole batch with and without the step cross-check.
@@ -81,8 +83,12 @@ from automaton import load
 if sys.argv[2] == "numpy":
     import automaton._kernel as k
     k.COMPILED = False
-elif importlib.util.find_spec("numba"):
-    import numba  # an import, excluded like the others (the loops load at their first call)
+startup = 0.0
+if sys.argv[2] != "numpy" and importlib.util.find_spec("numba"):
+    import numba  # an import, excluded like the others
+    t = time.process_time()
+    numba.njit(lambda: 0)()  # numba's own start-up (its registries, LLVM), timed apart
+    startup = time.process_time() - t
 from importlib import import_module
 try:
     campaign, falsifying = (import_module(f"verify.fuzz.{m}") for m in ("campaign", "falsify"))
@@ -103,7 +109,8 @@ falsifying.falsify = campaign.falsify = timed("falsify", falsifying.falsify)
 spec = load(sys.argv[3])
 t0 = time.process_time()
 c = campaign.fuzz(spec, budget=int(sys.argv[1]), seed=3)
-print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spent["falsify"])
+print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spent["falsify"],
+      startup)
 """
 
 
@@ -131,14 +138,15 @@ def campaigns(n: int, baselines: list[str], repeat: int) -> None:
         best = interleaved(runs, repeat, lambda tree, mode: _campaign_cpu(tree, n, mode))
     first = best["this tree, compiled loops"][0]
     for name, (seconds, parts) in best.items():
-        tables, batches, falsified = (float(x) for x in parts.split())
+        tables, batches, falsified, startup = (float(x) for x in parts.split())
         print(
             f"   {name:26s} {seconds:6.2f} s CPU {n / seconds:9,.0f} traces/s "
             f"(this tree compiled: {seconds / first:.2f}x faster)"
         )
         print(
             f"   {'':26s} of which tables {tables:.2f} s, batches {batches:.2f} s "
-            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s"
+            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s; "
+            f"numba's start-up before the call {startup:.2f} s"
         )
     print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 
