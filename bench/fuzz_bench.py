@@ -3,21 +3,23 @@
     python bench/fuzz_bench.py                 # throughput, falsification, mutation gap
     python bench/fuzz_bench.py --quick         # smaller sizes (a smoke run)
     python bench/fuzz_bench.py --skip-mutants  # no mutation gap (the longest part)
-    python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV
+    python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV (repeatable)
 
 0. The whole campaign as ``taskvet fuzz --budget N`` runs it (tables built, random traces,
    cross-checks, falsification, merging), each in a fresh process, CPU time from the call
-   (imports excluded): this tree with its compiled walks, this tree with the numpy walks
-   (numba not used), and with ``--baseline REV`` the code of commit REV (extracted with
-   ``git archive``), interleaved, best of ``--repeat``; with the load before and after.
+   (imports and numba's own start-up excluded, the latter printed apart): this tree with its
+   compiled loops, this tree with numpy alone (numba not used), and with ``--baseline REV``
+   the code of commit REV (extracted with ``git archive``, on its own bundled spec),
+   interleaved, best of ``--repeat``; with the load before and after; the tables, the batches
+   and falsification apart.
 
 0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
    run_batch cross-check, and the whole batch with and without the step cross-check.
 
 1. Throughput on the bundled spec, traces of 200 ticks, all 17 monitors, one core (CPU time):
    the tables alone (the abstraction's prediction with every monitor), a whole campaign
-   (generation, tables, run_batch cross-check, step cross-check of 2 traces a batch and of
-   every violating one), and the baseline, a plain Python loop over ``step`` with the online
+   (generation, tables, the run_batch and step cross-checks as a campaign sizes them), and the
+   baseline, a plain Python loop over ``step`` with the online
    monitors (and without them).
    Bar: 100,000 traces a second a core with all monitors.
 2. Robustness-guided falsification against plain random search of the same traces, on a
@@ -52,6 +54,7 @@ from verify.fuzz import tracegen as tg  # noqa: E402
 from verify.fuzz.campaign import (  # noqa: E402
     BATCH,
     CHECK_EVERY,
+    CROSS_EVERY,
     CROSSED,
     _draw,
     _job,
@@ -73,42 +76,77 @@ def cpu(fn: object) -> float:
 
 
 _CHILD = """
-import sys, time
+import importlib.util, sys, time
 import numpy as np
 np.seterr(all="ignore")
 from automaton import load
 if sys.argv[2] == "numpy":
     import automaton._kernel as k
     k.COMPILED = False
-from verify.fuzz.campaign import fuzz
+startup = 0.0
+if sys.argv[2] != "numpy" and importlib.util.find_spec("numba"):
+    import numba  # an import, excluded like the others
+    t = time.process_time()
+    numba.njit(lambda: 0)()  # numba's own start-up (its registries, LLVM), timed apart
+    startup = time.process_time() - t
+from importlib import import_module
+try:
+    campaign, falsifying = (import_module(f"verify.fuzz.{m}") for m in ("campaign", "falsify"))
+except ImportError:  # an older tree's layout
+    campaign, falsifying = (import_module(f"verify.{m}") for m in ("campaign", "falsify"))
+spent = {"tables": 0.0, "batches": 0.0, "falsify": 0.0}
+def timed(name, fn):
+    def call(*args, **kwargs):
+        t = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            spent[name] += time.process_time() - t
+    return call
+campaign._prepared = timed("tables", campaign._prepared)  # builds once, then looks up
+campaign._run_batch = timed("batches", campaign._run_batch)
+falsifying.falsify = campaign.falsify = timed("falsify", falsifying.falsify)
 spec = load(sys.argv[3])
 t0 = time.process_time()
-c = fuzz(spec, budget=int(sys.argv[1]), seed=3)
-print(time.process_time() - t0, c.traces)
+c = campaign.fuzz(spec, budget=int(sys.argv[1]), seed=3)
+print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spent["falsify"],
+      startup)
 """
 
 
-def _campaign_cpu(tree: Path, n: int, mode: str) -> float:
-    out = child_words(tree, _CHILD, str(n), mode, str(SPEC))
+def _campaign_cpu(tree: Path, n: int, mode: str) -> tuple[float, str]:
+    # each tree fuzzes its own bundled spec (an older tree may not read the newer one)
+    spec = tree / SPEC.relative_to(ROOT)
+    out = child_words(tree, _CHILD, str(n), mode, str(spec))
     assert int(out[1]) == n
-    return float(out[0])
+    return float(out[0]), " ".join(out[2:])
 
 
-def campaigns(n: int, baseline: str | None, repeat: int) -> None:
+def campaigns(n: int, baselines: list[str], repeat: int) -> None:
     runs: dict[str, tuple[Path, str]] = {
-        "this tree, compiled walks": (ROOT, "compiled"),
-        "this tree, numpy walks": (ROOT, "numpy"),
+        "this tree, compiled loops": (ROOT, "compiled"),
+        "this tree, numpy alone": (ROOT, "numpy"),
     }
     with tempfile.TemporaryDirectory() as tmp:
-        if baseline is not None:
-            runs[f"commit {baseline}"] = (extract(baseline, Path(tmp)), "compiled")
+        for rev in baselines:
+            into = Path(tmp) / rev
+            into.mkdir()
+            runs[f"commit {rev}"] = (extract(rev, into), "compiled")
+        for tree, mode in runs.values():  # each tree's loops compiled into its disk cache
+            _campaign_cpu(tree, BATCH, mode)
         print(f"0. whole campaign, {n:,} traces x 200 ticks, --falsify 1000, seed 3, one core")
-        best = interleaved(runs, repeat, lambda tree, mode: (_campaign_cpu(tree, n, mode), ""))
-    first = best["this tree, compiled walks"][0]
-    for name, (seconds, _) in best.items():
+        best = interleaved(runs, repeat, lambda tree, mode: _campaign_cpu(tree, n, mode))
+    first = best["this tree, compiled loops"][0]
+    for name, (seconds, parts) in best.items():
+        tables, batches, falsified, startup = (float(x) for x in parts.split())
         print(
-            f"   {name:28s} {seconds:7.2f} s CPU  {n / seconds:10,.0f} traces/s  "
-            f"(compiled is {seconds / first:.2f}x faster)"
+            f"   {name:26s} {seconds:6.2f} s CPU {n / seconds:9,.0f} traces/s "
+            f"(this tree compiled: {seconds / first:.2f}x faster)"
+        )
+        print(
+            f"   {'':26s} of which tables {tables:.2f} s, batches {batches:.2f} s "
+            f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s; "
+            f"numba's start-up before the call {startup:.2f} s"
         )
     print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 
@@ -122,7 +160,7 @@ def throughput(n: int) -> None:
     cls = product.classes(batch.arrays, invalid)
     t_tables = min(cpu(lambda: product.walk(cls)) for _ in range(3))
     t_classes = min(cpu(lambda: product.classes(batch.arrays, invalid)) for _ in range(3))
-    t_gen = min(cpu(lambda: tg.generate(spec, plan, n, 200, [0, 0])) for _ in range(3))
+    t_gen = min(cpu(lambda: tg.generate(spec, plan, n, 200, [0, 0]).classes()) for _ in range(3))
     fuzz(spec, budget=BATCH, seed=0)  # warm the per-process cache (tables built once)
     t_campaign = cpu(lambda: fuzz(spec, budget=n, seed=0))
     sup = compile(spec)
@@ -150,7 +188,7 @@ def throughput(n: int) -> None:
         f"({rate_tables / (1 / t_loop):,.0f}x the step loop)"
     )
     print(f"   + classes of the samples:           {n / (t_tables + t_classes):12,.0f} traces/s")
-    print(f"   generation alone:                   {n / t_gen:12,.0f} traces/s")
+    print(f"   generation alone (classes, compiled): {n / t_gen:10,.0f} traces/s")
     print(
         f"   whole campaign (fuzz()):            {rate_camp:12,.0f} traces/s "
         f"({rate_camp / (1 / t_loop):,.0f}x the step loop)"
@@ -166,28 +204,69 @@ def stages(repeat: int = 5) -> None:
     job = _job(spec, 200, 3)
     _, product, _ = _prepared(job)
     batch = _draw(job, 0, BATCH)
+    batch.classes()  # compiled loops loaded
     invalid = batch.invalid != 0
     cls = product.classes(batch.arrays, invalid)
     rows = np.arange(CROSSED)
-    crossed = {k: v[rows] for k, v in batch.arrays.items()}
+    crossed = batch.values(rows)
     sup = product.sup
-    sup.run_batch(crossed, valid=~invalid[rows])  # compiled loops loaded
+    sup.run_batch(crossed.arrays, valid=crossed.invalid == 0)
     parts = {
-        "draw the traces (tracegen.generate)": lambda: _draw(job, 0, BATCH),
-        "classes of the samples": lambda: product.classes(batch.arrays, invalid),
-        "product walk (tables)": lambda: product.walk(cls),
-        f"run_batch cross-check ({CROSSED} traces)": lambda: sup.run_batch(
-            crossed, valid=~invalid[rows]
+        "classes, compiled generator (Batch.classes)": lambda: _draw(job, 0, BATCH).classes(),
+        "values of every trace (numpy)": lambda: _draw(job, 0, BATCH).arrays,
+        "classes of those values (Product.classes)": lambda: product.classes(
+            batch.arrays, invalid
         ),
-        "the whole batch (_run_batch, no step check)": lambda: _run_batch(job, 1, BATCH),
-        "the whole batch with the step check": lambda: _run_batch(job, 0, BATCH),
+        "product walk (tables)": lambda: product.walk(cls),
+        f"values of {CROSSED} traces + run_batch on them": lambda: sup.run_batch(
+            _draw(job, 0, BATCH).values(rows).arrays, valid=crossed.invalid == 0
+        ),
+        "a whole batch, no cross-check": lambda: _run_batch(job, 1, BATCH),
+        "a whole batch with both cross-checks": lambda: _run_batch(job, 0, BATCH),
     }
     print(f"0b. one batch of {BATCH:,} traces x 200 ticks, CPU ms (best of {repeat})")
     print(f"   load: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     for name, fn in parts.items():
         ms = min(cpu(fn) for _ in range(repeat)) * 1000
-        print(f"   {name:44s} {ms:8.1f} ms")
-    print(f"   (the step check runs on every {CHECK_EVERY}th batch)")
+        print(f"   {name:46s} {ms:8.1f} ms")
+    print(f"   (run_batch checks one batch in {CROSS_EVERY}, step one in {CHECK_EVERY})")
+    cross_check_share(job, repeat=3)
+
+
+def cross_check_share(job: object, repeat: int) -> None:
+    """CPU time in the run_batch and step cross-checks over 100 batches of a campaign, and
+    its share of the batches' time (the bundled spec has no violating trace)."""
+    import verify.fuzz.campaign as campaign
+
+    spent = {"_batch_disagreement": 0.0, "_step_disagreement": 0.0}
+    originals = {name: getattr(campaign, name) for name in spent}
+
+    def timed(name: str) -> object:
+        def call(*args: object, **kwargs: object) -> object:
+            t0 = time.process_time()
+            try:
+                return originals[name](*args, **kwargs)
+            finally:
+                spent[name] += time.process_time() - t0
+
+        return call
+
+    def batches() -> None:
+        campaign._random_batches(job=job, budget=100 * BATCH, workers=1, dask=None, progress=None)
+
+    for name in spent:
+        setattr(campaign, name, timed(name))
+    try:
+        total = sum(cpu(batches) for _ in range(repeat))
+    finally:
+        for name, fn in originals.items():
+            setattr(campaign, name, fn)
+    checks = sum(spent.values())
+    print(
+        f"   100 batches: {total / repeat:.3f} s, of which run_batch cross-checks "
+        f"{spent['_batch_disagreement'] / repeat:.3f} s and step cross-checks "
+        f"{spent['_step_disagreement'] / repeat:.3f} s: {checks / total:.1%} (bar: <= 10 %)"
+    )
 
 
 BUGS = {
@@ -268,7 +347,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-mutants", action="store_true")
-    ap.add_argument("--baseline", metavar="REV", help="also time the campaign of commit REV")
+    ap.add_argument(
+        "--baseline",
+        metavar="REV",
+        action="append",
+        default=[],
+        help="also time the campaign of commit REV (repeatable)",
+    )
     ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
     ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
     ap.add_argument("--only-stages", action="store_true", help="section 0b only")
