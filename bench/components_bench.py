@@ -205,6 +205,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--max-k", type=int, default=6, help="the largest k (default 6)")
     parser.add_argument("--quick", action="store_true", help="k = 1..3 only")
+    parser.add_argument(
+        "--flat-max-k", type=int, default=6,
+        help="the largest k for SPIN on taskvet's own export (default 6, where it took 4 min)",
+    )
     args = parser.parse_args()
     if args.quick:
         args.max_k = 3
@@ -223,7 +227,9 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             t_build, t_search, theirs, stored = spin_per_component(k, Path(tmp))
         t_flat, flat = math.nan, "not tried (it gave up on a smaller k)"
-        if not flat_gave_up:
+        if k > args.flat_max_k:
+            flat = f"not tried (--flat-max-k {args.flat_max_k})"
+        elif not flat_gave_up:
             with tempfile.TemporaryDirectory() as tmp:
                 t_flat, flat = spin_flat(report, k, Path(tmp))
             flat_gave_up = flat.startswith("gave up")

@@ -37,13 +37,16 @@ EXPORTED_KINDS = ("invariant", "reachable", "response", "precedence", "leads_to"
 them (see :func:`spin_formula`)."""
 
 
-def _temporal_ok(p: Property, assumptions: Sequence[Assumption]) -> bool:
-    """Whether the export states ``p``: checked under no assumption (SPIN's own LTL
-    translation of fairness assumptions such as ``F G p`` and ``G (p -> F q)`` in a claim ran
-    for minutes on the bundled spec without finishing), and, for ``leads_to`` and ``ltl``, a
-    formula SPIN can say; not judged from the initial configuration, which the export does
-    not state as a tick."""
-    if assumptions_of(p, assumptions) or p.include_initial:
+def _temporal_ok(p: Property, assumptions: Sequence[Assumption], with_assumptions: bool) -> bool:
+    """Whether the export states ``p``: checked under no assumption, or, ``with_assumptions``,
+    under assumptions SPIN can say (by default none: SPIN's own LTL translation of fairness
+    assumptions such as ``F G p`` and ``G (p -> F q)`` in a claim ran for minutes on the
+    bundled spec without finishing); for ``leads_to`` and ``ltl``, a formula SPIN can say;
+    not judged from the initial configuration, which the export does not state as a tick."""
+    given = assumptions_of(p, assumptions)
+    if p.include_initial or (given and not with_assumptions):
+        return False
+    if any(spin_formula(a.formula, lambda _a: "a") is None for a in given):
         return False
     if p.kind not in ("leads_to", "ltl"):
         return True
@@ -51,25 +54,35 @@ def _temporal_ok(p: Property, assumptions: Sequence[Assumption]) -> bool:
 
 
 def exported(
-    properties: Iterable[Property], assumptions: Sequence[Assumption]
+    properties: Iterable[Property],
+    assumptions: Sequence[Assumption],
+    with_assumptions: bool = False,
 ) -> tuple[Property, ...]:
     """The properties the export writes, in order: every kind in :data:`EXPORTED_KINDS`
     checked under no assumption (``leads_to``/``ltl``: in a spec without assumptions, or
-    naming none), ``leads_to``/``ltl`` only without past operators or X."""
-    return tuple(p for p in properties if p.kind in EXPORTED_KINDS and _temporal_ok(p, assumptions))
+    naming none), or ``with_assumptions`` also those under assumptions without past
+    operators or X; ``leads_to``/``ltl`` only without past operators or X."""
+    return tuple(
+        p for p in properties
+        if p.kind in EXPORTED_KINDS and _temporal_ok(p, assumptions, with_assumptions)
+    )
 
 
 def block_names(
-    properties: Sequence[Property], assumptions: Sequence[Assumption]
+    properties: Sequence[Property],
+    assumptions: Sequence[Assumption],
+    with_assumptions: bool = False,
 ) -> dict[str, tuple[str, ...]]:
     """The ``ltl`` blocks of each exported property: its own, then (response, precedence,
-    leads_to) its trigger's."""
+    leads_to) its trigger's, then (under assumptions) the assumptions' alone."""
     out: dict[str, tuple[str, ...]] = {}
     seen: set[str] = set()
-    for p in exported(properties, assumptions):
+    for p in exported(properties, assumptions, with_assumptions):
         base = mangle(p.name)
         triggered = p.kind in ("response", "precedence", "leads_to")
-        names = (base, f"{base}__trigger") if triggered else (base,)
+        names: tuple[str, ...] = (base, f"{base}__trigger") if triggered else (base,)
+        if assumptions_of(p, assumptions):
+            names += (f"{base}__assumed",)
         for n in names:
             if n in seen:
                 raise UnsupportedSpecError(
@@ -109,17 +122,27 @@ def _prev_arg(node: ex.Expr) -> str | None:
 
 
 class PromelaModel:
-    def __init__(self, spec: Spec, properties: Sequence[Property], expose: bool) -> None:
+    def __init__(
+        self,
+        spec: Spec,
+        properties: Sequence[Property],
+        expose: bool,
+        with_assumptions: bool = False,
+    ) -> None:
         self.assumptions = parse_assumptions(spec)
-        chosen = exported(properties, self.assumptions)
+        self.with_assumptions = with_assumptions
+        chosen = exported(properties, self.assumptions, with_assumptions)
         self.skipped = tuple(p for p in properties if p not in chosen)
         properties = chosen
         self.spec = spec
-        # Atoms of the exported LTL formulas (none is checked under assumptions), each a bit
-        # the tick computes; by text, so that formulas share them.
+        # Atoms of the exported LTL formulas and of the assumptions they are checked under,
+        # each a bit the tick computes; by text, so that formulas share them.
         self.atoms: dict[str, ex.Expr] = {}
         for p in properties:
-            for e in expressions(p.formula) if p.kind in ("leads_to", "ltl") else ():
+            formulas = [a.formula for a in assumptions_of(p, self.assumptions)]
+            if p.kind in ("leads_to", "ltl"):
+                formulas.append(p.formula)
+            for e in (e for f in formulas for e in expressions(f)):
                 self.atoms.setdefault(ex.unparse(e), e)
         self.expose = expose
         self.gate = True  # atoms reading inputs are false on invalid ticks (properties)

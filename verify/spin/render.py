@@ -1,8 +1,10 @@
 """Writing the Promela model: declarations, one monitor and claim per property, the tick as
-one ``d_step``, and the ``ltl`` blocks; one method per section of the file."""
+one ``d_step`` (several, for a long rule), and the ``ltl`` blocks; one method per section of
+the file."""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -12,7 +14,7 @@ from automaton import expr as ex
 from automaton.analysis import InputPartition
 from automaton.model import Hold
 from verify.logic.ltl import Atom
-from verify.logic.properties import Property, parse_properties
+from verify.logic.properties import Assumption, Property, assumptions_of, parse_properties
 from verify.spin.model import PromelaModel, block_names, output_node
 from verify.spin.syntax import (
     FALSE,
@@ -32,7 +34,13 @@ __all__ = ["TICK_MARK", "PromelaWriter", "to_promela"]
 TICK_MARK = "@tick"
 """What the model prints once per tick (``spin -t`` replays count them)."""
 
+RULE_CHUNK = 150
+"""Transitions per ``d_step`` of a long rule: ``spin -a`` refuses a ``d_step`` of about 450."""
+
+
 PrevVar = tuple[str, str, str]  # (Promela variable, the variable it copies, its type)
+
+_CLAIM = re.compile(r"ltl (\S+) \{ (.*) \}")
 
 
 class PromelaWriter:
@@ -46,7 +54,7 @@ class PromelaWriter:
     def __init__(self, model: PromelaModel) -> None:
         self.m = model
         self.spec: Spec = model.spec
-        self.names = block_names(model.properties, model.assumptions)
+        self.names = block_names(model.properties, model.assumptions, model.with_assumptions)
         self.n_states = len(model.state_names)
         self.initial = model.state_names.index(self.spec.initial_state)
         self.declarations: list[str] = []
@@ -64,7 +72,7 @@ class PromelaWriter:
         used_prev = self.used_prev(claims, monitors)
         self.prev_declarations(used_prev)
         lines += self.declarations
-        lines += self.process(self.tick(used_prev, claims))
+        lines += self.process(self.tick_steps(used_prev, claims))
         lines += self.trailer()
         return "\n".join(lines) + "\n"
 
@@ -102,12 +110,18 @@ class PromelaWriter:
         out.append("bit n_inv = 0;")
         out.append("bit ticked = 0;  /* at least one tick has run */")
         out.append("bit taken = 0;  /* scratch: a transition was taken this tick */")
+        if self.long_rule:
+            out.append(
+                f"{int_type(self.n_states - 1)} nst = 0;  /* scratch: the state being chosen */"
+            )
         for t in m.timers:
             cuts = ", ".join(map(str, t.cuts)) or "none"
             out.append(
                 f"{int_type(t.saturation)} c_{ident(t.name)} = 0;  "
                 f"/* ticks, saturated at {t.saturation} (cuts {cuts}) */"
             )
+            if self.long_rule:
+                out.append(f"{int_type(t.saturation)} nc_{ident(t.name)} = 0;  /* scratch */")
         for k in m.memory:
             name = m.out_names[k]
             values = ", ".join(f"{j} {show(v)}" for j, v in enumerate(m.mem_values[k]))
@@ -127,6 +141,27 @@ class PromelaWriter:
 
     def property_section(self, prop: Property) -> None:
         block = self.names[prop.name]
+        written = len(self.claims)
+        self.property_claims(prop, block)
+        given = assumptions_of(prop, self.m.assumptions)
+        if given:
+            self.under_assumptions(given, block, written)
+
+    def under_assumptions(
+        self, given: Sequence[Assumption], block: tuple[str, ...], written: int
+    ) -> None:
+        """The property's claims as implications: a run that satisfies its assumptions
+        (read from the first tick on) satisfies the claim; and a block of the assumptions
+        alone, whose error is a run that satisfies them."""
+        formula = " && ".join(f"({spin_formula(a.formula, self.bit)})" for a in given)
+        assumed = f"(!ticked U (ticked && ({formula})))"
+        for k in range(written, len(self.claims)):
+            m = _CLAIM.fullmatch(self.claims[k])
+            assert m is not None, self.claims[k]
+            self.claims[k] = f"ltl {m.group(1)} {{ {assumed} -> ({m.group(2)}) }}"
+        self.claims.append(f"ltl {block[-1]} {{ !{assumed} }}")
+
+    def property_claims(self, prop: Property, block: tuple[str, ...]) -> None:
         if prop.kind == "invariant":
             self.invariant(prop, block)
         elif prop.kind == "reachable":
@@ -301,6 +336,43 @@ class PromelaWriter:
         body.append(f'printf("{TICK_MARK}\\n")')
         return body
 
+    @property
+    def long_rule(self) -> bool:
+        return len(self.spec.transitions) > RULE_CHUNK
+
+    def tick_steps(self, used_prev: list[PrevVar], claims: str) -> list[list[str]]:
+        """The tick as ``d_step`` bodies: one, or for a long rule the rule in chunks written
+        into scratch variables (reading the tick's fresh choices), then one that commits them
+        and runs the rest of the tick. Between the chunks every variable a claim reads keeps
+        its value (a stutter, which the exported formulas, free of X, cannot see)."""
+        if not self.long_rule:
+            return [self.tick(used_prev, claims)]
+        m = self.m
+        fresh = _Fresh(self)
+        on_invalid = m.state_names.index(self.spec.on_invalid)
+        timers = [ident(t.name) for t in m.timers]
+        resets = "".join(f" nc_{t} = 0;" for t in timers)
+        prepare = ["nst = st;" + "".join(f" nc_{t} = c_{t};" for t in timers)]
+        prepare.append(f"if :: n_inv -> nst = {on_invalid};{resets} taken = 1")
+        prepare.append(":: else ->")
+        prepare += ["  " + line for line in fresh.timers()]
+        prepare.append("fi;")
+        chunks = fresh.transitions()
+        commit = [f"r_{ident(p.name)} = n_{ident(p.name)};" for p in m.inputs if p.size > 1]
+        commit.append("inv = n_inv;")
+        commit += [f"{v} = {src};" for v, src, _ in used_prev]
+        commit.append("st = nst; nst = 0;")
+        commit += [f"c_{ident(t.name)} = nc_{ident(t.name)}; nc_{ident(t.name)} = 0;"
+                   for t in m.timers]
+        commit.append("taken = 0;")
+        for k in m.memory:
+            commit += self.memory_update(k)
+        commit += self.monitors
+        commit += self.forget(used_prev, claims)
+        commit.append("ticked = 1;")
+        commit.append(f'printf("{TICK_MARK}\\n")')
+        return [prepare, *chunks, commit]
+
     def rule(self) -> list[str]:
         """Timers count, then the first enabled transition is taken."""
         m, spec = self.m, self.spec
@@ -368,7 +440,7 @@ class PromelaWriter:
 
     # ------------------------------------------------------------------ the process
 
-    def process(self, body: list[str]) -> list[str]:
+    def process(self, steps: list[list[str]]) -> list[str]:
         lines = ["", "active proctype supervisor() {", "  do", "  :: atomic {"]
         choices = [p for p in self.m.inputs if p.size > 1]
         for idx, p in enumerate(choices):
@@ -378,9 +450,11 @@ class PromelaWriter:
             lines.append(f"       if {opts} fi;")
         if not choices:
             lines.append("       if :: n_inv = 0 :: n_inv = 1 fi;")
-        lines.append("       d_step {")
-        lines += ["         " + line for line in body]
-        lines += ["       }", "     }", "  od", "}", ""]
+        for body in steps:
+            lines.append("       d_step {")
+            lines += ["         " + line for line in body]
+            lines.append("       }")
+        lines += ["     }", "  od", "}", ""]
         return lines
 
     def trailer(self) -> list[str]:
@@ -412,7 +486,11 @@ def _comment(p: Property) -> str:
 
 
 def to_promela(
-    spec: Spec, properties: Sequence[Property] | None = None, *, expose: bool = False
+    spec: Spec,
+    properties: Sequence[Property] | None = None,
+    *,
+    expose: bool = False,
+    with_assumptions: bool = False,
 ) -> str:
     """The Promela model of ``spec``'s supervisor, with one ``ltl`` block per property.
 
@@ -427,6 +505,11 @@ def to_promela(
         Write invariants and reachability properties as ``ltl`` formulas over the tick's
         variables (inputs' regions, ``inv``, prev values), which then stay in SPIN's state;
         by default each is a bit the tick computes, and its block reads the bit (fewer states).
+    with_assumptions
+        Also export the properties checked under assumptions SPIN can say (no past operators
+        or X): each claim as an implication from its assumptions, and a block of the
+        assumptions alone (see :func:`verify.spin.spin_verdicts`). Off by default: SPIN's
+        translation of some fairness formulas takes minutes.
 
     Returns
     -------
@@ -440,4 +523,45 @@ def to_promela(
         from inputs, or an output reads a timer (the cases ``taskvet check`` refuses too).
     """
     props = parse_properties(spec) if properties is None else tuple(properties)
-    return PromelaWriter(PromelaModel(spec, props, expose)).text()
+    return PromelaWriter(PromelaModel(spec, props, expose, with_assumptions)).text()
+
+
+class _Fresh:
+    """A long rule over the tick's fresh choices (``n_``) and the timers' next counts
+    (``nc_``), writing the state it chooses into ``nst``."""
+
+    def __init__(self, w: PromelaWriter) -> None:
+        self.w = w
+        names = [ident(p.name) for p in w.m.inputs if p.size > 1]
+        self.inputs = re.compile(r"\br_(" + "|".join(map(re.escape, names)) + r")\b") \
+            if names else None
+
+    def over_fresh(self, text: str) -> str:
+        text = re.sub(r"\bc_", "nc_", text)
+        return self.inputs.sub(r"n_\1", text) if self.inputs is not None else text
+
+    def timers(self) -> list[str]:
+        m, spec, out = self.w.m, self.w.spec, []
+        for t in m.timers:
+            c, sat = f"nc_{ident(t.name)}", t.saturation
+            if sat == 0:
+                out.append(f"{c} = 0;")
+                continue
+            w = self.over_fresh(m.rule(spec.timers[t.name].while_))
+            out.append(f"if :: ({w}) -> {c} = ({c} < {sat} -> {c} + 1 : {sat}) :: else -> "
+                       f"{c} = 0 fi;")
+        return out
+
+    def transitions(self) -> list[list[str]]:
+        m, spec, n = self.w.m, self.w.spec, self.w.n_states
+        lines: list[str] = []
+        for tr in spec.transitions:
+            src = index_in("st", [m.state_names.index(s) for s in tr.sources], n)
+            cond = conj(["!taken", src, self.over_fresh(m.rule(tr.when))])
+            if cond == FALSE:
+                continue
+            action = [f"nst = {m.state_names.index(tr.target)}", "taken = 1",
+                      *(f"nc_{ident(r)} = 0" for r in tr.reset)]
+            lines.append(f"if :: ({cond}) -> {'; '.join(action)} :: else fi;")
+        return [lines[k : k + RULE_CHUNK] for k in range(0, len(lines), RULE_CHUNK)] or [["skip"]]
+

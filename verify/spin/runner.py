@@ -12,7 +12,12 @@ from typing import Literal
 
 from automaton import Spec
 from automaton.errors import TaskvetError
-from verify.logic.properties import Property, parse_assumptions, parse_properties
+from verify.logic.properties import (
+    Property,
+    assumptions_of,
+    parse_assumptions,
+    parse_properties,
+)
 from verify.spin.model import block_names, exported
 from verify.spin.render import TICK_MARK, to_promela
 
@@ -120,6 +125,7 @@ def spin_verdicts(
     pan_flags: Sequence[str] = ("-w20",),
     expose: bool = False,
     shortest: bool = True,
+    with_assumptions: bool = False,
 ) -> tuple[SpinVerdict, ...]:
     """Export ``spec``, build SPIN's verifier in ``workdir`` and check every property.
 
@@ -140,6 +146,11 @@ def spin_verdicts(
     shortest
         Find each trail breadth-first (shortest in ticks); False keeps the depth-first one
         (any length), which spares the breadth-first search its memory.
+    with_assumptions
+        Also check the properties under assumptions SPIN can say (see :func:`to_promela`),
+        each by acceptance cycles: vacuous when no run satisfies its assumptions (or its
+        trigger never holds on one that does), else as without them but on those runs only
+        (no trail length).
 
     Each claim is first searched depth-first (atomic ticks: only configurations are
     stored); when that finds an error, the breadth-first verifier finds the shortest trail.
@@ -151,14 +162,19 @@ def spin_verdicts(
         ``vacuous`` as ``taskvet check`` reports them, with the trail's length in ticks.
     """
     assumptions = parse_assumptions(spec)
-    props = exported(parse_properties(spec) if properties is None else properties, assumptions)
-    text = to_promela(spec, props, expose=expose)
-    temporal = any(p.kind in ("leads_to", "ltl") for p in props)
+    given = parse_properties(spec) if properties is None else properties
+    props = exported(given, assumptions, with_assumptions)
+    text = to_promela(spec, props, expose=expose, with_assumptions=with_assumptions)
+    assumed = {p.name for p in props if assumptions_of(p, assumptions)}
+    temporal = bool(assumed) or any(p.kind in ("leads_to", "ltl") for p in props)
     compile_pan(text, workdir, cflags, live=temporal)
-    names = block_names(props, assumptions)
+    names = block_names(props, assumptions, with_assumptions)
     out = []
     for p in props:
         blocks = names[p.name]
+        if p.name in assumed:
+            out.append(_assumed_verdict(p, blocks, workdir, pan_flags))
+            continue
         if len(blocks) == 2 and _search(blocks[1], workdir, pan_flags, False) is None:
             out.append(SpinVerdict(p.name, p.kind, "vacuous"))
             continue
@@ -174,6 +190,23 @@ def spin_verdicts(
             status = "holds" if ticks is None else "fails"
         out.append(SpinVerdict(p.name, p.kind, status, ticks))
     return tuple(out)
+
+
+def _assumed_verdict(
+    p: Property, blocks: tuple[str, ...], workdir: Path, pan_flags: Sequence[str]
+) -> SpinVerdict:
+    """A property under assumptions, each block by acceptance cycles (an error is a run
+    that satisfies the assumptions and breaks the block's claim)."""
+
+    def error(block: str) -> bool:
+        return _pan("pan_live", block, workdir, [*pan_flags, "-a"]) > 0
+
+    if not error(blocks[-1]) or (len(blocks) == 3 and not error(blocks[1])):
+        return SpinVerdict(p.name, p.kind, "vacuous")
+    broken = error(blocks[0])
+    if p.kind == "reachable":
+        return SpinVerdict(p.name, p.kind, "holds" if broken else "fails")
+    return SpinVerdict(p.name, p.kind, "fails" if broken else "holds")
 
 
 def verdict_table(verdicts: Iterable[SpinVerdict]) -> Mapping[str, SpinVerdict]:

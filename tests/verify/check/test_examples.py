@@ -2,9 +2,10 @@
 SPIN, on their Promela export, gives the same verdicts as ``taskvet check``.
 
 Each example is a closed model (its only inputs are its environment's choices), so its
-properties assume ``no_sensor``: every sample is one of the model's moves. SPIN checks no
-property under an assumption, so the cross-check runs on each example without them (invalid
-samples included), where both tools judge the same runs.
+properties assume ``no_sensor``: every sample is one of the model's moves. SPIN gives the
+literature's verdicts on the export with its assumptions (``with_assumptions``), and, on the
+default export (no property under an assumption), the verdicts taskvet gives each example
+without them (invalid samples included), where both tools judge the same runs.
 """
 
 from __future__ import annotations
@@ -105,3 +106,16 @@ def test_run_batch_steps_the_product_as_step_does(name: str) -> None:
             state, tick = sup.step(state, {"t": t * float(spec.period), **sample})
             states.append(spec.state_names.index(tick.state))
         assert batch[row].tolist() == states
+
+
+@pytest.mark.parametrize("name", sorted(LITERATURE))
+def test_spin_gives_the_literatures_verdicts_under_the_assumptions(
+    name: str, tmp_path: Path
+) -> None:
+    spec = load(EXAMPLES / name)
+    theirs = spin_verdicts(spec, tmp_path, cflags=("-O0",), with_assumptions=True)
+    initial = {"all_clear_at_the_start"}  # the initial configuration: taskvet's alone
+    assert {v.name: v.status for v in theirs} == {
+        k: v for k, v in LITERATURE[name].items() if k not in initial
+    }
+
