@@ -328,7 +328,12 @@ class PromelaWriter:
         body.append(":: else ->")
         body += ["  " + line for line in self.rule()]
         body.append("fi;")
-        for k in m.memory:
+        return body + self.tick_end(used_prev, claims)
+
+    def tick_end(self, used_prev: list[PrevVar], claims: str) -> list[str]:
+        """After the state is chosen: memory, monitors, forgetting, the tick's mark."""
+        body: list[str] = []
+        for k in self.m.memory:
             body += self.memory_update(k)
         body += self.monitors
         body += self.forget(used_prev, claims)
@@ -365,13 +370,7 @@ class PromelaWriter:
         commit += [f"c_{ident(t.name)} = nc_{ident(t.name)}; nc_{ident(t.name)} = 0;"
                    for t in m.timers]
         commit.append("taken = 0;")
-        for k in m.memory:
-            commit += self.memory_update(k)
-        commit += self.monitors
-        commit += self.forget(used_prev, claims)
-        commit.append("ticked = 1;")
-        commit.append(f'printf("{TICK_MARK}\\n")')
-        return [prepare, *chunks, commit]
+        return [prepare, *chunks, commit + self.tick_end(used_prev, claims)]
 
     def rule(self) -> list[str]:
         """Timers count, then the first enabled transition is taken."""
@@ -460,8 +459,10 @@ class PromelaWriter:
     def trailer(self) -> list[str]:
         lines = [f"/* {p.name} ({p.kind}): {_comment(p)} */" for p in self.m.properties]
         lines += [
-            f"/* {p.name} ({p.kind}): not exported (past operators or X have no SPIN "
-            "form; assumptions and include_initial are not exported) */"
+            f"/* {p.name} ({p.kind}): not exported ("
+            + ("judged from the initial configuration, which is no tick here" if p.include_initial
+               else "past operators or X have no SPIN form; assumptions are not exported")
+            + ") */"
             for p in self.m.skipped
         ]
         return lines + self.claims
