@@ -3,6 +3,7 @@
     python bench/check_bench.py                       # the whole command, wall time
     python bench/check_bench.py --mutants             # + mutation analysis, shared vs scratch
     python bench/check_bench.py --mutants --baseline REV   # + the code of commit REV
+    python bench/check_bench.py --commands --baseline REV  # check --mutants, report: vs REV
 
 1. Wall time of the whole ``taskvet check``, interpreter start included, median and best of
    several runs, beside the same run's baseline: a bare ``python -c pass``. Bar: under 1 s.
@@ -13,12 +14,20 @@
    otherwise), and with ``--baseline REV`` the code of commit REV (extracted with ``git
    archive``); interleaved, best of ``--repeat``, with the load before and after. The runs must
    give the same JSON (scores, survivors, the result that killed each mutant). Bar: 4x.
+3. ``--commands``: the whole ``taskvet check SPEC --mutants --json FILE`` and ``taskvet report
+   SPEC --out DIR`` as a user runs them, this tree against commit REV (``--baseline``), each
+   in a fresh process, interleaved, wall and CPU time (the process and its children), best of
+   ``--repeat``, the load before and after; the mutants' JSON of the two trees compared. Bars:
+   ``check --mutants`` 4x, ``report`` 3x and under 30 s on the README's quiet host.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -29,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.trees import child_words, extract, interleaved  # noqa: E402
+from bench.trees import child_words, extract, interleaved, load_text  # noqa: E402
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
@@ -92,12 +101,74 @@ def mutation(baseline: str | None, repeat: int) -> None:
     print(f"   same results: {'yes' if same else 'NO'}; bar: 4x the baseline")
 
 
+def _command(tree: Path, args: list[str]) -> tuple[float, float]:
+    """Wall and CPU time (with its children) of ``python -m verify ARGS`` run from ``tree``."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "verify", *args], cwd=tree, env=env, check=True, capture_output=True
+    )
+    seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return seconds, cpu
+
+
+def _mutants_json(path: Path) -> str:
+    data = json.loads(path.read_text())
+    return json.dumps(data["mutants"], sort_keys=True)
+
+
+def commands(baseline: str, repeat: int) -> None:
+    """``check --mutants`` and ``report``, this tree against commit ``baseline``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"this tree": ROOT, f"commit {baseline}": extract(baseline, Path(tmp))}
+        out = Path(tmp)
+        jobs = {
+            "check --mutants": lambda name: [
+                "check", str(SPEC), "--mutants", "--json", str(out / f"{name}.json"),
+            ],
+            "report": lambda name: ["report", str(SPEC), "--out", str(out / f"report-{name}")],
+        }
+        print("3. whole commands on the bundled spec, wall and CPU time (best of the runs)")
+        print(f"   load before: {load_text()}")
+        best: dict[tuple[str, str], tuple[float, float]] = {}
+        for _ in range(repeat):
+            for job, args in jobs.items():
+                for k, (name, tree) in enumerate(trees.items()):
+                    wall_s, cpu = _command(tree, args(str(k)))
+                    old = best.get((job, name), (math.inf, math.inf))
+                    best[(job, name)] = (min(old[0], wall_s), min(old[1], cpu))
+        print(f"   load after:  {load_text()}")
+        same = _mutants_json(out / "0.json") == _mutants_json(out / "1.json")
+    for job in jobs:
+        (w0, c0), (w1, c1) = (best[(job, name)] for name in trees)
+        print(
+            f"   {job:16s} this tree {w0:6.1f} s wall {c0:6.1f} s CPU;  commit {baseline} "
+            f"{w1:6.1f} s wall {c1:6.1f} s CPU;  {w1 / w0:.2f}x wall, {c1 / c0:.2f}x CPU"
+        )
+    print(f"   same mutants JSON: {'yes' if same else 'NO'}; bars: check --mutants 4x, report 3x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mutants", action="store_true", help="also time the mutation analysis")
     ap.add_argument("--baseline", metavar="REV", help="also time the mutants of commit REV")
     ap.add_argument("--repeat", type=int, default=1, help="mutation runs each (best of)")
+    ap.add_argument(
+        "--commands", action="store_true", help="check --mutants and report against --baseline"
+    )
+    ap.add_argument("--skip-check", action="store_true", help="leave out the plain check")
     args = ap.parse_args()
+    if args.commands and args.baseline is None:
+        ap.error("--commands needs --baseline REV")
+    if args.skip_check:
+        if args.mutants:
+            mutation(args.baseline, args.repeat)
+        if args.commands:
+            commands(args.baseline, args.repeat)
+        return
     check = wall([sys.executable, "-m", "verify", "check", str(SPEC)], 7)
     bare = wall([sys.executable, "-c", "pass"], 7)
     print("1. taskvet check specs/pick_and_place.yaml (whole command, wall time)")
@@ -105,6 +176,8 @@ def main() -> None:
     print(f"   python -c pass: median {statistics.median(bare):.3f} s")
     if args.mutants:
         mutation(args.baseline, args.repeat)
+    if args.commands:
+        commands(args.baseline, args.repeat)
 
 
 if __name__ == "__main__":

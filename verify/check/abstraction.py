@@ -46,7 +46,17 @@ from automaton.model import BoolDomain, Hold, RealDomain, Value
 from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
 from verify.logic.properties import property_expressions
 
-__all__ = ["INVALID", "Abstraction", "Config", "Edge", "Folding", "Widening", "build"]
+__all__ = [
+    "INVALID",
+    "Abstraction",
+    "Config",
+    "Edge",
+    "Folding",
+    "Patch",
+    "Widening",
+    "build",
+    "patched",
+]
 
 INVALID = -1
 """The class of an invalid sample."""
@@ -89,10 +99,45 @@ class Abstraction:
     # ``like`` whose edges it copied (-1: computed here), when this one was built like another.
     work: Any = field(default=None, repr=False, compare=False)
     origin: list[int] | None = field(default=None, repr=False, compare=False)
+    # Set on a graph laid over another's configurations (see ``patched``).
+    patch: Patch | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_edges(self) -> int:
         return sum(len(e) for e in self.edges)
+
+    def live(self) -> list[int]:
+        """The configurations reachable from the initial one (every one but in a patched
+        graph, which keeps those of the graph it was laid over)."""
+        if self.patch is None:
+            return list(range(len(self.configs)))
+        return [i for i, on in enumerate(self.patch.live) if on]
+
+    def targets(self, i: int) -> list[tuple[int, int]]:
+        """The distinct targets of configuration ``i``'s edges, in edge order, each with the
+        index of its first edge there."""
+        theirs = self._summary_of(i)
+        return theirs.targets[i] if theirs is not None else _targets(self.edges[i])
+
+    def fired(self, i: int) -> set[int]:
+        """The transitions that edges of configuration ``i`` take (-1: none)."""
+        theirs = self._summary_of(i)
+        if theirs is None:
+            return {e.transition for e in self.edges[i]}
+        assert self.patch is not None
+        renumber = self.patch.renumber
+        return {renumber[t] for t in theirs.fired[i]}
+
+    def distinct_outputs(self, i: int) -> list[tuple[tuple[Value, ...], int]]:
+        """The distinct outputs of configuration ``i``'s edges, each with its first edge."""
+        theirs = self._summary_of(i)
+        return theirs.outputs[i] if theirs is not None else _outputs(self.edges[i])
+
+    def _summary_of(self, i: int) -> _Summary | None:
+        """The summary of the graph this one was laid over, where ``i``'s edges are its."""
+        if self.patch is None or self.origin is None or self.origin[i] < 0:
+            return None
+        return _summary(self.patch.like)
 
     def sample(self, cls: int, t: float) -> dict[str, Any]:
         """A concrete sample of class ``cls`` at time ``t`` (an invalid one for INVALID)."""
@@ -109,6 +154,48 @@ class Abstraction:
             steps.append((pred, self.edges[pred][k]))
             config = pred
         return steps[::-1]
+
+
+class Patch(NamedTuple):
+    """How a graph laid over ``like``'s configurations (:func:`patched`) relates to it."""
+
+    like: Abstraction
+    live: list[bool]  # per configuration: reachable from the initial one here
+    renumber: list[int]  # per transition of ``like`` (and -1, last): its index here
+
+
+class _Summary(NamedTuple):
+    """Per configuration of a graph: what the checks of a graph laid over it read."""
+
+    targets: list[list[tuple[int, int]]]
+    fired: list[set[int]]
+    outputs: list[list[tuple[tuple[Value, ...], int]]]
+
+
+def _targets(edges: list[Edge]) -> list[tuple[int, int]]:
+    first: dict[int, int] = {}
+    for k, e in enumerate(edges):
+        first.setdefault(e.target, k)
+    return list(first.items())
+
+
+def _outputs(edges: list[Edge]) -> list[tuple[tuple[Value, ...], int]]:
+    first: dict[tuple[Value, ...], int] = {}
+    for k, e in enumerate(edges):
+        first.setdefault(e.outputs, k)
+    return list(first.items())
+
+
+def _summary(a: Abstraction) -> _Summary:
+    """``a``'s summary, made once (kept with its reusable work)."""
+    got: _Summary | None = a.work.cache.get("summary")
+    if got is None:
+        got = a.work.cache["summary"] = _Summary(
+            [_targets(edges) for edges in a.edges],
+            [{e.transition for e in edges} for edges in a.edges],
+            [_outputs(edges) for edges in a.edges],
+        )
+    return got
 
 
 class Widening(NamedTuple):
@@ -161,6 +248,22 @@ def build(
     return builder.explore()
 
 
+def patched(sup: Supervisor, properties: Sequence[Any], like: Abstraction) -> Abstraction:
+    """``like``'s graph with the edges of ``sup``'s configurations where its rule differs:
+    every configuration of ``like`` keeps its index (those no run of ``sup`` reaches are
+    marked in :attr:`Abstraction.patch`), new ones come after, and a configuration in a state
+    whose transitions are unchanged keeps ``like``'s edges as they are (their transition
+    indices ``like``'s, see :attr:`Patch.renumber`). What is reachable is the graph
+    :func:`build` gives, numbered otherwise; the checks read it through
+    :meth:`Abstraction.live`, :meth:`~Abstraction.targets`, :meth:`~Abstraction.fired` and
+    :meth:`~Abstraction.distinct_outputs`. Where the partitions differ from ``like``'s, the
+    graph :func:`build` gives."""
+    builder = _Builder(sup, properties, like)
+    if builder.like is None or like.work is None:
+        return builder.explore()
+    return builder.patch()
+
+
 class Folding:
     """The folded graphs of one timer of ``sup`` (see :class:`Widening`), each mode built
     when first asked for, all from one set of partitions, rule tables and class groups."""
@@ -201,6 +304,7 @@ class _Work(NamedTuple):
     groups: list[list[int]]
     members: list[list[int]]
     configs: dict[Config, int]  # each configuration's index
+    cache: dict[str, Any]  # what graphs laid over this one read, made once
 
 
 def _tried(spec: Spec, state: str) -> list[tuple[str, str, str, tuple[str, ...]]]:
@@ -214,6 +318,27 @@ def _tried(spec: Spec, state: str) -> list[tuple[str, str, str, tuple[str, ...]]
 
 def _differ_in_transitions_only(spec: Spec, other: Spec) -> bool:
     return dataclasses.replace(other, transitions=spec.transitions) == spec
+
+
+class _Mixed(NamedTuple):
+    """What the edges of a configuration in a state whose rule changed take from ``like``."""
+
+    config: int  # the same configuration in ``like``
+    classes: list[int]  # the state's class groups here
+    same: list[bool]  # per class: its rows are unchanged
+    position: list[int]  # per class: its edge in a configuration of ``like`` in that state
+    renumber: list[int]  # ``like``'s transition indices here (-1 last)
+
+
+class _Plan(NamedTuple):
+    """How the edges of a configuration in a state whose rule changed are made from those of
+    the same configuration of the graph laid under (positions in the state's class groups)."""
+
+    classes: list[int]  # the state's class groups here
+    picks: list[int]  # per edge here (the invalid one last): the edge there it starts from
+    relabel: list[int]  # the edges whose class differs from the one picked
+    computed: list[int]  # the edges of classes whose rows changed: computed
+    renumbered: bool  # whether transitions have other indices here
 
 
 _HELD: Any = object()
@@ -419,12 +544,16 @@ class _Builder:
             groups.append(sorted(seen.values()))
         return groups, members
 
-    def explore(self) -> Abstraction:
-        sup, held = self.sup, self.held
-        if self._grouped is None:  # the same for every graph of this builder
+    def _groups(self) -> tuple[Any, list[list[int]], list[list[int]]]:
+        """Atoms, class groups and members (the same for every graph of this builder)."""
+        if self._grouped is None:
             atoms = self.base.atoms if self.base is not None else self._input_atoms()
             self._grouped = (atoms, *self._class_groups(atoms))
-        atoms, groups, members = self._grouped
+        return self._grouped
+
+    def explore(self) -> Abstraction:
+        sup, held = self.sup, self.held
+        atoms, groups, members = self._groups()
         initial = sup.initial()
         start = Config(
             initial.state,
@@ -433,11 +562,7 @@ class _Builder:
         )
         self.index: dict[Config, int] = {start: 0}
         a = Abstraction(sup, self.inputs, self.timers, self.reps, [start], [], [(-1, -1)])
-        for s in range(self.n_states):
-            position = {c: k for k, c in enumerate(groups[s])}
-            a.edge_of_class.append(
-                np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
-            )
+        self._edge_of_class(a, groups, members)
         a.work = _Work(
             spec=self.spec,
             properties=self.properties,
@@ -452,6 +577,7 @@ class _Builder:
             groups=groups,
             members=members,
             configs=self.index,
+            cache={},
         )
         copy = self._copier(a) if self.like is not None else None
         origin: list[int] = []
@@ -467,20 +593,94 @@ class _Builder:
             a.origin = origin
         return a
 
+    def _edge_of_class(
+        self, a: Abstraction, groups: list[list[int]], members: list[list[int]]
+    ) -> None:
+        for s in range(self.n_states):
+            position = {c: k for k, c in enumerate(groups[s])}
+            a.edge_of_class.append(
+                np.array([position[r] for r in members[s]] + [len(groups[s])], dtype=np.int32)
+            )
+
+    def patch(self) -> Abstraction:
+        """The graph of :func:`patched`: breadth-first from the initial configuration, the
+        edges of ``like``'s configurations in unchanged states taken as they are, the others
+        computed (a class whose rows are unchanged copied from ``like``)."""
+        like, base = self.like, self.base
+        assert like is not None and base is not None
+        _, groups, members = self._groups()
+        n = len(like.configs)
+        configs, kept, parent = list(like.configs), list(like.edges), [(-1, -1)] * n
+        a = Abstraction(self.sup, self.inputs, self.timers, self.reps, configs, kept, parent)
+        self._edge_of_class(a, groups, members)
+        self.index = dict(base.configs)
+        names = {t.name: t.index for t in self.spec.transitions}
+        renumber = [names.get(t.name, -1) for t in like.sup.spec.transitions] + [-1]
+        unchanged = self._unchanged_classes(renumber)
+        self._renumber = renumber
+        plans: dict[int, _Plan] = {}
+        theirs = _summary(like)
+        origin = list(range(n))
+        seen = [False] * n  # entered the queue: reachable
+        seen[0] = True
+        added: dict[int, list[Edge]] = {}
+        queue, unused = deque([0]), deque[int]()
+        while queue:
+            i = queue.popleft()
+            cfg = a.configs[i]
+            if i < n and cfg.state not in self.fresh:
+                successors = theirs.targets[i]
+            else:
+                plan = plans.get(cfg.state) if i < n else None
+                if plan is None and i < n and cfg.state in unchanged:
+                    plan = plans[cfg.state] = self._plan(cfg.state, unchanged, renumber)
+                if plan is None:
+                    edges = self._edges(a, i, groups[cfg.state], unused)
+                else:
+                    edges = self._laid(a, i, plan, unused)
+                if i < n:
+                    a.edges[i], origin[i] = edges, -1
+                else:
+                    added[i] = edges
+                seen += [False] * (len(a.configs) - len(seen))  # new ones (their parent set)
+                successors = _targets(edges)
+            for j, k in successors:
+                if not seen[j]:
+                    seen[j] = True
+                    if j < n:
+                        a.parent[j] = (i, k)
+                    queue.append(j)
+        a.edges += [added[i] for i in range(n, len(a.configs))]
+        origin += [-1] * (len(a.configs) - n)
+        a.origin = origin
+        a.patch = Patch(like, seen, renumber)
+        return a
+
     def _copier(self, a: Abstraction) -> Callable[[int, deque[int]], tuple[list[Edge], int] | None]:
-        """Copies the edges of a configuration from ``like`` where its state's rule is the
-        same there: (edges, the configuration of ``like``), or None."""
+        """Copies the edges of a configuration from ``like``: all of them where its state's
+        rule is the same there, (edges, the configuration of ``like``); in a state whose rule
+        changed, those of the classes whose rows did not, the others computed, (edges, -1);
+        None for a configuration ``like`` does not have."""
         like = self.like
         assert like is not None and self.base is not None
         theirs = self.base.configs
         names = {t.name: t.index for t in self.spec.transitions}
         renumber = [names.get(t.name, -1) for t in like.sup.spec.transitions] + [-1]
+        unchanged = self._unchanged_classes(renumber) if self.widening is None else {}
+        groups = self._grouped[1] if self._grouped is not None else []
+        positions = [p.tolist() for p in like.edge_of_class]
 
         def copy(i: int, queue: deque[int]) -> tuple[list[Edge], int] | None:
             cfg = a.configs[i]
-            j = theirs.get(cfg) if cfg.state not in self.fresh else None
+            j = theirs.get(cfg)
             if j is None:
                 return None
+            if cfg.state in self.fresh:
+                same = unchanged.get(cfg.state)
+                if same is None:
+                    return None
+                mixed = _Mixed(j, groups[cfg.state], same, positions[cfg.state], renumber)
+                return self._mixed(a, i, mixed, queue), -1
             edges: list[Edge] = []
             for e in like.edges[j]:
                 nxt = like.configs[e.target]
@@ -498,6 +698,100 @@ class _Builder:
             return edges, j
 
         return copy
+
+    def _unchanged_classes(self, renumber: list[int]) -> dict[int, list[bool]]:
+        """Per state whose rule changed: for each class, whether its rows (target, resets and
+        transition, in every timer region) are those of ``like``'s rule."""
+        assert self.base is not None
+        mine, theirs = self.rules, self.base.rules
+        renumbered = np.array(renumber, dtype=np.int64)
+        out: dict[int, list[bool]] = {}
+        for s in self.fresh:
+            same = (
+                (mine.target[s] == theirs.target[s]).all(axis=0)
+                & (mine.transition[s] == renumbered[theirs.transition[s]]).all(axis=0)
+                & (mine.reset[s] == theirs.reset[s]).all(axis=(0, 2))
+            )
+            out[s] = same.tolist()
+        return out
+
+    def _mixed(
+        self,
+        a: Abstraction,
+        i: int,
+        theirs: _Mixed,
+        queue: deque[int],
+    ) -> list[Edge]:
+        """The edges of configuration ``i`` in a state whose rule changed: a class whose rows
+        are unchanged takes its tick from the edge of its group in ``like``'s configuration
+        (the same target, counts, transition and outputs), the others are computed; the invalid
+        tick does not depend on the transitions."""
+        like = self.like
+        assert like is not None
+        cfg = a.configs[i]
+        same, position, renumber = theirs.same, theirs.position, theirs.renumber
+        changed = [c for c in theirs.classes if not same[c]]
+        ticks = self._ticks(cfg, changed, cfg.counts) if changed else []
+        computed = {c: (nxt, taken, outputs) for c, nxt, taken, outputs in ticks}
+        their_edges = like.edges[theirs.config]
+        edges: list[Edge] = []
+        for c in theirs.classes:
+            got = computed.get(c)
+            if got is None:
+                e = their_edges[position[c]]
+                nxt, taken, outputs = like.configs[e.target], renumber[e.transition], e.outputs
+            else:
+                nxt, taken, outputs = got
+            edges.append(Edge(c, self._successor(a, nxt, i, len(edges), queue), taken, outputs))
+        e = their_edges[-1]
+        nxt = like.configs[e.target]
+        edges.append(Edge(INVALID, self._successor(a, nxt, i, len(edges), queue), -1, e.outputs))
+        return edges
+
+    def _plan(self, s: int, unchanged: dict[int, list[bool]], renumber: list[int]) -> _Plan:
+        """How the edges of a configuration of ``like`` in state ``s`` (whose rule changed)
+        are made from its edges there (see :meth:`_laid`)."""
+        like = self.like
+        assert like is not None and like.work is not None
+        classes, same = self._groups()[1][s], unchanged[s]
+        position = like.edge_of_class[s].tolist()
+        theirs = like.work.groups[s]  # the class of each edge there
+        picks = [position[c] for c in classes] + [position[INVALID]]
+        return _Plan(
+            classes=classes,
+            picks=picks,
+            relabel=[k for k, c in enumerate(classes) if same[c] and theirs[picks[k]] != c],
+            computed=[k for k, c in enumerate(classes) if not same[c]],
+            renumbered=renumber != [*range(len(renumber) - 1), -1],
+        )
+
+    def _laid(self, a: Abstraction, i: int, plan: _Plan, queue: deque[int]) -> list[Edge]:
+        """The edges of ``like``'s configuration ``i`` in a state whose rule changed, in a
+        graph laid over ``like``: a class whose rows are unchanged takes its tick from the edge
+        of its group there (the same target, counts, transition and outputs; targets keep
+        their indices), the others are computed; the invalid tick does not depend on the
+        transitions."""
+        like = self.like
+        assert like is not None
+        cfg = a.configs[i]
+        theirs = like.edges[i]
+        edges = [theirs[k] for k in plan.picks]
+        if plan.renumbered:
+            renumber = self._renumber
+            edges = [
+                e
+                if renumber[e.transition] == e.transition
+                else e._replace(transition=renumber[e.transition])
+                for e in edges
+            ]
+        for k in plan.relabel:
+            edges[k] = edges[k]._replace(cls=plan.classes[k])
+        if plan.computed:
+            changed = [plan.classes[k] for k in plan.computed]
+            ticks = self._ticks(cfg, changed, cfg.counts)
+            for k, (c, nxt, taken, outputs) in zip(plan.computed, ticks, strict=True):
+                edges[k] = Edge(c, self._successor(a, nxt, i, k, queue), taken, outputs)
+        return edges
 
     def widen(self, widening: Widening) -> None:
         """Build the folded graph of ``widening`` instead of the supervisor's own."""
@@ -522,6 +816,9 @@ class _Builder:
         targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before)
         chosen = np.array(classes, dtype=np.intp)
         out = []
+        table, holding, memory = self.out_table, self.holding, cfg.memory
+        # Classes share few distinct (target, counts, outputs): each made once.
+        made: dict[tuple[Any, ...], tuple[Config, tuple[Value, ...]]] = {}
         for c, target, after, taken in zip(
             classes,
             targets[0, chosen].tolist(),
@@ -529,9 +826,14 @@ class _Builder:
             transitions[0, chosen].tolist(),
             strict=True,
         ):
-            raw = self.out_table[target][c]
-            outputs = self._filled(raw, cfg.memory) if self.holding[target][c] else raw
-            out.append((c, Config(target, tuple(after), self._remembered(outputs)), taken, outputs))
+            raw = table[target][c]
+            key = (target, *after, raw)
+            got = made.get(key)
+            if got is None:
+                outputs = self._filled(raw, memory) if holding[target][c] else raw
+                nxt = Config(target, tuple(after), self._remembered(outputs))
+                got = made[key] = (nxt, outputs)
+            out.append((c, got[0], taken, got[1]))
         return out
 
     def _widened(

@@ -27,7 +27,7 @@ from automaton import Spec, Supervisor, compile
 from automaton import expr as ex
 from automaton.analysis import Codegen
 from automaton.model import RealDomain
-from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build
+from verify.check.abstraction import INVALID, Abstraction, Edge, Widening, build, patched
 from verify.check.evaluator import Evaluator
 from verify.check.fair import MonitorStep, fair_event, fair_lasso, satisfiable
 from verify.logic.ltl import Atom, Unary, atoms, future_free
@@ -127,13 +127,6 @@ def _counterexample(
     return Counterexample(samples, steps, loop_start)
 
 
-def _edges(a: Abstraction) -> Iterator[tuple[int, Edge]]:
-    """Every edge, configurations in breadth-first order (so the first hit is the shallowest)."""
-    for i, edges in enumerate(a.edges):
-        for e in edges:
-            yield i, e
-
-
 def _first(a: Abstraction, values: list[list[bool]]) -> tuple[int, Edge] | None:
     """The first edge (breadth-first) where a column of :meth:`Evaluator.values` is true."""
     for i, row in enumerate(values):
@@ -162,14 +155,26 @@ def _invariant(a: Abstraction, p: Property, ev: Evaluator) -> Result:
         row = values[i]
         if all(row):
             continue
-        for k, edge in enumerate(edges):
-            if row[k] or (edge.cls == INVALID and skip_invalid):
-                continue
-            cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+        k = _first_false(row, edges, skip_invalid)
+        if k is not None:
+            cex = _counterexample(a, [*a.path_to(i), (i, edges[k])])
             return Result(
                 p.name, p.kind, "fails", f"violated at tick {len(cex.steps) - 1}", cex, line=p.line
             )
     return Result(p.name, p.kind, "holds", line=p.line)
+
+
+def _first_false(row: list[bool], edges: list[Edge], skip_invalid: bool) -> int | None:
+    """The first edge where ``row`` is false (the invalid tick skipped if so told)."""
+    k = 0  # the values are bools (see ``Evaluator.values``)
+    while True:
+        try:
+            k = row.index(False, k)  # a C scan: rows are long, false values rare
+        except ValueError:
+            return None
+        if not (skip_invalid and edges[k].cls == INVALID):
+            return k
+        k += 1
 
 
 def _reachable(a: Abstraction, p: Property, ev: Evaluator) -> Result:
@@ -228,15 +233,21 @@ def _product(
     a: Abstraction,
     start: Any,
     step: Callable[[Any, int, int], tuple[Any, bool]],
+    ev: Evaluator,
+    reads: list[list[list[bool]]],
 ) -> EdgePath | None:
     """Breadth-first over (configuration, monitor); the shortest path to a violation.
-    ``step(memory, configuration, edge index)`` gives the next memory and whether it broke."""
+    ``step(memory, configuration, edge index)`` gives the next memory and whether it broke,
+    from the memory and the columns ``reads`` alone: of the edges of a configuration that
+    agree on those and on the target, the first stands for all (the same search)."""
     seen: dict[tuple[int, Any], tuple[tuple[int, Any], int, Edge] | None] = {(0, start): None}
     queue = deque([(0, start)])
     while queue:
         node = queue.popleft()
         i, m = node
-        for k, edge in enumerate(a.edges[i]):
+        edges = a.edges[i]
+        for k in ev.distinct_edges(i, reads):
+            edge = edges[k]
             m2, bad = step(m, i, k)
             if bad:
                 path = [(i, edge)]
@@ -277,7 +288,8 @@ def _response(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     within = p.within if p.within is not None else 0
     if not _triggered(trigger):
         return Result(p.name, p.kind, "vacuous", "its 'if' can never hold", line=p.line)
-    path = _product(a, None, _response_step(p, ev))
+    reads = [trigger, ev.values(p.parts["then"])]
+    path = _product(a, None, _response_step(p, ev), ev, reads)
     if path is None:
         return Result(p.name, p.kind, "holds", line=p.line)
     cex = _counterexample(a, path)
@@ -307,7 +319,8 @@ def _precedence_step(p: Property, ev: Evaluator) -> MonitorStep:
 def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
     if not _triggered(ev.values(p.parts["then"])):
         return Result(p.name, p.kind, "vacuous", "its 'then' can never hold", line=p.line)
-    path = _product(a, False, _precedence_step(p, ev))
+    reads = [ev.values(p.parts["before"]), ev.values(p.parts["then"])]
+    path = _product(a, False, _precedence_step(p, ev), ev, reads)
     if path is None:
         return Result(p.name, p.kind, "holds", line=p.line)
     cex = _counterexample(a, path)
@@ -317,8 +330,12 @@ def _precedence(a: Abstraction, p: Property, ev: Evaluator) -> Result:
 # ---------------------------------------------------------------------------- built-in checks
 
 
+def _reached(a: Abstraction) -> set[int]:
+    return {a.configs[i].state for i in a.live()}
+
+
 def _unreachable_states(a: Abstraction) -> Result:
-    reached = {c.state for c in a.configs}
+    reached = _reached(a)
     missing = [n for k, n in enumerate(a.sup.state_names) if k not in reached]
     if missing:
         return Result(
@@ -329,13 +346,13 @@ def _unreachable_states(a: Abstraction) -> Result:
 
 def _dead_transitions(a: Abstraction) -> Result:
     spec = a.sup.spec
-    fired = {e.transition for edges in a.edges for e in edges}
+    fired = set().union(*(a.fired(i) for i in a.live()))
     dead = [tr for tr in spec.transitions if tr.index not in fired]
     if not dead:
         return Result("dead_transitions", "builtin", "holds")
 
     gen = Codegen(spec)
-    reached = {c.state for c in a.configs}
+    reached = _reached(a)
     notes = []
     region_counts = [
         list(c)
@@ -364,14 +381,19 @@ def _dead_transitions(a: Abstraction) -> Result:
 def reaching(
     a: Abstraction, states: set[int], usable: Callable[[int, Edge], bool] | None = None
 ) -> set[int]:
-    """The configurations of ``a`` with a path to one in ``states`` (state indices), along
-    edges ``usable(configuration, edge)`` allows (every edge without it)."""
+    """The reachable configurations of ``a`` with a path to one in ``states`` (state
+    indices), along edges ``usable(configuration, edge)`` allows (every edge without it)."""
     back: list[list[int]] = [[] for _ in a.configs]
-    for i, edges in enumerate(a.edges):
-        for e in edges:
-            if usable is None or usable(i, e):
+    live = a.live()
+    for i in live:
+        if usable is None:
+            for j, _ in a.targets(i):
+                back[j].append(i)
+            continue
+        for e in a.edges[i]:
+            if usable(i, e):
                 back[e.target].append(i)
-    good = {i for i, c in enumerate(a.configs) if c.state in states}
+    good = {i for i in live if a.configs[i].state in states}
     queue = deque(good)
     while queue:
         j = queue.popleft()
@@ -388,7 +410,7 @@ def _traps(a: Abstraction) -> Result:
     if not finals:
         return Result("traps", "builtin", "holds", "no final state declared")
     good = reaching(a, finals)
-    traps = [i for i in range(len(a.configs)) if i not in good]
+    traps = [i for i in a.live() if i not in good]
     if not traps:
         return Result("traps", "builtin", "holds")
     first = traps[0]
@@ -412,14 +434,15 @@ def _output_ranges(a: Abstraction) -> Result:
         if isinstance(o.domain, RealDomain)
     ]
     seen: set[tuple[Any, ...]] = set()  # edges share few distinct outputs
-    for i, edge in _edges(a):
-        if edge.outputs in seen:
-            continue
-        seen.add(edge.outputs)
-        for k, name, d in bounds:
-            v = edge.outputs[k]
-            if isinstance(v, float) and not d.min <= v <= d.max:
-                cex = _counterexample(a, [*a.path_to(i), (i, edge)])
+    for i in a.live():
+        for outputs, m in a.distinct_outputs(i):
+            if outputs in seen:
+                continue
+            seen.add(outputs)
+            broken = _out_of_range(outputs, bounds)
+            if broken is not None:
+                name, v, d = broken
+                cex = _counterexample(a, [*a.path_to(i), (i, a.edges[i][m])])
                 return Result(
                     "output_ranges",
                     "builtin",
@@ -428,6 +451,16 @@ def _output_ranges(a: Abstraction) -> Result:
                     cex,
                 )
     return Result("output_ranges", "builtin", "holds")
+
+
+def _out_of_range(
+    outputs: tuple[Any, ...], bounds: list[tuple[int, str, RealDomain]]
+) -> tuple[str, float, RealDomain] | None:
+    for k, name, d in bounds:
+        v = outputs[k]
+        if isinstance(v, float) and not d.min <= v <= d.max:
+            return name, v, d
+    return None
 
 
 def _holds_on_every_prefix(a: Abstraction, p: Property, ev: Evaluator) -> bool:
@@ -618,10 +651,15 @@ def abstraction_of(
     *,
     like: Abstraction | None = None,
     widen: Widening | None = None,
+    patch: bool = False,
 ) -> Abstraction:
     """The abstraction ``check`` uses: guards, outputs, properties and assumptions (``like``
-    and ``widen``: see :func:`~verify.check.abstraction.build`)."""
+    and ``widen``: see :func:`~verify.check.abstraction.build`; ``patch``: laid over
+    ``like``, see :func:`~verify.check.abstraction.patched`: the verdicts of the graph
+    built from scratch, their messages and counterexamples possibly others)."""
     properties = [*parse_properties(spec), *parse_assumptions(spec)]
+    if patch and like is not None and widen is None:
+        return patched(sup or compile(spec), properties, like)
     return build(sup or compile(spec), properties, like=like, widen=widen)
 
 

@@ -3,6 +3,8 @@ the lasso search and the batched product read."""
 
 from __future__ import annotations
 
+import itertools
+import operator
 from collections.abc import Callable
 from typing import Any
 
@@ -20,21 +22,32 @@ __all__ = ["EdgeColumns", "Evaluator", "distinct"]
 class Evaluator:
     """Property parts as functions of an edge of the abstraction.
 
-    ``like`` is the evaluator of the abstraction ``a`` was built like (``build(like=...)``):
-    a configuration whose edges ``a`` copied from it takes its values from there too (the same
-    edges, the same property functions), computed there once for every build like it.
+    ``like`` is the evaluator of the abstraction ``a`` was built like (``build(like=...)``
+    or ``patched``): a configuration whose edges ``a`` copied from it takes its values from
+    there too (the same edges, the same property functions), computed there once for every
+    build like it. In a patched graph a configuration that no run reaches has no values (an
+    empty row), so that what scans every row sees only reachable ticks.
     """
 
     def __init__(self, a: Abstraction, like: Evaluator | None = None) -> None:
         self.a = a
-        self.gen = PropertyCodegen(a.sup.spec)
         self.inputs = set(a.sup.spec.inputs)
         self._args: list[list[tuple[Any, ...]]] | None = None
         self._columns: dict[str, list[list[bool]]] = {}
         self.like = like if a.origin is not None else None
+        # A graph built like another has its spec but for the transitions, which no
+        # property function reads: the same functions.
+        self.gen: PropertyCodegen = (
+            self.like.gen if self.like is not None else PropertyCodegen(a.sup.spec)
+        )
+        if a.patch is not None and self.like is None:
+            raise ValueError("a patched graph is evaluated like the graph it was laid over")
         self._matched: dict[int, list[tuple[int, int]]] = {}
         self._positions: dict[int, list[int]] = {}
         self._edges: EdgeColumns | None = None
+        self._distinct: dict[tuple[int, ...], list[int]] = {}
+        # A patched graph's edges computed anew (see ``_computed_edges``).
+        self._computed: tuple[EdgeColumns, np.ndarray, np.ndarray] | None = None
 
     def edges(self) -> EdgeColumns:
         """Every edge as flat columns, and expressions evaluated on all of them (made once)."""
@@ -69,7 +82,7 @@ class Evaluator:
         return self._args
 
     def values(self, node: ex.Expr) -> list[list[bool]]:
-        """``node`` on every edge, per configuration; memoised by its text."""
+        """``node`` on every edge (bools), per configuration; memoised by its text."""
         key = ex.unparse(node)
         got = self._columns.get(key)
         if got is None:
@@ -78,6 +91,10 @@ class Evaluator:
                 ends = np.cumsum([len(es) for es in self.a.edges]).tolist()
                 got = [flat[e - len(es) : e] for e, es in zip(ends, self.a.edges, strict=True)]
             else:
+                if self.a.patch is not None:
+                    got = self._laid_over(node)
+                    self._columns[key] = got
+                    return got
                 fn = self.gen.property_function(node)
                 theirs = self.like.values(node)
                 arguments = self.edge_arguments
@@ -88,9 +105,80 @@ class Evaluator:
                         continue
                     pairs = zip(self.a.edges[i], self._matches(i), strict=True)
                     got.append(
-                        [fn(*arguments(i, e)) if k < 0 else theirs[k][m] for e, (k, m) in pairs]
+                        [
+                            bool(fn(*arguments(i, e))) if k < 0 else theirs[k][m]
+                            for e, (k, m) in pairs
+                        ]
                     )
             self._columns[key] = got
+        return got
+
+    def _laid_over(self, node: ex.Expr) -> list[list[bool]]:
+        """:meth:`values` on a patched graph: a configuration it keeps takes its values from
+        the graph it was laid over, and so does an edge of one computed anew that is the
+        edge at its place there; the other edges are evaluated all at once."""
+        a, patch = self.a, self.a.patch
+        assert patch is not None and a.origin is not None and self.like is not None
+        theirs = self.like.values(node)
+        if self._computed is None:
+            self._computed = self._computed_edges()
+        columns, take, fresh = self._computed
+        values = self.like.edges().truth(node)[take]
+        if columns.n:
+            values[fresh] = columns.truth(node)
+        flat = values.tolist()
+        got: list[list[bool]] = []
+        start = 0
+        for i, j in enumerate(a.origin):
+            if not patch.live[i]:  # no run here: no tick to judge
+                got.append([])
+            elif j >= 0:  # every edge kept
+                got.append(theirs[j])
+            else:
+                end = start + len(a.edges[i])
+                got.append(flat[start:end])
+                start = end
+        return got
+
+    def _computed_edges(self) -> tuple[EdgeColumns, np.ndarray, np.ndarray]:
+        """The edges of a patched graph's configurations computed anew, in order: per edge,
+        where to take its value in the flat columns of the graph it was laid over, and
+        which edges are not the edge at their place there, with their columns."""
+        a = self.a
+        assert a.origin is not None and a.patch is not None and self.like is not None
+        under = self.like.a.edges
+        start = self.like.edges().edge_start.tolist()
+        take: list[np.ndarray] = []
+        flat: list[tuple[int, Edge]] = []
+        for i, j in enumerate(a.origin):
+            if j >= 0 or not a.patch.live[i]:
+                continue
+            edges = a.edges[i]
+            theirs = under[i] if i < len(under) else []
+            same = np.zeros(len(edges), dtype=bool)
+            shared = min(len(edges), len(theirs))
+            same[:shared] = np.fromiter(map(operator.is_, edges, theirs), bool, shared)
+            at = np.arange(len(edges)) + (start[i] if theirs else 0)
+            take.append(np.where(same, at, -1))
+            flat += zip(itertools.repeat(i), itertools.compress(edges, ~same))
+        at = np.concatenate(take) if take else np.zeros(0, dtype=np.intp)
+        fresh = at < 0
+        return EdgeColumns(a, self, flat), np.maximum(at, 0), fresh
+
+    def distinct_edges(self, i: int, columns: list[list[list[bool]]]) -> list[int]:
+        """The edges of configuration ``i`` that differ in their target or in a value of
+        ``columns`` (columns of :meth:`values`): the first of each, in edge order. Made once
+        per configuration a patched graph keeps, for every graph laid over the same one."""
+        rows = [c[i] for c in columns]
+        patch, origin = self.a.patch, self.a.origin
+        kept = patch is not None and origin is not None and origin[i] >= 0
+        # The rows of a kept configuration are those of the graph it was laid over (alive
+        # as long as its evaluator, as ours are as long as this one).
+        cache = self.like._distinct if kept and self.like is not None else self._distinct
+        key = (i, *(id(row) for row in rows))
+        got = cache.get(key)
+        if got is None:
+            got = cache[key] = _first_distinct(self.a.edges[i], rows)
         return got
 
     def _matches(self, i: int) -> list[tuple[int, int]]:
@@ -113,7 +201,7 @@ class Evaluator:
             for e in a.edges[i]:
                 m = position[e.cls]  # INVALID (-1) is the last entry
                 t = theirs.edges[j][m]
-                same = (
+                same = t is e or (
                     t.cls == e.cls
                     and t.outputs == e.outputs
                     and theirs.configs[t.target] == a.configs[e.target]
@@ -147,14 +235,21 @@ class EdgeColumns:
     on those agree on its value, so it is called once per distinct reading (values compared
     with ``==``, which is how the functions compare them) and the result spread by numpy."""
 
-    def __init__(self, a: Abstraction, ev: Evaluator) -> None:
+    def __init__(
+        self, a: Abstraction, ev: Evaluator, flat: list[tuple[int, Edge]] | None = None
+    ) -> None:
+        """``flat``: only these edges, (configuration, edge), instead of every edge."""
         self.a, self.ev = a, ev
         spec = a.sup.spec
         self.edge_count = np.array([len(e) for e in a.edges], dtype=np.intp)
         self.edge_start = np.cumsum(self.edge_count) - self.edge_count
-        self.flat: list[tuple[int, Edge]] = [(i, e) for i, es in enumerate(a.edges) for e in es]
+        if flat is None:
+            flat = [(i, e) for i, es in enumerate(a.edges) for e in es]
+            source = np.repeat(np.arange(len(a.edges)), self.edge_count)
+        else:
+            source = np.array([i for i, _ in flat], dtype=np.intp)
+        self.flat: list[tuple[int, Edge]] = flat
         self.n = len(self.flat)
-        source = np.repeat(np.arange(len(a.edges)), self.edge_count)
         cls = np.array([e.cls for _, e in self.flat], dtype=np.intp)
         self.target = np.array([e.target for _, e in self.flat], dtype=np.intp)
         self.transition = np.array([e.transition for _, e in self.flat], dtype=np.intp)
@@ -204,6 +299,13 @@ class EdgeColumns:
 
 
 _PROJECTED = ("i_", "o_", "po", "c_", "pc")
+
+
+def _first_distinct(edges: list[Edge], rows: list[list[bool]]) -> list[int]:
+    first: dict[tuple[Any, ...], int] = {}
+    for k, key in enumerate(zip([e.target for e in edges], *rows, strict=True)):
+        first.setdefault(key, k)
+    return list(first.values())
 
 
 def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:

@@ -159,8 +159,13 @@ def monitored(a: Abstraction, start: Any, step: MonitorStep) -> Monitored:
         events.append(seen)
     base = [cfg for cfg, _ in nodes]
     product = dataclasses.replace(
-        a, configs=[a.configs[b] for b in base], edges=edges, parent=parent, work=None,
+        a,
+        configs=[a.configs[b] for b in base],
+        edges=edges,
+        parent=parent,
+        work=None,
         origin=None,
+        patch=None,
     )
     return Monitored(product, base, events)
 

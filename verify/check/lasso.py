@@ -108,7 +108,9 @@ class _LassoSearch:
             (1 << (first_fair + n_justice + 1 + 2 * k), 1 << (first_fair + n_justice + 2 + 2 * k))
             for k in range(len(fairness.responses))
         ]
-        self.values: dict[int, list[tuple[bool, ...]]] = {}  # atom values per config, per edge
+        # Per configuration, its edges that differ in target or atom values (the first of
+        # each), with those values: the others repeat them for every memory.
+        self.values: dict[int, list[tuple[Edge, tuple[bool, ...]]]] = {}
         self.vectors: dict[tuple[int, tuple[bool, ...]], list[tuple[Edge, int, Any]]] = {}
         self.parent: dict[ProductNode, tuple[ProductNode | None, int, Edge]] = {}
         self.graph: dict[ProductNode, list[ProductEdge]] = {}
@@ -153,12 +155,15 @@ class _LassoSearch:
         if got is not None:
             return got
         if cfg not in self.values:
+            edges = self.a.edges[cfg]
             columns = [self.atom_values(x, cfg) for x in self.atoms]
-            self.values[cfg] = (
-                list(zip(*columns, strict=True)) if columns else [()] * len(self.a.edges[cfg])
-            )
+            rows = zip(*columns, strict=True) if columns else (() for _ in edges)
+            first: dict[tuple[int, tuple[bool, ...]], Edge] = {}
+            for edge, vals in zip(edges, rows, strict=True):
+                first.setdefault((edge.target, vals), edge)
+            self.values[cfg] = [(edge, vals) for (_, vals), edge in first.items()]
         seen: dict[Any, tuple[Edge, int, Any]] = {}
-        for edge, vals in zip(self.a.edges[cfg], self.values[cfg], strict=True):
+        for edge, vals in self.values[cfg]:
             bits, nxt = self._bits(vals, memory)
             seen.setdefault((edge.target, bits, nxt), (edge, bits, nxt))
         got = self.vectors[key] = list(seen.values())

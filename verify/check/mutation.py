@@ -16,8 +16,10 @@ equivalent to the spec or a hole in the suite.
 from __future__ import annotations
 
 import dataclasses
+import gc
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from fractions import Fraction
 from multiprocessing import get_context
@@ -214,11 +216,36 @@ def mutation_run(
 
     ``progress(done, total)`` is called after each mutant. ``workers`` > 1 judges mutants in
     a process pool; the result is the same (mutants are independent and merged in order).
-    Each mutant is built from the spec's abstraction (``share``): its partitions, and the
+    Each mutant's graph is laid over the spec's (``share``, see
+    :func:`~verify.check.abstraction.patched`): its partitions, configurations, and the
     rule's rows, class groups, edges and property values of every state the mutation leaves
-    alone; ``share=False`` builds every mutant from scratch (the same run, slower).
+    alone, only what the mutation changes computed and only what a run reaches judged;
+    ``share=False`` builds and checks every mutant from scratch (the same run, slower).
     """
-    base = _verdicts(baseline or check(spec))
+    with _few_collections():
+        return _run(spec, _verdicts(baseline or check(spec)), progress, workers, share)
+
+
+@contextmanager
+def _few_collections() -> Iterator[None]:
+    """The cyclic collector seldom: the mutants' graphs are hundreds of thousands of small
+    objects, freed by reference counting, that its frequent passes would scan again and
+    again (a third of the run)."""
+    before = gc.get_threshold()
+    gc.set_threshold(50_000, 20, 100)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
+
+
+def _run(
+    spec: Spec,
+    base: dict[str, str],
+    progress: Callable[[int, int], None] | None,
+    workers: int,
+    share: bool,
+) -> MutationRun:
     original = _Original(spec, share)
     every = list(mutants(spec))
     verdicts: list[tuple[str, str | None]] = []
@@ -271,7 +298,7 @@ def _judge(m: Mutant, base: dict[str, str], original: _Original) -> tuple[str, s
     """``equivalent``, ``killed`` (with the first result that broke, cheapest first) or
     ``survivor``."""
     try:
-        a = abstraction_of(m.spec, like=original.a)
+        a = abstraction_of(m.spec, like=original.a, patch=True)
         if _equivalent(a, original.behaviour):  # the same graph: no property tells them apart
             return "equivalent", None
         broken = next(
@@ -293,6 +320,7 @@ _REMEMBERED: list[Any] = []  # in a pool worker: the spec's verdicts and its abs
 
 
 def _remember(base: dict[str, str], spec: Spec, share: bool) -> None:
+    gc.set_threshold(50_000, 20, 100)  # as in the parent (see ``_few_collections``)
     _REMEMBERED[:] = [base, _Original(spec, share)]
 
 
@@ -302,10 +330,38 @@ def _judge_remembered(m: Mutant) -> tuple[str, str | None]:
 
 def _equivalent(a: Abstraction, reference: tuple[Any, ...]) -> bool:
     """``_behaviour(a) == reference``, the configurations compared first (cheap, and they
-    differ for most mutants)."""
+    differ for most mutants). A patched graph is the one it was laid over when it reaches
+    every configuration of it and no other, with the same edges where they were computed."""
+    if a.patch is not None:
+        return _same_as_under(a)
     if a.configs != reference[0]:
         return False
     return _behaviour(a) == reference
+
+
+def _same_as_under(a: Abstraction) -> bool:
+    assert a.patch is not None and a.origin is not None
+    like = a.patch.like
+    if len(a.configs) != len(like.configs) or not all(a.patch.live):
+        return False
+    here = _names(a)
+    there = _names(like)
+    return all(
+        _edge_behaviour(a.edges[i], here) == _edge_behaviour(like.edges[i], there)
+        for i, j in enumerate(a.origin)
+        if j < 0
+    )
+
+
+def _names(a: Abstraction) -> list[str]:
+    return [t.name for t in a.sup.spec.transitions]
+
+
+def _edge_behaviour(edges: list[Any], names: list[str]) -> tuple[Any, ...]:
+    return tuple(
+        (e.cls, e.target, names[e.transition] if e.transition >= 0 else None, e.outputs)
+        for e in edges
+    )
 
 
 def _bisimilar(a: Abstraction, b: Abstraction) -> bool:
@@ -324,11 +380,11 @@ def _bisimilar(a: Abstraction, b: Abstraction) -> bool:
     count = int(block.max()) + 1  # labels are numbered densely from 0
     while True:
         signature = np.column_stack([block, out, block[target]])
-        _, refined = np.unique(signature, axis=0, return_inverse=True)
-        refined = refined.ravel()
-        if int(refined.max()) + 1 == count:
+        ids: dict[bytes, int] = {}  # each distinct row numbered as it first appears
+        refined = np.array([ids.setdefault(row.tobytes(), len(ids)) for row in signature])
+        if len(ids) == count:
             return bool(refined[0] == refined[offset])
-        block, count = refined, int(refined.max()) + 1
+        block, count = refined, len(ids)
 
 
 def _observable(
@@ -342,7 +398,11 @@ def _observable(
     )
     out = np.zeros((len(a.configs), n_classes), dtype=np.int64)
     target = np.zeros((len(a.configs), n_classes), dtype=np.int64)
+    live = a.patch.live if a.patch is not None else None
     for k, (config, edges) in enumerate(zip(a.configs, a.edges, strict=True)):
+        if live is not None and not live[k]:  # no run reaches it (its edges may be stale)
+            target[k] = k
+            continue
         position = a.edge_of_class[config.state]
         out[k] = [outputs.setdefault(edges[j].outputs, len(outputs)) for j in position]
         target[k] = [edges[j].target for j in position]
@@ -351,16 +411,10 @@ def _observable(
 
 def _behaviour(a: Abstraction) -> tuple[Any, ...]:
     """The abstraction as data independent of transition order: configurations and edges."""
-    names = [t.name for t in a.sup.spec.transitions]
+    names = _names(a)
     return (
         list(a.configs),
         tuple(tuple(p.cuts) for p in a.inputs),
         tuple(tuple(t.cuts) for t in a.timers),
-        tuple(
-            tuple(
-                (e.cls, e.target, names[e.transition] if e.transition >= 0 else None, e.outputs)
-                for e in edges
-            )
-            for edges in a.edges
-        ),
+        tuple(_edge_behaviour(edges, names) for edges in a.edges),
     )

@@ -6,16 +6,17 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from hypothesis import HealthCheck, given, settings
 
 from automaton import Spec, UnsupportedSpecError, compile, load, loads
 from tests.paths import ROOT, SPEC
 from tests.specgen import specs
-from verify.check.abstraction import Abstraction
-from verify.check.checker import abstraction_of, results
+from verify.check.abstraction import Abstraction, Edge
+from verify.check.checker import abstraction_of, check, results
 from verify.check.evaluator import Evaluator
-from verify.check.mutation import mutants, mutation_run
+from verify.check.mutation import _judge, _Original, mutants, mutation_run
 
 TINY = """\
 taskvet: 1
@@ -155,6 +156,85 @@ def test_workers_and_progress_give_the_same_run() -> None:
     assert seen == [(k, total) for k in range(total + 1)]
 
 
+def _same_reachable(laid: Abstraction, scratch: Abstraction) -> None:
+    """What a run of the patched graph reaches is the graph built from scratch, up to the
+    numbering of configurations and transitions."""
+    assert laid.patch is not None
+    live = laid.live()
+    assert sorted(laid.configs[i] for i in live) == sorted(scratch.configs)
+    assert laid.configs[0] == scratch.configs[0]
+    index = {c: k for k, c in enumerate(scratch.configs)}
+    here = [t.name for t in scratch.sup.spec.transitions]
+    under = [t.name for t in laid.patch.like.sup.spec.transitions]
+    for i in live:
+        names = under if laid.origin is not None and laid.origin[i] >= 0 else here
+        mine = [_seen(e, laid, names) for e in laid.edges[i]]
+        theirs = [_seen(e, scratch, here) for e in scratch.edges[index[laid.configs[i]]]]
+        assert mine == theirs
+        # The checks' summaries of a configuration are those of its edges here.
+        assert {here[t] for t in laid.fired(i) if t >= 0} == {n for _, _, n, _ in mine if n}
+        assert [laid.configs[j] for j, _ in laid.targets(i)] == list(
+            dict.fromkeys(c for _, c, _, _ in mine)
+        )
+    assert laid.parent[0] == (-1, -1)
+    for i in live[1:]:  # every reachable configuration has a path from the initial one
+        assert laid.path_to(i)[-1][1].target == i
+
+
+def _seen(e: Edge, a: Abstraction, names: list[str]) -> tuple[Any, ...]:
+    taken = names[e.transition] if e.transition >= 0 else None
+    return (e.cls, a.configs[e.target], taken, e.outputs)
+
+
+def _verdicts(spec: Spec, a: Abstraction, like: Evaluator | None = None) -> list[tuple[str, str]]:
+    return [(r.name, r.status) for r in results(spec, a, like=like)]
+
+
+def test_patched_mutants_of_the_tiny_spec_are_their_graphs_built_from_scratch() -> None:
+    spec = loads(TINY, "tiny.yaml")
+    original = abstraction_of(spec)
+    values = Evaluator(original)
+    laid_some = False
+    for m in mutants(spec):
+        scratch = abstraction_of(m.spec)
+        laid = abstraction_of(m.spec, like=original, patch=True)
+        if laid.patch is None:  # other cuts: built from scratch
+            _same_abstraction(laid, scratch)
+            continue
+        laid_some = True
+        _same_reachable(laid, scratch)
+        assert _verdicts(m.spec, laid, values) == _verdicts(m.spec, scratch), m.name
+    assert laid_some
+
+
+def _same_judgements(spec: Spec, every: int) -> None:
+    """Every ``every``-th mutant of ``spec`` judged on its patched graph and from scratch:
+    the same verdict and the same result killing it."""
+    base = _judged_spec(spec)
+    shared, scratch = _Original(spec, share=True), _Original(spec, share=False)
+    kinds = set()
+    for m in list(mutants(spec))[::every]:
+        assert _judge(m, base, shared) == _judge(m, base, scratch), m.name
+        kinds.add(m.name.split("_")[0])
+    assert {"drop", "retarget", "boundary", "keep"} <= kinds
+
+
+def _judged_spec(spec: Spec) -> dict[str, str]:
+    return {r.name: r.status for r in check(spec).results}
+
+
+def test_bundled_mutants_judged_on_patched_graphs_as_from_scratch() -> None:
+    _same_judgements(load(SPEC), 7)
+
+
+def test_mutants_of_a_mutated_bundled_spec_judged_as_from_scratch() -> None:
+    """A spec some of whose checks fail (the bundled one with the ack retargeted): what a
+    mutant breaks is judged against what holds on it."""
+    spec = next(m.spec for m in mutants(load(SPEC)) if m.name == "retarget_ack_error_GTT")
+    assert not check(spec).ok
+    _same_judgements(spec, 9)
+
+
 def _same_abstraction(shared: Abstraction, scratch: Abstraction) -> None:
     assert shared.configs == scratch.configs
     assert shared.edges == scratch.edges
@@ -184,6 +264,9 @@ def test_mutants_built_from_the_spec_are_the_mutants_built_from_scratch(spec: Sp
         shared = abstraction_of(m.spec, like=original)
         shared_some |= shared.origin is not None
         _same_abstraction(shared, scratch)
+        laid = abstraction_of(m.spec, like=original, patch=True)
+        if laid.patch is not None:
+            _same_reachable(laid, scratch)
     assert mutation_run(spec).to_json() == mutation_run(spec, share=False).to_json()
     if any(m.name.startswith("retarget") for m in mutants(spec)):
         assert shared_some  # a retargeted transition changes no partition
