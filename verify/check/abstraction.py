@@ -320,16 +320,6 @@ def _differ_in_transitions_only(spec: Spec, other: Spec) -> bool:
     return dataclasses.replace(other, transitions=spec.transitions) == spec
 
 
-class _Mixed(NamedTuple):
-    """What the edges of a configuration in a state whose rule changed take from ``like``."""
-
-    config: int  # the same configuration in ``like``
-    classes: list[int]  # the state's class groups here
-    same: list[bool]  # per class: its rows are unchanged
-    position: list[int]  # per class: its edge in a configuration of ``like`` in that state
-    renumber: list[int]  # ``like``'s transition indices here (-1 last)
-
-
 class _Plan(NamedTuple):
     """How the edges of a configuration in a state whose rule changed are made from those of
     the same configuration of the graph laid under (positions in the state's class groups)."""
@@ -667,8 +657,8 @@ class _Builder:
         names = {t.name: t.index for t in self.spec.transitions}
         renumber = [names.get(t.name, -1) for t in like.sup.spec.transitions] + [-1]
         unchanged = self._unchanged_classes(renumber) if self.widening is None else {}
-        groups = self._grouped[1] if self._grouped is not None else []
-        positions = [p.tolist() for p in like.edge_of_class]
+        self._renumber = renumber
+        plans: dict[int, _Plan] = {}
 
         def copy(i: int, queue: deque[int]) -> tuple[list[Edge], int] | None:
             cfg = a.configs[i]
@@ -676,11 +666,12 @@ class _Builder:
             if j is None:
                 return None
             if cfg.state in self.fresh:
-                same = unchanged.get(cfg.state)
-                if same is None:
+                if cfg.state not in unchanged:
                     return None
-                mixed = _Mixed(j, groups[cfg.state], same, positions[cfg.state], renumber)
-                return self._mixed(a, i, mixed, queue), -1
+                plan = plans.get(cfg.state)
+                if plan is None:
+                    plan = plans[cfg.state] = self._plan(cfg.state, unchanged, renumber)
+                return self._mixed(a, i, j, plan, queue), -1
             edges: list[Edge] = []
             for e in like.edges[j]:
                 nxt = like.configs[e.target]
@@ -715,37 +706,26 @@ class _Builder:
             out[s] = same.tolist()
         return out
 
-    def _mixed(
-        self,
-        a: Abstraction,
-        i: int,
-        theirs: _Mixed,
-        queue: deque[int],
-    ) -> list[Edge]:
-        """The edges of configuration ``i`` in a state whose rule changed: a class whose rows
-        are unchanged takes its tick from the edge of its group in ``like``'s configuration
-        (the same target, counts, transition and outputs), the others are computed; the invalid
-        tick does not depend on the transitions."""
+    def _mixed(self, a: Abstraction, i: int, j: int, plan: _Plan, queue: deque[int]) -> list[Edge]:
+        """The edges of configuration ``i`` (``j`` in ``like``) in a state whose rule changed:
+        a class whose rows are unchanged takes its tick from the edge of its group in ``like``'s
+        configuration (the same target, counts, transition and outputs), the others are
+        computed; the invalid tick does not depend on the transitions."""
         like = self.like
         assert like is not None
         cfg = a.configs[i]
-        same, position, renumber = theirs.same, theirs.position, theirs.renumber
-        changed = [c for c in theirs.classes if not same[c]]
-        ticks = self._ticks(cfg, changed, cfg.counts) if changed else []
-        computed = {c: (nxt, taken, outputs) for c, nxt, taken, outputs in ticks}
-        their_edges = like.edges[theirs.config]
+        changed = [plan.classes[k] for k in plan.computed]
+        ticks = iter(self._ticks(cfg, changed, cfg.counts) if changed else [])
+        computed = set(plan.computed)
+        their_edges, renumber = like.edges[j], self._renumber
         edges: list[Edge] = []
-        for c in theirs.classes:
-            got = computed.get(c)
-            if got is None:
-                e = their_edges[position[c]]
-                nxt, taken, outputs = like.configs[e.target], renumber[e.transition], e.outputs
+        for k, c in enumerate([*plan.classes, INVALID]):
+            if k in computed:
+                _, nxt, taken, outputs = next(ticks)
             else:
-                nxt, taken, outputs = got
-            edges.append(Edge(c, self._successor(a, nxt, i, len(edges), queue), taken, outputs))
-        e = their_edges[-1]
-        nxt = like.configs[e.target]
-        edges.append(Edge(INVALID, self._successor(a, nxt, i, len(edges), queue), -1, e.outputs))
+                e = their_edges[plan.picks[k]]
+                nxt, taken, outputs = like.configs[e.target], renumber[e.transition], e.outputs
+            edges.append(Edge(c, self._successor(a, nxt, i, k, queue), taken, outputs))
         return edges
 
     def _plan(self, s: int, unchanged: dict[int, list[bool]], renumber: list[int]) -> _Plan:
