@@ -4,6 +4,7 @@
     python bench/check_bench.py --mutants             # + mutation analysis, shared vs scratch
     python bench/check_bench.py --mutants --baseline REV   # + the code of commit REV
     python bench/check_bench.py --commands --baseline REV  # check --mutants, report: vs REV
+    python bench/check_bench.py --skip-check --by-kind     # the mutation run per kind
 
 1. Wall time of the whole ``taskvet check``, interpreter start included, median and best of
    several runs, beside the same run's baseline: a bare ``python -c pass``. Bar: under 1 s.
@@ -19,6 +20,8 @@
    in a fresh process, interleaved, wall and CPU time (the process and its children), best of
    ``--repeat``, the load before and after; the mutants' JSON of the two trees compared. Bars:
    ``check --mutants`` 4x, ``report`` 3x and under 30 s on the README's quiet host.
+4. ``--by-kind``: the mutation run of this tree, CPU time per kind of mutant (from its
+   progress calls), to see where the time goes.
 """
 
 from __future__ import annotations
@@ -71,6 +74,38 @@ seconds = time.process_time() - t0
 digest = hashlib.sha256(json.dumps(run.to_json(), sort_keys=True).encode()).hexdigest()
 print(seconds, checked, len(run.killed), len(run.equivalent), digest[:16])
 """
+
+
+_BY_KIND = """
+import collections, sys, time
+from automaton import load
+from verify.check.checker import check
+from verify.check.mutation import mutants, mutation_run
+spec = load(sys.argv[1])
+report = check(spec)
+kinds = [m.name.split("_")[0] for m in mutants(spec)]
+spent, count, last = collections.Counter(), collections.Counter(), [0.0]
+def progress(done, total):
+    now = time.process_time()
+    if done:
+        spent[kinds[done - 1]] += now - last[0]
+        count[kinds[done - 1]] += 1
+    last[0] = now
+mutation_run(spec, report, progress=progress)
+print(" ".join(f"{k}:{count[k]}:{spent[k]:.2f}" for k in spent))
+"""
+
+
+def by_kind() -> None:
+    """CPU time of the mutation run per kind of mutant (this tree, one run)."""
+    print(f"4. the mutation run by kind of mutant, CPU time (load {load_text()})")
+    words = child_words(ROOT, _BY_KIND, str(SPEC))
+    total = sum(float(w.split(":")[2]) for w in words)
+    for w in words:
+        kind, n, seconds = w.split(":")
+        share = float(seconds) / total
+        print(f"   {kind:9s} {int(n):4d} mutants {float(seconds):6.2f} s ({share:.0%})")
+    print(f"   all                {total:6.2f} s")
 
 
 def _mutation_cpu(tree: Path, mode: str) -> tuple[float, str]:
@@ -160,6 +195,7 @@ def main() -> None:
         "--commands", action="store_true", help="check --mutants and report against --baseline"
     )
     ap.add_argument("--skip-check", action="store_true", help="leave out the plain check")
+    ap.add_argument("--by-kind", action="store_true", help="the mutation run per kind")
     args = ap.parse_args()
     if args.commands and args.baseline is None:
         ap.error("--commands needs --baseline REV")
@@ -168,6 +204,8 @@ def main() -> None:
             mutation(args.baseline, args.repeat)
         if args.commands:
             commands(args.baseline, args.repeat)
+        if args.by_kind:
+            by_kind()
         return
     check = wall([sys.executable, "-m", "verify", "check", str(SPEC)], 7)
     bare = wall([sys.executable, "-c", "pass"], 7)
@@ -178,6 +216,8 @@ def main() -> None:
         mutation(args.baseline, args.repeat)
     if args.commands:
         commands(args.baseline, args.repeat)
+    if args.by_kind:
+        by_kind()
 
 
 if __name__ == "__main__":
