@@ -2,10 +2,15 @@
 
     python bench/automaton_bench.py            # everything, printed as a table
     python bench/automaton_bench.py --quick    # smaller sizes (a smoke run)
+    python bench/automaton_bench.py --only-step --baseline REV   # step, also of commit REV
 
 1. ``Supervisor.step`` against the same automaton written with pytransitions (the
-   ``transitions`` package), both validating each sample, counting the band timer and
-   computing outputs, over the same traces; the states they reach are checked equal.
+   ``transitions`` package), both validating each sample, counting the timers and computing
+   outputs, over traces drawn apart from this file: the fuzz generator's (a seeded campaign's
+   first batch), the same with defaulted fields left out, closed-loop episodes' and the
+   shipped ones; the states they reach are checked equal on every sample. With
+   ``--baseline REV``, ``step`` of this tree and of commit REV over the same traces, each in
+   a fresh process.
 2. ``Supervisor.run_batch`` on 10,000 traces x 1,000 ticks: sample-steps per second, the
    ratio to a Python loop over ``step``, and the peak memory it allocates beyond its inputs
    and result (tracemalloc sees numpy's buffers).
@@ -16,9 +21,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import pickle
 import sys
+import tempfile
 import time
 import tracemalloc
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -27,8 +35,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from automaton import analysis, compile, load  # noqa: E402
+from automaton import analysis, compile, load, read_trace  # noqa: E402
 from automaton._batch import BatchRunner  # noqa: E402  (the numpy walk, for the baseline)
+from bench.trees import child_words, extract, interleaved, load_text  # noqa: E402
+from verify.fuzz import tracegen as tg  # noqa: E402
+from verify.fuzz.product import Product  # noqa: E402
+from verify.proxy.episodes import EXPERIMENT, Surgeon, run_episode  # noqa: E402
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 ACTIONS = [f"A0{k}" for k in range(1, 9)]
@@ -71,12 +83,15 @@ def samples(arrays: dict[str, np.ndarray], row: int) -> list[dict[str, Any]]:
 class PyTransitionsSupervisor:
     """pick_and_place written with pytransitions the way its documentation suggests.
 
-    One ``tick`` trigger carries the sample; ``prepare_event`` counts the band timer,
+    One ``tick`` trigger carries the validated sample; ``prepare_event`` counts the two
+    timers (band, and held: the confident readings of the action the state waits for),
     conditions are model methods named by string, ``finalize_event`` sets the outputs, and an
-    invalid sample goes to ERR, as taskvet does.
+    invalid sample goes to ERR with both timers reset, as taskvet does. Validation follows the
+    spec's trace rules (defaults, ``_`` annotations, ints as numbers, ``t`` increasing; a
+    sample's ``t`` is accepted even when another field is bad). Thresholds are read from the
+    spec, timer bounds as whole ticks.
     """
 
-    T_l, T_h, M_tol, period = 0.125, 0.6, 2.0, 0.1
     OUTPUTS: ClassVar[dict[str, tuple[Any, Any, Any]]] = {
         "I": ("none", "open", 0.0),
         "GTR": ("ring", "open", None),
@@ -87,6 +102,13 @@ class PyTransitionsSupervisor:
         "ERR": (None, None, 0.0),
         "UI": (None, None, 0.0),
     }
+    WAITS_FOR: ClassVar[dict[str, str]] = {
+        "I": "A04",
+        "GTR": "A05",
+        "G": "A06",
+        "GTT": "A07",
+        "R": "A08",
+    }
     UI_TARGETS: ClassVar[list[tuple[str, str]]] = [
         ("user_idle", "I"),
         ("user_A04", "GTR"),
@@ -96,19 +118,26 @@ class PyTransitionsSupervisor:
         ("user_A08", "End"),
     ]
     AUTONOMOUS: ClassVar[list[tuple[str, str, str]]] = [
-        ("I", "GTR", "go_A04"),
-        ("GTR", "G", "go_A05_at_goal"),
-        ("G", "GTT", "go_A06"),
-        ("GTT", "R", "go_A07_at_goal"),
-        ("R", "End", "go_A08"),
+        ("I", "GTR", "held_long_enough"),
+        ("GTR", "G", "held_at_goal"),
+        ("G", "GTT", "held_long_enough"),
+        ("GTT", "R", "held_at_goal"),
+        ("R", "End", "held_long_enough"),
     ]
+    FIELDS = frozenset(("t", "action", "alpha", "at_goal", "user"))
 
-    def __init__(self) -> None:
+    def __init__(self, spec: Any) -> None:
         from transitions import Machine
 
-        self.band = 0
+        par = {p.name: Fraction(p.value) for p in spec.parameters.values()}
+        period = Fraction(spec.period)
+        self.T_l, self.T_h = float(par["T_l"]), float(par["T_h"])
+        self.band_ticks = math.floor(par["M_tol"] / period)  # band > M_tol: more ticks than this
+        self.held_ticks = math.ceil(par["T_conf"] / period)  # held >= T_conf: at least this
+        self.band = self.held = 0
         self.last_t = -math.inf
         self.goal, self.gripper, self.speed = "none", "open", 0.0
+        after = ["reset_band", "reset_held"]
         rows: list[dict[str, Any]] = [
             {"trigger": "tick", "source": "*", "dest": "ERR", "conditions": "low_confidence"},
             {
@@ -120,13 +149,7 @@ class PyTransitionsSupervisor:
             },
         ]
         rows += [
-            {
-                "trigger": "tick",
-                "source": "UI",
-                "dest": dest,
-                "conditions": cond,
-                "after": "reset_band",
-            }
+            {"trigger": "tick", "source": "UI", "dest": dest, "conditions": cond, "after": after}
             for cond, dest in self.UI_TARGETS
         ]
         rows.append(
@@ -138,10 +161,16 @@ class PyTransitionsSupervisor:
             }
         )
         rows += [
-            {"trigger": "tick", "source": src, "dest": dest, "conditions": cond}
+            {
+                "trigger": "tick",
+                "source": src,
+                "dest": dest,
+                "conditions": cond,
+                "after": "reset_held",
+            }
             for src, dest, cond in self.AUTONOMOUS
         ]
-        rows.append({"trigger": "invalid", "source": "*", "dest": "ERR", "after": "reset_band"})
+        rows.append({"trigger": "invalid", "source": "*", "dest": "ERR", "after": after})
         self.machine = Machine(
             model=self,
             states=list(self.OUTPUTS),
@@ -149,7 +178,7 @@ class PyTransitionsSupervisor:
             initial="I",
             auto_transitions=False,
             ignore_invalid_triggers=True,
-            prepare_event="count_band",
+            prepare_event="count_timers",
             finalize_event="update_outputs",
         )
 
@@ -179,33 +208,28 @@ class PyTransitionsSupervisor:
         return bool(sample["user"] == "A08")
 
     def uncertain_too_long(self, sample: dict[str, Any]) -> bool:
-        return round(self.band * self.period, 9) > self.M_tol
+        return self.band > self.band_ticks
 
-    def confident(self, sample: dict[str, Any], action: str) -> bool:
-        return bool(sample["alpha"] >= self.T_h and sample["action"] == action)
+    def held_long_enough(self, sample: dict[str, Any]) -> bool:
+        return self.held >= self.held_ticks
 
-    def go_A04(self, sample: dict[str, Any]) -> bool:
-        return self.confident(sample, "A04")
-
-    def go_A05_at_goal(self, sample: dict[str, Any]) -> bool:
-        return self.confident(sample, "A05") and bool(sample["at_goal"])
-
-    def go_A06(self, sample: dict[str, Any]) -> bool:
-        return self.confident(sample, "A06")
-
-    def go_A07_at_goal(self, sample: dict[str, Any]) -> bool:
-        return self.confident(sample, "A07") and bool(sample["at_goal"])
-
-    def go_A08(self, sample: dict[str, Any]) -> bool:
-        return self.confident(sample, "A08")
+    def held_at_goal(self, sample: dict[str, Any]) -> bool:
+        return self.held >= self.held_ticks and bool(sample["at_goal"])
 
     # callbacks
-    def count_band(self, sample: dict[str, Any] | None = None) -> None:
+    def count_timers(self, sample: dict[str, Any] | None = None) -> None:
         if sample is not None:
-            self.band = self.band + 1 if self.T_l < sample["alpha"] < self.T_h else 0
+            alpha = sample["alpha"]
+            self.band = self.band + 1 if self.T_l < alpha < self.T_h else 0
+            waits = self.WAITS_FOR.get(self.state)  # type: ignore[attr-defined]
+            confident = alpha >= self.T_h and sample["action"] == waits
+            self.held = self.held + 1 if confident else 0
 
     def reset_band(self, sample: dict[str, Any] | None = None) -> None:
         self.band = 0
+
+    def reset_held(self, sample: dict[str, Any] | None = None) -> None:
+        self.held = 0
 
     def update_outputs(self, sample: dict[str, Any] | None = None) -> None:
         goal, gripper, speed = self.OUTPUTS[self.state]  # type: ignore[attr-defined]
@@ -213,21 +237,47 @@ class PyTransitionsSupervisor:
         self.gripper = gripper or self.gripper
         self.speed = sample["alpha"] if speed is None and sample is not None else speed or 0.0
 
-    def step(self, sample: dict[str, Any]) -> str:
-        sample = {"at_goal": False, "user": "none", **sample}
+    # validation
+    def accepted_t(self, sample: dict[str, Any]) -> float | None:
+        t = sample.get("t")
+        if type(t) is int and -(2**1023) < t < 2**1023:
+            t = float(t)
+        if type(t) is float and math.isfinite(t) and t > self.last_t:
+            return t
+        return None
+
+    def inputs(self, sample: dict[str, Any]) -> dict[str, Any] | None:
+        """The sample's inputs, defaults filled in, or None when one is missing or bad."""
+        alpha = sample.get("alpha")
+        if type(alpha) is int and -(2**1023) < alpha < 2**1023:
+            alpha = float(alpha)
+        values = {
+            "action": sample.get("action"),
+            "alpha": alpha,
+            "at_goal": sample.get("at_goal", False),
+            "user": sample.get("user", "none"),
+        }
         ok = (
-            isinstance(sample.get("t"), float)
-            and sample["t"] > self.last_t
-            and isinstance(sample.get("alpha"), float)
-            and 0.0 <= sample["alpha"] <= 1.0
-            and sample.get("action") in ACTIONS
-            and sample["user"] in USERS
-            and isinstance(sample["at_goal"], bool)
-            and len(sample) == 5
+            type(values["action"]) is str
+            and values["action"] in ACTIONS
+            and type(alpha) is float
+            and 0.0 <= alpha <= 1.0
+            and type(values["at_goal"]) is bool
+            and type(values["user"]) is str
+            and values["user"] in USERS
+            and all(k in self.FIELDS or (type(k) is str and k[:1] == "_") for k in sample)
         )
-        if ok:
-            self.last_t = sample["t"]
-            self.tick(sample)  # type: ignore[attr-defined]  # added by Machine
+        return values if ok else None
+
+    def step(self, sample: Any) -> str:
+        values = None
+        if type(sample) is dict:
+            t = self.accepted_t(sample)
+            if t is not None:
+                self.last_t = t
+                values = self.inputs(sample)
+        if values is not None:
+            self.tick(values)  # type: ignore[attr-defined]  # added by Machine
         else:
             self.invalid()  # type: ignore[attr-defined]
         return str(self.state)  # type: ignore[attr-defined]
@@ -243,43 +293,162 @@ def best_of(fn: Any, repeat: int) -> float:
     return min(times)
 
 
-def bench_step(n: int, length: int) -> None:
-    sup = compile(load(SPEC))
-    arrays = make_arrays(n, length, seed=1)
-    traces = [samples(arrays, r) for r in range(n)]
+def fuzz_traces(spec: Any, n: int) -> list[list[Any]]:
+    """The first ``n`` traces that ``taskvet fuzz --seed 3`` draws (its batch 0), with their
+    invalid samples: every field written."""
+    product = Product(spec)
+    plan = tg.plan(spec, product.a)
+    batch = tg.generate(spec, plan, n, 200, [3, 0])
+    return [tg.samples(spec, plan, batch, row) for row in range(n)]
 
-    def taskvet_run() -> list[list[str]]:
-        out = []
-        for trace in traces:
-            state = sup.initial()
-            row = []
-            for sample in trace:
-                state, tick = sup.step(state, sample)
-                row.append(tick.state)
-            out.append(row)
-        return out
 
-    def pytransitions_run() -> list[list[str]]:
-        out = []
-        for trace in traces:
-            machine = PyTransitionsSupervisor()
-            out.append([machine.step(sample) for sample in trace])
-        return out
+def without_defaults(spec: Any, traces: list[list[Any]]) -> list[list[Any]]:
+    """The same traces with every field that equals its input's default left out, as a trace
+    file may write them."""
+    defaults = {i.name: i.default for i in spec.inputs.values() if i.default is not None}
 
-    ours, theirs = taskvet_run(), pytransitions_run()
-    agree = sum(
-        a == b for x, y in zip(ours, theirs, strict=True) for a, b in zip(x, y, strict=True)
-    )
-    t_ours = best_of(taskvet_run, 5)
-    t_theirs = best_of(pytransitions_run, 5)
-    steps = n * length
-    print(
-        f"step, {n} traces x {length} ticks of {SPEC.name} (states agree on "
-        f"{agree}/{steps} samples)"
-    )
-    print(f"  taskvet step       {1e6 * t_ours / steps:8.2f} us/sample")
-    print(f"  pytransitions      {1e6 * t_theirs / steps:8.2f} us/sample")
-    print(f"  ratio              {t_theirs / t_ours:8.1f}x faster (bar: >= 10x)")
+    def lean(sample: Any) -> Any:
+        if not isinstance(sample, dict):
+            return sample
+        return {
+            k: v
+            for k, v in sample.items()
+            if not (k in defaults and type(v) is type(defaults[k]) and v == defaults[k])
+        }
+
+    return [[lean(s) for s in trace] for trace in traces]
+
+
+def episode_traces(spec: Any, n: int) -> list[list[Any]]:
+    """The traces of ``n`` closed-loop episodes (the input of ``taskvet replay``; the script's
+    readings, the surgeon's console): ``at_goal`` left to its default, a ``_surgeon`` note on
+    every sample."""
+    return [
+        list(run_episode(spec, Surgeon.draw(user=u, population=EXPERIMENT)).samples)
+        for u in range(n)
+    ]
+
+
+def shipped_traces(copies: int) -> list[list[Any]]:
+    """The shipped traces (``specs/traces/*.jsonl``), each ``copies`` times."""
+    files = sorted((ROOT / "specs" / "traces").glob("*.jsonl"))
+    return [list(read_trace(f)) for f in files] * copies
+
+
+def trace_sets(spec: Any, quick: bool) -> dict[str, list[list[Any]]]:
+    fuzzed = fuzz_traces(spec, 20 if quick else 200)
+    return {
+        "fuzz traces (taskvet fuzz --seed 3, batch 0; invalid samples included)": fuzzed,
+        "the same, fields at their default left out": without_defaults(spec, fuzzed),
+        "closed-loop episodes (taskvet replay's input; at_goal omitted, notes)": (
+            episode_traces(spec, 2 if quick else 16)
+        ),
+        "shipped traces (specs/traces; at_goal and user omitted)": (
+            shipped_traces(10 if quick else 200)
+        ),
+    }
+
+
+def taskvet_states(sup: Any, traces: list[list[Any]]) -> list[list[str]]:
+    out = []
+    for trace in traces:
+        state = sup.initial()
+        row = []
+        for sample in trace:
+            state, tick = sup.step(state, sample)
+            row.append(tick.state)
+        out.append(row)
+    return out
+
+
+def pytransitions_states(spec: Any, traces: list[list[Any]]) -> list[list[str]]:
+    out = []
+    for trace in traces:
+        machine = PyTransitionsSupervisor(spec)
+        out.append([machine.step(sample) for sample in trace])
+    return out
+
+
+# Times step over pickled trace sets in a fresh process of a code tree (this one, or a
+# baseline commit's): the before and after of a change, measured in the same run.
+_CHILD = """
+import pickle, sys, time
+from automaton import compile, load
+sup = compile(load(sys.argv[1]))
+with open(sys.argv[2], "rb") as f:
+    sets = pickle.load(f)
+repeat = int(sys.argv[3])
+step = sup.step
+def run(traces):
+    for trace in traces:
+        state = sup.initial()
+        for sample in trace:
+            state, tick = step(state, sample)
+for traces in sets:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        run(traces)
+        best = min(best, time.process_time() - t0)
+    print(best)
+"""
+
+
+def bench_step(quick: bool, baselines: list[str]) -> None:
+    spec = load(SPEC)
+    sup = compile(spec)
+    sets = trace_sets(spec, quick)
+    repeat = 3 if quick else 5
+    print(f"step against pytransitions, {SPEC.name} (load {load_text()})")
+    for name, traces in sets.items():
+        ours, theirs = taskvet_states(sup, traces), pytransitions_states(spec, traces)
+        steps = sum(len(t) for t in traces)
+        agree = sum(
+            a == b for x, y in zip(ours, theirs, strict=True) for a, b in zip(x, y, strict=True)
+        )
+        t_ours = best_of(lambda traces=traces: taskvet_states(sup, traces), repeat)
+        t_theirs = best_of(lambda traces=traces: pytransitions_states(spec, traces), repeat)
+        print(f"  {name}")
+        print(f"    {len(traces)} traces, {steps} samples; states agree on {agree}/{steps}")
+        print(
+            f"    taskvet {1e6 * t_ours / steps:6.2f} us/sample, pytransitions "
+            f"{1e6 * t_theirs / steps:6.2f} us/sample: {t_theirs / t_ours:5.1f}x (bar: >= 10x)"
+        )
+        assert agree == steps, "the pytransitions model and step disagree"
+    print(f"  load after: {load_text()}")
+    if baselines:
+        step_against_commits(sets, baselines, repeat)
+
+
+def step_against_commits(
+    sets: dict[str, list[list[Any]]], baselines: list[str], repeat: int
+) -> None:
+    """step of this tree and of each baseline commit, over the same traces, fresh processes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "traces.pickle"
+        data.write_bytes(pickle.dumps(list(sets.values())))
+        runs: dict[str, tuple[Path, str]] = {"this tree": (ROOT, "")}
+        for rev in baselines:
+            into = Path(tmp) / rev
+            into.mkdir()
+            runs[f"commit {rev}"] = (extract(rev, into), "")
+
+        def measure(tree: Path, _: str) -> tuple[float, str]:
+            spec = tree / SPEC.relative_to(ROOT)
+            words = child_words(tree, _CHILD, str(spec), str(data), str(repeat))
+            return sum(float(w) for w in words), " ".join(words)
+
+        print("step, this tree against commits, each in a fresh process (us/sample)")
+        best = interleaved(runs, 2, measure)
+    steps = [sum(len(t) for t in traces) for traces in sets.values()]
+    mine = [float(w) for w in best["this tree"][1].split()]
+    for label, (_, words) in best.items():
+        times = [float(w) for w in words.split()]
+        cells = ", ".join(
+            f"{1e6 * t / n:.3f} ({t / m:.2f}x)" for t, n, m in zip(times, steps, mine, strict=True)
+        )
+        print(f"   {label:18s} {cells}")
+    print("   (the sets in the order above; in brackets the time against this tree's)")
 
 
 def bench_batch(n: int, length: int) -> None:
@@ -331,13 +500,18 @@ def bench_batch(n: int, length: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+    parser.add_argument(
+        "--baseline",
+        action="append",
+        default=[],
+        metavar="REV",
+        help="also time step of commit REV on the same traces (repeatable)",
+    )
+    parser.add_argument("--only-step", action="store_true", help="skip the run_batch section")
     args = parser.parse_args()
-    if args.quick:
-        bench_step(20, 100)
-        bench_batch(1000, 200)
-    else:
-        bench_step(200, 200)
-        bench_batch(10_000, 1_000)
+    bench_step(args.quick, args.baseline)
+    if not args.only_step:
+        bench_batch(1000, 200) if args.quick else bench_batch(10_000, 1_000)
 
 
 if __name__ == "__main__":
