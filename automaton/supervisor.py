@@ -434,8 +434,9 @@ class _Source:
 
     def advance_body(self) -> list[str]:
         """One valid sample, from the state tuple to the new state and its Tick."""
-        unpack_counts = [self.unpack + "state[2]"] if self.timers else []
-        body = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
+        # one unpacking of the state tuple costs less than four subscripts
+        unpack_counts = [self.unpack + "c"] if self.timers else []
+        body = ["n, s, c, o, _ = state", *unpack_counts, "try:"]
         inner = [
             f"{local('c_', t)} = {local('c_', t)} + 1 if {w.code} else 0"
             for t, w in zip(self.timers, self.whiles, strict=True)
@@ -447,7 +448,6 @@ class _Source:
         body += [
             "except ArithmeticError as exc:",
             "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
-            "n = state[0]",
             f"outs = {self.outs_tuple}",
             f"counts = {self.counts_tuple}",
             "return (_new(_State, (n + 1, s, counts, outs, t)),",
@@ -507,55 +507,44 @@ class _Source:
                 checks.append(f"({var} is True or {var} is False)")
         return " and ".join(checks)
 
-    def with_defaults(self) -> list[str]:
-        """Reads of a sample that omits fields with defaults, counting the fields it needs."""
-        lines = ["get = sample.get", "t = sample['t']", f"required = {1 + len(self.inputs)}"]
+    def reads(self) -> list[str]:
+        """Reads of a sample's fields, the default for an omitted one; ``fields`` counts the
+        inputs and ``t`` it has (a membership test costs less than a ``get`` call)."""
+        lines = ["t = sample['t']", f"fields = {1 + len(self.inputs)}"]
         for inp in self.inputs:
             var = local("i_", inp.name)
             if inp.default is None:
                 lines.append(f"{var} = sample[{inp.name!r}]")
             else:
                 lines += [
-                    f"{var} = get({inp.name!r}, _M)",
-                    f"if {var} is _M:",
+                    f"if {inp.name!r} in sample:",
+                    f"    {var} = sample[{inp.name!r}]",
+                    "else:",
                     f"    {var} = {self.gen.bind(inp.default)}",
-                    "    required -= 1",
+                    "    fields -= 1",
                 ]
         return lines
 
     def step(self, advance_body: list[str]) -> list[str]:
-        """A fast path for a dict that has every field and whose fields all check out (then no
-        unknown field can hide among them), a second one for omitted fields with defaults, and
-        ``_slow`` for anything else."""
-        condition = self.valid_sample()
-        everything = [
-            "t = sample['t']",
-            *(f"{local('i_', i.name)} = sample[{i.name!r}]" for i in self.inputs),
-        ]
+        """A fast path, inlined (one call less), for a dict whose fields all check out, with
+        defaults for omitted ones and annotations (``_`` fields) allowed; ``_slow`` for
+        anything else."""
         body = [
             "if type(sample) is dict:",
-            f"    if len(sample) == {1 + len(self.inputs)}:",
-            "        try:",
-            *("            " + line for line in everything),
-            f"            valid = {condition}",
-            "        except (KeyError, TypeError):",
-            "            valid = False",
-            "        if valid:",
-            *("            " + line for line in advance_body),  # inlined: one call less
+            "    try:",
+            *("        " + line for line in self.reads()),
+            f"        valid = {self.valid_sample()}",
+            "        if valid and len(sample) != fields:",
+            "            for key in sample:  # the other fields must be annotations",
+            "                if key not in _KNOWN and (type(key) is not str or key[:1] != '_'):",
+            "                    valid = False",
+            "                    break",
+            "    except (KeyError, TypeError):",
+            "        valid = False",
+            "    if valid:",
+            *("        " + line for line in advance_body),
+            "return _slow(state, sample)",
         ]
-        if any(i.default is not None for i in self.inputs):
-            body += [
-                "    try:",
-                *("        " + line for line in self.with_defaults()),
-                f"        valid = len(sample) == required and {condition}",
-                "    except (KeyError, TypeError):",
-                "        valid = False",
-                "    if valid:",
-                f"        return _advance(state, t, {self.args})"
-                if self.args
-                else "        return _advance(state, t)",
-            ]
-        body.append("return _slow(state, sample)")
         return ["def step(state, sample):", *_indent(body)]
 
     def text(self) -> str:
@@ -595,6 +584,7 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
         _M=_MISSING,
         _NAMES=spec.state_names,
         _slow=sup._slow_step,
+        _KNOWN=frozenset(spec.inputs) | {"t"},
     )
     source = _Source(spec, gen).text()
     scope: dict[str, Any] = gen.function(source)

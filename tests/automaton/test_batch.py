@@ -117,15 +117,28 @@ def test_generated_fast_path_agrees_with_reference_validation(data: st.DataObjec
     arrays = data.draw(batches(spec))
     sup = compile(spec)
     rows = samples_of(spec, arrays, 0)
-    # Also samples with defaults written out, ints for floats, and annotations.
-    extra = [{**s, "y": 0.5, "flag": False} for s in rows if isinstance(s, dict)]
-    extra += [{**s, "_note": "x"} for s in rows if isinstance(s, dict)]
-    extra += [{**s, "t": int(s["t"] * 1000)} for s in rows if isinstance(s, dict)]
-    fast = slow = sup.initial()
-    for sample in rows + extra:
-        fast, tick_fast = sup.step(fast, sample)
-        slow, tick_slow = sup._slow_step(slow, sample)
-        assert (fast, tick_fast) == (slow, tick_slow)
+    full = [s for s in rows if isinstance(s, dict)]
+    lean = [{k: v for k, v in s.items() if k not in ("y", "flag")} for s in full]
+    # Each variant of the trace from the initial state, so its times increase: defaults
+    # written out, ints for floats, annotations; defaults omitted with a note, or with an
+    # unknown field (the field count alone would not tell it from a full sample), or with a
+    # key that is not a string.
+    variants = [
+        rows,
+        [{**s, "y": 0.5, "flag": False} for s in full],
+        [{**s, "_note": "x"} for s in full],
+        [{**s, "t": int(s["t"] * 1000)} for s in full],
+        [{**s, "_note": 1} for s in lean],
+        [{**s, "zz": 0.5} for s in lean],
+        [{**s, "_a": 1, "zz": 0.5, "_b": 2} for s in lean],
+        [{**s, 7: "x"} for s in lean],
+    ]
+    for trace in variants:
+        fast = slow = sup.initial()
+        for sample in trace:
+            fast, tick_fast = sup.step(fast, sample)
+            slow, tick_slow = sup._slow_step(slow, sample)
+            assert (fast, tick_fast) == (slow, tick_slow)
 
 
 @pytest.mark.skipif(not COMPILED, reason="numba is not installed (pip install 'taskvet[fast]')")
