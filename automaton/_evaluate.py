@@ -59,6 +59,7 @@ class Codegen:
         self.state_index = {name: k for k, name in enumerate(spec.states)}
         self.namespace: dict[str, Any] = {"__builtins__": {}, "_P": spec.period}
         self._bound: dict[tuple[type, Any], str] = {}
+        self._state: int | None = None  # the current state's index, where it is known
 
     # ------------------------------------------------------------------ constants
 
@@ -101,6 +102,15 @@ class Codegen:
             raise ex.ExprError(f"{out.const!r} is a value, not an expression", node.offset)
         return out
 
+    def expr_in_state(self, node: ex.Expr, state: int) -> Fragment:
+        """``node`` compiled where the current state is known to be ``state`` (the index), so
+        its comparisons with ``state`` fold to constants."""
+        self._state = state
+        try:
+            return self.expr(node)
+        finally:
+            self._state = None
+
     def operand(self, node: ex.Expr) -> Fragment:
         """Compile one side of a comparison (an enum value or state name is allowed)."""
         return self._compile(node)
@@ -122,6 +132,8 @@ class Codegen:
         if ident in self.timer_index:
             return Fragment(f"({local('c_', ident)} * _P)", "exact", timer=self.timer_index[ident])
         if ident == "state":
+            if self._state is not None:
+                return Fragment(repr(self._state), "state", self._state, True)
             return Fragment("s", "state")
         return Fragment(repr(ident), "sym", ident, True)
 

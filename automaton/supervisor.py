@@ -346,9 +346,9 @@ def _dispatch(lo: int, hi: int, body: Callable[[int], list[str]], var: str) -> l
 class _Source:
     """The Python source of ``step`` and its parts for one spec, one method per function.
 
-    The transition rule is written out once (:meth:`select_lines`) and used both by ``step``
-    and by ``_select``, which the batch tables and the abstraction call (through
-    :class:`TransitionRule`).
+    The transitions are compiled once (guards, targets, resets) and written out by one
+    :meth:`branches` both for ``step`` and for ``_select``, which the batch tables and the
+    abstraction call (through :class:`TransitionRule`).
     """
 
     def __init__(self, spec: Spec, gen: Codegen) -> None:
@@ -384,31 +384,48 @@ class _Source:
 
     # ------------------------------------------------------------------ rule fragments
 
-    def select_lines(self, state: int, emit_resets: bool) -> list[str]:
-        """Step 3 in ``state``: ``s2`` and ``tr``, and the resets (done, or listed in ``rs``)."""
+    def branches(
+        self, state: int, taken: Callable[[int, tuple[int, ...], str], list[str]], stay: list[str]
+    ) -> list[str]:
+        """The transitions out of ``state`` in order, as ``if``/``elif`` on their guards: the
+        first that holds runs ``taken(target, resets, name)``, none runs ``stay``."""
         lines: list[str] = []
         for k, (guard, target, resets, name) in enumerate(self.leaving[state]):
-            head = "if" if k == 0 else "elif"
             always = guard.is_const and guard.const
-            if not always:
-                lines.append(f"{head} {guard.code}:")
-            else:
-                lines.append("else:" if k > 0 else "if True:")
-            lines.append(f"    s2 = {target}; tr = {name!r}")
-            if emit_resets:
-                lines += [f"    {local('c_', self.timers[r])} = 0" for r in resets]
-            else:
-                lines.append(f"    rs = {resets!r}")
             if always:
-                break
-        else:
-            stay = [f"s2 = {state}; tr = None"] + ([] if emit_resets else ["rs = ()"])
-            if lines:
-                lines.append("else:")
-                lines += ["    " + line for line in stay]
+                lines.append("else:" if k > 0 else "if True:")
             else:
-                lines += stay
-        return lines
+                lines.append(f"{'if' if k == 0 else 'elif'} {guard.code}:")
+            lines += _indent(taken(target, resets, name))
+            if always:
+                return lines
+        if lines:
+            return [*lines, "else:", *_indent(stay)]
+        return stay
+
+    def select_lines(self, state: int) -> list[str]:
+        """Step 3 in ``state`` for the tables: ``s2``, ``tr`` and the resets ``rs``."""
+        return self.branches(
+            state,
+            lambda target, resets, name: [f"s2 = {target}; tr = {name!r}", f"rs = {resets!r}"],
+            [f"s2 = {state}; tr = None", "rs = ()"],
+        )
+
+    def move_lines(self, state: int) -> list[str]:
+        """Steps 2 to 4 in ``state``, for ``step``, in one branch of its dispatch: the timers,
+        the first transition that holds with its resets and its target's outputs (so there
+        is no second dispatch on the new state), or the state's own outputs."""
+
+        def taken(target: int, resets: tuple[int, ...], name: str) -> list[str]:
+            return [
+                f"s = {target}; tr = {name!r}",
+                *(f"{local('c_', self.timers[r])} = 0" for r in resets),
+                *self.output_lines(target),
+            ]
+
+        return self.timer_lines(state) + self.branches(
+            state, taken, ["tr = None", *self.output_lines(state)]
+        )
 
     def output_lines(self, state: int) -> list[str]:
         """Step 4 in ``state``: ``o_0, o_1, ...`` (``hold`` reads the previous ``o``)."""
@@ -432,19 +449,24 @@ class _Source:
 
     # ------------------------------------------------------------------ the functions
 
+    def timer_lines(self, state: int) -> list[str]:
+        """Step 2 in ``state``: each timer's count, its ``while`` folded for that state."""
+        lines = []
+        for name, timer in self.spec.timers.items():
+            var = local("c_", name)
+            w = self.gen.expr_in_state(timer.while_, state)
+            if w.is_const:
+                lines.append(f"{var} = {var} + 1" if w.const else f"{var} = 0")
+            else:
+                lines.append(f"{var} = {var} + 1 if {w.code} else 0")
+        return lines
+
     def advance_body(self) -> list[str]:
         """One valid sample, from the state tuple to the new state and its Tick."""
         # one unpacking of the state tuple costs less than four subscripts
         unpack_counts = [self.unpack + "c"] if self.timers else []
         body = ["n, s, c, o, _ = state", *unpack_counts, "try:"]
-        inner = [
-            f"{local('c_', t)} = {local('c_', t)} + 1 if {w.code} else 0"
-            for t, w in zip(self.timers, self.whiles, strict=True)
-        ]
-        inner += _dispatch(0, self.n_states, lambda k: self.select_lines(k, True), "s")
-        inner.append("s = s2")
-        inner += _dispatch(0, self.n_states, self.output_lines, "s")
-        body += ["    " + line for line in inner]
+        body += _indent(_dispatch(0, self.n_states, self.move_lines, "s"))
         body += [
             "except ArithmeticError as exc:",
             "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
@@ -477,7 +499,7 @@ class _Source:
         """``_select``, ``_count`` and ``_outputs``: the rule over a dict of inputs, for tables."""
         unpack = [self.unpack + "c"] if self.timers else []
         select = [*self.loads, *unpack]
-        select += _dispatch(0, self.n_states, lambda k: self.select_lines(k, False), "s")
+        select += _dispatch(0, self.n_states, self.select_lines, "s")
         select.append("return s2, rs, tr")
         count = [*self.loads, "return (" + "".join(f"bool({w.code}), " for w in self.whiles) + ")"]
         outputs = [*self.loads, *unpack, *_dispatch(0, self.n_states, self.output_lines, "s")]

@@ -371,6 +371,22 @@ def pytransitions_states(spec: Any, traces: list[list[Any]]) -> list[list[str]]:
     return out
 
 
+def taskvet_loop(sup: Any, traces: list[list[Any]]) -> None:
+    """What is timed: every trace from the initial state, the ticks dropped."""
+    step = sup.step
+    for trace in traces:
+        state = sup.initial()
+        for sample in trace:
+            state, _ = step(state, sample)
+
+
+def pytransitions_loop(spec: Any, traces: list[list[Any]]) -> None:
+    for trace in traces:
+        step = PyTransitionsSupervisor(spec).step
+        for sample in trace:
+            step(sample)
+
+
 # Times step over pickled trace sets in a fresh process of a code tree (this one, or a
 # baseline commit's): the before and after of a change, measured in the same run.
 _CHILD = """
@@ -408,10 +424,14 @@ def bench_step(quick: bool, baselines: list[str]) -> None:
         agree = sum(
             a == b for x, y in zip(ours, theirs, strict=True) for a, b in zip(x, y, strict=True)
         )
-        t_ours = best_of(lambda traces=traces: taskvet_states(sup, traces), repeat)
-        t_theirs = best_of(lambda traces=traces: pytransitions_states(spec, traces), repeat)
+        t_ours = best_of(lambda traces=traces: taskvet_loop(sup, traces), repeat)
+        t_theirs = best_of(lambda traces=traces: pytransitions_loop(spec, traces), repeat)
+        invalid = sum(tick.invalid is not None for trace in traces for tick in sup.run(trace))
         print(f"  {name}")
-        print(f"    {len(traces)} traces, {steps} samples; states agree on {agree}/{steps}")
+        print(
+            f"    {len(traces)} traces, {steps} samples ({invalid} invalid); states agree on "
+            f"{agree}/{steps}"
+        )
         print(
             f"    taskvet {1e6 * t_ours / steps:6.2f} us/sample, pytransitions "
             f"{1e6 * t_theirs / steps:6.2f} us/sample: {t_theirs / t_ours:5.1f}x (bar: >= 10x)"
