@@ -556,11 +556,8 @@ class _Source:
             "    try:",
             *("        " + line for line in self.reads()),
             f"        valid = {self.valid_sample()}",
-            "        if valid and len(sample) != fields:",
-            "            for key in sample:  # the other fields must be annotations",
-            "                if key not in _KNOWN and (type(key) is not str or key[:1] != '_'):",
-            "                    valid = False",
-            "                    break",
+            "        if valid and len(sample) != fields and not _ALLOWED.issuperset(sample):",
+            "            valid = _notes_only(sample)  # the other fields must be annotations",
             "    except (KeyError, TypeError):",
             "        valid = False",
             "    if valid:",
@@ -582,6 +579,28 @@ class _Source:
 
 def _indent(lines: list[str]) -> list[str]:
     return ["    " + line for line in lines]
+
+
+_REMEMBERED_NOTES = 256
+"""Annotation names a supervisor remembers, so that a trace's notes cost one set test."""
+
+
+def _annotations(known: frozenset[str]) -> dict[str, Any]:
+    """``_ALLOWED``, the fields seen to be inputs, ``t`` or annotations, and ``_notes_only``,
+    whether a sample's other fields are all annotations (remembering their names, up to
+    :data:`_REMEMBERED_NOTES`)."""
+    allowed = set(known)
+
+    def notes_only(sample: dict[Any, Any]) -> bool:
+        for key in sample:
+            if key not in allowed:
+                if type(key) is not str or key[:1] != "_":
+                    return False
+                if len(allowed) < len(known) + _REMEMBERED_NOTES:
+                    allowed.add(key)
+        return True
+
+    return {"_ALLOWED": allowed, "_notes_only": notes_only}
 
 
 def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
@@ -606,7 +625,7 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
         _M=_MISSING,
         _NAMES=spec.state_names,
         _slow=sup._slow_step,
-        _KNOWN=frozenset(spec.inputs) | {"t"},
+        **_annotations(frozenset(spec.inputs) | {"t"}),
     )
     source = _Source(spec, gen).text()
     scope: dict[str, Any] = gen.function(source)
