@@ -463,9 +463,8 @@ class _Source:
 
     def advance_body(self) -> list[str]:
         """One valid sample, from the state tuple to the new state and its Tick."""
-        # one unpacking of the state tuple costs less than four subscripts
         unpack_counts = [self.unpack + "c"] if self.timers else []
-        body = ["n, s, c, o, _ = state", *unpack_counts, "try:"]
+        body = [*unpack_counts, "try:"]
         body += _indent(_dispatch(0, self.n_states, self.move_lines, "s"))
         body += [
             "except ArithmeticError as exc:",
@@ -479,7 +478,7 @@ class _Source:
 
     def advance(self, body: list[str]) -> list[str]:
         head = f"def _advance(state, t, {self.args}):" if self.args else "def _advance(state, t):"
-        return [head, *_indent(body)]
+        return [head, *_indent([_UNPACK, *body])]
 
     def invalid(self) -> list[str]:
         """The on_invalid state, timers reset, outputs constant or held."""
@@ -515,7 +514,7 @@ class _Source:
 
     def valid_sample(self) -> str:
         """The condition under which the fast path takes a sample as it is."""
-        checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
+        checks = ["type(t) is float", f"last_t < t < {_MAX_FLOAT!r}"]
         for inp in self.inputs:
             var = local("i_", inp.name)
             d = inp.domain
@@ -553,6 +552,7 @@ class _Source:
         anything else."""
         body = [
             "if type(sample) is dict:",
+            "    " + _UNPACK,
             "    try:",
             *("        " + line for line in self.reads()),
             f"        valid = {self.valid_sample()}",
@@ -575,6 +575,9 @@ class _Source:
             *self.step(advance_body),
         ]
         return "\n".join(lines) + "\n"
+
+
+_UNPACK = "n, s, c, o, last_t = state"  # one unpacking costs less than a subscript per field
 
 
 def _indent(lines: list[str]) -> list[str]:
