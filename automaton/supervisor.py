@@ -625,7 +625,6 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
         _new=tuple.__new__,
         _State=SupervisorState,
         _Tick=tick_type,
-        _M=_MISSING,
         _NAMES=spec.state_names,
         _slow=sup._slow_step,
         **_annotations(frozenset(spec.inputs) | {"t"}),
