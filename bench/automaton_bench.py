@@ -342,8 +342,9 @@ def trace_sets(spec: Any, quick: bool) -> dict[str, list[list[Any]]]:
     return {
         "fuzz traces (taskvet fuzz --seed 3, batch 0; invalid samples included)": fuzzed,
         "the same, fields at their default left out": without_defaults(spec, fuzzed),
-        "closed-loop episodes (taskvet replay's input; at_goal omitted, notes)": (
-            episode_traces(spec, 2 if quick else 16)
+        # each episode 8 times, so that the set is timed over as many samples as the others
+        "closed-loop episodes, 8 times each (taskvet replay's input; at_goal omitted, notes)": (
+            episode_traces(spec, 2 if quick else 16) * 8
         ),
         "shipped traces (specs/traces; at_goal and user omitted)": (
             shipped_traces(10 if quick else 200)
@@ -461,7 +462,7 @@ def step_against_commits(
             return sum(float(w) for w in words), " ".join(words)
 
         print("step, this tree against commits, each in a fresh process (us/sample)")
-        best = interleaved(runs, 2, measure)
+        best = interleaved(runs, 3, measure)
     steps = [sum(len(t) for t in traces) for traces in sets.values()]
     mine = [float(w) for w in best["this tree"][1].split()]
     for label, (_, words) in best.items():
