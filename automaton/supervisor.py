@@ -346,9 +346,9 @@ def _dispatch(lo: int, hi: int, body: Callable[[int], list[str]], var: str) -> l
 class _Source:
     """The Python source of ``step`` and its parts for one spec, one method per function.
 
-    The transition rule is written out once (:meth:`select_lines`) and used both by ``step``
-    and by ``_select``, which the batch tables and the abstraction call (through
-    :class:`TransitionRule`).
+    The transitions are compiled once (guards, targets, resets) and written out by one
+    :meth:`branches` both for ``step`` and for ``_select``, which the batch tables and the
+    abstraction call (through :class:`TransitionRule`).
     """
 
     def __init__(self, spec: Spec, gen: Codegen) -> None:
@@ -384,31 +384,48 @@ class _Source:
 
     # ------------------------------------------------------------------ rule fragments
 
-    def select_lines(self, state: int, emit_resets: bool) -> list[str]:
-        """Step 3 in ``state``: ``s2`` and ``tr``, and the resets (done, or listed in ``rs``)."""
+    def branches(
+        self, state: int, taken: Callable[[int, tuple[int, ...], str], list[str]], stay: list[str]
+    ) -> list[str]:
+        """The transitions out of ``state`` in order, as ``if``/``elif`` on their guards: the
+        first that holds runs ``taken(target, resets, name)``, none runs ``stay``."""
         lines: list[str] = []
         for k, (guard, target, resets, name) in enumerate(self.leaving[state]):
-            head = "if" if k == 0 else "elif"
             always = guard.is_const and guard.const
-            if not always:
-                lines.append(f"{head} {guard.code}:")
-            else:
-                lines.append("else:" if k > 0 else "if True:")
-            lines.append(f"    s2 = {target}; tr = {name!r}")
-            if emit_resets:
-                lines += [f"    {local('c_', self.timers[r])} = 0" for r in resets]
-            else:
-                lines.append(f"    rs = {resets!r}")
             if always:
-                break
-        else:
-            stay = [f"s2 = {state}; tr = None"] + ([] if emit_resets else ["rs = ()"])
-            if lines:
-                lines.append("else:")
-                lines += ["    " + line for line in stay]
+                lines.append("else:" if k > 0 else "if True:")
             else:
-                lines += stay
-        return lines
+                lines.append(f"{'if' if k == 0 else 'elif'} {guard.code}:")
+            lines += _indent(taken(target, resets, name))
+            if always:
+                return lines
+        if lines:
+            return [*lines, "else:", *_indent(stay)]
+        return stay
+
+    def select_lines(self, state: int) -> list[str]:
+        """Step 3 in ``state`` for the tables: ``s2``, ``tr`` and the resets ``rs``."""
+        return self.branches(
+            state,
+            lambda target, resets, name: [f"s2 = {target}; tr = {name!r}", f"rs = {resets!r}"],
+            [f"s2 = {state}; tr = None", "rs = ()"],
+        )
+
+    def move_lines(self, state: int) -> list[str]:
+        """Steps 2 to 4 in ``state``, for ``step``, in one branch of its dispatch: the timers,
+        the first transition that holds with its resets and its target's outputs (so there
+        is no second dispatch on the new state), or the state's own outputs."""
+
+        def taken(target: int, resets: tuple[int, ...], name: str) -> list[str]:
+            return [
+                f"s = {target}; tr = {name!r}",
+                *(f"{local('c_', self.timers[r])} = 0" for r in resets),
+                *self.output_lines(target),
+            ]
+
+        return self.timer_lines(state) + self.branches(
+            state, taken, ["tr = None", *self.output_lines(state)]
+        )
 
     def output_lines(self, state: int) -> list[str]:
         """Step 4 in ``state``: ``o_0, o_1, ...`` (``hold`` reads the previous ``o``)."""
@@ -432,22 +449,26 @@ class _Source:
 
     # ------------------------------------------------------------------ the functions
 
+    def timer_lines(self, state: int) -> list[str]:
+        """Step 2 in ``state``: each timer's count, its ``while`` folded for that state."""
+        lines = []
+        for name, timer in self.spec.timers.items():
+            var = local("c_", name)
+            w = self.gen.expr_in_state(timer.while_, state)
+            if w.is_const:
+                lines.append(f"{var} = {var} + 1" if w.const else f"{var} = 0")
+            else:
+                lines.append(f"{var} = {var} + 1 if {w.code} else 0")
+        return lines
+
     def advance_body(self) -> list[str]:
         """One valid sample, from the state tuple to the new state and its Tick."""
-        unpack_counts = [self.unpack + "state[2]"] if self.timers else []
-        body = ["s = state[1]", "o = state[3]", *unpack_counts, "try:"]
-        inner = [
-            f"{local('c_', t)} = {local('c_', t)} + 1 if {w.code} else 0"
-            for t, w in zip(self.timers, self.whiles, strict=True)
-        ]
-        inner += _dispatch(0, self.n_states, lambda k: self.select_lines(k, True), "s")
-        inner.append("s = s2")
-        inner += _dispatch(0, self.n_states, self.output_lines, "s")
-        body += ["    " + line for line in inner]
+        unpack_counts = [self.unpack + "c"] if self.timers else []
+        body = [*unpack_counts, "try:"]
+        body += _indent(_dispatch(0, self.n_states, self.move_lines, "s"))
         body += [
             "except ArithmeticError as exc:",
             "    return _invalid(state, t, 'evaluation failed: ' + str(exc))",
-            "n = state[0]",
             f"outs = {self.outs_tuple}",
             f"counts = {self.counts_tuple}",
             "return (_new(_State, (n + 1, s, counts, outs, t)),",
@@ -457,7 +478,7 @@ class _Source:
 
     def advance(self, body: list[str]) -> list[str]:
         head = f"def _advance(state, t, {self.args}):" if self.args else "def _advance(state, t):"
-        return [head, *_indent(body)]
+        return [head, *_indent([_UNPACK, *body])]
 
     def invalid(self) -> list[str]:
         """The on_invalid state, timers reset, outputs constant or held."""
@@ -477,7 +498,7 @@ class _Source:
         """``_select``, ``_count`` and ``_outputs``: the rule over a dict of inputs, for tables."""
         unpack = [self.unpack + "c"] if self.timers else []
         select = [*self.loads, *unpack]
-        select += _dispatch(0, self.n_states, lambda k: self.select_lines(k, False), "s")
+        select += _dispatch(0, self.n_states, self.select_lines, "s")
         select.append("return s2, rs, tr")
         count = [*self.loads, "return (" + "".join(f"bool({w.code}), " for w in self.whiles) + ")"]
         outputs = [*self.loads, *unpack, *_dispatch(0, self.n_states, self.output_lines, "s")]
@@ -493,7 +514,7 @@ class _Source:
 
     def valid_sample(self) -> str:
         """The condition under which the fast path takes a sample as it is."""
-        checks = ["type(t) is float", f"state[4] < t < {_MAX_FLOAT!r}"]
+        checks = ["type(t) is float", f"last_t < t < {_MAX_FLOAT!r}"]
         for inp in self.inputs:
             var = local("i_", inp.name)
             d = inp.domain
@@ -507,55 +528,42 @@ class _Source:
                 checks.append(f"({var} is True or {var} is False)")
         return " and ".join(checks)
 
-    def with_defaults(self) -> list[str]:
-        """Reads of a sample that omits fields with defaults, counting the fields it needs."""
-        lines = ["get = sample.get", "t = sample['t']", f"required = {1 + len(self.inputs)}"]
+    def reads(self) -> list[str]:
+        """Reads of a sample's fields, the default for an omitted one; ``fields`` counts the
+        inputs and ``t`` it has (a membership test costs less than a ``get`` call)."""
+        lines = ["t = sample['t']", f"fields = {1 + len(self.inputs)}"]
         for inp in self.inputs:
             var = local("i_", inp.name)
             if inp.default is None:
                 lines.append(f"{var} = sample[{inp.name!r}]")
             else:
                 lines += [
-                    f"{var} = get({inp.name!r}, _M)",
-                    f"if {var} is _M:",
+                    f"if {inp.name!r} in sample:",
+                    f"    {var} = sample[{inp.name!r}]",
+                    "else:",
                     f"    {var} = {self.gen.bind(inp.default)}",
-                    "    required -= 1",
+                    "    fields -= 1",
                 ]
         return lines
 
     def step(self, advance_body: list[str]) -> list[str]:
-        """A fast path for a dict that has every field and whose fields all check out (then no
-        unknown field can hide among them), a second one for omitted fields with defaults, and
-        ``_slow`` for anything else."""
-        condition = self.valid_sample()
-        everything = [
-            "t = sample['t']",
-            *(f"{local('i_', i.name)} = sample[{i.name!r}]" for i in self.inputs),
-        ]
+        """A fast path, inlined (one call less), for a dict whose fields all check out, with
+        defaults for omitted ones and annotations (``_`` fields) allowed; ``_slow`` for
+        anything else."""
         body = [
             "if type(sample) is dict:",
-            f"    if len(sample) == {1 + len(self.inputs)}:",
-            "        try:",
-            *("            " + line for line in everything),
-            f"            valid = {condition}",
-            "        except (KeyError, TypeError):",
-            "            valid = False",
-            "        if valid:",
-            *("            " + line for line in advance_body),  # inlined: one call less
+            "    " + _UNPACK,
+            "    try:",
+            *("        " + line for line in self.reads()),
+            f"        valid = {self.valid_sample()}",
+            "        if valid and len(sample) != fields and not _ALLOWED.issuperset(sample):",
+            "            valid = _notes_only(sample)  # the other fields must be annotations",
+            "    except (KeyError, TypeError):",
+            "        valid = False",
+            "    if valid:",
+            *("        " + line for line in advance_body),
+            "return _slow(state, sample)",
         ]
-        if any(i.default is not None for i in self.inputs):
-            body += [
-                "    try:",
-                *("        " + line for line in self.with_defaults()),
-                f"        valid = len(sample) == required and {condition}",
-                "    except (KeyError, TypeError):",
-                "        valid = False",
-                "    if valid:",
-                f"        return _advance(state, t, {self.args})"
-                if self.args
-                else "        return _advance(state, t)",
-            ]
-        body.append("return _slow(state, sample)")
         return ["def step(state, sample):", *_indent(body)]
 
     def text(self) -> str:
@@ -569,8 +577,33 @@ class _Source:
         return "\n".join(lines) + "\n"
 
 
+_UNPACK = "n, s, c, o, last_t = state"  # one unpacking costs less than a subscript per field
+
+
 def _indent(lines: list[str]) -> list[str]:
     return ["    " + line for line in lines]
+
+
+_REMEMBERED_NOTES = 256
+"""Annotation names a supervisor remembers, so that a trace's notes cost one set test."""
+
+
+def _annotations(known: frozenset[str]) -> dict[str, Any]:
+    """``_ALLOWED``, the fields seen to be inputs, ``t`` or annotations, and ``_notes_only``,
+    whether a sample's other fields are all annotations (remembering their names, up to
+    :data:`_REMEMBERED_NOTES`)."""
+    allowed = set(known)
+
+    def notes_only(sample: dict[Any, Any]) -> bool:
+        for key in sample:
+            if key not in allowed:
+                if type(key) is not str or key[:1] != "_":
+                    return False
+                if len(allowed) < len(known) + _REMEMBERED_NOTES:
+                    allowed.add(key)
+        return True
+
+    return {"_ALLOWED": allowed, "_notes_only": notes_only}
 
 
 def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
@@ -592,9 +625,9 @@ def _generate(spec: Spec, sup: Supervisor) -> dict[str, Any]:
         _new=tuple.__new__,
         _State=SupervisorState,
         _Tick=tick_type,
-        _M=_MISSING,
         _NAMES=spec.state_names,
         _slow=sup._slow_step,
+        **_annotations(frozenset(spec.inputs) | {"t"}),
     )
     source = _Source(spec, gen).text()
     scope: dict[str, Any] = gen.function(source)
