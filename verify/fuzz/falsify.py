@@ -57,6 +57,8 @@ class _Space:
         self.inputs = list(spec.inputs.values())
         self.width = 1 + len(self.inputs)
         self.dim = segments * self.width
+        period = float(spec.period)
+        self.times = [round(period * (j + 1), 9) for j in range(length)]  # each sample's t
 
     def arrays(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """Decode ``(n, dim)`` points into input arrays ``(n, length)`` (enum indices)."""
@@ -83,17 +85,16 @@ class _Space:
         return out
 
     def samples(self, arrays: dict[str, np.ndarray], row: int) -> list[dict[str, Any]]:
-        period = float(self.spec.period)
-        rows = {n: a[row].tolist() for n, a in arrays.items()}
-        out = []
-        for j in range(self.length):
-            sample: dict[str, Any] = {"t": round(period * (j + 1), 9)}
-            for inp in self.inputs:
-                v = rows[inp.name][j]
-                d = inp.domain
-                sample[inp.name] = d.values[v] if isinstance(d, EnumDomain) else v
-            out.append(sample)
-        return out
+        columns: list[list[Any]] = [self.times]
+        for inp in self.inputs:
+            column = arrays[inp.name][row].tolist()
+            d = inp.domain
+            if isinstance(d, EnumDomain):
+                values = d.values
+                column = [values[v] for v in column]
+            columns.append(column)
+        keys = ("t", *(inp.name for inp in self.inputs))
+        return [dict(zip(keys, tick, strict=True)) for tick in zip(*columns, strict=True)]
 
 
 class _Judge:
@@ -117,15 +118,7 @@ class _Judge:
         return row, tuple(self.product.violated(int(bad[row])))
 
     def robustness(self, samples: Sequence[Any], target: int) -> float:
-        m = self.monitors[target]
-        m.reset()
-        state = self.sup.initial()
-        lowest = math.inf
-        for sample in samples:
-            state, tick = self.sup.step(state, sample)
-            m.step(tick, sample)
-            lowest = min(lowest, m.margin)
-        return lowest
+        return self.monitors[target].lowest_margin(self.sup, samples)
 
 
 def falsify(

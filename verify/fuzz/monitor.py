@@ -35,7 +35,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from automaton import Spec, Tick, compile
+from automaton import Spec, Supervisor, Tick, compile
 from automaton import expr as ex
 from automaton.model import RealDomain, Value
 from verify.logic.ltl import Atom, Binary, Formula, Unary, expressions, future_free
@@ -178,43 +178,55 @@ class _Context:
         """Quantitative value of ``node``: its sign is its truth (where not 0)."""
         fn = self._robust.get(id(node))
         if fn is None:
-            fn = self._robust[id(node)] = self._robustness_function(node)
+            body: list[str] = []
+            result = self._emit_robustness(node, body)
+            fn = self._robust[id(node)] = self.gen.statements_function(body, result)
             self._keep.append(node)
-        return fn(args)
+        return fn(*args)
 
-    def _robustness_function(self, node: ex.Expr) -> Callable[[tuple[Any, ...]], float]:
-        """:meth:`robustness` of ``node`` as a closure over its parts' functions, worked out
-        once per node (the same operations in the same order, so the same floats)."""
+    def _emit_robustness(self, node: ex.Expr, body: list[str]) -> str:
+        """Statements computing the robustness of ``node`` appended to ``body``; the local
+        that holds it. One generated function for a whole expression (no call per part),
+        doing the same operations in the same order as a walk over it, so the same floats:
+        a comparison measured by distance is ``abs(left - right)``, signed by its truth, and
+        infinite on an invalid tick when it reads an input (no inputs there)."""
         match node:
             case ex.Not(operand=a):
-                fa = self._robustness_function(a)
-                return lambda args: -fa(args)
+                value = f"-{self._emit_robustness(a, body)}"
             case ex.BoolOp(op=op, operands=ops):
-                fs = [self._robustness_function(o) for o in ops]
-                pick = min if op == "and" else max
-                return lambda args: pick([f(args) for f in fs])
+                parts = ", ".join([self._emit_robustness(o, body) for o in ops])
+                value = f"{'min' if op == 'and' else 'max'}([{parts}])"
             case ex.Implies(left=a, right=b):
-                fa, fb = self._robustness_function(a), self._robustness_function(b)
-                return lambda args: max(-fa(args), fb(args))
-            case ex.Compare():
-                plan = self._compare_plan(node)
-                if plan[0] == "distance":
-                    _, truth, reads_inputs, left, right = plan
+                left = self._emit_robustness(a, body)
+                value = f"max(-{left}, {self._emit_robustness(b, body)})"
+            case ex.Compare() if self._compare_plan(node)[0] == "distance":
+                return self._emit_distance(node, body, reads_inputs=self._compare_plan(node)[2])
+            case ex.Compare() if self._compare_plan(node)[0] == "pairs":
+                pairs = self._compare_plan(node)[1]
+                parts = ", ".join([self._emit_robustness(p, body) for p in pairs])
+                value = f"min([{parts}])"
+            case _:
+                value = f"_INF if bool({self.gen.expr(node).code}) else -_INF"
+        out = f"_r{len(body)}"  # the body's length: a name no other part has
+        body.append(f"{out} = {value}")
+        return out
 
-                    def distance(args: tuple[Any, ...]) -> float:
-                        holds = truth(*args)
-                        if args[-1] and reads_inputs:
-                            return _INF if holds else -_INF  # no inputs on an invalid tick
-                        d: float = abs(left(*args) - right(*args))
-                        return d if holds else -d
-
-                    return distance
-                if plan[0] == "pairs":
-                    fs = [self._robustness_function(p) for p in plan[1]]
-                    return lambda args: min(f(args) for f in fs)
-        truth_of = self.truth(node)
-        return lambda args: _INF if truth_of(*args) else -_INF
-
+    def _emit_distance(self, node: ex.Compare, body: list[str], reads_inputs: bool) -> str:
+        k = len(body)
+        left, right = (self.gen.operand(o).code for o in node.operands)
+        body.append(f"_h{k} = bool({self.gen.expr(node).code})")
+        distance = [
+            f"_d{k} = abs(float({left}) - float({right}))",
+            f"_r{k} = _d{k} if _h{k} else -_d{k}",
+        ]
+        if reads_inputs:
+            body.append("if _inv:")
+            body.append(f"    _r{k} = _INF if _h{k} else -_INF")
+            body.append("else:")
+            body.extend(f"    {line}" for line in distance)
+        else:
+            body.extend(distance)
+        return f"_r{k}"
 
 Truth = Callable[[ex.Expr], bool]  # an expression's value on the tick being judged
 MonitorState = Any  # what a monitor remembers between ticks: hashable, small
@@ -285,6 +297,27 @@ class Monitor:
         truth = self._ctx.truth
         return self.advance(self._memory, lambda node: truth(node)(*args), args[-1])
 
+    def lowest_margin(self, sup: Supervisor, samples: Iterable[Any]) -> float:
+        """The smallest :attr:`margin` over a fresh run of ``sup`` (the supervisor of this
+        monitor's spec) on ``samples``: the run's robustness (``inf`` for no samples).
+        Only the margin is followed (:meth:`reset` the monitor before stepping it again)."""
+        self.reset()
+        arguments, margin = self._ctx.arguments, self._margin
+        step_args = None if self._memoryless else self._step_args
+        state = sup.initial()
+        prev = self._prev
+        lowest = _INF
+        for sample in samples:
+            state, tick = sup.step(state, sample)
+            args = arguments(tick, sample, prev)
+            if step_args is not None:
+                step_args(args)
+            prev = (args[1], args[2], args[3])
+            lowest = min(lowest, margin(args))
+        return lowest
+
+    _memoryless = False  # whether margin needs no step first (then lowest_margin skips it)
+
     @property
     def measured(self) -> bool:
         """Whether the property compares a real input or a timer: only then can
@@ -322,6 +355,8 @@ class _Invariant(Monitor):
     def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
         # The same as advance, without the indirection (invariants are most monitors).
         return None, (args[-1] and self._skip_invalid) or self._fn(*args)
+
+    _memoryless = True  # its margin reads only the tick's arguments
 
     def _margin(self, args: tuple[Any, ...]) -> float:
         if args[-1] and self._skip_invalid:
@@ -382,50 +417,98 @@ class _Precedence(Monitor):
 
 
 class _PastLTL(Monitor):
-    """``G p`` with ``p`` over atoms and past operators: p on every tick."""
+    """``G p`` with ``p`` over atoms and past operators: p on every tick.
+
+    The formula is compiled once into closures (its verdict and memory update, from a truth
+    function for the tables or from a tick's arguments for :meth:`step`, and its
+    robustness): a tick then costs no walk over the formula's tree."""
 
     def __init__(self, prop: Property, ctx: _Context) -> None:
         assert isinstance(prop.formula, Unary)
         self._body: Formula = prop.formula.arg
-        self._past = PastMonitor([self._body])
+        past = self._past = PastMonitor([self._body])
+        self._value_by_truth = past.compiled(self._body, _atom_by_truth)
+        self._update_by_truth = past.compiled_update(_atom_by_truth)
+        by_args = _atoms_by_arguments(ctx)
+        self._value_by_args = past.compiled(self._body, by_args)
+        self._update_by_args = past.compiled_update(by_args)
+        self._rob = self._robustness_function(self._body, ctx, by_args)
         super().__init__(prop, ctx)
 
     def initial(self) -> MonitorState:
         return self._past.initial()
 
     def advance(self, memory: MonitorState, truth: Truth, invalid: bool) -> tuple[Any, bool]:
-        def look(atom: Atom) -> bool:
-            return atom.text == "true" if atom.expr is None else truth(atom.expr)
+        return self._update_by_truth(truth, memory), self._value_by_truth(truth, memory)
 
-        ok = self._past.value(self._body, look, memory)
-        return self._past.update(look, memory), ok
+    def _advance_on(self, args: tuple[Any, ...]) -> tuple[Any, bool]:
+        memory = self._memory
+        return self._update_by_args(args, memory), self._value_by_args(args, memory)
 
     def reads(self) -> tuple[ex.Expr, ...]:
         unique = {id(e): e for e in expressions(self._body)}
         return tuple(unique.values())
 
     def _margin(self, args: tuple[Any, ...]) -> float:
-        return self._rob(self._body, args)
+        return self._rob(args, self._before)
 
-    def _rob(self, f: Formula, args: tuple[Any, ...]) -> float:
-        ctx = self._ctx
-        if isinstance(f, Atom):
-            if f.expr is None:
-                return _INF if f.text == "true" else -_INF
-            return ctx.robustness(f.expr, args)
-        if isinstance(f, Unary) and f.op == "not":
-            return -self._rob(f.arg, args)
-        if isinstance(f, Binary) and f.op in ("and", "or", "->"):
-            left, right = self._rob(f.left, args), self._rob(f.right, args)
-            if f.op == "and":
-                return min(left, right)
-            return max(right, left if f.op == "or" else -left)
-
-        def look(atom: Atom) -> bool:
-            return atom.text == "true" if atom.expr is None else ctx.truth(atom.expr)(*args)
-
+    def _robustness_function(
+        self,
+        f: Formula,
+        ctx: _Context,
+        by_args: Callable[[Atom], Callable[[tuple[Any, ...]], bool]],
+    ) -> Callable[[tuple[Any, ...], MonitorState], float]:
+        """Robustness of ``f`` on a tick, from its arguments and the memory before it (the
+        same operations in the same order as a walk over ``f``, so the same floats)."""
+        match f:
+            case Atom(expr=None, text=text):
+                constant = _INF if text == "true" else -_INF
+                return lambda args, before: constant
+            case Atom(expr=node):
+                assert node is not None
+                return lambda args, before: ctx.robustness(node, args)
+            case Unary(op="not", arg=a):
+                fa = self._robustness_function(a, ctx, by_args)
+                return lambda args, before: -fa(args, before)
+            case Binary(op="and", left=a, right=b):
+                fa, fb = (self._robustness_function(x, ctx, by_args) for x in (a, b))
+                return lambda args, before: min(fa(args, before), fb(args, before))
+            case Binary(op="or", left=a, right=b):
+                fa, fb = (self._robustness_function(x, ctx, by_args) for x in (a, b))
+                return lambda args, before: _max_swapped(fa(args, before), fb(args, before))
+            case Binary(op="->", left=a, right=b):
+                fa, fb = (self._robustness_function(x, ctx, by_args) for x in (a, b))
+                return lambda args, before: _max_swapped(-fa(args, before), fb(args, before))
         # A past operator: its truth on this tick, from the memory before it.
-        return _INF if self._past.value(f, look, self._before) else -_INF
+        holds = self._past.compiled(f, by_args)
+        return lambda args, before: _INF if holds(args, before) else -_INF
+
+
+def _max_swapped(left: float, right: float) -> float:
+    # The right operand first, as a walk does: of equal values (0.0 and -0.0) it keeps it.
+    return max(right, left)
+
+
+def _atom_by_truth(atom: Atom) -> Callable[[Truth], bool]:
+    """An atom's truth from the truth function the tables give :meth:`Monitor.advance`."""
+    if atom.expr is None:
+        constant = atom.text == "true"
+        return lambda truth: constant
+    node = atom.expr
+    return lambda truth: truth(node)
+
+
+def _atoms_by_arguments(ctx: _Context) -> Callable[[Atom], Callable[[tuple[Any, ...]], bool]]:
+    """An atom's truth from a tick's arguments (its generated property function)."""
+
+    def leaf(atom: Atom) -> Callable[[tuple[Any, ...]], bool]:
+        if atom.expr is None:
+            constant = atom.text == "true"
+            return lambda args: constant
+        fn = ctx.truth(atom.expr)
+        return lambda args: fn(*args)
+
+    return leaf
 
 
 _KINDS: dict[str, type[Monitor]] = {

@@ -7,10 +7,14 @@ monitors carry it along a trace.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
 
 from verify.logic.ltl import Atom, Binary, Formula, Unary
 
 __all__ = ["PastMonitor"]
+
+X = TypeVar("X")  # what a compiled evaluator's atoms read: a truth function, arguments, ...
+Memory = tuple[bool, ...]
 
 
 class PastMonitor:
@@ -78,4 +82,46 @@ class PastMonitor:
     def update(self, atom: Callable[[Atom], bool], memory: tuple[bool, ...]) -> tuple[bool, ...]:
         return tuple(self.value(f, atom, memory) for _kind, f in self.stored)
 
+    def compiled(
+        self, f: Formula, leaf: Callable[[Atom], Callable[[X], bool]]
+    ) -> Callable[[X, Memory], bool]:
+        """:meth:`value` of ``f`` as one closure, worked out once: ``leaf(atom)`` gives an
+        atom's truth from what the closure is called with. The atoms must be pure (the
+        closure skips what ``and``, ``or`` and ``->`` do not need)."""
+        match f:
+            case Atom():
+                truth = leaf(f)
+                return lambda x, memory: truth(x)
+            case Unary(op="not", arg=a):
+                fn = self.compiled(a, leaf)
+                return lambda x, memory: not fn(x, memory)
+            case Unary(op="Y", arg=a):
+                k = self.index[("arg", a)]
+                return lambda x, memory: memory[k]
+            case Unary(op="O", arg=a):
+                fn, k = self.compiled(a, leaf), self.index[("own", f)]
+                return lambda x, memory: fn(x, memory) or memory[k]
+            case Unary(op="H", arg=a):
+                fn, k = self.compiled(a, leaf), self.index[("own", f)]
+                return lambda x, memory: fn(x, memory) and memory[k]
+            case Binary(op=op, left=a, right=b) if op in _CONNECTIVES:
+                return _CONNECTIVES[op](self.compiled(a, leaf), self.compiled(b, leaf))
+            case Binary(op="S", left=a, right=b):
+                fa, fb, k = self.compiled(a, leaf), self.compiled(b, leaf), self.index[("own", f)]
+                return lambda x, memory: fb(x, memory) or (fa(x, memory) and memory[k])
+        raise AssertionError(f)  # pragma: no cover
 
+    def compiled_update(
+        self, leaf: Callable[[Atom], Callable[[X], bool]]
+    ) -> Callable[[X, Memory], Memory]:
+        """:meth:`update` as one closure (see :meth:`compiled`)."""
+        parts = [self.compiled(f, leaf) for _kind, f in self.stored]
+        return lambda x, memory: tuple([fn(x, memory) for fn in parts])
+
+
+_Compiled = Callable[[Any, Memory], bool]
+_CONNECTIVES: dict[str, Callable[[_Compiled, _Compiled], _Compiled]] = {
+    "and": lambda fa, fb: lambda x, memory: fa(x, memory) and fb(x, memory),
+    "or": lambda fa, fb: lambda x, memory: fa(x, memory) or fb(x, memory),
+    "->": lambda fa, fb: lambda x, memory: (not fa(x, memory)) or fb(x, memory),
+}

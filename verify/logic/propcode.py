@@ -10,6 +10,7 @@ usual, so ``alpha <= T_l -> state == ERR`` holds there.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from fractions import Fraction
 from typing import Any
@@ -74,23 +75,30 @@ class PropertyCodegen(Codegen):
         return fn
 
     def _function(self, frag: Fragment, result: str) -> Any:
+        return self.statements_function([], f"{result}({frag.code})")
+
+    def statements_function(self, body: list[str], result: str) -> Any:
+        """``f(i, s, o, c, ps, po, pc, _inv)`` running the generated statements ``body``
+        (indented as at the top of a function) and returning the expression ``result``;
+        both may use ``bool``, ``float``, ``abs``, ``min``, ``max`` and ``_INF``."""
+        code = "\n".join([*body, result])
         lines = ["def _f(i, s, o, c, ps, po, pc, _inv=False):"]
         for name in self.spec.inputs:
-            if uses(frag.code, local('i_', name)):
+            if uses(code, local('i_', name)):
                 lines.append(f"    {local('i_', name)} = i.get({name!r})")
         for k, name in enumerate(self.spec.outputs):
-            if uses(frag.code, local('o_', name)):
+            if uses(code, local('o_', name)):
                 lines.append(f"    {local('o_', name)} = o[{k}]")
-            if uses(frag.code, local('po_', name)):
+            if uses(code, local('po_', name)):
                 lines.append(f"    {local('po_', name)} = po[{k}]")
         for k, name in enumerate(self.spec.timers):
-            if uses(frag.code, local('c_', name)):
+            if uses(code, local('c_', name)):
                 lines.append(f"    {local('c_', name)} = c[{k}]")
-            if uses(frag.code, local('pc_', name)):
+            if uses(code, local('pc_', name)):
                 lines.append(f"    {local('pc_', name)} = pc[{k}]")
-        lines.append(f"    return {result}({frag.code})")
-        self.namespace["bool"] = bool
-        self.namespace["float"] = float
+        lines.extend(f"    {line}" for line in body)
+        lines.append(f"    return {result}")
+        self.namespace.update(bool=bool, float=float, abs=abs, min=min, max=max, _INF=math.inf)
         return self.function("\n".join(lines) + "\n")["_f"]
 
 

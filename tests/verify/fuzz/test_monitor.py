@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import random
+from fractions import Fraction
 from typing import Any
 
 import pytest
@@ -15,6 +17,7 @@ from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
 from automaton import BadLine, Spec, compile, load, loads
+from automaton.model import EnumDomain, RealDomain
 from tests.paths import SPEC
 from tests.specgen import batches, guards, samples_of, specs
 from verify.check.checker import check
@@ -170,3 +173,49 @@ def test_invalid_samples_and_bad_lines_do_not_break_monitors() -> None:
     run = monitor_trace(spec, samples)
     assert [t.state for t in run.ticks] == ["I", "GTR", "ERR", "ERR", "ERR", "ERR"]
     assert run.violations == ()
+
+
+def _random_samples(spec: Spec, rng: random.Random, length: int) -> list[Any]:
+    """Samples near the spec's thresholds (its real parameters), a few of them invalid."""
+    near = [float(p.value) for p in spec.parameters.values() if isinstance(p.value, Fraction)]
+    near += [x + d for x in near for d in (-1e-9, 1e-9)]
+    out: list[Any] = []
+    for k in range(length):
+        sample: dict[str, Any] = {"t": round(float(spec.period) * (k + 1), 9)}
+        for name, inp in spec.inputs.items():
+            d = inp.domain
+            if isinstance(d, RealDomain):
+                lo, hi = max(d.min, -10.0), min(d.max, 10.0)
+                sample[name] = rng.choice(near) if rng.random() < 0.3 else rng.uniform(lo, hi)
+            elif isinstance(d, EnumDomain):
+                sample[name] = rng.choice(d.values)
+            else:
+                sample[name] = rng.random() < 0.5
+        if rng.random() < 0.03:
+            sample.pop(next(iter(spec.inputs)))  # invalid: a field missing
+        out.append(sample)
+    return out
+
+
+@pytest.mark.parametrize("path", [SPEC, "specs/two_arms.yaml"])
+def test_a_runs_lowest_margin_is_the_lowest_of_its_ticks_and_signed_by_the_verdicts(
+    path: Any,
+) -> None:
+    spec = load(path)
+    sup = compile(spec)
+    rng = random.Random(7)
+    traces = [_random_samples(spec, rng, 40) for _ in range(30)]
+    for m in monitors(spec):
+        for samples in traces:
+            m.reset()
+            state = sup.initial()
+            margins, verdicts = [], []
+            for sample in samples:
+                state, tick = sup.step(state, sample)
+                verdicts.append(m.step(tick, sample))
+                margins.append(m.margin)
+            assert m.lowest_margin(sup, samples) == min(margins)
+            assert not any(math.isnan(x) for x in margins)
+            if m.kind in ("invariant", "ltl"):  # a margin's sign is the tick's verdict
+                signs = zip(margins, verdicts, strict=True)
+                assert all(x >= 0 if ok else x <= 0 for x, ok in signs), m.name

@@ -361,3 +361,33 @@ def test_response_pairs_over_approximate_the_assumption(
         cycle = word_of(a, ev, Binary("and", left, right), path[loop:])
         values = [evaluate(left, [w], 0) for w in cycle], [evaluate(right, [w], 0) for w in cycle]
         assert any(values[1]) or not any(values[0])
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "Y state == I and state == GTR -> Y (alpha >= T_h and action == A04)",
+        "state == ERR -> O (alpha <= T_l) or not H (state != UI)",
+        "(state == I S alpha > T_h) or Y Y (state == G -> false)",
+        "true and (H (alpha < T_l -> state == ERR) -> Y O (state == R))",
+    ],
+)
+def test_a_compiled_past_formula_agrees_with_its_walk(text: str) -> None:
+    from verify.logic.ltl import atoms
+    from verify.logic.past import PastMonitor
+
+    f = parse_ltl(text, BUNDLED)
+    past = PastMonitor([f])
+    leaves = sorted({a.text for a in atoms(f)})
+    value = past.compiled(f, lambda atom: lambda truths: truths[atom.text])
+    update = past.compiled_update(lambda atom: lambda truths: truths[atom.text])
+    for bits in itertools.product((False, True), repeat=len(leaves)):
+        truths = dict(zip(leaves, bits, strict=True))
+        truths.update(true=True, false=False)
+        for memory in itertools.product((False, True), repeat=len(past.stored)):
+
+            def look(atom: Atom, truths: dict[str, bool] = truths) -> bool:
+                return truths[atom.text]
+
+            assert value(truths, memory) == past.value(f, look, memory)
+            assert update(truths, memory) == past.update(look, memory)
