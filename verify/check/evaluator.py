@@ -218,7 +218,8 @@ def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:
 
 
 def distinct(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The first index of each distinct row of the columns, and each row's distinct index."""
+    """The first index of each distinct row of the columns, and each row's distinct index
+    (distinct rows in the order of their mixed-radix key, as ``np.unique`` sorts them)."""
     key = np.zeros(columns[0].size, dtype=np.int64)
     span = 1
     for c in columns:
@@ -229,5 +230,18 @@ def distinct(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
             span = int(key.max()) + 1
         key = key * size + c
         span *= size
+    if span <= max(4 * key.size, 1 << 16):
+        return _distinct_dense(key, span)
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     return first, inverse.reshape(-1)
+
+
+def _distinct_dense(key: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`distinct` of keys below a small ``span``: a table over the span, no sort."""
+    present = np.zeros(span, dtype=bool)
+    present[key] = True
+    rank = np.cumsum(present) - 1  # each present key's place among them, in key order
+    inverse = rank[key]
+    first = np.full(int(rank[-1]) + 1, key.size, dtype=np.intp)
+    np.minimum.at(first, inverse, np.arange(key.size, dtype=np.intp))
+    return first, inverse

@@ -106,6 +106,9 @@ class _Judge:
         self.product = product if product is not None else Product(spec)
         self.sup = self.product.sup
         self.monitors = monitors(spec)
+        # A trace's robustness per target, by its input rows' bytes: Newton's probes and
+        # clipped draws often decode to a trace already scored (a quarter of them here).
+        self._scored: dict[tuple[Any, ...], float] = {}
 
     def violations(self, arrays: dict[str, np.ndarray]) -> tuple[int, tuple[str, ...]] | None:
         n = next(iter(arrays.values())).shape[0]
@@ -119,6 +122,18 @@ class _Judge:
 
     def robustness(self, samples: Sequence[Any], target: int) -> float:
         return self.monitors[target].lowest_margin(self.sup, samples)
+
+    def scores(self, arrays: dict[str, np.ndarray], target: int) -> np.ndarray:
+        """The robustness of every trace of ``arrays`` for monitor ``target``."""
+        n = next(iter(arrays.values())).shape[0]
+        out = np.empty(n)
+        for row in range(n):
+            key = (target, *(a[row].tobytes() for a in arrays.values()))
+            got = self._scored.get(key)
+            if got is None:
+                got = self._scored[key] = self.robustness(self.space.samples(arrays, row), target)
+            out[row] = got
+        return out
 
 
 def falsify(
@@ -171,7 +186,7 @@ def falsify(
         generation += 1
         if target is None:
             continue
-        scores = np.array([judge.robustness(space.samples(arrays, r), target) for r in range(size)])
+        scores = judge.scores(arrays, target)
         history.append(float(scores.min()))
         order = np.argsort(scores, kind="stable")
         best = theta[order[:elite]]
@@ -235,9 +250,7 @@ def _newton(
     probes[np.arange(space.dim), np.arange(space.dim)] += np.where(point < 1 - h, h, -h)
     steps = probes[np.arange(space.dim), np.arange(space.dim)] - point
     arrays = space.arrays(probes)
-    values = np.array(
-        [judge.robustness(space.samples(arrays, r), target) for r in range(space.dim)]
-    )
+    values = judge.scores(arrays, target)
     finite = np.isfinite(values)
     grad = np.where(finite, (np.where(finite, values, score) - score) / steps, 0.0)
     norm = float(grad @ grad)

@@ -203,8 +203,8 @@ class _MonitorSteps:
         sig = values.columns["_inv"].astype(np.int64) << len(reads)
         for k, x in enumerate(reads):
             sig |= values.truth(x).astype(np.int64) << k
-        self.signatures, inverse = np.unique(sig, return_inverse=True)
-        self.sig_of_edge = inverse.reshape(-1)
+        first, self.sig_of_edge = distinct([sig])
+        self.signatures = sig[first]
         self.n_reads = len(reads)
         self.memories: list[Any] = [m.initial()]
         self.number: dict[Any, int] = {self.memories[0]: 0}
