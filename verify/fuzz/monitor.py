@@ -211,12 +211,20 @@ class _Context:
         body.append(f"{out} = {value}")
         return out
 
+    def _float_code(self, operand: ex.Expr) -> str:
+        """Code for an operand's value as a float; a constant's converted here, once (a
+        parameter is a Fraction: its float is the same value every tick)."""
+        frag = self.gen.operand(operand)
+        if frag.is_const and math.isfinite(value := float(frag.const)):
+            return repr(value)
+        return f"float({frag.code})"
+
     def _emit_distance(self, node: ex.Compare, body: list[str], reads_inputs: bool) -> str:
         k = len(body)
-        left, right = (self.gen.operand(o).code for o in node.operands)
+        left, right = (self._float_code(o) for o in node.operands)
         body.append(f"_h{k} = bool({self.gen.expr(node).code})")
         distance = [
-            f"_d{k} = abs(float({left}) - float({right}))",
+            f"_d{k} = abs({left} - {right})",
             f"_r{k} = _d{k} if _h{k} else -_d{k}",
         ]
         if reads_inputs:
