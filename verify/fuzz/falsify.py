@@ -57,6 +57,8 @@ class _Space:
         self.inputs = list(spec.inputs.values())
         self.width = 1 + len(self.inputs)
         self.dim = segments * self.width
+        period = float(spec.period)
+        self.times = [round(period * (j + 1), 9) for j in range(length)]  # each sample's t
 
     def arrays(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """Decode ``(n, dim)`` points into input arrays ``(n, length)`` (enum indices)."""
@@ -83,17 +85,16 @@ class _Space:
         return out
 
     def samples(self, arrays: dict[str, np.ndarray], row: int) -> list[dict[str, Any]]:
-        period = float(self.spec.period)
-        rows = {n: a[row].tolist() for n, a in arrays.items()}
-        out = []
-        for j in range(self.length):
-            sample: dict[str, Any] = {"t": round(period * (j + 1), 9)}
-            for inp in self.inputs:
-                v = rows[inp.name][j]
-                d = inp.domain
-                sample[inp.name] = d.values[v] if isinstance(d, EnumDomain) else v
-            out.append(sample)
-        return out
+        columns: list[list[Any]] = [self.times]
+        for inp in self.inputs:
+            column = arrays[inp.name][row].tolist()
+            d = inp.domain
+            if isinstance(d, EnumDomain):
+                values = d.values
+                column = [values[v] for v in column]
+            columns.append(column)
+        keys = ("t", *(inp.name for inp in self.inputs))
+        return [dict(zip(keys, tick, strict=True)) for tick in zip(*columns, strict=True)]
 
 
 class _Judge:
@@ -105,6 +106,9 @@ class _Judge:
         self.product = product if product is not None else Product(spec)
         self.sup = self.product.sup
         self.monitors = monitors(spec)
+        # A trace's robustness per target, by its input rows' bytes: Newton's probes and
+        # clipped draws often decode to a trace already scored (a quarter of them here).
+        self._scored: dict[tuple[Any, ...], float] = {}
 
     def violations(self, arrays: dict[str, np.ndarray]) -> tuple[int, tuple[str, ...]] | None:
         n = next(iter(arrays.values())).shape[0]
@@ -117,15 +121,19 @@ class _Judge:
         return row, tuple(self.product.violated(int(bad[row])))
 
     def robustness(self, samples: Sequence[Any], target: int) -> float:
-        m = self.monitors[target]
-        m.reset()
-        state = self.sup.initial()
-        lowest = math.inf
-        for sample in samples:
-            state, tick = self.sup.step(state, sample)
-            m.step(tick, sample)
-            lowest = min(lowest, m.margin)
-        return lowest
+        return self.monitors[target].lowest_margin(self.sup, samples)
+
+    def scores(self, arrays: dict[str, np.ndarray], target: int) -> np.ndarray:
+        """The robustness of every trace of ``arrays`` for monitor ``target``."""
+        n = next(iter(arrays.values())).shape[0]
+        out = np.empty(n)
+        for row in range(n):
+            key = (target, *(a[row].tobytes() for a in arrays.values()))
+            got = self._scored.get(key)
+            if got is None:
+                got = self._scored[key] = self.robustness(self.space.samples(arrays, row), target)
+            out[row] = got
+        return out
 
 
 def falsify(
@@ -178,7 +186,7 @@ def falsify(
         generation += 1
         if target is None:
             continue
-        scores = np.array([judge.robustness(space.samples(arrays, r), target) for r in range(size)])
+        scores = judge.scores(arrays, target)
         history.append(float(scores.min()))
         order = np.argsort(scores, kind="stable")
         best = theta[order[:elite]]
@@ -242,9 +250,7 @@ def _newton(
     probes[np.arange(space.dim), np.arange(space.dim)] += np.where(point < 1 - h, h, -h)
     steps = probes[np.arange(space.dim), np.arange(space.dim)] - point
     arrays = space.arrays(probes)
-    values = np.array(
-        [judge.robustness(space.samples(arrays, r), target) for r in range(space.dim)]
-    )
+    values = judge.scores(arrays, target)
     finite = np.isfinite(values)
     grad = np.where(finite, (np.where(finite, values, score) - score) / steps, 0.0)
     norm = float(grad @ grad)
