@@ -199,26 +199,18 @@ def main() -> None:
     args = ap.parse_args()
     if args.commands and args.baseline is None:
         ap.error("--commands needs --baseline REV")
-    if args.skip_check:
-        if args.mutants:
-            mutation(args.baseline, args.repeat)
-        if args.commands:
-            commands(args.baseline, args.repeat)
-        if args.by_kind:
-            by_kind()
-        return
-    check = wall([sys.executable, "-m", "verify", "check", str(SPEC)], 7)
-    bare = wall([sys.executable, "-c", "pass"], 7)
-    print("1. taskvet check specs/pick_and_place.yaml (whole command, wall time)")
-    print(f"   median {statistics.median(check):.3f} s, best {min(check):.3f} s (bar: < 1 s)")
-    print(f"   python -c pass: median {statistics.median(bare):.3f} s")
+    if not args.skip_check:
+        check = wall([sys.executable, "-m", "verify", "check", str(SPEC)], 7)
+        bare = wall([sys.executable, "-c", "pass"], 7)
+        print("1. taskvet check specs/pick_and_place.yaml (whole command, wall time)")
+        print(f"   median {statistics.median(check):.3f} s, best {min(check):.3f} s (bar: < 1 s)")
+        print(f"   python -c pass: median {statistics.median(bare):.3f} s")
     if args.mutants:
         mutation(args.baseline, args.repeat)
     if args.commands:
         commands(args.baseline, args.repeat)
     if args.by_kind:
         by_kind()
-
 
 if __name__ == "__main__":
     main()

@@ -274,9 +274,9 @@ BUGS = {
         "    when: alpha <= T_l\n",
         "    when: alpha < T_l - 1e-7\n",
     ),
-    "the arm leaves for the ring from T_h - 1e-7": (
-        "when: alpha >= T_h and action == A04}",
-        "when: alpha >= T_h - 1e-7 and action == A04}",
+    "a reading from T_h - 1e-7 counts as confident": (
+        "      alpha >= T_h and (state == I and action == A04",
+        "      alpha >= T_h - 1e-7 and (state == I and action == A04",
     ),
 }
 
