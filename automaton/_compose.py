@@ -627,27 +627,24 @@ def _fold(node: ex.Expr, free: set[str], params: Mapping[str, Fraction]) -> ex.E
 
 
 def _conjunction(parts: Sequence[ex.Expr]) -> ex.Expr:
-    kept: list[ex.Expr] = []
-    for p in parts:
-        if p == ex.Literal_(False):
-            return ex.Literal_(False)
-        if p == ex.Literal_(True):
-            continue
-        kept += list(p.operands) if isinstance(p, ex.BoolOp) and p.op == "and" else [p]
-    if not kept:
-        return ex.Literal_(True)
-    return kept[0] if len(kept) == 1 else ex.BoolOp("and", tuple(kept))
+    return _joined("and", parts)
 
 
 def _disjunction(parts: Sequence[ex.Expr]) -> ex.Expr:
+    return _joined("or", parts)
+
+
+def _joined(op: str, parts: Sequence[ex.Expr]) -> ex.Expr:
+    """``parts`` joined by ``op`` (and, or), flattened, with the constants folded."""
+    unit = op == "and"  # the constant that leaves the other side as it is
     kept: list[ex.Expr] = []
     for p in parts:
-        if p == ex.Literal_(True):
-            return ex.Literal_(True)
-        if p == ex.Literal_(False):
+        if p == ex.Literal_(not unit):
+            return ex.Literal_(not unit)
+        if p == ex.Literal_(unit):
             continue
-        kept += list(p.operands) if isinstance(p, ex.BoolOp) and p.op == "or" else [p]
+        kept += list(p.operands) if isinstance(p, ex.BoolOp) and p.op == op else [p]
     if not kept:
-        return ex.Literal_(False)
-    return kept[0] if len(kept) == 1 else ex.BoolOp("or", tuple(kept))
+        return ex.Literal_(unit)
+    return kept[0] if len(kept) == 1 else ex.BoolOp(op, tuple(kept))  # type: ignore[arg-type]
 

@@ -35,7 +35,8 @@ def shipped(spec: Spec) -> Spec:
     for c in kept:
         _reads_no_model(c, models)
     # A model's choice (``plant.choice``) is an input of the checker's, not of the world's.
-    inputs = {k: v for k, v in spec.inputs.items() if k.partition(".")[0] not in models}
+    choices = {m.qualify("choice") for m in models.values() if m.choice}
+    inputs = {k: v for k, v in spec.inputs.items() if k not in choices}
     for name, (source, output) in spec.feeds.items():
         if source in models:
             domain = models[source].outputs[output].domain if output in models[source].outputs \

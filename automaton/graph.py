@@ -10,7 +10,7 @@ True
 
 from __future__ import annotations
 
-from .model import Component, Spec
+from .model import Component, Spec, Transition
 
 __all__ = ["to_dot"]
 
@@ -48,10 +48,7 @@ def to_dot(spec: Spec) -> str:
     lines.append('  __invalid [shape=note, label="invalid sample"];')
     lines.append(f"  __invalid -> {_quote(spec.on_invalid)} [style=dashed];")
     for tr in spec.transitions:
-        parts = [f"{tr.name}: {tr.when_text}"]
-        if tr.reset:
-            parts.append(f"/ reset {', '.join(tr.reset)}")
-        label = _quote(*parts)
+        label = _label(tr)
         for src in tr.sources:
             lines.append(f"  {_quote(src)} -> {_quote(tr.target)} [label={label}];")
     lines.append("}")
@@ -93,13 +90,18 @@ def _cluster(i: int, c: Component) -> list[str]:
         lines.append(f"  __invalid{i} -> {node(c.on_invalid)} [style=dashed];")
     for u in c.updates:
         tr = u.transition
-        parts = [f"{tr.name}: {tr.when_text}"]
-        if u.sets:
-            parts.append("/ " + ", ".join(f"{v} := {text}" for v, _, text in u.sets))
-        if tr.reset:
-            parts.append(f"/ reset {', '.join(tr.reset)}")
-        label = _quote(*parts)
+        label = _label(tr, tuple(f"{v} := {text}" for v, _, text in u.sets))
         for src in tr.sources:
             lines.append(f"  {node(src)} -> {node(tr.target)} [label={label}];")
     lines.append("}")
     return lines
+
+
+def _label(tr: Transition, sets: tuple[str, ...] = ()) -> str:
+    """A transition's edge label: its name and guard, then what it sets and resets."""
+    parts = [f"{tr.name}: {tr.when_text}"]
+    if sets:
+        parts.append("/ " + ", ".join(sets))
+    if tr.reset:
+        parts.append(f"/ reset {', '.join(tr.reset)}")
+    return _quote(*parts)

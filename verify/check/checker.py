@@ -355,11 +355,17 @@ def _reached(a: Abstraction) -> set[int]:
     return {a.configs[i].state for i in a.live()}
 
 
+def _fired(a: Abstraction) -> set[int]:
+    """The transitions some reachable tick takes (-1: a tick where the state stayed)."""
+    return set().union(*(a.fired(i) for i in a.live()))
+
+
 def _unreachable_states(a: Abstraction) -> Result:
     if a.sup.spec.components:
-        return _unreachable_locations(a)
-    reached = _reached(a)
-    missing = [n for k, n in enumerate(a.sup.state_names) if k not in reached]
+        missing = _unreachable_locations(a)
+    else:
+        reached = _reached(a)
+        missing = [n for k, n in enumerate(a.sup.state_names) if k not in reached]
     if missing:
         return Result(
             "unreachable_states", "builtin", "fails", f"no run reaches {', '.join(missing)}"
@@ -367,21 +373,16 @@ def _unreachable_states(a: Abstraction) -> Result:
     return Result("unreachable_states", "builtin", "holds")
 
 
-def _unreachable_locations(a: Abstraction) -> Result:
+def _unreachable_locations(a: Abstraction) -> list[str]:
     """A composed spec's unreachable states are its components' (``gate.raising``)."""
     spec = a.sup.spec
     reached = {spec.state_names[s] for s in _reached(a)}
-    missing = [
+    return [
         c.qualify(loc)
         for i, c in enumerate(spec.components)
         for loc in c.states
         if not any(spec.places[name][i] == loc for name in reached)
     ]
-    if missing:
-        return Result(
-            "unreachable_states", "builtin", "fails", f"no run reaches {', '.join(missing)}"
-        )
-    return Result("unreachable_states", "builtin", "holds")
 
 
 def _dead_moves(a: Abstraction) -> Result:
@@ -389,7 +390,7 @@ def _dead_moves(a: Abstraction) -> Result:
     spec = a.sup.spec
     fired = {
         name
-        for t in set().union(*(a.fired(i) for i in a.live()))
+        for t in _fired(a)
         if t >= 0
         for name in component_moves(spec.transitions[t])
     }
@@ -414,7 +415,7 @@ def _dead_transitions(a: Abstraction) -> Result:
     spec = a.sup.spec
     if spec.components:
         return _dead_moves(a)
-    fired = set().union(*(a.fired(i) for i in a.live()))
+    fired = _fired(a)
     dead = [tr for tr in spec.transitions if tr.index not in fired]
     if not dead:
         return Result("dead_transitions", "builtin", "holds")
