@@ -29,7 +29,10 @@ if TYPE_CHECKING:
 
 _TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
 _LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
-_COMPILED_TICKS = 256  # compiled loops: fewer, larger tiles (still in cache)
+# Compiled loops: tiles of whole rows where they fit (one contiguous block of each input, which
+# the prefetcher streams), their classes (256 KB) in L2; at least 16 traces in flight.
+_COMPILED_TILE = 1 << 16
+_COMPILED_LANES = 16
 _MAX_TABLE = 1 << 26  # entries of the (configuration, class) table
 _MAX_FLOAT = 1.7976931348623157e308
 
@@ -106,6 +109,7 @@ class BatchRunner:
         next_ext = table2d[:, column].reshape(-1)
         self.next_scaled = (next_ext * self.width_ext).astype(np.int32)
         self.state_after = self.state_of[next_ext]
+        self.packed = kernel.pack_states(self.next_scaled, self.state_after)
         self.real_cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in self.inputs}
 
     def run(
@@ -136,23 +140,27 @@ class BatchRunner:
 
     def _run_compiled(self, columns: Mapping[str, Any], n: int, length: int) -> np.ndarray:
         """The same walk in compiled loops: per tile, each input's encoding adds into the
-        classes, then one pass per trace through the table."""
+        classes, then one pass per tick through the table."""
         out = np.empty((n, length), dtype=np.int16)
-        for r0 in range(0, n, _LANES):
-            r1 = min(r0 + _LANES, n)
+        ticks = min(length, _COMPILED_TILE // _COMPILED_LANES)
+        lanes = max(_COMPILED_LANES, _COMPILED_TILE // max(ticks, 1))
+        for r0 in range(0, n, lanes):
+            r1 = min(r0 + lanes, n)
             node = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
-            for t0 in range(0, length, _COMPILED_TICKS):
-                t1 = min(t0 + _COMPILED_TICKS, length)
+            for t0 in range(0, length, ticks):
+                t1 = min(t0 + ticks, length)
                 cls = np.zeros((r1 - r0, t1 - t0), dtype=np.int32)
                 self._encode_compiled(columns, (slice(r0, r1), slice(t0, t1)), cls)
-                kernel.tile_jit(
-                    cls=cls,
-                    table=self.next_scaled,
-                    after=self.state_after,
-                    node=node,
-                    out=out[r0:r1, t0:t1],
-                )
+                self._walk_compiled(cls, node, out[r0:r1, t0:t1])
         return out
+
+    def _walk_compiled(self, cls: np.ndarray, node: np.ndarray, out: np.ndarray) -> None:
+        if self.packed is None:
+            kernel.tile_jit(
+                cls=cls, table=self.next_scaled, after=self.state_after, node=node, out=out
+            )
+        else:
+            kernel.tile_packed_jit(cls=cls, packed=self.packed, node=node, out=out)
 
     def _encode_compiled(
         self, columns: Mapping[str, Any], tile: tuple[slice, slice], cls: np.ndarray
@@ -231,10 +239,11 @@ class BatchRunner:
                 continue
             x = arr[i0:i1, t0:t1]
             if part.cuts or lo is not None:  # a real: count the cuts below, bounds included
-                region = (x >= lo).astype(np.int32)
-                for c in part.cuts:
+                # float64 scalars: a Python float would be rounded to a float32 array's type
+                region = (x >= np.float64(lo)).astype(np.int32)
+                for c in self.real_cuts[part.name]:
                     region += x >= c
-                region += x > hi
+                region += x > np.float64(hi)
             elif x.dtype.kind == "b":
                 region = x.astype(np.int32)
             else:  # an enum index: anything outside [0, K) becomes K

@@ -165,25 +165,44 @@ def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
             node[r] = table[key]
 
 
+def _tile_packed_loop(cls: Any, packed: Any, node: Any, out: Any) -> None:
+    # The tile walk on packed entries (see pack_states): one 8-byte read per step.
+    n, length = cls.shape
+    mask = np.int64(0xFFFFFFFF)
+    for t in range(length):
+        for r in range(n):
+            e = packed[node[r] + cls[r, t]]
+            out[r, t] = e >> 32
+            node[r] = e & mask
+
+
 def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
     # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
+    # One pass over a row per comparison: each pass is branch-free and vectorises (a loop
+    # over the cuts inside the row's loop does not), and the row stays in L1 between them.
     n, length = x.shape
     for r in range(n):
+        row = x[r]
+        out = cls[r]
         for t in range(length):
-            v = x[r, t]
-            region = int(v >= lo) + int(v > hi)  # no branches: the data are random
-            for c in cuts:
-                region += int(v >= c)
-            cls[r, t] += region * stride
+            v = row[t]
+            out[t] += (np.int32(v >= lo) + np.int32(v > hi)) * stride
+        for c in range(cuts.size):
+            cut = cuts[c]
+            for t in range(length):
+                out[t] += np.int32(row[t] >= cut) * stride
 
 
 def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
-    # An enum index or a bool: anything outside [0, size) becomes size.
+    # An enum index or a bool: anything outside [0, size) becomes size (a negative index
+    # wraps to a large unsigned one, so one min does both ends).
     n, length = x.shape
+    top = np.uint64(size)
     for r in range(n):
+        row = x[r]
+        out = cls[r]
         for t in range(length):
-            v = int(x[r, t])
-            cls[r, t] += (v if 0 <= v < size else size) * stride
+            out[t] += np.int32(min(np.uint64(row[t]), top)) * stride
 
 
 def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
@@ -254,6 +273,7 @@ _product_jit = _jit(_product_loop)
 _packed_jit = _jit(_packed_loop)
 _regions_jit = _jit(_regions_loop)
 tile_jit = _jit(_tile_loop)
+tile_packed_jit = _jit(_tile_packed_loop)
 add_real_jit = _jit(_add_real_loop)
 add_index_jit = _jit(_add_index_loop)
 fill_invalid_jit = _jit(_fill_invalid_loop)
@@ -279,6 +299,18 @@ def walk_states(
         cls=np.ascontiguousarray(cls, dtype=np.int32), table=table, after=after, node=node, out=out
     )
     return out
+
+
+def pack_states(table: np.ndarray, after: np.ndarray) -> np.ndarray | None:
+    """The tables of :func:`walk_states` as one int64 per key, for the compiled tile walk:
+    the next offset in bits 0-31 and the state entered above them. None where a value does
+    not fit."""
+    if table.size and (
+        int(table.max()) >= 1 << 31 or int(after.max()) >= 1 << 15 or int(table.min()) < 0
+    ):
+        return None
+    packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
+    return packed
 
 
 def pack_product(

@@ -5,6 +5,8 @@
     python bench/check_bench.py --mutants --baseline REV   # + the code of commit REV
     python bench/check_bench.py --commands --baseline REV  # check --mutants, report: vs REV
     python bench/check_bench.py --skip-check --by-kind     # the mutation run per kind
+    python bench/check_bench.py --skip-check --commands --baseline REV --spec-of REV
+                                                      # both trees on REV's bundled spec
 
 1. Wall time of the whole ``taskvet check``, interpreter start included, median and best of
    several runs, beside the same run's baseline: a bare ``python -c pass``. Bar: under 1 s.
@@ -20,6 +22,8 @@
    in a fresh process, interleaved, wall and CPU time (the process and its children), best of
    ``--repeat``, the load before and after; the mutants' JSON of the two trees compared. Bars:
    ``check --mutants`` 4x, ``report`` 3x and under 30 s on the README's quiet host.
+   ``--spec-of REV`` runs every section on commit REV's bundled spec instead of this tree's,
+   for a baseline too old to read today's spec: the same work and results in both trees.
 4. ``--by-kind``: the mutation run of this tree, CPU time per kind of mutant (from its
    progress calls), to see where the time goes.
 """
@@ -186,6 +190,14 @@ def commands(baseline: str, repeat: int) -> None:
     print(f"   same mutants JSON: {'yes' if same else 'NO'}; bars: check --mutants 4x, report 3x")
 
 
+def _spec_text(rev: str) -> str:
+    relative = SPEC.relative_to(ROOT).as_posix()
+    return subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{relative}"],
+        capture_output=True, text=True, check=True,
+    ).stdout
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mutants", action="store_true", help="also time the mutation analysis")
@@ -196,7 +208,16 @@ def main() -> None:
     )
     ap.add_argument("--skip-check", action="store_true", help="leave out the plain check")
     ap.add_argument("--by-kind", action="store_true", help="the mutation run per kind")
+    ap.add_argument(
+        "--spec-of", metavar="REV", help="run on commit REV's bundled spec instead of this tree's"
+    )
     args = ap.parse_args()
+    if args.spec_of is not None:
+        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+            f.write(_spec_text(args.spec_of))
+        global SPEC
+        SPEC = Path(f.name)
+        print(f"the bundled spec of commit {args.spec_of}")
     if args.commands and args.baseline is None:
         ap.error("--commands needs --baseline REV")
     if not args.skip_check:

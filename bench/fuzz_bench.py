@@ -4,6 +4,8 @@
     python bench/fuzz_bench.py --quick         # smaller sizes (a smoke run)
     python bench/fuzz_bench.py --skip-mutants  # no mutation gap (the longest part)
     python bench/fuzz_bench.py --baseline REV  # also time the campaign of commit REV (repeatable)
+    python bench/fuzz_bench.py --only-campaign --baseline REV --spec-of REV
+                                               # every campaign on REV's bundled spec
 
 0. The whole campaign as ``taskvet fuzz --budget N`` runs it (tables built, random traces,
    cross-checks, falsification, merging), each in a fresh process, CPU time from the call
@@ -11,7 +13,8 @@
    compiled loops, this tree with numpy alone (numba not used), and with ``--baseline REV``
    the code of commit REV (extracted with ``git archive``, on its own bundled spec),
    interleaved, best of ``--repeat``; with the load before and after; the tables, the batches
-   and falsification apart.
+   and falsification apart. ``--spec-of REV``: every tree fuzzes commit REV's bundled spec
+   (the same work for a baseline too old to read this tree's spec).
 
 0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
    run_batch cross-check, and the whole batch with and without the step cross-check.
@@ -37,6 +40,7 @@ import argparse
 import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -114,9 +118,12 @@ print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spe
 """
 
 
+_CAMPAIGN_SPEC: list[Path] = []  # --spec-of: the one spec every tree fuzzes
+
+
 def _campaign_cpu(tree: Path, n: int, mode: str) -> tuple[float, str]:
     # each tree fuzzes its own bundled spec (an older tree may not read the newer one)
-    spec = tree / SPEC.relative_to(ROOT)
+    spec = _CAMPAIGN_SPEC[0] if _CAMPAIGN_SPEC else tree / SPEC.relative_to(ROOT)
     out = child_words(tree, _CHILD, str(n), mode, str(spec))
     assert int(out[1]) == n
     return float(out[0]), " ".join(out[2:])
@@ -357,8 +364,20 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=2, help="campaign runs each (best of)")
     ap.add_argument("--only-campaign", action="store_true", help="section 0 only")
     ap.add_argument("--only-stages", action="store_true", help="section 0b only")
+    ap.add_argument(
+        "--spec-of", metavar="REV", help="every campaign on commit REV's bundled spec"
+    )
     args = ap.parse_args()
     np.seterr(all="ignore")
+    if args.spec_of is not None:
+        text = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{args.spec_of}:specs/pick_and_place.yaml"],
+            capture_output=True, text=True, check=True,
+        ).stdout
+        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+            f.write(text)
+        _CAMPAIGN_SPEC.append(Path(f.name))
+        print(f"every campaign on the bundled spec of commit {args.spec_of}")
     if args.only_stages:
         stages()
         return

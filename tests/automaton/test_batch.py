@@ -153,3 +153,64 @@ def test_compiled_batch_equals_the_numpy_batch(data: st.DataObject) -> None:
     got = runner.run(arrays, valid, compiled=True)
     assert got.dtype == want.dtype == np.int16
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba is not installed (pip install 'taskvet[fast]')")
+@pytest.mark.parametrize("packed", [True, False])
+def test_compiled_tiles_across_traces_and_ticks(packed: bool) -> None:
+    # Long traces split into tiles of ticks and many traces into tiles of rows, with values
+    # outside the domains (NaN, infinities, bad enum indices of both signs) on tile edges too.
+    spec = load(SPEC)
+    runner = BatchRunner(compile(spec).rule)
+    if not packed:
+        runner.packed = None
+    rng = np.random.default_rng(11)
+    n, length = 37, 5000
+    alpha = rng.choice([0.05, 0.125, 0.5, 0.93, 0.99, np.nan, np.inf, -1.0, 2.0], (n, length))
+    alpha[:, ::2] += rng.choice([0.0, 3e-17, -3e-17], (n, (length + 1) // 2))
+    action = rng.integers(-2, 10, (n, length)).astype(np.int32)
+    arrays = {
+        "alpha": alpha.astype(np.float32) if packed else alpha,
+        "action": action,
+        "at_goal": rng.random((n, length)) < 0.5,
+        "user": rng.integers(-1, 11, (n, length)),
+    }
+    valid = rng.random((n, length)) < 0.99
+    want = runner.run(arrays, valid, compiled=False)
+    got = runner.run(arrays, valid, compiled=True)
+    np.testing.assert_array_equal(got, want)
+    assert len(np.unique(want)) > 3
+
+
+@pytest.mark.parametrize("compiled", [False, True] if COMPILED else [False])
+def test_float32_confidence_is_compared_as_step_compares_it(compiled: bool) -> None:
+    # A float32 on a threshold is compared exactly: `T_l < alpha` is false for alpha = T_l
+    # (the cut just above T_l must not be rounded to float32, where it equals T_l).
+    spec = load(SPEC)
+    sup = compile(spec)
+    on = [np.float32(spec.parameters[p].float_value) for p in ("T_l", "T_h")]
+    near = [np.nextafter(x, np.float32(d)) for x in on for d in (0, 1)]
+    rng = np.random.default_rng(3)
+    n, length = 6, 120
+    alpha = rng.choice(np.array([*on, *near, 0.5, 0.05], dtype=np.float32), (n, length))
+    arrays = {
+        "alpha": alpha,
+        "action": rng.integers(0, 8, (n, length)),
+        "at_goal": rng.random((n, length)) < 0.5,
+        "user": rng.choice(10, (n, length), p=[0.9, 0.04] + [0.0075] * 8),
+    }
+    got = BatchRunner(sup.rule).run(arrays, None, compiled=compiled)
+    values = {k: spec.inputs[k].domain.values for k in ("action", "user")}  # type: ignore[union-attr]
+    for row in range(n):
+        trace = [
+            {
+                "t": 0.1 * (j + 1),
+                "alpha": float(alpha[row, j]),
+                "action": values["action"][arrays["action"][row, j]],
+                "at_goal": bool(arrays["at_goal"][row, j]),
+                "user": values["user"][arrays["user"][row, j]],
+            }
+            for j in range(length)
+        ]
+        want = [sup.state_names.index(t.state) for t in sup.run(trace)]
+        assert got[row].tolist() == want, row
