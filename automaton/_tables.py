@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from . import expr as ex
 from ._regions import InputPartition, TimerPartition
 from ._rule import TransitionRule
 
@@ -90,19 +91,50 @@ class RuleTables:
             for r in range(n_regions)
         ]
         for s in range(n_states) if like is None else sorted(fresh):
-            self.target[s] = 0
-            self.reset[s] = False
-            self.transition[s] = -1
-            for c, rep in enumerate(self.reps):
-                if n_timers and like is None:
+            if n_timers and like is None:
+                for c, rep in enumerate(self.reps):
                     self.held[s, c, :] = rule.holding(s, rep, zero)
-                for r, counts in enumerate(region_counts):
-                    target, resets, name = rule.select(s, rep, counts)
-                    self.target[s, r, c] = target
-                    if name is not None:
-                        self.transition[s, r, c] = names[name]
-                    for k in resets:
-                        self.reset[s, r, c, k] = True
+            self._select_rows(s, region_counts, names)
+
+    def _select_rows(
+        self, state: int, region_counts: list[list[int]], names: dict[str, int]
+    ) -> None:
+        """The rule's rows of one state. Classes that differ only in inputs the state's
+        transitions do not read select alike (so do timer regions that differ only in timers
+        they do not read): the rule runs once per group, its result copied to the members."""
+        read = self._read_from(state)
+        class_group, class_first = _groups(
+            [tuple(rep[p.name] for p in self.inputs if p.name in read) for rep in self.reps]
+        )
+        region_group, region_first = _groups(
+            [tuple(c for c, t in zip(counts, self.timers, strict=True) if t.name in read)
+             for counts in region_counts]
+        )  # fmt: skip
+        shape = (len(region_first), len(class_first))
+        target = np.zeros(shape, dtype=np.int64)
+        transition = np.full(shape, -1, dtype=np.int64)
+        reset = np.zeros((*shape, len(self.timers)), dtype=bool)
+        for gr, r in enumerate(region_first):
+            for gc, c in enumerate(class_first):
+                to, resets, name = self.rule.select(state, self.reps[c], region_counts[r])
+                target[gr, gc] = to
+                if name is not None:
+                    transition[gr, gc] = names[name]
+                for k in resets:
+                    reset[gr, gc, k] = True
+        rows, cols = region_group[:, None], class_group[None, :]
+        self.target[state] = target[rows, cols]
+        self.transition[state] = transition[rows, cols]
+        self.reset[state] = reset[rows, cols]
+
+    def _read_from(self, state: int) -> set[str]:
+        """The names that the guards of the transitions from ``state`` mention."""
+        name = self.rule.state_names[state]
+        read: set[str] = set()
+        for t in self.rule.spec.transitions:
+            if name in t.sources:
+                read |= ex.names(t.when)
+        return read
 
     def region(self, counts: np.ndarray) -> np.ndarray:
         """The timer-region index of counts shaped (..., n_timers)."""
@@ -145,3 +177,17 @@ class RuleTables:
             [codes // self.count_strides[k] % (self.sat[k] + 1) for k in range(len(self.timers))],
             axis=-1,
         )
+
+
+def _groups(keys: list[tuple[Any, ...]]) -> tuple[np.ndarray, list[int]]:
+    """Each key's group (numbered in order of first appearance) and each group's first
+    member."""
+    index: dict[tuple[Any, ...], int] = {}
+    first: list[int] = []
+    group = np.empty(len(keys), dtype=np.int64)
+    for k, key in enumerate(keys):
+        g = index.setdefault(key, len(first))
+        if g == len(first):
+            first.append(k)
+        group[k] = g
+    return group, first

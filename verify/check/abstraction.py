@@ -23,6 +23,7 @@ there, so a configuration has one edge per distinct behaviour.
 from __future__ import annotations
 
 import dataclasses
+import operator
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -176,17 +177,26 @@ class _Summary(NamedTuple):
 
 
 def _targets(edges: list[Edge]) -> list[tuple[int, int]]:
-    first: dict[int, int] = {}
-    for k, e in enumerate(edges):
-        first.setdefault(e.target, k)
-    return list(first.items())
+    """Each distinct target of ``edges`` with its first edge, in order of first appearance."""
+    targets = list(map(_TARGET, edges))
+    return [(targets[k], k) for k in first_indices(targets)]
 
 
 def _outputs(edges: list[Edge]) -> list[tuple[tuple[Value, ...], int]]:
-    first: dict[tuple[Value, ...], int] = {}
-    for k, e in enumerate(edges):
-        first.setdefault(e.outputs, k)
-    return list(first.items())
+    """Each distinct output tuple of ``edges`` with its first edge, in order of appearance."""
+    outputs = list(map(_OUTPUTS, edges))
+    return [(outputs[k], k) for k in first_indices(outputs)]
+
+
+_TARGET, _OUTPUTS = operator.itemgetter(1), operator.itemgetter(3)
+
+
+def first_indices(values: list[Any]) -> list[int]:
+    """The index of the first occurrence of each distinct value, ascending (in order of
+    first appearance)."""
+    # In C: a dict filled from the end keeps each value's first index.
+    ends = range(len(values) - 1, -1, -1)
+    return sorted(dict(zip(reversed(values), ends, strict=True)).values())
 
 
 def _summary(a: Abstraction) -> _Summary:

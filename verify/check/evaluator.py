@@ -12,7 +12,7 @@ import numpy as np
 
 from automaton import expr as ex
 from automaton.analysis import local, uses
-from verify.check.abstraction import INVALID, Abstraction, Edge
+from verify.check.abstraction import INVALID, Abstraction, Edge, first_indices
 from verify.logic.ltl import Atom
 from verify.logic.propcode import PropertyCodegen
 
@@ -302,10 +302,8 @@ _PROJECTED = ("i_", "o_", "po", "c_", "pc")
 
 
 def _first_distinct(edges: list[Edge], rows: list[list[bool]]) -> list[int]:
-    first: dict[tuple[Any, ...], int] = {}
-    for k, key in enumerate(zip([e.target for e in edges], *rows, strict=True)):
-        first.setdefault(key, k)
-    return list(first.values())
+    # The first edge of each distinct (target, row values), in edge order.
+    return first_indices(list(zip(map(operator.itemgetter(1), edges), *rows, strict=True)))
 
 
 def _codes(rows: list[tuple[Any, ...]], width: int) -> np.ndarray:

@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from automaton.progress import progress_display
-from verify.cli.options import load_spec, set_option
+from verify.cli.options import load_spec, set_option, workers_option
 
 PHASES = ("risk", "thresholds", "check", "mutants", "fuzz", "replay", "perception", "write")
 
@@ -110,6 +110,7 @@ def _pairs(items: tuple[str, ...]) -> dict[str, str]:
     "precedence over the level the computed risks give (the matrix's per_task); hazards "
     "with neither are 'not estimated'.",
 )
+@workers_option("Processes that judge the mutants (the same report for any number).")
 @click.option("--progress/--no-progress", default=True, help="Show the progress display.")
 @set_option
 def report(
@@ -130,6 +131,7 @@ def report(
     risk_smc: int | None,
     tune: str | None,
     tune_params: tuple[str, ...],
+    workers: int,
     progress: bool,
     sets: tuple[str, ...],
 ) -> None:
@@ -186,7 +188,7 @@ def report(
         options = ReportOptions(
             command=command, seed=seed, fuzz_budget=budget, perception=perception_model,
             perception_data=perception_data,
-            mutants=not no_mutants, sets=sets, document_id=document_id, revision=revision,
+            mutants=not no_mutants, workers=workers, sets=sets, document_id=document_id, revision=revision,
             sign_off=_read_sign_off(sign_off), probabilities=_pairs(probabilities),
             error_model=error_model, experiment=experiment, tune=tune, tune_box=tune_params,
             risk_smc=DEFAULT_SMC_RUNS if risk_smc is None else risk_smc,

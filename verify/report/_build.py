@@ -190,6 +190,8 @@ class ReportOptions:
         without it, the held-out synthetic benchmark.
     mutants : bool
         Run the mutation analysis (the slow part).
+    workers : int
+        Processes that judge the mutants (the same report for any number).
     nominal : path, True or None
         The nominal trace to replay and monitor; True means ``traces/nominal.jsonl`` next to
         the spec; None means none.
@@ -227,6 +229,7 @@ class ReportOptions:
     perception: str | Path | None = None
     perception_data: str | Path | None = None
     mutants: bool = True
+    workers: int = 1
     nominal: str | Path | bool | None = True
     sets: Sequence[str] = ()
     date: str | None = None
@@ -356,7 +359,7 @@ class _Report:
         self.check_report, self.check_data, results_seconds = self._timed("check", col.check)
         self.timings["check"] = {"total": self.timings["check"], "results": results_seconds}
         self.mutation = self._timed("mutation", col.mutants, self.check_report,
-                                    self.opts.mutants)
+                                    self.opts.mutants, self.opts.workers)
         self.fuzz = self._timed("fuzz", col.fuzz)
         samples, source = read_nominal(self.opts.nominal_path(self.spec))
         self.monitor = self._timed(

@@ -299,7 +299,7 @@ class Collector:
         }
         return report, data, seconds
 
-    def mutants(self, report: Any, enabled: bool) -> dict[str, Any]:
+    def mutants(self, report: Any, enabled: bool, workers: int = 1) -> dict[str, Any]:
         if not enabled:
             return _not_run("mutation analysis was turned off by the caller")
         from verify.check import mutation as mut
@@ -308,6 +308,7 @@ class Collector:
             self.spec,
             report,
             progress=lambda done, total: self.progress("mutants", done, total),
+            workers=workers,
         )
         data = dict(run.to_json())
         data["status"] = "run"

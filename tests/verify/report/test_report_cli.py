@@ -176,3 +176,17 @@ def test_the_spec_version_is_its_own_repository_commit_and_path(tmp_path: Path) 
     found, html, _ = report(outside, "loose")
     assert found["repository"] is None
     assert f"not in a git repository; identified by its sha256 <code>{found['sha256']}" in html
+
+
+def test_mutants_over_workers_give_the_same_report(tmp_path: Path) -> None:
+    sections = []
+    for workers in ("1", "2"):
+        out = tmp_path / workers
+        res = taskvet("report", str(TINY), "--out", str(out), "--fuzz-budget", "40",
+                      "--workers", workers, "--no-progress")
+        assert res.returncode == 0, res.stdout + res.stderr
+        data = json.loads((out / "report.json").read_text())
+        assert "--workers" not in data["reproducibility"]["command"]  # the same report
+        sections.append((data["mutation"], data["anomalies"]))
+    assert sections[0] == sections[1]
+    assert sections[0][0]["status"] == "run" and sections[0][0]["total"] == 14
