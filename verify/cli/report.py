@@ -187,8 +187,8 @@ def report(
     with progress_display(progress) as cb:
         options = ReportOptions(
             command=command, seed=seed, fuzz_budget=budget, perception=perception_model,
-            perception_data=perception_data,
-            mutants=not no_mutants, workers=workers, sets=sets, document_id=document_id, revision=revision,
+            perception_data=perception_data, mutants=not no_mutants, workers=workers,
+            sets=sets, document_id=document_id, revision=revision,
             sign_off=_read_sign_off(sign_off), probabilities=_pairs(probabilities),
             error_model=error_model, experiment=experiment, tune=tune, tune_box=tune_params,
             risk_smc=DEFAULT_SMC_RUNS if risk_smc is None else risk_smc,
