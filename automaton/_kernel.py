@@ -243,8 +243,9 @@ def _compile(fn: Callable[..., None], helpers: Sequence[Callable[..., Any]]) -> 
     names = dict(fn.__globals__)
     unreferenced: dict[str, Any] = {"_nrt": False}  # an option numba's stubs leave out
     compile_one = numba.njit(cache=True, nogil=True, **unreferenced)
+    inline_one = numba.njit(cache=True, nogil=True, inline="always", **unreferenced)
     for h in helpers:
-        names[h.__name__] = compile_one(_rebound(h, names))
+        names[h.__name__] = inline_one(_rebound(h, names))
     return compile_one(_rebound(fn, names))
 
 

@@ -176,14 +176,12 @@ def _trace_choices(key: Any, icfg: Any, fcfg: Any, fs: Any, ns: Any) -> float:
 def _segment_length(key: Any, c0: Any, durations: Any, geometric: Any) -> int:
     # Geometric, or (a fifth of segments) around a timer's threshold.
     u = _u53(_rnd(key, c0))
-    lo_i, hi_i = 0, geometric.size
-    while lo_i < hi_i:  # 1 + the cuts at or below u
-        mid = (lo_i + hi_i) // 2
-        if geometric[mid] <= u:
-            lo_i = mid + 1
-        else:
-            hi_i = mid
-    seg_len = 1 + lo_i
+    # 1 + the cuts at or below u (they ascend): most segments are short, so a scan from the
+    # first cut ends sooner, and on fewer mispredicted branches, than a bisection.
+    k = 0
+    while k < geometric.size and geometric[k] <= u:
+        k += 1
+    seg_len = 1 + k
     if durations.size and _u53(_rnd(key, c0 + np.uint64(1))) < 0.2:
         at = durations[_below(_rnd(key, c0 + np.uint64(2)), durations.size)]
         seg_len = max(at + _below(_rnd(key, c0 + np.uint64(3)), 3) - 1, 1)
