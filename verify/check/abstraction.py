@@ -57,6 +57,7 @@ __all__ = [
     "Patch",
     "Widening",
     "build",
+    "first_indices",
     "patched",
 ]
 
