@@ -378,10 +378,14 @@ class _Report:
         from automaton.errors import UnsupportedSpecError
 
         path, origin = self.opts.error_model_path()
+        seconds: dict[str, float] = {}
         try:
-            return risk_section(self.spec, error_model=path, origin=origin,
-                                experiment=self.opts.experiment, smc_runs=self.opts.risk_smc,
-                                seed=self.opts.seed, out_dir=self.out)
+            section = risk_section(self.spec, error_model=path, origin=origin,
+                                   experiment=self.opts.experiment, smc_runs=self.opts.risk_smc,
+                                   seed=self.opts.seed, out_dir=self.out, seconds=seconds)
+            if seconds:
+                self.timings["risks"] = seconds
+            return section
         except UnsupportedSpecError as exc:
             if self.opts.error_model is not None:
                 raise  # a model the user named must fit the spec

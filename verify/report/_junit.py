@@ -165,7 +165,8 @@ def render_junit(report: Mapping[str, Any]) -> str:
     if risks.get("status") == "run":
         em = risks["error_model"]
         b.suite("risks", [("error_model", em["path"]), ("error_model_sha256", em["sha256"])],
-                [(x["name"], 0.0, _risk_failure(x)) for x in risks["results"]])
+                [(x["name"], report["timings"].get("risks", {}).get(x["name"], 0.0),
+                  _risk_failure(x)) for x in risks["results"]])
     open_items = [a for a in report["anomalies"] if a["kind"] not in _AS_TESTCASE]
     open_items += [{"kind": "missing evidence", "name": n["section"], "message": n["reason"]}
                    for n in report["not_run"]]

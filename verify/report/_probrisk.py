@@ -307,10 +307,13 @@ def risk_section(
     smc_runs: int,
     seed: int,
     out_dir: str | Path | None = None,
+    seconds: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """The section as report data (``status`` "run" or "not run" with the reason); with
     ``out_dir``, the most likely run to each exceeded probability's event is written there as
-    ``artifacts/risks/NAME.jsonl``, a trace ``taskvet run`` replays."""
+    ``artifacts/risks/NAME.jsonl``, a trace ``taskvet run`` replays. ``seconds``, if given,
+    receives each risk's computing time (for the report's timings: the section itself is the
+    same bytes run after run)."""
     from verify.risk import load_error_model, risk_analysis
 
     if not spec.risks:
@@ -325,6 +328,8 @@ def risk_section(
     analysis = risk_analysis(spec, errors, smc_runs=smc_runs, seed=seed)
     traces = _traces(analysis, spec, out_dir)
     results = []
+    if seconds is not None:
+        seconds.update((r.name, round(r.seconds, 6)) for r in analysis.risks)
     for r in analysis.risks:
         risk = r.risk
         node = spec.source.node(risk.path) if risk is not None else None

@@ -57,6 +57,9 @@ class RiskResult:
     holds: bool
     smc: Estimate | None = None
     risk: Risk | None = None
+    seconds: float = 0.0
+    """Wall seconds of its exact value and its simulation (not in :meth:`to_json`, whose
+    bytes a seed fixes)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -92,11 +95,15 @@ def risk_analysis(
     index = {t: k for k, t in enumerate(texts)}
     results = []
     for risk in risks:
+        t0 = time.perf_counter()
         value = exact_value(product, risk, index)
         estimate = simulate(product, risk, index, runs=smc_runs, seed=seed) if smc_runs else None
         bound = f"{risk.bound_op} {risk.bound:g}"
+        seconds = time.perf_counter() - t0
         results.append(
-            RiskResult(risk.name, risk.kind, value, bound, risk.holds(value), estimate, risk)
+            RiskResult(
+                risk.name, risk.kind, value, bound, risk.holds(value), estimate, risk, seconds
+            )
         )
     return RiskAnalysis(product, tuple(results), time.perf_counter() - started)
 

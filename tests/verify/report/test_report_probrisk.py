@@ -241,6 +241,12 @@ def test_an_exceeded_bound_is_a_finding_in_every_output(tmp_path: Path) -> None:
     suite = next(s for s in junit.iter("testsuite") if s.get("name", "").endswith(".risks"))
     failed = [c.get("name") for c in suite.iter("testcase") if c.find("failure") is not None]
     assert failed == ["misread_motion"]
+    # each risk's case takes the time its computation took (report.json's timings)
+    took = data["timings"]["risks"]
+    assert set(took) == {r["name"] for r in data["risks"]["results"]}
+    for case in suite.iter("testcase"):
+        assert abs(float(case.get("time", "")) - took[case.get("name")]) <= 0.00051
+    assert sum(took.values()) > 0
     sarif = json.loads((out / "results.sarif").read_text())
     oasis = json.loads((SCHEMAS / "sarif-schema-2.1.0.json").read_text())
     assert list(jsonschema.Draft4Validator(oasis).iter_errors(sarif)) == []
