@@ -304,10 +304,12 @@ def walk_states(
 
 def pack_states(table: np.ndarray, after: np.ndarray) -> np.ndarray | None:
     """The tables of :func:`walk_states` as one int64 per key, for the compiled tile walk:
-    the next offset in bits 0-31 and the state entered above them. None where a value does
+    the next offset in bits 0-31 and the state entered in 32-46. None where a value does
     not fit."""
     if table.size and (
-        int(table.max()) >= 1 << 31 or int(after.max()) >= 1 << 15 or int(table.min()) < 0
+        int(table.max()) >= 1 << 31
+        or int(after.max()) >= 1 << 15
+        or int(min(table.min(), after.min())) < 0
     ):
         return None
     packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
@@ -318,21 +320,15 @@ def pack_product(
     table: np.ndarray, after: np.ndarray, bits: np.ndarray, fired_of: np.ndarray
 ) -> np.ndarray | None:
     """The product tables as one int64 per key, for :func:`walk_product`'s compiled walk:
-    the next offset in bits 0-31, the state entered in 32-46, the ``fired_of`` value in
-    47-62, and the sign bit where ``bits`` is not 0 (one read per step instead of four).
+    :func:`pack_states` of the next offset and the state entered, the ``fired_of`` value in
+    bits 47-62, and the sign bit where ``bits`` is not 0 (one read per step instead of four).
     None where a value does not fit."""
-    if table.size and (
-        int(table.max()) >= 1 << 31
-        or int(after.max()) >= 1 << 15
-        or int(fired_of.max()) >= 1 << 16
-        or int(min(table.min(), after.min(), fired_of.min())) < 0
+    packed = pack_states(table, after)
+    if packed is None or (
+        fired_of.size and (int(fired_of.max()) >= 1 << 16 or int(fired_of.min()) < 0)
     ):
         return None
-    packed = (
-        table.astype(np.int64)
-        | (after.astype(np.int64) << 32)
-        | (fired_of.astype(np.int64) << 47)
-    )
+    packed |= fired_of.astype(np.int64) << 47
     packed[bits != 0] |= np.int64(-(1 << 63))
     return packed
 

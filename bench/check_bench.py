@@ -45,7 +45,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.trees import child_words, extract, interleaved, load_text  # noqa: E402
+from bench.trees import child_words, extract, interleaved, load_text, spec_of  # noqa: E402
 
 SPEC = ROOT / "specs" / "pick_and_place.yaml"
 
@@ -190,14 +190,6 @@ def commands(baseline: str, repeat: int) -> None:
     print(f"   same mutants JSON: {'yes' if same else 'NO'}; bars: check --mutants 4x, report 3x")
 
 
-def _spec_text(rev: str) -> str:
-    relative = SPEC.relative_to(ROOT).as_posix()
-    return subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:{relative}"],
-        capture_output=True, text=True, check=True,
-    ).stdout
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mutants", action="store_true", help="also time the mutation analysis")
@@ -213,10 +205,8 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.spec_of is not None:
-        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
-            f.write(_spec_text(args.spec_of))
         global SPEC
-        SPEC = Path(f.name)
+        SPEC = spec_of(args.spec_of, SPEC.relative_to(ROOT).as_posix())
         print(f"the bundled spec of commit {args.spec_of}")
     if args.commands and args.baseline is None:
         ap.error("--commands needs --baseline REV")

@@ -40,7 +40,6 @@ import argparse
 import math
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -52,7 +51,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from automaton import compile, load, loads  # noqa: E402
-from bench.trees import child_words, extract, interleaved  # noqa: E402
+from bench.trees import child_words, extract, interleaved, spec_of  # noqa: E402
 from verify.check.mutation import mutation_run  # noqa: E402
 from verify.fuzz import tracegen as tg  # noqa: E402
 from verify.fuzz.campaign import (  # noqa: E402
@@ -370,13 +369,7 @@ def main() -> None:
     args = ap.parse_args()
     np.seterr(all="ignore")
     if args.spec_of is not None:
-        text = subprocess.run(
-            ["git", "-C", str(ROOT), "show", f"{args.spec_of}:specs/pick_and_place.yaml"],
-            capture_output=True, text=True, check=True,
-        ).stdout
-        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
-            f.write(text)
-        _CAMPAIGN_SPEC.append(Path(f.name))
+        _CAMPAIGN_SPEC.append(spec_of(args.spec_of, SPEC.relative_to(ROOT).as_posix()))
         print(f"every campaign on the bundled spec of commit {args.spec_of}")
     if args.only_stages:
         stages()

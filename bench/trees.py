@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +22,18 @@ def extract(rev: str, into: Path) -> Path:
     ).stdout
     subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
     return tree
+
+
+def spec_of(rev: str, relative: str = "specs/pick_and_place.yaml") -> Path:
+    """Commit ``rev``'s copy of the spec at ``relative``, written to a temporary file (for
+    ``--spec-of REV``: every tree run on the same spec)."""
+    text = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{relative}"],
+        capture_output=True, text=True, check=True,
+    ).stdout
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        f.write(text)
+    return Path(f.name)
 
 
 def child_words(tree: Path, code: str, *args: str) -> list[str]:
