@@ -30,8 +30,8 @@ if TYPE_CHECKING:
 _TICKS = 64  # ticks per chunk: memory beyond inputs and result is O(n_traces)
 _LANES = 1024  # traces stepped together: a (lanes, ticks) tile stays in cache
 # Compiled loops: tiles of whole rows where they fit (one contiguous block of each input, which
-# the prefetcher streams), their classes (256 KB) in L2; at least 16 traces in flight.
-_COMPILED_TILE = 1 << 16
+# the prefetcher streams), their classes (512 KB) in L2; at least 16 traces in flight.
+_COMPILED_TILE = 1 << 17
 _COMPILED_LANES = 16
 _MAX_TABLE = 1 << 26  # entries of the (configuration, class) table
 _MAX_FLOAT = 1.7976931348623157e308
@@ -111,6 +111,10 @@ class BatchRunner:
         self.state_after = self.state_of[next_ext]
         self.packed = kernel.pack_states(self.next_scaled, self.state_after)
         self.real_cuts = {p.name: np.asarray(p.cuts, dtype=float) for p in self.inputs}
+        # for the compiled encoding; a real without cuts gets NaN, which no value is at or above
+        self.real_cut_tuples = {
+            p.name: tuple(float(c) for c in p.cuts) or (float("nan"),) for p in self.inputs
+        }
 
     def run(
         self,
@@ -146,7 +150,7 @@ class BatchRunner:
         lanes = max(_COMPILED_LANES, _COMPILED_TILE // max(ticks, 1))
         for r0 in range(0, n, lanes):
             r1 = min(r0 + lanes, n)
-            node = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int32)
+            node = np.full(r1 - r0, self.initial * self.width_ext, dtype=np.int64)
             for t0 in range(0, length, ticks):
                 t1 = min(t0 + ticks, length)
                 cls = np.zeros((r1 - r0, t1 - t0), dtype=np.int32)
@@ -170,7 +174,7 @@ class BatchRunner:
             if arr is None:
                 cls += stride * self.default_ext[part.name]
             elif part.cuts or lo is not None:
-                cuts = self.real_cuts[part.name]
+                cuts = self.real_cut_tuples[part.name]
                 kernel.add_real_jit(x=arr[tile], lo=lo, hi=hi, cuts=cuts, stride=stride, cls=cls)
             else:
                 kernel.add_index_jit(arr[tile], part.size, stride, cls)

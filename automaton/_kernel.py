@@ -166,31 +166,58 @@ def _tile_loop(cls: Any, table: Any, after: Any, node: Any, out: Any) -> None:
 
 
 def _tile_packed_loop(cls: Any, packed: Any, node: Any, out: Any) -> None:
-    # The tile walk on packed entries (see pack_states): one 8-byte read per step.
+    # The tile walk on packed entries (see pack_states): one 8-byte read per step, ``node``
+    # int64. Eight traces at a time, each along its own row, their offsets in locals: eight
+    # chains of dependent reads overlap and nothing goes through memory between ticks (twice
+    # the rate of offsets kept in an array, tick-major). Wider groups spill registers.
     n, length = cls.shape
     mask = np.int64(0xFFFFFFFF)
-    for t in range(length):
-        for r in range(n):
-            e = packed[node[r] + cls[r, t]]
-            out[r, t] = e >> 32
-            node[r] = e & mask
+    r = 0
+    while r + 8 <= n:
+        c0, c1, c2, c3 = cls[r], cls[r + 1], cls[r + 2], cls[r + 3]
+        c4, c5, c6, c7 = cls[r + 4], cls[r + 5], cls[r + 6], cls[r + 7]
+        o0, o1, o2, o3 = out[r], out[r + 1], out[r + 2], out[r + 3]
+        o4, o5, o6, o7 = out[r + 4], out[r + 5], out[r + 6], out[r + 7]
+        k0, k1, k2, k3 = node[r], node[r + 1], node[r + 2], node[r + 3]
+        k4, k5, k6, k7 = node[r + 4], node[r + 5], node[r + 6], node[r + 7]
+        for t in range(length):
+            e0, e1 = packed[k0 + c0[t]], packed[k1 + c1[t]]
+            e2, e3 = packed[k2 + c2[t]], packed[k3 + c3[t]]
+            e4, e5 = packed[k4 + c4[t]], packed[k5 + c5[t]]
+            e6, e7 = packed[k6 + c6[t]], packed[k7 + c7[t]]
+            o0[t], o1[t], o2[t], o3[t] = e0 >> 32, e1 >> 32, e2 >> 32, e3 >> 32
+            o4[t], o5[t], o6[t], o7[t] = e4 >> 32, e5 >> 32, e6 >> 32, e7 >> 32
+            k0, k1, k2, k3 = e0 & mask, e1 & mask, e2 & mask, e3 & mask
+            k4, k5, k6, k7 = e4 & mask, e5 & mask, e6 & mask, e7 & mask
+        node[r], node[r + 1], node[r + 2], node[r + 3] = k0, k1, k2, k3
+        node[r + 4], node[r + 5], node[r + 6], node[r + 7] = k4, k5, k6, k7
+        r += 8
+    for q in range(r, n):  # the last rows, fewer than eight
+        k = node[q]
+        for t in range(length):
+            e = packed[k + cls[q, t]]
+            out[q, t] = e >> 32
+            k = e & mask
+        node[q] = k
 
 
-def _add_real_loop(x: Any, lo: float, hi: float, cuts: Any, stride: int, cls: Any) -> None:
+def _add_real_loop(
+    x: Any, lo: float, hi: float, cuts: tuple[float, ...], stride: int, cls: Any
+) -> None:
     # The extended region of a real: 0 below lo (and NaN), 1 + cuts at or below, +1 above hi.
-    # One pass over a row per comparison: each pass is branch-free and vectorises (a loop
-    # over the cuts inside the row's loop does not), and the row stays in L1 between them.
+    # The cuts come as a tuple: its length is part of the compiled loop's type, so the loop
+    # over them unrolls and the pass over the row vectorises (twice the rate of a pass per
+    # cut; a loop over an array of cuts inside the row's loop does not vectorise at all).
     n, length = x.shape
     for r in range(n):
         row = x[r]
         out = cls[r]
         for t in range(length):
             v = row[t]
-            out[t] += (np.int32(v >= lo) + np.int32(v > hi)) * stride
-        for c in range(cuts.size):
-            cut = cuts[c]
-            for t in range(length):
-                out[t] += np.int32(row[t] >= cut) * stride
+            region = np.int32(v >= lo) + np.int32(v > hi)
+            for cut in cuts:
+                region += np.int32(v >= cut)
+            out[t] += region * stride
 
 
 def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:

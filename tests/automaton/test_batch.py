@@ -10,7 +10,7 @@ from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 from automaton import Spec, UnsupportedSpecError, compile, load, loads
-from automaton._batch import BatchRunner
+from automaton._batch import _COMPILED_LANES, _COMPILED_TILE, BatchRunner
 from automaton._kernel import COMPILED
 from tests.paths import SPEC
 from tests.specgen import batches, samples_of, specs
@@ -165,7 +165,7 @@ def test_compiled_tiles_across_traces_and_ticks(packed: bool) -> None:
     if not packed:
         runner.packed = None
     rng = np.random.default_rng(11)
-    n, length = 37, 5000
+    n, length = 37, _COMPILED_TILE // _COMPILED_LANES + 808  # 2 tiles of ticks; rows: 8s, 1s
     alpha = rng.choice([0.05, 0.125, 0.5, 0.93, 0.99, np.nan, np.inf, -1.0, 2.0], (n, length))
     alpha[:, ::2] += rng.choice([0.0, 3e-17, -3e-17], (n, (length + 1) // 2))
     action = rng.integers(-2, 10, (n, length)).astype(np.int32)
