@@ -147,15 +147,16 @@ class RuleTables:
         return out
 
     def advance(
-        self, states: np.ndarray, counts: np.ndarray
+        self, states: np.ndarray, counts: np.ndarray, classes: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """From configurations (states (N,), counts (N, K)), under every valid class:
+        """From configurations (states (N,), counts (N, K)), under every valid class (or
+        only ``classes``, C of them):
 
         returns targets (N, C), counts after the tick (N, C, K), transitions taken (N, C; -1
         when the state stayed).
         """
-        cls = np.arange(self.n_classes)
-        h = self.held[states]  # (N, C, K)
+        cls = np.arange(self.n_classes) if classes is None else classes
+        h = self.held[states[:, None], cls[None, :]]  # (N, C, K)
         new_counts = np.where(h, np.minimum(counts[:, None, :] + 1, self.sat), 0)
         regions = self.region(new_counts)
         targets = self.target[states[:, None], regions, cls[None, :]]

@@ -793,17 +793,17 @@ class _Builder:
         and memory at ``counts``, for each of ``classes``."""
         n_timers = len(self.timers)
         before = np.array([counts], dtype=np.int64).reshape(1, n_timers)
-        targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before)
         chosen = np.array(classes, dtype=np.intp)
+        targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before, chosen)
         out = []
         table, holding, memory = self.out_table, self.holding, cfg.memory
         # Classes share few distinct (target, counts, outputs): each made once.
         made: dict[tuple[Any, ...], tuple[Config, tuple[Value, ...]]] = {}
         for c, target, after, taken in zip(
             classes,
-            targets[0, chosen].tolist(),
-            new_counts[0, chosen].tolist(),
-            transitions[0, chosen].tolist(),
+            targets[0].tolist(),
+            new_counts[0].tolist(),
+            transitions[0].tolist(),
             strict=True,
         ):
             raw = table[target][c]

@@ -569,14 +569,15 @@ def _merge(
             counts[names[j]] = counts.get(names[j], 0) + r.counts[j]
             kept = firsts.setdefault(names[j], [])
             kept.extend((r.number, row) for row in rows[: KEPT - len(kept)])
-    taken = np.zeros(product.n_nodes * product.width, dtype=bool)
+    entries = product.n_nodes * product.width
+    packed = np.zeros((entries + 7) // 8, dtype=np.uint8)  # the bits stay packed until all are in
     state_ticks = np.zeros(len(sup.state_names), dtype=np.int64)
     transition_ticks = np.zeros(product.n_fired, dtype=np.int64)
     for r in done:
-        bits = np.unpackbits(np.frombuffer(r.taken, dtype=np.uint8))[: taken.size]
-        taken |= bits.astype(bool)
+        packed |= np.frombuffer(r.taken, dtype=np.uint8)
         state_ticks += r.state_ticks
         transition_ticks += r.transition_ticks
+    taken = np.unpackbits(packed)[:entries].astype(bool)
     coverage = _coverage(
         spec=spec,
         product=product,

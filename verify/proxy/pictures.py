@@ -105,7 +105,9 @@ def _legend(d: Any, top: float, width: int, ring_rgb: tuple[int, int, int]) -> N
     d.text((6, top + 4 + _LEGEND_ROW * len(_LEGEND_ROWS)), _LEGEND_NOTE, fill=(30, 30, 30))
 
 
-def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
+def _frames(r: Replay, scale: float = 2400.0, mode: str = "RGB") -> list[Any]:
+    """The animation's frames, RGB or (``mode="P"``) paletted, their colours taken as drawn
+    (the GIF then needs no quantising, most of its cost; its text is not antialiased)."""
     from PIL import Image, ImageDraw
 
     lay = r.config.layout
@@ -133,7 +135,7 @@ def _frames(r: Replay, scale: float = 2400.0) -> list[Any]:
     frames = []
     stride = _frame_stride(len(r.records))
     for s in r.records[::stride]:
-        im = Image.new("RGB", (w, h), _BACKGROUND)
+        im = Image.new(mode, (w, h), _BACKGROUND)
         d = ImageDraw.Draw(im)
         close = min(s.clearance, s.clearance_between) < r.outcome.d_s
         d.rectangle([0, 0, w, _HEADER - 1], fill=(170, 20, 20) if close else (40, 40, 40))
@@ -182,7 +184,7 @@ def write_animation(r: Replay, path: str | Path) -> None:
         raise PictureError(
             f"{out}: writing MP4 needs ffmpeg on PATH (apt-get install ffmpeg), or use --gif"
         )
-    frames = _frames(r)
+    frames = _frames(r, mode="P" if suffix == ".gif" else "RGB")
     stride = _frame_stride(len(r.records))
     fps = r.config.mpc_hz / stride
     if suffix == ".gif":
