@@ -49,17 +49,9 @@ from verify.logic.propcode import output_expr, prev_names, specialize, substitut
 from verify.logic.properties import property_expressions
 
 __all__ = [
-    "INVALID",
-    "Abstraction",
-    "Config",
-    "Edge",
-    "Folding",
-    "Patch",
-    "Widening",
-    "build",
-    "first_indices",
-    "patched",
-]
+    "INVALID", "Abstraction", "Config", "Edge", "Folding", "Patch", "Widening", "build",
+    "first_indices", "patched",
+]  # fmt: skip
 
 INVALID = -1
 """The class of an invalid sample."""
@@ -381,8 +373,17 @@ class _Builder:
         self.widening: Widening | None = None
         self._grouped: tuple[Any, list[list[int]], list[list[int]]] | None = None
         # Per state and class: whether some output is held there (filled from the memory).
-        self.holding = [[any(v is _HELD for v in raw) for raw in row] for row in self.out_table]
+        self.holding: list[list[bool]] = self._from_outputs("holding", lambda: [
+            [any(v is _HELD for v in raw) for raw in row] for row in self.out_table
+        ])  # fmt: skip
         self._memories: dict[tuple[Value, ...], tuple[Value | None, ...]] = {}
+
+    def _from_outputs(self, name: str, make: Callable[[], Any]) -> Any:
+        """What ``make`` derives from the output table: once for the graphs laid over one."""
+        cache = self.base.cache if self.base is not None else {}
+        if name not in cache:
+            cache[name] = make()
+        return cache[name]
 
     def _reusable(self, base: _Work | None, exprs: list[ex.Expr]) -> _Work | None:
         """``base`` where it applies here (the same partitions), and the partitions."""
@@ -497,13 +498,11 @@ class _Builder:
         rules, n_classes = self.rules, len(self.reps)
         atom_values, per_state_atoms = atoms
         ids: dict[tuple[Any, ...], int] = {}
-        out_ids = np.array(
-            [
-                [ids.setdefault(tuple(row[c]), len(ids)) for c in range(n_classes)]
-                for row in self.out_table
-            ],
+        out_ids = self._from_outputs("out_ids", lambda: np.array(
+            [[ids.setdefault(tuple(row[c]), len(ids)) for c in range(n_classes)]
+             for row in self.out_table],
             dtype=np.int64,
-        )
+        ))  # fmt: skip
         atom_array = np.array(atom_values, dtype=np.int64)  # (classes, atoms)
         n_timers, n_regions = len(self.timers), rules.target.shape[1]
         groups: list[list[int]] = []

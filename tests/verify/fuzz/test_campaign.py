@@ -250,6 +250,10 @@ def test_ctrl_c_stops_with_a_partial_report(tmp_path: Path) -> None:
         stderr=slave,
         text=True,
         env={**os.environ, "COLUMNS": "200", "TERM": "xterm"},
+        # Ctrl-C as a terminal delivers it, whatever this run inherited (a job started in
+        # the background of a shell without job control ignores SIGINT, and so would the
+        # campaign, which would then never stop)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     os.close(slave)
     try:
