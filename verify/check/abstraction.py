@@ -314,6 +314,18 @@ _HELD: Any = object()
 """Marks an output that the state holds; filled from the configuration's memory."""
 
 
+def _holding(out_table: list[list[tuple[Any, ...]]]) -> list[list[bool]]:
+    """Per state and class: whether some output is held there (filled from the memory)."""
+    return [[any(v is _HELD for v in raw) for raw in row] for row in out_table]
+
+
+def _output_ids(out_table: list[list[tuple[Any, ...]]]) -> np.ndarray:
+    """Per state and class: the number of its output tuple among the distinct ones."""
+    ids: dict[tuple[Any, ...], int] = {}
+    rows = [[ids.setdefault(tuple(raw), len(ids)) for raw in row] for row in out_table]
+    return np.array(rows, dtype=np.int64)
+
+
 class _Builder:
     """Partitions, tables and class groups of one supervisor, then the breadth-first search."""
 
@@ -372,17 +384,14 @@ class _Builder:
         self.reps = self.rules.reps
         self.widening: Widening | None = None
         self._grouped: tuple[Any, list[list[int]], list[list[int]]] | None = None
-        # Per state and class: whether some output is held there (filled from the memory).
-        self.holding: list[list[bool]] = self._from_outputs("holding", lambda: [
-            [any(v is _HELD for v in raw) for raw in row] for row in self.out_table
-        ])  # fmt: skip
+        self.holding: list[list[bool]] = self._from_outputs("holding", _holding)
         self._memories: dict[tuple[Value, ...], tuple[Value | None, ...]] = {}
 
-    def _from_outputs(self, name: str, make: Callable[[], Any]) -> Any:
+    def _from_outputs(self, name: str, make: Callable[[list[list[tuple[Any, ...]]]], Any]) -> Any:
         """What ``make`` derives from the output table: once for the graphs laid over one."""
         cache = self.base.cache if self.base is not None else {}
         if name not in cache:
-            cache[name] = make()
+            cache[name] = make(self.out_table)
         return cache[name]
 
     def _reusable(self, base: _Work | None, exprs: list[ex.Expr]) -> _Work | None:
@@ -497,12 +506,7 @@ class _Builder:
         each class's representative, the first class of its group."""
         rules, n_classes = self.rules, len(self.reps)
         atom_values, per_state_atoms = atoms
-        ids: dict[tuple[Any, ...], int] = {}
-        out_ids = self._from_outputs("out_ids", lambda: np.array(
-            [[ids.setdefault(tuple(row[c]), len(ids)) for c in range(n_classes)]
-             for row in self.out_table],
-            dtype=np.int64,
-        ))  # fmt: skip
+        out_ids = self._from_outputs("out_ids", _output_ids)
         atom_array = np.array(atom_values, dtype=np.int64)  # (classes, atoms)
         n_timers, n_regions = len(self.timers), rules.target.shape[1]
         groups: list[list[int]] = []
