@@ -44,7 +44,7 @@ class Fragment(NamedTuple):
     kind: Kind
     const: Any = None  # the value when the node folded to a constant
     is_const: bool = False
-    timer: int | None = None  # index when the node is a bare timer
+    timer_count: str | None = None  # the local holding the count, when the node is a bare timer
 
 
 class Codegen:
@@ -130,7 +130,8 @@ class Codegen:
                 kind = "bool"
             return Fragment(local("i_", ident), kind)
         if ident in self.timer_index:
-            return Fragment(f"({local('c_', ident)} * _P)", "exact", timer=self.timer_index[ident])
+            count = local("c_", ident)
+            return Fragment(f"({count} * _P)", "exact", timer_count=count)
         if ident == "state":
             if self._state is not None:
                 return Fragment(repr(self._state), "state", self._state, True)
@@ -197,10 +198,16 @@ class Codegen:
         return Fragment("(" + f" {op} ".join(p.code for p in dynamic) + ")", "bool")
 
     def as_float(self, x: Fragment) -> Fragment:
+        """``x`` as a float: the exact value rounded once."""
         if x.kind == "float":
             return x
         if x.is_const:
             return self.const(float(x.const), "float")
+        if x.timer_count is not None:
+            # count * period rounded once, by integer true division (correctly rounded, as
+            # float() of the Fraction is): the same float, without a Fraction per tick.
+            p = Fraction(self.period)
+            return Fragment(f"({x.timer_count} * {p.numerator} / {p.denominator})", "float")
         return Fragment(f"float({x.code})", "float")
 
     def arith(self, op: str, a: Fragment, b: Fragment, node: ex.Expr) -> Fragment:
@@ -234,13 +241,13 @@ class Codegen:
         return Fragment(f"({a.code} {op} {b.code})", "bool")
 
     def _timer_compare(self, op: str, a: Fragment, b: Fragment) -> Fragment | None:
-        if a.timer is None or not b.is_const:
+        if a.timer_count is None or not b.is_const:
             return None
         got = timer_threshold(op, Fraction(b.const), self.period)
         if isinstance(got, bool):
             return self.const(got, "bool")
         op2, n = got
-        return Fragment(f"({local('c_', self.timer_names[a.timer])} {op2} {n})", "bool")
+        return Fragment(f"({a.timer_count} {op2} {n})", "bool")
 
     # ------------------------------------------------------------------ functions
 

@@ -232,6 +232,16 @@ def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
             out[t] += np.int32(min(np.uint64(row[t]), top)) * stride
 
 
+def _pack_product_loop(table: Any, after: Any, fired_of: Any, bits: Any, out: Any) -> None:
+    # pack_product's word per key in one pass (numpy makes five arrays of the table's size).
+    sign = np.int64(-(1 << 63))
+    for k in range(out.size):
+        e = np.int64(table[k]) | (np.int64(after[k]) << 32) | (np.int64(fired_of[k]) << 47)
+        if bits[k] != 0:
+            e |= sign
+        out[k] = e
+
+
 def _fill_invalid_loop(valid: Any, value: int, cls: Any) -> None:
     n, length = cls.shape
     for r in range(n):
@@ -305,6 +315,7 @@ tile_packed_jit = _jit(_tile_packed_loop)
 add_real_jit = _jit(_add_real_loop)
 add_index_jit = _jit(_add_index_loop)
 fill_invalid_jit = _jit(_fill_invalid_loop)
+pack_product_jit = _jit(_pack_product_loop)
 
 
 # ---------------------------------------------------------------------------- public
@@ -333,28 +344,42 @@ def pack_states(table: np.ndarray, after: np.ndarray) -> np.ndarray | None:
     """The tables of :func:`walk_states` as one int64 per key, for the compiled tile walk:
     the next offset in bits 0-31 and the state entered in 32-46. None where a value does
     not fit."""
-    if table.size and (
-        int(table.max()) >= 1 << 31
-        or int(after.max()) >= 1 << 15
-        or int(min(table.min(), after.min())) < 0
-    ):
+    if not _packable(table, after):
         return None
     packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
     return packed
 
 
+def _packable(table: np.ndarray, after: np.ndarray) -> bool:
+    """Whether every next offset fits 31 bits and every state 15 (none negative)."""
+    return not table.size or (
+        int(table.max()) < 1 << 31
+        and int(after.max()) < 1 << 15
+        and int(min(table.min(), after.min())) >= 0
+    )
+
+
 def pack_product(
-    table: np.ndarray, after: np.ndarray, bits: np.ndarray, fired_of: np.ndarray
+    table: np.ndarray,
+    after: np.ndarray,
+    bits: np.ndarray,
+    fired_of: np.ndarray,
+    *,
+    compiled: bool | None = None,
 ) -> np.ndarray | None:
     """The product tables as one int64 per key, for :func:`walk_product`'s compiled walk:
     :func:`pack_states` of the next offset and the state entered, the ``fired_of`` value in
     bits 47-62, and the sign bit where ``bits`` is not 0 (one read per step instead of four).
     None where a value does not fit."""
-    packed = pack_states(table, after)
-    if packed is None or (
+    if not _packable(table, after) or (
         fired_of.size and (int(fired_of.max()) >= 1 << 16 or int(fired_of.min()) < 0)
     ):
         return None
+    if COMPILED if compiled is None else compiled:
+        out = np.empty(table.size, dtype=np.int64)
+        pack_product_jit(table=table, after=after, fired_of=fired_of, bits=bits, out=out)
+        return out
+    packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
     packed |= fired_of.astype(np.int64) << 47
     packed[bits != 0] |= np.int64(-(1 << 63))
     return packed

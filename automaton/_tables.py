@@ -58,6 +58,7 @@ class RuleTables:
         self.inputs = inputs
         self.timers = timers
         self.reps = representatives(inputs)
+        self.class_strides = strides([p.size for p in inputs])
         n_states, n_classes, n_timers = len(rule.state_names), len(self.reps), len(timers)
         self.n_classes = n_classes
         self.sat = np.array([t.saturation for t in timers], dtype=np.int64)
@@ -103,9 +104,7 @@ class RuleTables:
         transitions do not read select alike (so do timer regions that differ only in timers
         they do not read): the rule runs once per group, its result copied to the members."""
         read = self._read_from(state)
-        class_group, class_first = _groups(
-            [tuple(rep[p.name] for p in self.inputs if p.name in read) for rep in self.reps]
-        )
+        class_group, class_first = self._class_groups(read)
         region_group, region_first = _groups(
             [tuple(c for c, t in zip(counts, self.timers, strict=True) if t.name in read)
              for counts in region_counts]
@@ -126,6 +125,19 @@ class RuleTables:
         self.target[state] = target[rows, cols]
         self.transition[state] = transition[rows, cols]
         self.reset[state] = reset[rows, cols]
+
+    def _class_groups(self, read: set[str]) -> tuple[np.ndarray, list[int]]:
+        """Classes grouped by their regions of the inputs in ``read``: each class's group and
+        each group's first class. A class's key is its mixed-radix index with the other
+        inputs' digits left out (two classes have the same key exactly when their
+        representatives agree on every input in ``read``)."""
+        index = np.arange(self.n_classes, dtype=np.int64)
+        key = np.zeros(self.n_classes, dtype=np.int64)
+        for part, stride in zip(self.inputs, self.class_strides, strict=True):
+            if part.name in read:
+                key += index // stride % part.size * stride
+        _, first, group = np.unique(key, return_index=True, return_inverse=True)
+        return group, first.tolist()
 
     def _read_from(self, state: int) -> set[str]:
         """The names that the guards of the transitions from ``state`` mention."""
@@ -155,21 +167,26 @@ class RuleTables:
         returns targets (N, C), counts after the tick (N, C, K), transitions taken (N, C; -1
         when the state stayed).
         """
-        cls = np.arange(self.n_classes) if classes is None else classes
-        h = self.held[states[:, None], cls[None, :]]  # (N, C, K)
+        n_states, n_regions, n_classes = self.target.shape
+        if classes is None:
+            h = self.held[states]  # (N, C, K)
+            cls: Any = np.arange(n_classes)[None, :]
+        else:
+            h = self.held[states[:, None], classes[None, :]]
+            cls = classes[None, :]
         new_counts = np.where(h, np.minimum(counts[:, None, :] + 1, self.sat), 0)
-        regions = self.region(new_counts)
-        targets = self.target[states[:, None], regions, cls[None, :]]
-        resets = self.reset[states[:, None], regions, cls[None, :]]
-        transitions = self.transition[states[:, None], regions, cls[None, :]]
+        # one flat index per (configuration, class) into the (state, region, class) rows
+        at = (states[:, None] * n_regions + self.region(new_counts)) * n_classes + cls
+        targets = self.target.reshape(-1)[at]
+        resets = self.reset.reshape(n_states * n_regions * n_classes, len(self.timers))[at]
+        transitions = self.transition.reshape(-1)[at]
         return targets, np.where(resets, 0, new_counts), transitions
 
     def encode_counts(self, counts: np.ndarray) -> np.ndarray:
-        return (
-            (counts * self.count_strides).sum(axis=-1)
-            if self.timers
-            else np.zeros(counts.shape[:-1], dtype=np.int64)
-        )
+        out = np.zeros(counts.shape[:-1], dtype=np.int64)
+        for k, stride in enumerate(self.count_strides.tolist()):
+            out += counts[..., k] * stride
+        return out
 
     def decode_counts(self, codes: np.ndarray) -> np.ndarray:
         if not self.timers:

@@ -53,6 +53,25 @@ def test_state_walk_compiled_equals_numpy(w: tuple[np.ndarray, ...], start: int)
     assert want.dtype == got.dtype == np.int16 and np.array_equal(want, got)
 
 
+@needs_numba
+@settings(max_examples=60, deadline=None)
+@given(walks(), st.sampled_from([0, 1, 7, (1 << 16) - 1]), st.sampled_from([0, (1 << 15) - 1]))
+def test_product_packed_compiled_equals_numpy(
+    w: tuple[np.ndarray, ...], top_fired: int, top_state: int
+) -> None:
+    _cls, table, after, bits, fired, _shape = w
+    fired = fired.copy()
+    after = after.copy()
+    fired[0], after[-1] = top_fired, top_state  # the widest values that still fit
+    want = kernel.pack_product(table, after, bits, fired, compiled=False)
+    got = kernel.pack_product(table, after, bits, fired, compiled=True)
+    assert want is not None and got is not None
+    assert want.dtype == got.dtype == np.int64 and np.array_equal(want, got)
+    fired[0] = 1 << 16  # one too wide: neither packs
+    assert kernel.pack_product(table, after, bits, fired, compiled=True) is None
+    assert kernel.pack_product(table, after, bits, fired, compiled=False) is None
+
+
 edges = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 

@@ -44,6 +44,9 @@ from automaton.analysis import (
     partition,
 )
 from automaton.model import BoolDomain, Hold, RealDomain, Value
+from verify._memory import collector_paused
+from verify.check.frontier import EdgeTable, FrontierSearch
+from verify.check.graph import INVALID, Config, Edge, first_indices
 from verify.check.widening import Widening
 from verify.logic.propcode import output_expr, prev_names, specialize, substitute_outputs
 from verify.logic.properties import property_expressions
@@ -52,31 +55,6 @@ __all__ = [
     "INVALID", "Abstraction", "Config", "Edge", "Folding", "Patch", "Widening", "build",
     "first_indices", "patched",
 ]  # fmt: skip
-
-INVALID = -1
-"""The class of an invalid sample."""
-
-
-class Config(NamedTuple):
-    """A configuration: state index, saturated timer counts, remembered output values.
-
-    ``memory`` has one entry per output: its value where some state holds it or a property
-    reads ``prev`` of it, else None.
-    """
-
-    state: int
-    counts: tuple[int, ...]
-    memory: tuple[Value | None, ...]
-
-
-class Edge(NamedTuple):
-    """One tick from a configuration under a class (INVALID for an invalid sample)."""
-
-    cls: int
-    target: int  # index of the next configuration
-    transition: int  # index in spec.transitions, -1 when the state stayed
-    outputs: tuple[Value, ...]
-
 
 @dataclass
 class Abstraction:
@@ -98,6 +76,9 @@ class Abstraction:
     start: bool = False
     # Set on a graph laid over another's configurations (see ``patched``).
     patch: Patch | None = field(default=None, repr=False, compare=False)
+    # The edges as columns, where the search made them (a plain build's); whatever makes an
+    # abstraction with other edges from this one sets it to None.
+    table: EdgeTable | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_edges(self) -> int:
@@ -182,14 +163,6 @@ def _outputs(edges: list[Edge]) -> list[tuple[tuple[Value, ...], int]]:
 
 
 _TARGET, _OUTPUTS = operator.itemgetter(1), operator.itemgetter(3)
-
-
-def first_indices(values: list[Any]) -> list[int]:
-    """The index of the first occurrence of each distinct value, ascending (in order of
-    first appearance)."""
-    # In C: a dict filled from the end keeps each value's first index.
-    ends = range(len(values) - 1, -1, -1)
-    return sorted(dict(zip(reversed(values), ends, strict=True)).values())
 
 
 def _summary(a: Abstraction) -> _Summary:
@@ -328,6 +301,8 @@ def _output_ids(out_table: list[list[tuple[Any, ...]]]) -> np.ndarray:
 
 class _Builder:
     """Partitions, tables and class groups of one supervisor, then the breadth-first search."""
+
+    by_level = True  # search a level at a time where it applies (the tests compare both)
 
     def __init__(
         self, sup: Supervisor, properties: Sequence[Any], like: Abstraction | None
@@ -544,6 +519,7 @@ class _Builder:
             self._grouped = (atoms, *self._class_groups(atoms))
         return self._grouped
 
+    @collector_paused()
     def explore(self) -> Abstraction:
         sup, held = self.sup, self.held
         atoms, groups, members = self._groups()
@@ -572,6 +548,9 @@ class _Builder:
             configs=self.index,
             cache={},
         )
+        if self.like is None and self.widening is None and self.by_level:
+            self._search_levels(a, groups)
+            return a
         copy = self._copier(a) if self.like is not None else None
         origin: list[int] = []
         queue = deque([0])
@@ -585,6 +564,23 @@ class _Builder:
         if self.like is not None:
             a.origin = origin
         return a
+
+    def _search_levels(self, a: Abstraction, groups: list[list[int]]) -> None:
+        """The whole search, a level at a time (:mod:`verify.check.frontier`): the graph
+        the search one configuration at a time (:meth:`_edges`) gives, and its columns."""
+        graph = FrontierSearch(
+            rules=self.rules,
+            raw=self.out_table,
+            raw_ids=self._from_outputs("out_ids", _output_ids),
+            holding=np.array(self.holding, dtype=bool).reshape(self.n_states, len(self.reps)),
+            groups=groups,
+            fill=self._filled,
+            remember=self._remembered,
+            invalid_outputs=self._invalid_outputs,
+        ).run(a.configs[0])
+        a.configs[:], a.edges[:], a.parent[:] = graph.configs, graph.edges, graph.parent
+        a.table = graph.table
+        self.index.update((c, i) for i, c in enumerate(graph.configs))
 
     def _edge_of_class(
         self, a: Abstraction, groups: list[list[int]], members: list[list[int]]
@@ -856,15 +852,17 @@ class _Builder:
         edges: list[Edge] = []
         for c, nxt, taken, outputs in self._widened(cfg, classes):
             edges.append(Edge(c, self._successor(a, nxt, i, len(edges), queue), taken, outputs))
-        bad = self.sup.rule.invalid_state
-        after = (0,) * n_timers
-        memory_in = tuple(_HELD if v is None else v for v in cfg.memory)
-        outputs = self._filled(
-            self.sup.rule.outputs(bad, self.reps[0], after, memory_in), cfg.memory
-        )
-        nxt = Config(bad, after, self._remembered(outputs))
+        outputs = self._invalid_outputs(cfg.memory)
+        nxt = Config(self.sup.rule.invalid_state, (0,) * n_timers, self._remembered(outputs))
         edges.append(Edge(INVALID, self._successor(a, nxt, i, len(edges), queue), -1, outputs))
         return edges
+
+    def _invalid_outputs(self, memory: tuple[Value | None, ...]) -> tuple[Value, ...]:
+        """The outputs of an invalid tick from a configuration that remembers ``memory``."""
+        bad = self.sup.rule.invalid_state
+        memory_in = tuple(_HELD if v is None else v for v in memory)
+        raw = self.sup.rule.outputs(bad, self.reps[0], (0,) * len(self.timers), memory_in)
+        return self._filled(raw, memory)
 
     def _successor(self, a: Abstraction, nxt: Config, i: int, k: int, queue: deque[int]) -> int:
         """The index of ``nxt``, entered by edge ``k`` of ``i``; appended if it is new."""

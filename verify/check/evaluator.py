@@ -243,20 +243,28 @@ class EdgeColumns:
         spec = a.sup.spec
         self.edge_count = np.array([len(e) for e in a.edges], dtype=np.intp)
         self.edge_start = np.cumsum(self.edge_count) - self.edge_count
-        if flat is None:
-            flat = [(i, e) for i, es in enumerate(a.edges) for e in es]
+        n_out = len(spec.outputs)
+        self._flat = flat
+        if flat is None and a.table is not None:  # the search's columns: no loop over edges
+            table = a.table
             source = np.repeat(np.arange(len(a.edges)), self.edge_count)
+            cls, self.target, self.transition = table.cls, table.target, table.transition
+            outputs = _table_codes(table.output, table.outputs, n_out)
         else:
-            source = np.array([i for i, _ in flat], dtype=np.intp)
-        self.flat: list[tuple[int, Edge]] = flat
-        self.n = len(self.flat)
-        cls = np.array([e.cls for _, e in self.flat], dtype=np.intp)
-        self.target = np.array([e.target for _, e in self.flat], dtype=np.intp)
-        self.transition = np.array([e.transition for _, e in self.flat], dtype=np.intp)
+            if flat is None:
+                flat = self._flat = [(i, e) for i, es in enumerate(a.edges) for e in es]
+                source = np.repeat(np.arange(len(a.edges)), self.edge_count)
+            else:
+                source = np.array([i for i, _ in flat], dtype=np.intp)
+            cls = np.array([e.cls for _, e in flat], dtype=np.intp)
+            self.target = np.array([e.target for _, e in flat], dtype=np.intp)
+            self.transition = np.array([e.transition for _, e in flat], dtype=np.intp)
+            outputs = _codes([e.outputs for _, e in flat], n_out)
+        self.source = source
+        self.n = source.size
         invalid = cls == INVALID
         state = np.array([c.state for c in a.configs], dtype=np.intp)
-        outputs = _codes([e.outputs for _, e in self.flat], len(spec.outputs))
-        memory = _codes([c.memory for c in a.configs], len(spec.outputs))
+        memory = _codes([c.memory for c in a.configs], n_out)
         counts = _codes([c.counts for c in a.configs], len(spec.timers))
         reps = a.representatives
         self.columns: dict[str, np.ndarray] = {
@@ -274,6 +282,7 @@ class EdgeColumns:
             per_class = _codes([(r.get(name),) for r in reps], 1)[:, 0] + 1
             self.columns[local('i_', name)] = np.where(invalid, 0, per_class[np.maximum(cls, 0)])
         self._cache: dict[str, np.ndarray] = {}
+        self._readings: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def truth(self, node: ex.Expr) -> np.ndarray:
         """``node`` on every edge (bool), memoised by its text."""
@@ -288,17 +297,39 @@ class EdgeColumns:
         else:
             read = [v for v in self.columns if v[:2] in _PROJECTED and uses(code, v)]
             names = ["_inv", "s", "ps", *read]
-        first, inverse = distinct([self.columns[v] for v in names])
+        reading = tuple(names)
+        found = self._readings.get(reading)  # expressions over the same names share it
+        if found is None:
+            found = self._readings[reading] = distinct([self.columns[v] for v in names])
+        first, inverse = found
         fn = gen.property_function(node)
-        arguments = self.ev.edge_arguments
-        flat = self.flat
-        out = np.array([bool(fn(*arguments(*flat[k]))) for k in first.tolist()], dtype=bool)
+        arguments, edge = self.ev.edge_arguments, self.edge
+        out = np.array([bool(fn(*arguments(*edge(k)))) for k in first.tolist()], dtype=bool)
         spread: np.ndarray = out[inverse]
         self._cache[key] = spread
         return spread
 
 
+    def edge(self, k: int) -> tuple[int, Edge]:
+        """Edge ``k`` of the columns, with the configuration it leaves."""
+        if self._flat is not None:
+            return self._flat[k]
+        i = int(self.source[k])
+        return i, self.a.edges[i][k - int(self.edge_start[i])]
+
+
 _PROJECTED = ("i_", "o_", "po", "c_", "pc")
+
+
+def _table_codes(output: np.ndarray, outputs: list[tuple[Any, ...]], width: int) -> np.ndarray:
+    """:func:`_codes` of the edges' outputs, from their numbers into the distinct
+    ``outputs``: the same codes (each distinct tuple met in the same order)."""
+    numbers, first = np.unique(output, return_index=True)
+    met = numbers[np.argsort(first, kind="stable")]  # the numbers in the order edges meet them
+    place = np.empty(len(outputs), dtype=np.intp)
+    place[met] = np.arange(met.size)
+    codes: np.ndarray = _codes([outputs[k] for k in met.tolist()], width)[place[output]]
+    return codes
 
 
 def _first_distinct(edges: list[Edge], rows: list[list[bool]]) -> list[int]:
@@ -342,6 +373,13 @@ def _distinct_dense(key: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]
     present[key] = True
     rank = np.cumsum(present) - 1  # each present key's place among them, in key order
     inverse = rank[key]
-    first = np.full(int(rank[-1]) + 1, key.size, dtype=np.intp)
+    values = np.flatnonzero(present)
+    if values.size <= _FEW_KEYS:  # a comparison pass per key beats an unbuffered minimum.at
+        first = np.array([np.argmax(key == v) for v in values.tolist()], dtype=np.intp)
+        return first, inverse
+    first = np.full(values.size, key.size, dtype=np.intp)
     np.minimum.at(first, inverse, np.arange(key.size, dtype=np.intp))
     return first, inverse
+
+
+_FEW_KEYS = 16

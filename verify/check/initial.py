@@ -30,4 +30,5 @@ def from_start(a: Abstraction) -> Abstraction:
         work=None,
         origin=None,
         start=True,
+        table=None,  # the search's columns describe a's edges, not these
     )

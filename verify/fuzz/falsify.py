@@ -30,7 +30,6 @@ import numpy as np
 
 from automaton import Spec
 from automaton.model import BoolDomain, EnumDomain, RealDomain
-from verify.fuzz.monitor import monitors
 from verify.fuzz.product import Product
 
 __all__ = ["Falsification", "falsify", "random_search"]
@@ -105,7 +104,7 @@ class _Judge:
         self.space = space
         self.product = product if product is not None else Product(spec)
         self.sup = self.product.sup
-        self.monitors = monitors(spec)
+        self.monitors = self.product.monitors  # the spec's, built once (each run resets one)
         # A trace's robustness per target, by its input rows' bytes: Newton's probes and
         # clipped draws often decode to a trace already scored (a quarter of them here).
         self._scored: dict[tuple[Any, ...], float] = {}

@@ -176,13 +176,17 @@ class _Context:
 
     def robustness(self, node: ex.Expr, args: tuple[Any, ...]) -> float:
         """Quantitative value of ``node``: its sign is its truth (where not 0)."""
+        return self.robust_function(node)(*args)
+
+    def robust_function(self, node: ex.Expr) -> Callable[..., float]:
+        """:meth:`robustness` of ``node`` as a function of the tick's arguments."""
         fn = self._robust.get(id(node))
         if fn is None:
             body: list[str] = []
             result = self._emit_robustness(node, body)
             fn = self._robust[id(node)] = self.gen.statements_function(body, result)
             self._keep.append(node)
-        return fn(*args)
+        return fn
 
     def _emit_robustness(self, node: ex.Expr, body: list[str]) -> str:
         """Statements computing the robustness of ``node`` appended to ``body``; the local
@@ -217,7 +221,7 @@ class _Context:
         frag = self.gen.operand(operand)
         if frag.is_const and math.isfinite(value := float(frag.const)):
             return repr(value)
-        return f"float({frag.code})"
+        return self.gen.as_float(frag).code
 
     def _emit_distance(self, node: ex.Compare, body: list[str], reads_inputs: bool) -> str:
         k = len(body)
@@ -310,7 +314,7 @@ class Monitor:
         monitor's spec) on ``samples``: the run's robustness (``inf`` for no samples).
         Only the margin is followed (:meth:`reset` the monitor before stepping it again)."""
         self.reset()
-        arguments, margin = self._ctx.arguments, self._margin
+        arguments, margin = self._ctx.arguments, self._margin_of()
         step_args = None if self._memoryless else self._step_args
         state = sup.initial()
         prev = self._prev
@@ -325,6 +329,10 @@ class Monitor:
         return lowest
 
     _memoryless = False  # whether margin needs no step first (then lowest_margin skips it)
+
+    def _margin_of(self) -> Callable[[tuple[Any, ...]], float]:
+        """:meth:`_margin` as a function, for a run that asks it on every tick."""
+        return self._margin
 
     @property
     def measured(self) -> bool:
@@ -370,6 +378,12 @@ class _Invariant(Monitor):
         if args[-1] and self._skip_invalid:
             return _INF
         return self._ctx.robustness(self._expr, args)
+
+    def _margin_of(self) -> Callable[[tuple[Any, ...]], float]:
+        fn = self._ctx.robust_function(self._expr)  # looked up once, not per tick
+        if self._skip_invalid:
+            return lambda args: _INF if args[-1] else fn(*args)
+        return lambda args: fn(*args)
 
 
 class _Response(Monitor):

@@ -19,6 +19,7 @@ from automaton import Spec, Supervisor, UnsupportedSpecError, compile
 from automaton import expr as ex
 from automaton.analysis import pack_product, regions, strides, walk_product
 from automaton.model import BoolDomain, EnumDomain
+from verify._memory import collector_paused
 from verify.check.abstraction import Abstraction, build
 from verify.check.evaluator import EdgeColumns, Evaluator, distinct
 from verify.fuzz.monitor import Monitor, monitors
@@ -31,6 +32,7 @@ _MAX_MONITORS = 64
 class Product:
     """Tables over (node, class) for ``spec``'s supervisor and monitors."""
 
+    @collector_paused()
     def __init__(self, spec: Spec, sup: Supervisor | None = None) -> None:
         self.sup = sup or compile(spec)
         self.monitors: tuple[Monitor, ...] = monitors(spec)

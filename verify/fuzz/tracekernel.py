@@ -62,6 +62,7 @@ REAL_CDF = cdf(REAL_WEIGHTS)
 MOVE_CDF = cdf(MOVE_WEIGHTS)
 GEOMETRIC_CDF = 1.0 - (7.0 / 8.0) ** np.arange(1, 4096)
 """Segment lengths, geometric with mean 8 (at most 4,096 ticks): 1 + the cuts at or below."""
+_PREFIX = 24  # the cuts a segment's length is first counted over (P(length > 24) = 4 %)
 _Q = 1024
 NORMAL = np.array([NormalDist().inv_cdf((i + 0.5) / (_Q + 1)) for i in range(_Q + 1)])
 """Standard normal quantiles; a draw interpolates between two neighbours (|z| < 3.4)."""
@@ -176,11 +177,15 @@ def _trace_choices(key: Any, icfg: Any, fcfg: Any, fs: Any, ns: Any) -> float:
 def _segment_length(key: Any, c0: Any, durations: Any, geometric: Any) -> int:
     # Geometric, or (a fifth of segments) around a timer's threshold.
     u = _u53(_rnd(key, c0))
-    # 1 + the cuts at or below u (they ascend): most segments are short, so a scan from the
-    # first cut ends sooner, and on fewer mispredicted branches, than a bisection.
+    # 1 + the cuts at or below u (they ascend). Most segments are short: the first cuts are
+    # counted without a branch (the loop vectorises; 96 % of lengths end there), the rest,
+    # if any, by a scan that stops at the first cut above u.
     k = 0
-    while k < geometric.size and geometric[k] <= u:
-        k += 1
+    for c in range(_PREFIX):
+        k += geometric[c] <= u
+    if k == _PREFIX:
+        while k < geometric.size and geometric[k] <= u:
+            k += 1
     seg_len = 1 + k
     if durations.size and _u53(_rnd(key, c0 + np.uint64(1))) < 0.2:
         at = durations[_below(_rnd(key, c0 + np.uint64(2)), durations.size)]

@@ -55,7 +55,8 @@ class PropertyCodegen(Codegen):
             return Fragment("ps", "state")
         if ident in self.spec.outputs:
             return Fragment(local('po_', ident), _kind(self.spec.outputs[ident].domain))
-        return Fragment(f"({local('pc_', ident)} * _P)", "exact")
+        count = local("pc_", ident)
+        return Fragment(f"({count} * _P)", "exact", timer_count=count)
 
     def compare(self, op: str, a: Fragment, b: Fragment) -> Fragment:
         """A comparison; one that reads an input is false on an invalid tick (``_inv``)."""
@@ -71,7 +72,7 @@ class PropertyCodegen(Codegen):
 
     def numeric_function(self, node: ex.Expr) -> Callable[..., float]:
         """The value of a numeric operand, as a float, with the same arguments."""
-        fn: Callable[..., float] = self._function(self.operand(node), "float")
+        fn: Callable[..., float] = self._function(self.as_float(self.operand(node)), "float")
         return fn
 
     def _function(self, frag: Fragment, result: str) -> Any:

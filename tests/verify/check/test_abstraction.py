@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from automaton import SupervisorState, compile, load
+from automaton import Spec, SupervisorState, compile, load
 from tests.paths import SPEC
 from tests.specgen import specs
-from verify.check.abstraction import INVALID, Abstraction, build
+from verify.check.abstraction import INVALID, Abstraction, _Builder, build
+from verify.check.evaluator import Evaluator
+from verify.logic.properties import parse_properties
 
 
 def saturate(a: Abstraction, counts: tuple[int, ...]) -> tuple[int, ...]:
@@ -93,3 +98,40 @@ def test_abstraction_over_approximates_no_concrete_run(data: st.DataObject) -> N
             )
             cfg = (state.state, saturate(a, state.counts), memory)
             assert cfg in known
+
+
+def _searched(spec: Spec, properties: list[Any], by_level: bool) -> tuple[Abstraction, Any]:
+    builder = _Builder(compile(spec), properties, None)
+    builder.by_level = by_level
+    return builder.explore(), builder
+
+
+def check_level_search_is_the_queue_search(spec: Spec) -> None:
+    props = parse_properties(spec)
+    (a, a_builder), (b, b_builder) = (_searched(spec, props, by) for by in (True, False))
+    assert a.configs == b.configs and a.edges == b.edges and a.parent == b.parent
+    assert a_builder.index == b_builder.index == {c: i for i, c in enumerate(b.configs)}
+    assert a.table is not None and b.table is None
+    flat = [e for edges in b.edges for e in edges]
+    assert a.table.cls.tolist() == [e.cls for e in flat]
+    assert a.table.target.tolist() == [e.target for e in flat]
+    assert a.table.transition.tolist() == [e.transition for e in flat]
+    assert [a.table.outputs[k] for k in a.table.output.tolist()] == [e.outputs for e in flat]
+    # the property evaluation reads the same columns from the table as from the edges
+    from_table = Evaluator(a).edges()
+    from_edges = Evaluator(b).edges()
+    assert from_table.columns.keys() == from_edges.columns.keys()
+    for name, column in from_table.columns.items():
+        assert np.array_equal(column, from_edges.columns[name]), name
+    assert all(from_table.edge(k) == from_edges.edge(k) for k in range(from_table.n))
+
+
+def test_level_search_gives_the_queue_search_graph_on_the_bundled_specs() -> None:
+    for path in sorted(SPEC.parent.rglob("*.yaml")):
+        check_level_search_is_the_queue_search(load(path))
+
+
+@settings(max_examples=100, deadline=None)
+@given(specs(abstractable=True, properties=True))
+def test_level_search_gives_the_queue_search_graph(spec: Spec) -> None:
+    check_level_search_is_the_queue_search(spec)

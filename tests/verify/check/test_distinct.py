@@ -8,7 +8,7 @@ import pytest
 from verify.check.evaluator import distinct
 
 
-@pytest.mark.parametrize("high", [2, 40, 5000, 1 << 40])  # small spans (a table) and wide
+@pytest.mark.parametrize("high", [2, 3, 40, 5000, 1 << 40])  # few keys, small spans, wide
 def test_distinct_rows_as_numpy_unique_orders_them(high: int) -> None:
     rng = np.random.default_rng(high)
     for _ in range(50):

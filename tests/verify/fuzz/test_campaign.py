@@ -15,10 +15,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from automaton import compile, load, loads, read_trace
 from tests.paths import ROOT, SPEC
 from verify.fuzz import tracegen as tg
-from verify.fuzz.campaign import CHECK_EVERY, CHECKED, fuzz
+from verify.fuzz.campaign import CHECK_EVERY, CHECKED, _state_ticks, fuzz
 from verify.fuzz.monitor import monitor_trace
 from verify.fuzz.product import Product
 
@@ -312,3 +314,15 @@ def test_bad_budgets_are_fuzz_errors() -> None:
             assert isinstance(e, ValueError) and "at least 1" in str(e)
         else:
             raise AssertionError(f"no error for {kwargs}")
+
+
+def test_state_ticks_count_every_tick_by_state_for_few_and_many_states() -> None:
+    rng = np.random.default_rng(5)
+    for n_states in (3, 16, 17, 40):
+        states = rng.integers(0, n_states, (50, 30)).astype(np.int16)
+        states[0, 0] = n_states - 1  # the last state visited at least once
+        want = np.bincount(states.reshape(-1), minlength=n_states).tolist()
+        got = _state_ticks(states, n_states)
+        assert got == want and sum(got) == states.size
+        assert all(type(x) is int for x in got)
+    assert _state_ticks(np.zeros((2, 4), dtype=np.int16), 5) == [8, 0, 0, 0, 0]
