@@ -232,6 +232,12 @@ def _add_index_loop(x: Any, size: int, stride: int, cls: Any) -> None:
             out[t] += np.int32(min(np.uint64(row[t]), top)) * stride
 
 
+def _pack_states_loop(table: Any, after: Any, out: Any) -> None:
+    # pack_states' word per key in one pass.
+    for k in range(out.size):
+        out[k] = np.int64(table[k]) | (np.int64(after[k]) << 32)
+
+
 def _pack_product_loop(table: Any, after: Any, fired_of: Any, bits: Any, out: Any) -> None:
     # pack_product's word per key in one pass (numpy makes five arrays of the table's size).
     sign = np.int64(-(1 << 63))
@@ -316,6 +322,7 @@ add_real_jit = _jit(_add_real_loop)
 add_index_jit = _jit(_add_index_loop)
 fill_invalid_jit = _jit(_fill_invalid_loop)
 pack_product_jit = _jit(_pack_product_loop)
+pack_states_jit = _jit(_pack_states_loop)
 
 
 # ---------------------------------------------------------------------------- public
@@ -340,12 +347,18 @@ def walk_states(
     return out
 
 
-def pack_states(table: np.ndarray, after: np.ndarray) -> np.ndarray | None:
+def pack_states(
+    table: np.ndarray, after: np.ndarray, *, compiled: bool | None = None
+) -> np.ndarray | None:
     """The tables of :func:`walk_states` as one int64 per key, for the compiled tile walk:
     the next offset in bits 0-31 and the state entered in 32-46. None where a value does
     not fit."""
     if not _packable(table, after):
         return None
+    if COMPILED if compiled is None else compiled:
+        out = np.empty(table.size, dtype=np.int64)
+        pack_states_jit(table=table, after=after, out=out)
+        return out
     packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
     return packed
 

@@ -14,7 +14,9 @@
    the code of commit REV (extracted with ``git archive``, on its own bundled spec),
    interleaved, best of ``--repeat``; with the load before and after; the tables, the batches
    and falsification apart. ``--spec-of REV``: every tree fuzzes commit REV's bundled spec
-   (the same work for a baseline too old to read this tree's spec).
+   (the same work for a baseline too old to read this tree's spec). With ``--baseline
+   35de961`` and each tree on its own spec, this tree's rate scaled to the README's host
+   (where that commit's campaign ran 21,035 traces/s): the bar's figure, from one run.
 
 0b. One batch stage by stage: drawing the traces, their classes, the product walk, the
    run_batch cross-check, and the whole batch with and without the step cross-check.
@@ -118,6 +120,7 @@ print(time.process_time() - t0, c.traces, spent["tables"], spent["batches"], spe
 
 
 _CAMPAIGN_SPEC: list[Path] = []  # --spec-of: the one spec every tree fuzzes
+README_REV, README_RATE = "35de961", 21_035  # the README's campaign of that commit, its host
 
 
 def _campaign_cpu(tree: Path, n: int, mode: str) -> tuple[float, str]:
@@ -153,6 +156,15 @@ def campaigns(n: int, baselines: list[str], repeat: int) -> None:
             f"   {'':26s} of which tables {tables:.2f} s, batches {batches:.2f} s "
             f"({n / batches:,.0f} traces/s), falsification {falsified:.2f} s; "
             f"numba's start-up before the call {startup:.2f} s"
+        )
+    reference = best.get(f"commit {README_REV}")
+    if reference is not None and not _CAMPAIGN_SPEC:
+        # The README gives commit 35de961's campaign on its host; the same run here scales
+        # this tree's throughput to that host.
+        host = README_RATE * reference[0] / first
+        print(
+            f"   on the README's host (where commit {README_REV} ran {README_RATE:,} traces/s): "
+            f"this tree about {host:,.0f} traces/s"
         )
     print("   bar: 100,000 traces/s/core on the README's quiet host; >= 5x the baseline")
 

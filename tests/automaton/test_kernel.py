@@ -67,6 +67,10 @@ def test_product_packed_compiled_equals_numpy(
     got = kernel.pack_product(table, after, bits, fired, compiled=True)
     assert want is not None and got is not None
     assert want.dtype == got.dtype == np.int64 and np.array_equal(want, got)
+    states = kernel.pack_states(table, after, compiled=True)
+    assert states is not None and np.array_equal(
+        states, kernel.pack_states(table, after, compiled=False)
+    )
     fired[0] = 1 << 16  # one too wide: neither packs
     assert kernel.pack_product(table, after, bits, fired, compiled=True) is None
     assert kernel.pack_product(table, after, bits, fired, compiled=False) is None

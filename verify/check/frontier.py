@@ -35,6 +35,9 @@ class EdgeTable(NamedTuple):
 
 
 class Graph(NamedTuple):
+    """What the search found: the configurations, their edges, each one's parent (its first
+    edge in, as (configuration, edge); (-1, -1) for the start) and the edges as columns."""
+
     configs: list[Config]
     edges: list[list[Edge]]
     parent: list[tuple[int, int]]

@@ -319,8 +319,8 @@ def _segment_ticks(  # the loop's state, passed along once per segment
     key: Any, ticks: Any, cfg: Any, fs: Any, ns: Any, live: Any, out: Any
 ) -> None:
     # The classes of one segment's ticks: the segment's class, what each live input adds
-    # on the tick, and the invalid class where a sample is invalid.
-    start, end, seg_len, seg_cls, n_live, invalid_class, invalid_rate = ticks
+    # on the tick, and the invalid class where a sample is invalid (out is -1 there).
+    start, end, seg_len, seg_cls, n_live, invalid_class = ticks
     icfg, fcfg = cfg
     n_in = icfg.shape[0]
     tick_stride = np.uint64(TICK_FIELDS * (n_in + 1))
@@ -347,10 +347,20 @@ def _segment_ticks(  # the loop's state, passed along once per segment
             for c in range(icfg[i, 5]):
                 region += fcfg[i, p_at + c] <= x
             cls += region * icfg[i, 7]
-        invalid_at = tb + np.uint64(n_in * TICK_FIELDS)
-        if invalid_rate > 0.0 and _u53(_rnd(key, invalid_at)) < invalid_rate:
-            cls = invalid_class
-        out[t] = cls
+        out[t] = invalid_class if out[t] < 0 else cls
+
+
+def _invalid_ticks(key: Any, length: int, n_in: int, rate: float, out: Any) -> None:
+    # -1 on the ticks whose sample is invalid, 0 on the others: one pass over the trace's
+    # ticks (it vectorises), before the segments write the classes.
+    stride = np.uint64(TICK_FIELDS * (n_in + 1))
+    at = (np.uint64(TICK) << _S48) | np.uint64(n_in * TICK_FIELDS)
+    if rate == 0.0:  # most traces: no draws
+        for t in range(length):
+            out[t] = 0
+        return
+    for t in range(length):
+        out[t] = -1 if _u53(_rnd(key, at + np.uint64(t) * stride)) < rate else 0
 
 
 def _trace(key: Any, shape: Any, cfg: Any, state: Any, out: Any) -> None:
@@ -359,7 +369,7 @@ def _trace(key: Any, shape: Any, cfg: Any, state: Any, out: Any) -> None:
     icfg, fcfg, durations = cfg
     fs, ns, live = state
     n_in = icfg.shape[0]
-    invalid_rate = _trace_choices(key, icfg, fcfg, fs, ns)
+    _invalid_ticks(key, length, n_in, _trace_choices(key, icfg, fcfg, fs, ns), out)
     seg_stride = np.uint64(SEGMENT_FIELDS * (n_in + 1))
     start_tick = 0
     for s in range(n_seg):
@@ -368,7 +378,7 @@ def _trace(key: Any, shape: Any, cfg: Any, state: Any, out: Any) -> None:
         seg_len = _segment_length(key, c0, durations, GEOMETRIC_CDF)
         end_tick = length if s == n_seg - 1 else min(start_tick + seg_len, length)
         seg_cls, n_live = _segment_inputs(key, sb, icfg, fcfg, fs, ns, live)
-        ticks = (start_tick, end_tick, seg_len, seg_cls, n_live, invalid_class, invalid_rate)
+        ticks = (start_tick, end_tick, seg_len, seg_cls, n_live, invalid_class)
         _segment_ticks(key, ticks, (icfg, fcfg), fs, ns, live, out)
         start_tick = end_tick
         if start_tick >= length:
@@ -397,6 +407,7 @@ _HELPERS = (
     _segment_inputs,
     _live_real,
     _segment_ticks,
+    _invalid_ticks,
     _trace,
 )
 _classes_jit = jit(_classes_loop, helpers=_HELPERS)
