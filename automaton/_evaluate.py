@@ -206,7 +206,7 @@ class Codegen:
         if x.timer_count is not None:
             # count * period rounded once, by integer true division (correctly rounded, as
             # float() of the Fraction is): the same float, without a Fraction per tick.
-            p = Fraction(self.period)
+            p = self.period
             return Fragment(f"({x.timer_count} * {p.numerator} / {p.denominator})", "float")
         return Fragment(f"float({x.code})", "float")
 

@@ -359,6 +359,11 @@ def pack_states(
         out = np.empty(table.size, dtype=np.int64)
         pack_states_jit(table=table, after=after, out=out)
         return out
+    return _states_words(table, after)
+
+
+def _states_words(table: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """:func:`pack_states`'s words, by numpy (the values known to fit)."""
     packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
     return packed
 
@@ -392,7 +397,7 @@ def pack_product(
         out = np.empty(table.size, dtype=np.int64)
         pack_product_jit(table=table, after=after, fired_of=fired_of, bits=bits, out=out)
         return out
-    packed: np.ndarray = table.astype(np.int64) | (after.astype(np.int64) << 32)
+    packed = _states_words(table, after)
     packed |= fired_of.astype(np.int64) << 47
     packed[bits != 0] |= np.int64(-(1 << 63))
     return packed

@@ -76,8 +76,7 @@ class Abstraction:
     start: bool = False
     # Set on a graph laid over another's configurations (see ``patched``).
     patch: Patch | None = field(default=None, repr=False, compare=False)
-    # The edges as columns, where the search made them (a plain build's); whatever makes an
-    # abstraction with other edges from this one sets it to None.
+    # The edges as columns from a plain build's search (None on one made with other edges).
     table: EdgeTable | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -566,15 +565,13 @@ class _Builder:
         return a
 
     def _search_levels(self, a: Abstraction, groups: list[list[int]]) -> None:
-        """The whole search, a level at a time (:mod:`verify.check.frontier`): the graph
-        the search one configuration at a time (:meth:`_edges`) gives, and its columns."""
+        """The graph :meth:`_edges` gives, searched a level at a time, with its columns."""
         graph = FrontierSearch(
             rules=self.rules,
-            raw=self.out_table,
             raw_ids=self._from_outputs("out_ids", _output_ids),
             holding=np.array(self.holding, dtype=bool).reshape(self.n_states, len(self.reps)),
             groups=groups,
-            fill=self._filled,
+            tick_outputs=self._tick_outputs,
             remember=self._remembered,
             invalid_outputs=self._invalid_outputs,
         ).run(a.configs[0])
@@ -795,7 +792,7 @@ class _Builder:
         chosen = np.array(classes, dtype=np.intp)
         targets, new_counts, transitions = self.rules.advance(np.array([cfg.state]), before, chosen)
         out = []
-        table, holding, memory = self.out_table, self.holding, cfg.memory
+        table, memory = self.out_table, cfg.memory
         # Classes share few distinct (target, counts, outputs): each made once.
         made: dict[tuple[Any, ...], tuple[Config, tuple[Value, ...]]] = {}
         for c, target, after, taken in zip(
@@ -809,7 +806,7 @@ class _Builder:
             key = (target, *after, raw)
             got = made.get(key)
             if got is None:
-                outputs = self._filled(raw, memory) if holding[target][c] else raw
+                outputs = self._tick_outputs(target, c, memory)
                 nxt = Config(target, tuple(after), self._remembered(outputs))
                 got = made[key] = (nxt, outputs)
             out.append((c, got[0], taken, got[1]))
@@ -856,6 +853,13 @@ class _Builder:
         nxt = Config(self.sup.rule.invalid_state, (0,) * n_timers, self._remembered(outputs))
         edges.append(Edge(INVALID, self._successor(a, nxt, i, len(edges), queue), -1, outputs))
         return edges
+
+    def _tick_outputs(
+        self, target: int, cls: int, memory: tuple[Value | None, ...]
+    ) -> tuple[Value, ...]:
+        """A tick's outputs into state ``target`` under ``cls``, the held ones from ``memory``."""
+        raw = self.out_table[target][cls]
+        return self._filled(raw, memory) if self.holding[target][cls] else raw
 
     def _invalid_outputs(self, memory: tuple[Value | None, ...]) -> tuple[Value, ...]:
         """The outputs of an invalid tick from a configuration that remembers ``memory``."""

@@ -72,27 +72,27 @@ class _Level(NamedTuple):
 
 class FrontierSearch:
     """The search over ``rules`` from one start. ``raw_ids`` and ``holding`` are, per state
-    and class, the number of the rule's raw output tuple (``raw``) and whether it holds an
-    output; ``fill(raw, memory)`` gives the outputs with the held ones taken from a memory,
-    ``remember(outputs)`` the memory a configuration keeps of them, and
+    and class, the number of the rule's raw output tuple and whether it holds an output
+    (so which ticks have the same outputs); ``tick_outputs(state, class, memory)`` gives a
+    tick's outputs, ``remember(outputs)`` the memory a configuration keeps of them, and
     ``invalid_outputs(memory)`` the outputs of an invalid tick."""
 
     def __init__(
         self,
         *,
         rules: RuleTables,
-        raw: Sequence[Sequence[Outputs]],
         raw_ids: np.ndarray,
         holding: np.ndarray,
         groups: Sequence[Sequence[int]],
-        fill: Callable[[Outputs, Outputs], Outputs],
+        tick_outputs: Callable[[int, int, Outputs], Outputs],
         remember: Callable[[Outputs], Outputs],
         invalid_outputs: Callable[[Outputs], Outputs],
     ) -> None:
-        self.rules, self.raw, self.raw_ids, self.holding = rules, raw, raw_ids, holding
+        self.rules, self.raw_ids, self.holding = rules, raw_ids, holding
         self.groups = [np.asarray(g, dtype=np.intp) for g in groups]
         self.group_sizes = np.array([g.size for g in self.groups], dtype=np.intp)
-        self.fill, self.remember, self.invalid_outputs = fill, remember, invalid_outputs
+        self.tick_outputs, self.remember = tick_outputs, remember
+        self.invalid_outputs = invalid_outputs
         self.invalid_state = rules.rule.invalid_state
         self.memories, self.outputs = _Numbering(), _Numbering()
         self.memory_of_output: list[int] = []
@@ -177,9 +177,8 @@ class FrontierSearch:
         flat_targets, flat_classes = targets.reshape(-1), np.tile(classes, mems.size)
         numbers = np.empty(first.size, dtype=np.intp)
         for u, f in enumerate(first.tolist()):
-            outputs = self.raw[int(flat_targets[f])][int(flat_classes[f])]
-            if held[f]:
-                outputs = self.fill(outputs, self.memories.values[int(source[f])])
+            memory = self.memories.values[int(source[f])]
+            outputs = self.tick_outputs(int(flat_targets[f]), int(flat_classes[f]), memory)
             numbers[u] = self._number(outputs)
         return numbers[inverse.reshape(-1)]
 

@@ -31,6 +31,7 @@ from the command line.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
@@ -314,7 +315,7 @@ class Monitor:
         monitor's spec) on ``samples``: the run's robustness (``inf`` for no samples).
         Only the margin is followed (:meth:`reset` the monitor before stepping it again)."""
         self.reset()
-        arguments, margin = self._ctx.arguments, self._margin_of()
+        arguments, margin = self._ctx.arguments, self._margin
         step_args = None if self._memoryless else self._step_args
         state = sup.initial()
         prev = self._prev
@@ -329,10 +330,6 @@ class Monitor:
         return lowest
 
     _memoryless = False  # whether margin needs no step first (then lowest_margin skips it)
-
-    def _margin_of(self) -> Callable[[tuple[Any, ...]], float]:
-        """:meth:`_margin` as a function, for a run that asks it on every tick."""
-        return self._margin
 
     @property
     def measured(self) -> bool:
@@ -377,13 +374,12 @@ class _Invariant(Monitor):
     def _margin(self, args: tuple[Any, ...]) -> float:
         if args[-1] and self._skip_invalid:
             return _INF
-        return self._ctx.robustness(self._expr, args)
+        return self._robustness(*args)
 
-    def _margin_of(self) -> Callable[[tuple[Any, ...]], float]:
-        fn = self._ctx.robust_function(self._expr)  # looked up once, not per tick
-        if self._skip_invalid:
-            return lambda args: _INF if args[-1] else fn(*args)
-        return lambda args: fn(*args)
+    @functools.cached_property
+    def _robustness(self) -> Callable[..., float]:
+        # looked up once, not per tick (a run asks the margin on every tick)
+        return self._ctx.robust_function(self._expr)
 
 
 class _Response(Monitor):
